@@ -1,0 +1,189 @@
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use indicatif::ProgressBar;
+use omniloc::descriptor::{cnn::tiny_network, CnnParams, DescriptorConfig, DescriptorKind, Describer, GistParams, HogParams};
+use omniloc::eval::nearest_neighbour_quality;
+use omniloc::image::{decode_rgb, Unwarper};
+use omniloc::log::DescriptorRecord;
+use omniloc::Log;
+use rayon::prelude::*;
+
+use crate::describe::DescriptorArgs;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Training log (the map side of nearest-neighbour quality; also the images timed).
+    #[arg(long, default_value = "sample-logs/train-cloudy.mcap")]
+    train: PathBuf,
+    /// Test logs (queries), e.g. other paths under other illumination.
+    #[arg(long, num_args = 1.., default_values = ["sample-logs/test-cloudy.mcap", "sample-logs/test-night.mcap", "sample-logs/test-sunny.mcap"])]
+    test: Vec<PathBuf>,
+    /// Skip the quality table.
+    #[arg(long)]
+    speed_only: bool,
+    /// Skip the speed table.
+    #[arg(long)]
+    quality_only: bool,
+    /// Also rank a grid of HOG and gist parameters by quality (how the defaults were chosen).
+    #[arg(long)]
+    sweep: bool,
+    /// Images timed per stage.
+    #[arg(long, default_value_t = 24)]
+    images: usize,
+    #[command(flatten)]
+    params: DescriptorArgs,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    // Without a user model, time and rank the tiny built-in network: the same tract path, small weights.
+    let temp = tempfile::tempdir()?;
+    let (model, layer) = match (&a.params.model, &a.params.layer) {
+        (Some(m), Some(l)) => (m.clone(), l.clone()),
+        _ => {
+            let path = temp.path().join("tiny.onnx");
+            std::fs::write(&path, tiny_network(224, 224))?;
+            (path, "fc7".to_string())
+        }
+    };
+    let cnn = DescriptorKind::Cnn(CnnParams { model: model.display().to_string(), layer, ..CnnParams::new("", "") });
+    let panorama = a.params.panorama();
+    let defaults = vec![
+        DescriptorConfig::new(panorama, DescriptorKind::Hog(HogParams { cells: a.params.hog_cells, bins: a.params.hog_bins })),
+        DescriptorConfig::new(
+            panorama,
+            DescriptorKind::Gist(GistParams { orientations: a.params.gist_orientations, scales: a.params.gist_scales, blocks: a.params.gist_blocks, frequency: a.params.gist_frequency }),
+        ),
+        DescriptorConfig::new(panorama, cnn),
+    ];
+    if !a.quality_only {
+        speed(&a.train, a.images, &defaults)?;
+    }
+    if !a.speed_only {
+        let mut configs = defaults;
+        if a.sweep {
+            for cells in [4, 8, 16, 32] {
+                for bins in [8, 16, 32] {
+                    configs.push(DescriptorConfig::new(panorama, DescriptorKind::Hog(HogParams { cells, bins })));
+                }
+            }
+            for orientations in [4, 8] {
+                for scales in [1, 2, 3] {
+                    for blocks in [4, 8, 16] {
+                        configs.push(DescriptorConfig::new(panorama, DescriptorKind::Gist(GistParams { orientations, scales, blocks, frequency: 0.18 })));
+                    }
+                }
+            }
+        }
+        quality(&a.train, &a.test, &configs)?;
+    }
+    Ok(())
+}
+
+fn params_text(c: &DescriptorConfig) -> String {
+    match &c.descriptor {
+        DescriptorKind::Hog(p) => format!("k1={} b={}", p.cells, p.bins),
+        DescriptorKind::Gist(p) => format!("m1={} m2={} k2={}", p.orientations, p.scales, p.blocks),
+        DescriptorKind::Cnn(p) => format!("{} @ {}", Path::new(&p.model).file_name().and_then(|n| n.to_str()).unwrap_or(""), p.layer),
+    }
+}
+
+fn time_per_image<T: Sync>(items: &[T], parallel: bool, f: impl Fn(&T) + Sync) -> f64 {
+    // Repeat until at least ~0.3 s have passed so short stages are measured, not the clock.
+    let start = Instant::now();
+    let mut rounds = 0usize;
+    while rounds == 0 || start.elapsed().as_secs_f64() < 0.3 {
+        if parallel {
+            items.par_iter().for_each(&f);
+        } else {
+            items.iter().for_each(&f);
+        }
+        rounds += 1;
+    }
+    start.elapsed().as_secs_f64() * 1000.0 / (rounds * items.len()) as f64
+}
+
+fn speed(train: &Path, images: usize, configs: &[DescriptorConfig]) -> Result<()> {
+    let log = Log::open(train)?;
+    let info = log.info()?.clone();
+    let jpegs: Vec<Vec<u8>> = log.frames()?.take(images.max(1)).map(|f| f.map(|f| f.jpeg)).collect::<Result<_, _>>()?;
+    let decoded: Vec<_> = jpegs.iter().map(|j| decode_rgb(j)).collect::<Result<_, _>>().map_err(anyhow::Error::msg)?;
+    let unwarper = Unwarper::new(&info.calibration, configs[0].panorama).map_err(anyhow::Error::msg)?;
+    let panoramas: Vec<_> = decoded.iter().map(|d| unwarper.unwarp(d)).collect::<Result<_, _>>().map_err(anyhow::Error::msg)?;
+    let threads = rayon::current_num_threads();
+    println!(
+        "speed: {} images of {}x{} from {}, panorama {}x{}, {} threads ({} cores)",
+        jpegs.len(),
+        info.calibration.width,
+        info.calibration.height,
+        train.display(),
+        unwarper.size().rows,
+        unwarper.size().columns,
+        threads,
+        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+    );
+    println!("{:<28} {:>14} {:>14} {:>10} {:>12}", "stage", "ms/img 1 thr", "ms/img all", "speed-up", "x decode");
+    let decode_1 = time_per_image(&jpegs, false, |j| {
+        let _ = decode_rgb(j);
+    });
+    let row = |name: String, one: f64, all: f64| println!("{name:<28} {one:>14.3} {all:>14.3} {:>9.2}x {:>11.2}x", one / all, one / decode_1);
+    let decode_all = time_per_image(&jpegs, true, |j| {
+        let _ = decode_rgb(j);
+    });
+    row("decode JPEG (baseline)".into(), decode_1, decode_all);
+    let u1 = time_per_image(&decoded, false, |d| {
+        let _ = unwarper.unwarp(d);
+    });
+    let ua = time_per_image(&decoded, true, |d| {
+        let _ = unwarper.unwarp(d);
+    });
+    row("unwarp".into(), u1, ua);
+    for c in configs {
+        let d = c.build().with_context(|| format!("building {}", c.name()))?;
+        let one = time_per_image(&panoramas, false, |p| {
+            let _ = d.describe(p);
+        });
+        let all = time_per_image(&panoramas, true, |p| {
+            let _ = d.describe(p);
+        });
+        row(format!("{} {} ({})", c.name(), params_text(c), d.len()), one, all);
+    }
+    Ok(())
+}
+
+fn describe_all(path: &Path, config: &DescriptorConfig) -> Result<Vec<DescriptorRecord>> {
+    let log = Log::open(path)?;
+    let info = log.info()?.clone();
+    let describer = Describer::new(config, &info, path)?;
+    let mut out = Vec::new();
+    describer.for_each(&log, &ProgressBar::hidden(), |f, _, values| {
+        out.push(DescriptorRecord { timestamp: f.time.into(), image_name: f.image_name, room: f.room, pose: f.pose, values });
+        Ok(())
+    })?;
+    Ok(out)
+}
+
+fn quality(train: &Path, tests: &[PathBuf], configs: &[DescriptorConfig]) -> Result<()> {
+    let label = |p: &Path| p.file_stem().and_then(|s| s.to_str()).unwrap_or("?").to_string();
+    println!("\nnearest-neighbour quality: train {} ({} test logs); room hit % / mean error cm", label(train), tests.len());
+    print!("{:<36}", "descriptor");
+    for t in tests {
+        print!(" {:>22}", label(t));
+    }
+    println!();
+    let bar = crate::progress::bar("quality");
+    bar.set_length(configs.len() as u64);
+    for c in configs {
+        let map = describe_all(train, c)?;
+        let mut line = format!("{:<36}", format!("{} {}", c.name(), params_text(c)));
+        for t in tests {
+            let q = nearest_neighbour_quality(&map, &describe_all(t, c)?);
+            line.push_str(&format!(" {:>12.1}% {:>7.0}cm", q.room_hit_ratio * 100.0, q.mean_error_cm));
+        }
+        bar.inc(1);
+        bar.suspend(|| println!("{line}"));
+    }
+    bar.finish_and_clear();
+    Ok(())
+}

@@ -1,0 +1,136 @@
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+use omniloc::descriptor::{describe_log, CnnParams, DescribeOutputs, DescriptorConfig, DescriptorKind, GistParams, HogParams};
+use omniloc::image::PanoramaSize;
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Which {
+    /// Histograms of oriented gradients in horizontal bands (fast, robust to turning).
+    Hog,
+    /// Gabor energy at several scales and orientations in horizontal blocks.
+    Gist,
+    /// An intermediate layer of a user-supplied ONNX network (--model, --layer).
+    Cnn,
+}
+
+/// The descriptor flags, shared by `describe` and `bench`.
+#[derive(clap::Args, Clone)]
+pub struct DescriptorArgs {
+    /// Panorama rows after unwarping.
+    #[arg(long, default_value_t = PanoramaSize::default().rows)]
+    pub rows: usize,
+    /// Panorama columns after unwarping (one column = 360/columns degrees of robot heading).
+    #[arg(long, default_value_t = PanoramaSize::default().columns)]
+    pub columns: usize,
+    /// HOG k1: horizontal cells.
+    #[arg(long, default_value_t = HogParams::default().cells)]
+    pub hog_cells: usize,
+    /// HOG b: orientation bins over 180 degrees.
+    #[arg(long, default_value_t = HogParams::default().bins)]
+    pub hog_bins: usize,
+    /// gist m1: Gabor orientations.
+    #[arg(long, default_value_t = GistParams::default().orientations)]
+    pub gist_orientations: usize,
+    /// gist m2: resolutions (each half the previous).
+    #[arg(long, default_value_t = GistParams::default().scales)]
+    pub gist_scales: usize,
+    /// gist k2: horizontal blocks.
+    #[arg(long, default_value_t = GistParams::default().blocks)]
+    pub gist_blocks: usize,
+    /// gist filter centre frequency, cycles per pixel.
+    #[arg(long, default_value_t = GistParams::default().frequency)]
+    pub gist_frequency: f32,
+    /// CNN: ONNX model file (e.g. a Places network exported from PyTorch; see README).
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// CNN: the layer (node or tensor name) to read, e.g. fc7.
+    #[arg(long)]
+    pub layer: Option<String>,
+    /// CNN: network input size WIDTHxHEIGHT.
+    #[arg(long, default_value = "224x224")]
+    pub input_size: String,
+    /// CNN: per-channel mean, comma-separated (values in [0,1] scale).
+    #[arg(long, default_value = "0.485,0.456,0.406")]
+    pub mean: String,
+    /// CNN: per-channel standard deviation, comma-separated.
+    #[arg(long, default_value = "0.229,0.224,0.225")]
+    pub std: String,
+}
+
+fn floats(s: &str, what: &str) -> Result<Vec<f32>> {
+    s.split(',').map(|v| v.trim().parse::<f32>().map_err(|_| anyhow::anyhow!("--{what}: {v:?} is not a number"))).collect()
+}
+
+impl DescriptorArgs {
+    pub fn panorama(&self) -> PanoramaSize {
+        PanoramaSize { rows: self.rows, columns: self.columns }
+    }
+
+    pub fn config(&self, which: Which) -> Result<DescriptorConfig> {
+        let kind = match which {
+            Which::Hog => DescriptorKind::Hog(HogParams { cells: self.hog_cells, bins: self.hog_bins }),
+            Which::Gist => DescriptorKind::Gist(GistParams {
+                orientations: self.gist_orientations,
+                scales: self.gist_scales,
+                blocks: self.gist_blocks,
+                frequency: self.gist_frequency,
+            }),
+            Which::Cnn => {
+                let (Some(model), Some(layer)) = (&self.model, &self.layer) else {
+                    bail!("--descriptor cnn needs --model FILE.onnx and --layer NAME");
+                };
+                let (w, h) = self
+                    .input_size
+                    .split_once('x')
+                    .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
+                    .ok_or_else(|| anyhow::anyhow!("--input-size {:?}: expected WIDTHxHEIGHT", self.input_size))?;
+                let mean = floats(&self.mean, "mean")?;
+                let std = floats(&self.std, "std")?;
+                DescriptorKind::Cnn(CnnParams { model: model.display().to_string(), layer: layer.clone(), input_width: w, input_height: h, channels: mean.len(), mean, std })
+            }
+        };
+        Ok(DescriptorConfig::new(self.panorama(), kind))
+    }
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// An image log written by `omniloc ingest`.
+    log: PathBuf,
+    /// Which descriptor.
+    #[arg(long, value_enum, default_value = "hog")]
+    descriptor: Which,
+    #[command(flatten)]
+    params: DescriptorArgs,
+    /// Descriptor log to write (MCAP, one /omniloc/descriptor message per image, timestamps kept).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Also write PREFIX.npy (float32, one row per image) and PREFIX.csv (name, timestamp, x, y, heading, room).
+    #[arg(long, value_name = "PREFIX")]
+    npy: Option<PathBuf>,
+    /// Also write a rerun recording of panoramas and descriptors on the `frame` timeline.
+    #[arg(long, value_name = "OUT.rrd")]
+    rrd: Option<PathBuf>,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    if a.output.is_none() && a.npy.is_none() && a.rrd.is_none() {
+        bail!("nothing to write: give -o descriptors.mcap, --npy PREFIX or --rrd OUT.rrd");
+    }
+    let config = a.params.config(a.descriptor)?;
+    let bar = crate::progress::bar("describe");
+    let outputs = DescribeOutputs { mcap: a.output.clone(), npy_prefix: a.npy.clone(), rrd: a.rrd.clone() };
+    let report = describe_log(&a.log, &config, &outputs, &bar)?;
+    bar.finish_and_clear();
+    println!(
+        "described {} images with {} ({} values each) in {:.2} s ({:.1} ms/image on {} threads)",
+        report.frames,
+        config.name(),
+        report.length,
+        report.seconds,
+        report.seconds * 1000.0 / report.frames.max(1) as f64,
+        rayon::current_num_threads()
+    );
+    Ok(())
+}

@@ -1,0 +1,47 @@
+//! The `omniloc` command: argument parsing and wiring only; the work is in the library.
+
+mod bench;
+mod describe;
+mod ingest;
+mod progress;
+mod simulate;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "omniloc", version, about = "Where is the robot? Appearance-based localization from one omnidirectional image.", long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Read COLD sequence folders (images, places.lst, odom.tdf) into one MCAP log.
+    Ingest(ingest::Args),
+    /// Render a COLD-layout sequence of the synthetic twin of the labs.
+    Simulate(simulate::Args),
+    /// Compute one global descriptor (HOG, gist or a CNN layer) per image of a log.
+    Describe(describe::Args),
+    /// Measure descriptor speed and nearest-neighbour quality; prints tables.
+    Bench(bench::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Ingest(a) => ingest::run(a),
+        Command::Simulate(a) => simulate::run(a),
+        Command::Describe(a) => describe::run(a),
+        Command::Bench(a) => bench::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

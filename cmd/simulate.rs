@@ -1,0 +1,69 @@
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+use omniloc::sim::{simulate, Condition, Lab, SimParams};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// World to render: "builtin" is the twin of COLD Freiburg part A (nine rooms). Ignored when
+    /// --trajectory is given.
+    #[arg(long, default_value = "builtin")]
+    lab: String,
+    /// Real COLD places.lst files: a world is grown around them (rooms around the labelled path,
+    /// doorways where the path changes room) and the first one's poses are rendered, names and
+    /// labels kept. Several trajectories of one lab share the world.
+    #[arg(long, value_name = "places.lst")]
+    trajectory: Vec<PathBuf>,
+    /// Illumination: cloudy (soft daylight), night (lamps only) or sunny (saturated windows, sun patches).
+    #[arg(long, value_enum, default_value = "cloudy")]
+    condition: Condition,
+    /// Draws what changes between recordings: people, chairs and boxes, sensor noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Draws the tour through the built-in lab; test sequences should use another than training.
+    #[arg(long, default_value_t = 0)]
+    path_seed: u64,
+    /// Render at most N frames, spread evenly over the whole path (default: every 0.204 s frame).
+    #[arg(long)]
+    frames: Option<usize>,
+    /// Image size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "640x480")]
+    size: String,
+    /// JPEG quality (COLD's camera compressed at about this level).
+    #[arg(long, default_value_t = 85)]
+    quality: u8,
+    /// Replace the output folder if it exists.
+    #[arg(long)]
+    force: bool,
+    /// The COLD sequence folder to write.
+    #[arg(short, long)]
+    output: PathBuf,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let lab = if !a.trajectory.is_empty() {
+        Lab::Trajectories(a.trajectory.clone())
+    } else if a.lab == "builtin" {
+        Lab::Builtin
+    } else {
+        bail!("unknown --lab {:?}: use \"builtin\", or --trajectory places.lst for a world grown around a real path", a.lab);
+    };
+    let (width, height) = a
+        .size
+        .split_once('x')
+        .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
+        .ok_or_else(|| anyhow::anyhow!("--size {:?}: expected WIDTHxHEIGHT, e.g. 640x480", a.size))?;
+    let params = SimParams { lab, condition: a.condition, seed: a.seed, path_seed: a.path_seed, frames: a.frames, width, height, jpeg_quality: a.quality, force: a.force }.check()?;
+    let bar = crate::progress::bar("render");
+    let report = simulate(&params, &a.output, &bar)?;
+    bar.finish_and_clear();
+    println!(
+        "rendered {} frames ({:.1} MB) into {} in {:.1} s ({:.0} frames/s)",
+        report.frames,
+        report.bytes as f64 / 1e6,
+        a.output.display(),
+        report.seconds,
+        report.frames as f64 / report.seconds.max(1e-9)
+    );
+    Ok(())
+}

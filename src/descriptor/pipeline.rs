@@ -1,0 +1,185 @@
+//! Describing whole logs: decode -> unwarp -> describe, in parallel batches, in log order.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use indicatif::ProgressBar;
+use rayon::prelude::*;
+
+use super::{Descriptor, DescriptorConfig, DescriptorError};
+use crate::fsio::{write_atomic, AtomicOutput, OutputError};
+use crate::image::{decode_rgb, Panorama, Unwarper};
+use crate::log::{DescriptorRecord, Frame, Log, LogError, LogInfo, LogWriter, DESCRIPTOR_METADATA};
+use crate::viz::{Recorder, VizError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum DescribeError {
+    #[error(transparent)]
+    Log(#[from] LogError),
+    #[error(transparent)]
+    Descriptor(#[from] DescriptorError),
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error(transparent)]
+    Viz(#[from] VizError),
+    #[error("{log}: frame {index} ({image}): {why}")]
+    Frame { log: PathBuf, index: usize, image: String, why: String },
+    #[error("{log}: calibration: {why}")]
+    Calibration { log: PathBuf, why: String },
+}
+
+/// Frames decoded at once: enough to keep every core busy, few enough to bound memory.
+const BATCH: usize = 64;
+
+/// A log with its unwarper and descriptor, ready to stream.
+pub struct Describer {
+    pub config: DescriptorConfig,
+    pub descriptor: Box<dyn Descriptor>,
+    pub unwarper: Unwarper,
+}
+
+impl Describer {
+    pub fn new(config: &DescriptorConfig, info: &LogInfo, log_path: &Path) -> Result<Self, DescribeError> {
+        let unwarper = Unwarper::new(&info.calibration, config.panorama)
+            .map_err(|why| DescribeError::Calibration { log: log_path.into(), why })?;
+        Ok(Self { config: config.clone(), descriptor: config.build()?, unwarper })
+    }
+
+    /// One image: decode, unwarp, describe.
+    pub fn describe_jpeg(&self, jpeg: &[u8]) -> Result<(Panorama, Vec<f32>), String> {
+        let rgb = decode_rgb(jpeg)?;
+        let pano = self.unwarper.unwarp(&rgb)?;
+        let values = self.descriptor.describe(&pano).map_err(|e| e.to_string())?;
+        Ok((pano, values))
+    }
+
+    /// Streams every frame of `log` through the descriptor; `sink` sees them in log order.
+    pub fn for_each(
+        &self,
+        log: &Log,
+        progress: &ProgressBar,
+        mut sink: impl FnMut(Frame, Panorama, Vec<f32>) -> Result<(), DescribeError>,
+    ) -> Result<(), DescribeError> {
+        let mut frames = log.frames()?;
+        loop {
+            let batch: Vec<Frame> = frames.by_ref().take(BATCH).collect::<Result<_, _>>()?;
+            if batch.is_empty() {
+                return Ok(());
+            }
+            let done: Vec<Result<(Panorama, Vec<f32>), String>> = batch.par_iter().map(|f| self.describe_jpeg(&f.jpeg)).collect();
+            for (frame, result) in batch.into_iter().zip(done) {
+                let (pano, values) = result.map_err(|why| DescribeError::Frame {
+                    log: log.path().to_path_buf(),
+                    index: frame.index,
+                    image: frame.image_name.clone(),
+                    why,
+                })?;
+                progress.inc(1);
+                sink(frame, pano, values)?;
+            }
+        }
+    }
+}
+
+/// What `describe_log` wrote.
+#[derive(Debug, Clone)]
+pub struct DescribeReport {
+    pub frames: usize,
+    pub length: usize,
+    pub seconds: f64,
+}
+
+/// Where `describe_log` writes.
+#[derive(Debug, Clone, Default)]
+pub struct DescribeOutputs {
+    pub mcap: Option<PathBuf>,
+    /// Writes PREFIX.npy (float32, one row per image) and PREFIX.csv (name, timestamp, x, y, heading, room).
+    pub npy_prefix: Option<PathBuf>,
+    pub rrd: Option<PathBuf>,
+}
+
+/// Describes every image of the log at `log_path`. Outputs appear only if everything succeeds.
+pub fn describe_log(log_path: &Path, config: &DescriptorConfig, outputs: &DescribeOutputs, progress: &ProgressBar) -> Result<DescribeReport, DescribeError> {
+    let start = Instant::now();
+    let log = Log::open(log_path)?;
+    let info = log.info()?.clone();
+    let describer = Describer::new(config, &info, log_path)?;
+    progress.set_length(info.frames as u64);
+    let config_json = serde_json::to_string(config).unwrap_or_default();
+    let mut writer = outputs.mcap.as_deref().map(LogWriter::create).transpose()?;
+    let recorder = outputs.rrd.as_deref().map(|p| Recorder::create(p, "omniloc_describe")).transpose()?;
+    let mut rows: Vec<f32> = Vec::new();
+    let mut csv = String::from("name,timestamp,x,y,heading,room\n");
+    let mut count = 0usize;
+    describer.for_each(&log, progress, |frame, pano, values| {
+        let record = DescriptorRecord { timestamp: frame.time.into(), image_name: frame.image_name.clone(), room: frame.room.clone(), pose: frame.pose, values };
+        if let Some(w) = writer.as_mut() {
+            w.write_descriptor(&record, &config_json)?;
+        }
+        if outputs.npy_prefix.is_some() {
+            rows.extend_from_slice(&record.values);
+            csv.push_str(&format!(
+                "{},{},{},{},{},{}\n",
+                record.image_name, frame.time, record.pose.x, record.pose.y, record.pose.heading, record.room
+            ));
+        }
+        if let Some(rec) = &recorder {
+            rec.set_frame(frame.index);
+            rec.log_gray("camera/panorama", pano.columns, pano.rows, &pano.data)?;
+            rec.log_bars("descriptor", &record.values)?;
+            rec.log_pose("world/robot", &record.pose, &record.room)?;
+        }
+        count += 1;
+        Ok(())
+    })?;
+    let length = describer.descriptor.len();
+    if let Some(mut w) = writer {
+        let meta = BTreeMap::from([
+            ("config".to_string(), config_json.clone()),
+            ("source_log".to_string(), log_path.display().to_string()),
+            ("length".to_string(), length.to_string()),
+        ]);
+        w.write_metadata(DESCRIPTOR_METADATA, meta)?;
+        w.finish(&LogInfo { frames: count, ..info.clone() })?;
+    }
+    if let Some(prefix) = &outputs.npy_prefix {
+        write_npy(&with_ext(prefix, "npy"), count, length, &rows)?;
+        write_atomic(&with_ext(prefix, "csv"), csv.as_bytes())?;
+    }
+    if let Some(rec) = recorder {
+        rec.finish()?;
+    }
+    Ok(DescribeReport { frames: count, length, seconds: start.elapsed().as_secs_f64() })
+}
+
+fn with_ext(prefix: &Path, ext: &str) -> PathBuf {
+    let mut s = prefix.as_os_str().to_owned();
+    s.push(".");
+    s.push(ext);
+    PathBuf::from(s)
+}
+
+/// NPY format 1.0, little-endian float32, C order. Written by hand: the format is a 10-byte preamble
+/// and a Python-literal header, not worth a dependency on ndarray.
+pub fn write_npy(path: &Path, rows: usize, columns: usize, data: &[f32]) -> Result<(), OutputError> {
+    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({rows}, {columns}), }}");
+    // Preamble (10 bytes) + header + newline must be a multiple of 64.
+    while (10 + header.len() + 1) % 64 != 0 {
+        header.push(' ');
+    }
+    header.push('\n');
+    let out = AtomicOutput::create(path)?;
+    let mut w = out.writer()?;
+    let err = |source| OutputError { path: path.to_path_buf(), source };
+    w.write_all(b"\x93NUMPY\x01\x00").map_err(err)?;
+    w.write_all(&(header.len() as u16).to_le_bytes()).map_err(err)?;
+    w.write_all(header.as_bytes()).map_err(err)?;
+    for v in data {
+        w.write_all(&v.to_le_bytes()).map_err(err)?;
+    }
+    w.flush().map_err(err)?;
+    drop(w);
+    out.commit()
+}

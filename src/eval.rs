@@ -1,0 +1,74 @@
+//! Metrics: how well descriptors place test images against a training set.
+
+use crate::log::DescriptorRecord;
+
+/// Nearest-neighbour localization quality of one test set against one training set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NearestNeighbourQuality {
+    pub images: usize,
+    /// Share of test images whose nearest training descriptor has the same room label.
+    pub room_hit_ratio: f64,
+    /// Mean distance (cm) between a test image's pose and its nearest neighbour's pose.
+    pub mean_error_cm: f64,
+    pub median_error_cm: f64,
+}
+
+/// Index of the training descriptor nearest to `query` (squared Euclidean; descriptors are L2-normalised).
+pub fn nearest(train: &[DescriptorRecord], query: &[f32]) -> Option<usize> {
+    let mut best = None;
+    let mut best_d = f32::INFINITY;
+    for (i, t) in train.iter().enumerate() {
+        if t.values.len() != query.len() {
+            continue;
+        }
+        let d: f32 = t.values.iter().zip(query).map(|(a, b)| (a - b) * (a - b)).sum();
+        if d < best_d {
+            best_d = d;
+            best = Some(i);
+        }
+    }
+    best
+}
+
+/// Global nearest neighbour over the whole training set: the simplest baseline of the method.
+pub fn nearest_neighbour_quality(train: &[DescriptorRecord], test: &[DescriptorRecord]) -> NearestNeighbourQuality {
+    use rayon::prelude::*;
+    let results: Vec<(bool, f64)> = test
+        .par_iter()
+        .filter_map(|q| {
+            let i = nearest(train, &q.values)?;
+            Some((train[i].room == q.room, train[i].pose.distance(&q.pose) * 100.0))
+        })
+        .collect();
+    let n = results.len();
+    let hits = results.iter().filter(|r| r.0).count();
+    let mut errors: Vec<f64> = results.iter().map(|r| r.1).collect();
+    errors.sort_by(|a, b| a.total_cmp(b));
+    NearestNeighbourQuality {
+        images: n,
+        room_hit_ratio: if n == 0 { 0.0 } else { hits as f64 / n as f64 },
+        mean_error_cm: if n == 0 { 0.0 } else { errors.iter().sum::<f64>() / n as f64 },
+        median_error_cm: errors.get(n / 2).copied().unwrap_or(0.0),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cold::Pose2;
+    use crate::log::JsonTime;
+
+    fn rec(room: &str, x: f64, v: [f32; 2]) -> DescriptorRecord {
+        DescriptorRecord { timestamp: JsonTime { sec: 0, nsec: 0 }, image_name: String::new(), room: room.into(), pose: Pose2 { x, y: 0.0, heading: 0.0 }, values: v.to_vec() }
+    }
+
+    #[test]
+    fn counts_hits_and_errors() {
+        let train = vec![rec("A", 0.0, [1.0, 0.0]), rec("B", 1.0, [0.0, 1.0])];
+        let test = vec![rec("A", 0.1, [0.9, 0.1]), rec("A", 1.2, [0.1, 0.9])];
+        let q = nearest_neighbour_quality(&train, &test);
+        assert_eq!(q.images, 2);
+        assert!((q.room_hit_ratio - 0.5).abs() < 1e-12);
+        assert!((q.mean_error_cm - 15.0).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,136 @@
+//! JPEG checks and decoding.
+
+use image::RgbImage;
+
+/// What the JPEG headers say.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct JpegInfo {
+    pub width: u32,
+    pub height: u32,
+    pub components: u8,
+    pub precision: u8,
+}
+
+/// Walks the JPEG marker structure: SOI, segments, a frame header, scans, and EOI at the end.
+///
+/// Written by hand because no crate checks structure without decoding: a full decode costs ~3 ms per
+/// 640x480 image, ten times the file read, and ingest should run near disk speed. Truncated files
+/// (no EOI) and broken headers are caught here; `ingest --decode-check` decodes fully as well.
+pub fn check_jpeg(bytes: &[u8]) -> Result<JpegInfo, String> {
+    if bytes.len() < 4 || bytes[0] != 0xFF || bytes[1] != 0xD8 {
+        return Err("not a JPEG (no start-of-image marker)".into());
+    }
+    let mut i = 2;
+    let mut info: Option<JpegInfo> = None;
+    let mut scans = 0;
+    while i < bytes.len() {
+        if bytes[i] != 0xFF {
+            return Err(format!("expected a marker at byte {i}, found {:#04x}", bytes[i]));
+        }
+        // Fill bytes (0xFF 0xFF ...) may precede a marker.
+        while i < bytes.len() && bytes[i] == 0xFF {
+            i += 1;
+        }
+        let Some(&marker) = bytes.get(i) else { break };
+        i += 1;
+        match marker {
+            0xD9 => {
+                let info = info.ok_or("no frame header (SOF) before end of image")?;
+                if scans == 0 {
+                    return Err("no image data (SOS) before end of image".into());
+                }
+                return Ok(info);
+            }
+            0xD0..=0xD7 | 0x01 => continue,
+            _ => {}
+        }
+        let len = match bytes.get(i..i + 2) {
+            Some(b) => usize::from(u16::from_be_bytes([b[0], b[1]])),
+            None => return Err("truncated inside a segment header".into()),
+        };
+        if len < 2 || i + len > bytes.len() {
+            return Err(format!("segment {marker:#04x} at byte {i} runs past the end of the file (truncated)"));
+        }
+        let seg = &bytes[i + 2..i + len];
+        if matches!(marker, 0xC0..=0xC3 | 0xC5..=0xC7 | 0xC9..=0xCB | 0xCD..=0xCF) {
+            if seg.len() < 6 {
+                return Err("frame header too short".into());
+            }
+            let (precision, height, width, components) =
+                (seg[0], u16::from_be_bytes([seg[1], seg[2]]), u16::from_be_bytes([seg[3], seg[4]]), seg[5]);
+            if width == 0 || height == 0 {
+                return Err(format!("frame header says {width}x{height}"));
+            }
+            info = Some(JpegInfo { width: width.into(), height: height.into(), components, precision });
+        }
+        i += len;
+        if marker == 0xDA {
+            scans += 1;
+            // Entropy-coded data runs to the next marker that is not a stuffed 0xFF00 or a restart.
+            loop {
+                match bytes.get(i..i + 2) {
+                    None => return Err("image data ends without an end-of-image marker (truncated)".into()),
+                    Some([0xFF, b]) if *b == 0x00 || (0xD0..=0xD7).contains(b) || *b == 0xFF => i += if *b == 0xFF { 1 } else { 2 },
+                    Some([0xFF, _]) => break,
+                    Some(_) => i += 1,
+                }
+            }
+        }
+    }
+    Err("no end-of-image marker (truncated)".into())
+}
+
+/// Decodes a colour JPEG; grey, 12-bit or otherwise unusual images are refused with the reason.
+pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, String> {
+    let header = check_jpeg(bytes)?;
+    if header.precision != 8 {
+        return Err(format!("{}-bit JPEG; omniloc reads 8-bit colour images", header.precision));
+    }
+    if header.components != 3 {
+        return Err(format!(
+            "{} colour component(s) ({}); omniloc expects the colour omnidirectional camera (3)",
+            header.components,
+            if header.components == 1 { "a grey image" } else { "not RGB" }
+        ));
+    }
+    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Jpeg).map_err(|e| format!("JPEG decode failed: {e}"))?;
+    match img {
+        image::DynamicImage::ImageRgb8(rgb) => Ok(rgb),
+        other => Err(format!("decoded as {:?}, expected 8-bit RGB", other.color())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn jpeg(w: u32, h: u32) -> Vec<u8> {
+        let img = RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 7) as u8, (y * 5) as u8, 90]));
+        let mut out = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 80).encode_image(&img).unwrap();
+        out
+    }
+
+    #[test]
+    fn accepts_a_real_jpeg_and_reads_its_size() {
+        let info = check_jpeg(&jpeg(40, 30)).unwrap();
+        assert_eq!((info.width, info.height, info.components, info.precision), (40, 30, 3, 8));
+    }
+
+    #[test]
+    fn finds_truncation_anywhere() {
+        let full = jpeg(64, 48);
+        for cut in [3, 20, full.len() / 2, full.len() - 2, full.len() - 1] {
+            assert!(check_jpeg(&full[..cut]).is_err(), "cut at {cut} accepted");
+        }
+    }
+
+    #[test]
+    fn refuses_grey_images_on_decode() {
+        let img = image::GrayImage::from_fn(16, 16, |x, _| image::Luma([x as u8 * 10]));
+        let mut out = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new(&mut out).encode_image(&img).unwrap();
+        assert!(check_jpeg(&out).is_ok());
+        assert!(decode_rgb(&out).unwrap_err().contains("grey"));
+    }
+}

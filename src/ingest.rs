@@ -1,0 +1,276 @@
+//! COLD sequence folders -> one omniloc log (MCAP).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use indicatif::ProgressBar;
+
+use crate::cold::{self, Calibration, ColdError, ImageName, OdometrySample, SequenceFacts, SequenceFolder};
+use crate::image::check_jpeg;
+use crate::log::{LogError, LogInfo, LogWriter, FORMAT_VERSION};
+
+#[derive(Debug, thiserror::Error)]
+pub enum IngestError {
+    #[error(transparent)]
+    Cold(#[from] ColdError),
+    #[error(transparent)]
+    Log(#[from] LogError),
+    #[error("{path}: {why}")]
+    BadImage { path: PathBuf, why: String },
+    #[error("{path}: {why}")]
+    Folder { path: PathBuf, why: String },
+    #[error("{0}")]
+    Params(String),
+}
+
+/// How to read the folders (unchecked; see [`IngestParams::check`]).
+#[derive(Debug, Clone)]
+pub struct IngestParams {
+    /// Overrides any calibration file found beside the images. A width of 0 means "take the image
+    /// size from the first image".
+    pub calibration: Option<Calibration>,
+    /// Overrides what `sequence.json` or the folder names say.
+    pub lab: Option<String>,
+    pub part: Option<String>,
+    pub condition: Option<String>,
+    /// Skip bad files with a warning instead of failing.
+    pub skip_bad: bool,
+    /// Images whose name is not in places.lst get the label of the entry nearest in time, if it is
+    /// at most this far (cameras of one COLD sequence differ by a few milliseconds).
+    pub match_tolerance_s: f64,
+    /// Decode every JPEG fully (catches corrupt entropy data, costs ~3 ms per image).
+    pub decode_check: bool,
+}
+
+impl Default for IngestParams {
+    fn default() -> Self {
+        Self { calibration: None, lab: None, part: None, condition: None, skip_bad: false, match_tolerance_s: 0.05, decode_check: false }
+    }
+}
+
+impl IngestParams {
+    pub fn check(self) -> Result<Self, IngestError> {
+        if !(self.match_tolerance_s >= 0.0 && self.match_tolerance_s < 10.0) {
+            return Err(IngestError::Params(format!("match tolerance {} s must be in [0, 10)", self.match_tolerance_s)));
+        }
+        if let Some(c) = self.calibration.filter(|c| c.width != 0) {
+            c.validate().map_err(|why| IngestError::Params(format!("calibration: {why}")))?;
+        }
+        Ok(self)
+    }
+}
+
+/// What an ingest did.
+#[derive(Debug, Clone, Default)]
+pub struct IngestReport {
+    pub frames: usize,
+    pub odometry: usize,
+    pub image_bytes: u64,
+    pub seconds: f64,
+    /// Files skipped under `skip_bad`, with the reason.
+    pub skipped: Vec<(PathBuf, String)>,
+}
+
+impl IngestReport {
+    pub fn megabytes_per_second(&self) -> f64 {
+        self.image_bytes as f64 / 1e6 / self.seconds.max(1e-9)
+    }
+}
+
+struct PlannedFrame {
+    path: PathBuf,
+    name: String,
+    image: ImageName,
+    room: String,
+}
+
+/// Matches images to labels: by name first, else the nearest label in time within the tolerance.
+fn plan_folder(folder: &SequenceFolder, params: &IngestParams, skipped: &mut Vec<(PathBuf, String)>) -> Result<Vec<PlannedFrame>, IngestError> {
+    let places = cold::read_places(&folder.places)?;
+    let by_name: HashMap<&str, &cold::Place> = places.iter().map(|p| (p.name.as_str(), p)).collect();
+    let mut by_time: Vec<(f64, &cold::Place)> = places.iter().map(|p| (p.image.time.seconds(), p)).collect();
+    by_time.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let files = folder.image_files()?;
+    if files.is_empty() {
+        return Err(IngestError::Folder { path: folder.image_dir.clone(), why: "no JPEG images (*.jpeg) in this folder".into() });
+    }
+    let mut planned = Vec::with_capacity(files.len());
+    let mut used = vec![false; places.len()];
+    let index_of: HashMap<*const cold::Place, usize> = places.iter().enumerate().map(|(i, p)| (p as *const _, i)).collect();
+    for path in files {
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string();
+        let outcome = (|| {
+            let image = ImageName::parse(&name).map_err(|why| format!("image name does not parse as t<sec>.<usec>_x<m>_y<m>_a<rad>.jpeg: {why}"))?;
+            let place = match by_name.get(name.as_str()) {
+                Some(p) => *p,
+                None => {
+                    let t = image.time.seconds();
+                    let k = by_time.partition_point(|(s, _)| *s < t);
+                    let near = [k.checked_sub(1), Some(k)]
+                        .into_iter()
+                        .flatten()
+                        .filter_map(|i| by_time.get(i))
+                        .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()));
+                    match near {
+                        Some((s, p)) if (s - t).abs() <= params.match_tolerance_s => *p,
+                        _ => {
+                            return Err(format!(
+                                "no room label: not in {} and no entry within {} s of its time",
+                                folder.places.display(),
+                                params.match_tolerance_s
+                            ))
+                        }
+                    }
+                }
+            };
+            Ok((image, place))
+        })();
+        match outcome {
+            Ok((image, place)) => {
+                used[index_of[&(place as *const _)]] = true;
+                planned.push(PlannedFrame { path, name, image, room: place.room.clone() });
+            }
+            Err(why) if params.skip_bad => skipped.push((path, why)),
+            Err(why) => return Err(IngestError::BadImage { path, why }),
+        }
+    }
+    let unused: Vec<&str> = places.iter().zip(&used).filter(|(_, u)| !**u).map(|(p, _)| p.name.as_str()).collect();
+    if !unused.is_empty() {
+        let why = format!("lists {} image(s) not in {} (first: {})", unused.len(), folder.image_dir.display(), unused[0]);
+        if params.skip_bad {
+            skipped.push((folder.places.clone(), why));
+        } else {
+            return Err(IngestError::Folder { path: folder.places.clone(), why });
+        }
+    }
+    Ok(planned)
+}
+
+fn read_facts(folder: &SequenceFolder) -> Result<SequenceFacts, IngestError> {
+    match &folder.facts {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|source| ColdError::Io { path: path.clone(), source })?;
+            serde_json::from_str(&text).map_err(|e| IngestError::Folder { path: path.clone(), why: format!("not sequence facts: {e}") })
+        }
+        None => Ok(SequenceFacts::guess(&folder.root)),
+    }
+}
+
+/// Ingests the folders into one log at `output`. Nothing is left at `output` on error.
+pub fn ingest(folders: &[PathBuf], output: &Path, params: &IngestParams, progress: &ProgressBar) -> Result<IngestReport, IngestError> {
+    let start = Instant::now();
+    if folders.is_empty() {
+        return Err(IngestError::Params("no sequence folder given".into()));
+    }
+    let mut report = IngestReport::default();
+    let mut frames = Vec::new();
+    let mut odometry: Vec<OdometrySample> = Vec::new();
+    let mut calibration = params.calibration;
+    let mut facts: Option<SequenceFacts> = None;
+    for root in folders {
+        let folder = SequenceFolder::open(root)?;
+        frames.extend(plan_folder(&folder, params, &mut report.skipped)?);
+        if let Some(odom) = &folder.odometry {
+            odometry.extend(cold::read_odometry(odom)?);
+        }
+        if params.calibration.is_none() {
+            let found = match &folder.calibration {
+                Some(path) => Calibration::read(path)?,
+                None => {
+                    return Err(IngestError::Folder {
+                        path: folder.image_dir.clone(),
+                        why: format!(
+                            "no {} here: give the mirror ring with --calibration FILE or --center CX,CY --radii INNER,OUTER",
+                            Calibration::FILE_NAME
+                        ),
+                    })
+                }
+            };
+            match calibration {
+                Some(c) if c != found => {
+                    return Err(IngestError::Folder { path: root.clone(), why: "its calibration differs from the first folder's; ingest such sequences into separate logs".into() })
+                }
+                _ => calibration = Some(found),
+            }
+        }
+        if facts.is_none() {
+            facts = Some(read_facts(&folder)?);
+        }
+    }
+    let mut calibration = calibration.ok_or_else(|| IngestError::Params("no calibration".into()))?;
+    let mut facts = facts.unwrap_or_default();
+    if let Some(v) = &params.lab {
+        facts.lab = v.clone();
+    }
+    if let Some(v) = &params.part {
+        facts.part = v.clone();
+    }
+    if let Some(v) = &params.condition {
+        facts.condition = v.clone();
+    }
+    frames.sort_by(|a, b| a.image.time.cmp(&b.image.time).then(a.name.cmp(&b.name)));
+    if let Some(w) = frames.windows(2).find(|w| w[0].image.time == w[1].image.time) {
+        return Err(IngestError::BadImage { path: w[1].path.clone(), why: format!("has the same timestamp as {}", w[0].name) });
+    }
+    odometry.sort_by_key(|s| s.time);
+
+    progress.set_length(frames.len() as u64);
+    let mut writer = LogWriter::create(output)?;
+    let mut odom = odometry.iter().peekable();
+    for f in &frames {
+        progress.inc(1);
+        let checked = std::fs::read(&f.path).map_err(|e| e.to_string()).and_then(|bytes| {
+            let info = check_jpeg(&bytes)?;
+            if calibration.width == 0 {
+                // Calibration from flags: the image size comes from the first image.
+                calibration.width = info.width;
+                calibration.height = info.height;
+                calibration.validate()?;
+            }
+            if (info.width, info.height) != (calibration.width, calibration.height) {
+                return Err(format!(
+                    "image is {}x{}, the calibration is for {}x{}",
+                    info.width, info.height, calibration.width, calibration.height
+                ));
+            }
+            if params.decode_check {
+                image::load_from_memory_with_format(&bytes, image::ImageFormat::Jpeg).map_err(|e| format!("JPEG does not decode: {e}"))?;
+            }
+            Ok(bytes)
+        });
+        let bytes = match checked {
+            Ok(b) => b,
+            Err(why) if params.skip_bad => {
+                progress.println(format!("warning: skipping {}: {why}", f.path.display()));
+                report.skipped.push((f.path.clone(), why));
+                continue;
+            }
+            Err(why) => return Err(IngestError::BadImage { path: f.path.clone(), why }),
+        };
+        while let Some(s) = odom.next_if(|s| s.time <= f.image.time) {
+            writer.write_odometry(s)?;
+            report.odometry += 1;
+        }
+        writer.write_frame(f.image.time, &f.name, &bytes, &f.image.pose, &f.room)?;
+        report.frames += 1;
+        report.image_bytes += bytes.len() as u64;
+    }
+    for s in odom {
+        writer.write_odometry(s)?;
+        report.odometry += 1;
+    }
+    if report.frames == 0 {
+        return Err(IngestError::Params("no usable image in the given folders; nothing written".into()));
+    }
+    let info = LogInfo {
+        format_version: FORMAT_VERSION,
+        facts,
+        calibration,
+        frames: report.frames,
+        source_folders: folders.iter().map(|p| p.display().to_string()).collect(),
+    };
+    writer.finish(&info)?;
+    report.seconds = start.elapsed().as_secs_f64();
+    Ok(report)
+}

@@ -1,0 +1,44 @@
+//! omniloc: where is the robot, from one omnidirectional image.
+//!
+//! Data flows one way: a COLD folder is ingested ([`ingest`]) into a log ([`log`]); frames are decoded
+//! and unwarped ([`image`]) and described ([`descriptor`]); later stages build maps from the
+//! descriptors and localize against them. [`sim`] renders COLD-layout sequences of a synthetic twin of
+//! the labs; [`viz`] writes rerun recordings of any stage.
+
+pub mod cold;
+pub mod descriptor;
+pub mod eval;
+pub mod fsio;
+pub mod image;
+pub mod ingest;
+pub mod log;
+pub mod sim;
+pub mod viz;
+
+pub use cold::{Calibration, ColdTime, Pose2};
+pub use log::{Frame, Log, LogInfo};
+
+/// Every error omniloc's library returns, by stage.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error(transparent)]
+    Cold(#[from] cold::ColdError),
+    #[error(transparent)]
+    Log(#[from] log::LogError),
+    #[error(transparent)]
+    Ingest(#[from] ingest::IngestError),
+    #[error(transparent)]
+    Image(#[from] image::ImageError),
+    #[error(transparent)]
+    Descriptor(#[from] descriptor::DescriptorError),
+    #[error(transparent)]
+    Describe(#[from] descriptor::DescribeError),
+    #[error(transparent)]
+    Sim(#[from] sim::SimError),
+    #[error(transparent)]
+    Viz(#[from] viz::VizError),
+    #[error(transparent)]
+    Output(#[from] fsio::OutputError),
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;

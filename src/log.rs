@@ -1,0 +1,574 @@
+//! omniloc's logs: MCAP files with zstd-compressed, indexed chunks and well-known schemas.
+//!
+//! | topic | schema | what |
+//! |---|---|---|
+//! | `/omni/image` | `foxglove.CompressedImage` (protobuf) | the omnidirectional JPEG, bytes untouched |
+//! | `/ground_truth/pose` | `foxglove.PoseInFrame` (protobuf), frame `map` | laser ground truth from the image name |
+//! | `/place/label` | `omniloc.PlaceLabel` (JSON Schema) | room label and the original file name |
+//! | `/odometry/pose` | `foxglove.PoseInFrame` (protobuf), frame `odom` | wheel odometry from `odom.tdf` |
+//! | `/omniloc/log_info` | `omniloc.LogInfo` (JSON Schema) | lab, condition, calibration; also metadata `omniloc.log_info` |
+//! | `/omniloc/descriptor` | `omniloc.Descriptor` (JSON Schema) | one global descriptor per image (descriptor logs) |
+//!
+//! Log time is the image's timestamp. [`Log::open`] reads the summary only; [`Log::frames`] streams.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufReader, BufWriter};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use foxglove::schemas::{CompressedImage, Pose, PoseInFrame, Quaternion, Vector3};
+use foxglove::{Decode, Encode};
+use serde::{Deserialize, Serialize};
+
+use crate::cold::{Calibration, ColdTime, OdometrySample, Pose2, SequenceFacts};
+use crate::fsio::{AtomicOutput, OutputError};
+
+pub const IMAGE_TOPIC: &str = "/omni/image";
+pub const POSE_TOPIC: &str = "/ground_truth/pose";
+pub const LABEL_TOPIC: &str = "/place/label";
+pub const ODOMETRY_TOPIC: &str = "/odometry/pose";
+pub const INFO_TOPIC: &str = "/omniloc/log_info";
+pub const DESCRIPTOR_TOPIC: &str = "/omniloc/descriptor";
+/// Name of the MCAP metadata record holding [`LogInfo`].
+pub const INFO_METADATA: &str = "omniloc.log_info";
+/// Name of the MCAP metadata record holding the descriptor configuration of a descriptor log.
+pub const DESCRIPTOR_METADATA: &str = "omniloc.descriptor";
+/// Version of the topic/schema layout above; readers refuse logs of a newer one.
+pub const FORMAT_VERSION: u32 = 1;
+
+const PLACE_LABEL_SCHEMA: &[u8] = include_bytes!("../schemas/omniloc.PlaceLabel.json");
+const LOG_INFO_SCHEMA: &[u8] = include_bytes!("../schemas/omniloc.LogInfo.json");
+const DESCRIPTOR_SCHEMA: &[u8] = include_bytes!("../schemas/omniloc.Descriptor.json");
+
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    #[error("{path}: {why}")]
+    Mcap { path: PathBuf, why: String },
+    #[error("{path}: record {record} (topic {topic}, log time {log_time} ns): {why}")]
+    Record { path: PathBuf, record: usize, topic: String, log_time: u64, why: String },
+    #[error("{path}: {why}")]
+    Layout { path: PathBuf, why: String },
+}
+
+/// Per-log facts, written once per log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LogInfo {
+    pub format_version: u32,
+    pub facts: SequenceFacts,
+    pub calibration: Calibration,
+    pub frames: usize,
+    #[serde(default)]
+    pub source_folders: Vec<String>,
+}
+
+/// One omnidirectional image with its ground truth, as later stages see it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// Position in the log, from 0.
+    pub index: usize,
+    pub time: ColdTime,
+    pub image_name: String,
+    pub jpeg: Vec<u8>,
+    pub pose: Pose2,
+    pub room: String,
+}
+
+/// One row of a descriptor log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DescriptorRecord {
+    pub timestamp: JsonTime,
+    pub image_name: String,
+    pub room: String,
+    pub pose: Pose2,
+    pub values: Vec<f32>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct JsonTime {
+    pub sec: u64,
+    pub nsec: u32,
+}
+
+impl From<ColdTime> for JsonTime {
+    fn from(t: ColdTime) -> Self {
+        Self { sec: t.sec, nsec: t.usec * 1000 }
+    }
+}
+
+impl JsonTime {
+    pub fn nanos(&self) -> u64 {
+        self.sec * 1_000_000_000 + u64::from(self.nsec)
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+struct PlaceLabel {
+    timestamp: JsonTime,
+    image_name: String,
+    room: String,
+}
+
+fn foxglove_time(t: ColdTime) -> foxglove::schemas::Timestamp {
+    // COLD times are Unix seconds of 2006; u32 seconds last until 2106.
+    foxglove::schemas::Timestamp::new(t.sec.min(u64::from(u32::MAX)) as u32, t.usec * 1000)
+}
+
+fn pose_message(t: ColdTime, frame_id: &str, p: &Pose2) -> PoseInFrame {
+    let half = p.heading / 2.0;
+    PoseInFrame {
+        timestamp: Some(foxglove_time(t)),
+        frame_id: frame_id.to_string(),
+        pose: Some(Pose {
+            position: Some(Vector3 { x: p.x, y: p.y, z: 0.0 }),
+            orientation: Some(Quaternion { x: 0.0, y: 0.0, z: half.sin(), w: half.cos() }),
+        }),
+    }
+}
+
+fn pose_from_message(m: &PoseInFrame) -> Option<Pose2> {
+    let pose = m.pose.as_ref()?;
+    let pos = pose.position.as_ref()?;
+    let q = pose.orientation.as_ref()?;
+    // Planar robot: rotation about z only, heading = 2 atan2(qz, qw), wrapped to (-pi, pi].
+    let mut heading = 2.0 * q.z.atan2(q.w);
+    if heading > std::f64::consts::PI {
+        heading -= 2.0 * std::f64::consts::PI;
+    } else if heading <= -std::f64::consts::PI {
+        heading += 2.0 * std::f64::consts::PI;
+    }
+    Some(Pose2 { x: pos.x, y: pos.y, heading })
+}
+
+fn encode<T: Encode>(m: &T) -> Vec<u8> {
+    let mut buf = Vec::with_capacity(m.encoded_len().unwrap_or(256));
+    // Encoding into a growable Vec cannot run out of space.
+    let _ = m.encode(&mut buf);
+    buf
+}
+
+/// Writes an omniloc log; the file appears only when [`LogWriter::finish`] succeeds.
+pub struct LogWriter {
+    out: AtomicOutput,
+    writer: mcap::Writer<BufWriter<File>>,
+    channels: BTreeMap<&'static str, u16>,
+    sequence: u32,
+    first_time: Option<u64>,
+}
+
+impl LogWriter {
+    pub fn create(path: &Path) -> Result<Self, LogError> {
+        let out = AtomicOutput::create(path)?;
+        let w = out.writer()?;
+        let writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("")
+            .library(concat!("omniloc ", env!("CARGO_PKG_VERSION")))
+            .chunk_size(Some(4 << 20))
+            .create(w)
+            .map_err(|e| LogError::Mcap { path: path.into(), why: e.to_string() })?;
+        Ok(Self { out, writer, channels: BTreeMap::new(), sequence: 0, first_time: None })
+    }
+
+    fn mcap_err(&self, e: mcap::McapError) -> LogError {
+        LogError::Mcap { path: self.out.dest().to_path_buf(), why: e.to_string() }
+    }
+
+    fn channel(
+        &mut self,
+        topic: &'static str,
+        schema: (&str, &str, &[u8]),
+        encoding: &str,
+        metadata: &BTreeMap<String, String>,
+    ) -> Result<u16, LogError> {
+        if let Some(&id) = self.channels.get(topic) {
+            return Ok(id);
+        }
+        let schema_id = self.writer.add_schema(schema.0, schema.1, schema.2).map_err(|e| self.mcap_err(e))?;
+        let id = self.writer.add_channel(schema_id, topic, encoding, metadata).map_err(|e| self.mcap_err(e))?;
+        self.channels.insert(topic, id);
+        Ok(id)
+    }
+
+    fn foxglove_channel<T: Encode>(&mut self, topic: &'static str) -> Result<u16, LogError> {
+        let schema = T::get_schema().ok_or_else(|| LogError::Mcap {
+            path: self.out.dest().to_path_buf(),
+            why: format!("no schema for {topic}"),
+        })?;
+        self.channel(topic, (&schema.name, &schema.encoding, &schema.data), "protobuf", &BTreeMap::new())
+    }
+
+    fn put(&mut self, channel_id: u16, log_time: u64, data: &[u8]) -> Result<(), LogError> {
+        self.sequence += 1;
+        self.first_time.get_or_insert(log_time);
+        let header = mcap::records::MessageHeader { channel_id, sequence: self.sequence, log_time, publish_time: log_time };
+        self.writer.write_to_known_channel(&header, data).map_err(|e| self.mcap_err(e))
+    }
+
+    /// Writes one image with its pose and label, all at the image's time.
+    pub fn write_frame(&mut self, time: ColdTime, image_name: &str, jpeg: &[u8], pose: &Pose2, room: &str) -> Result<(), LogError> {
+        let label_ch = self.channel(LABEL_TOPIC, ("omniloc.PlaceLabel", "jsonschema", PLACE_LABEL_SCHEMA), "json", &BTreeMap::new())?;
+        let pose_ch = self.foxglove_channel::<PoseInFrame>(POSE_TOPIC)?;
+        let image_ch = self.foxglove_channel::<CompressedImage>(IMAGE_TOPIC)?;
+        let t = time.nanos();
+        let label = PlaceLabel { timestamp: time.into(), image_name: image_name.to_string(), room: room.to_string() };
+        self.put(label_ch, t, &serde_json::to_vec(&label).unwrap_or_default())?;
+        self.put(pose_ch, t, &encode(&pose_message(time, "map", pose)))?;
+        let image = CompressedImage {
+            timestamp: Some(foxglove_time(time)),
+            frame_id: "omni_cam".into(),
+            data: jpeg.to_vec().into(),
+            format: "jpeg".into(),
+        };
+        self.put(image_ch, t, &encode(&image))
+    }
+
+    pub fn write_odometry(&mut self, sample: &OdometrySample) -> Result<(), LogError> {
+        let ch = self.foxglove_channel::<PoseInFrame>(ODOMETRY_TOPIC)?;
+        self.put(ch, sample.time.nanos(), &encode(&pose_message(sample.time, "odom", &sample.pose)))
+    }
+
+    /// Writes one descriptor; the channel's metadata carries the descriptor configuration (JSON).
+    pub fn write_descriptor(&mut self, record: &DescriptorRecord, config_json: &str) -> Result<(), LogError> {
+        let meta = BTreeMap::from([("descriptor_config".to_string(), config_json.to_string())]);
+        let ch = self.channel(DESCRIPTOR_TOPIC, ("omniloc.Descriptor", "jsonschema", DESCRIPTOR_SCHEMA), "json", &meta)?;
+        let data = serde_json::to_vec(record).map_err(|e| LogError::Mcap { path: self.out.dest().to_path_buf(), why: e.to_string() })?;
+        self.put(ch, record.timestamp.nanos(), &data)
+    }
+
+    /// Adds a metadata record (string map).
+    pub fn write_metadata(&mut self, name: &str, fields: BTreeMap<String, String>) -> Result<(), LogError> {
+        let m = mcap::records::Metadata { name: name.to_string(), metadata: fields };
+        self.writer.write_metadata(&m).map_err(|e| self.mcap_err(e))
+    }
+
+    /// Writes the per-log facts (message and metadata record), closes the file and renames it into place.
+    pub fn finish(mut self, info: &LogInfo) -> Result<(), LogError> {
+        let json = serde_json::to_string(info).unwrap_or_default();
+        let ch = self.channel(INFO_TOPIC, ("omniloc.LogInfo", "jsonschema", LOG_INFO_SCHEMA), "json", &BTreeMap::new())?;
+        let t = self.first_time.unwrap_or(0);
+        self.put(ch, t, json.as_bytes())?;
+        self.write_metadata(INFO_METADATA, info_metadata(info))?;
+        self.writer.finish().map_err(|e| self.mcap_err(e))?;
+        let LogWriter { out, writer, .. } = self;
+        let mut inner = writer.into_inner();
+        std::io::Write::flush(&mut inner).map_err(|source| LogError::Io { path: out.dest().to_path_buf(), source })?;
+        drop(inner);
+        out.commit()?;
+        Ok(())
+    }
+}
+
+fn info_metadata(info: &LogInfo) -> BTreeMap<String, String> {
+    fn j<T: Serialize>(v: &T) -> String {
+        serde_json::to_string(v).unwrap_or_default()
+    }
+    BTreeMap::from([
+        ("format_version".into(), info.format_version.to_string()),
+        ("facts".into(), j(&info.facts)),
+        ("calibration".into(), j(&info.calibration)),
+        ("frames".into(), info.frames.to_string()),
+        ("source_folders".into(), j(&info.source_folders)),
+    ])
+}
+
+fn info_from_metadata(m: &BTreeMap<String, String>) -> Result<LogInfo, String> {
+    let get = |k: &str| m.get(k).ok_or_else(|| format!("metadata {INFO_METADATA} has no field {k:?}"));
+    let parse = |k: &str| -> Result<serde_json::Value, String> {
+        serde_json::from_str(get(k)?).map_err(|e| format!("metadata field {k:?}: {e}"))
+    };
+    let value = serde_json::json!({
+        "format_version": parse("format_version")?,
+        "facts": parse("facts")?,
+        "calibration": parse("calibration")?,
+        "frames": parse("frames")?,
+        "source_folders": m.get("source_folders").map(|_| parse("source_folders")).transpose()?.unwrap_or(serde_json::json!([])),
+    });
+    serde_json::from_value(value).map_err(|e| format!("metadata {INFO_METADATA}: {e}"))
+}
+
+/// An omniloc log opened for reading. Opening reads the summary section only.
+pub struct Log {
+    path: PathBuf,
+    info: Option<LogInfo>,
+    topics: BTreeMap<String, String>,
+    descriptor_config: Option<String>,
+    message_count: u64,
+}
+
+impl Log {
+    pub fn open(path: &Path) -> Result<Self, LogError> {
+        let io = |source| LogError::Io { path: path.into(), source };
+        let file = File::open(path).map_err(io)?;
+        // The summary sits at the end of the file; mapping it reads only the pages touched.
+        // SAFETY: the file is opened read-only and omniloc never writes a log in place (atomic renames).
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+        let bad = |why: String| LogError::Mcap { path: path.into(), why };
+        if map.len() < 8 || &map[..8] != mcap::MAGIC {
+            return Err(bad("not an MCAP file (no MCAP magic at the start)".into()));
+        }
+        let summary = mcap::read::Summary::read(&map)
+            .map_err(|e| bad(format!("truncated or corrupt MCAP file: {e}")))?
+            .ok_or_else(|| bad("MCAP file has no summary section (was it written to the end?)".into()))?;
+        let mut topics = BTreeMap::new();
+        let mut descriptor_config = None;
+        for ch in summary.channels.values() {
+            let schema = ch.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+            if ch.topic == DESCRIPTOR_TOPIC {
+                descriptor_config = ch.metadata.get("descriptor_config").cloned();
+            }
+            topics.insert(ch.topic.clone(), schema);
+        }
+        let mut info = None;
+        for index in &summary.metadata_indexes {
+            if index.name == INFO_METADATA {
+                let m = mcap::read::metadata(&map, index).map_err(|e| bad(format!("metadata {INFO_METADATA}: {e}")))?;
+                info = Some(info_from_metadata(&m.metadata).map_err(bad)?);
+            }
+        }
+        if let Some(i) = &info {
+            if i.format_version > FORMAT_VERSION {
+                return Err(LogError::Layout {
+                    path: path.into(),
+                    why: format!("log format version {} is newer than this omniloc reads ({FORMAT_VERSION})", i.format_version),
+                });
+            }
+        }
+        let message_count = summary.stats.as_ref().map(|s| s.message_count).unwrap_or(0);
+        Ok(Self { path: path.into(), info, topics, descriptor_config, message_count })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Number of messages of all topics (from the statistics record).
+    pub fn message_count(&self) -> u64 {
+        self.message_count
+    }
+
+    /// The per-log facts; an error if the log is not an omniloc image log.
+    pub fn info(&self) -> Result<&LogInfo, LogError> {
+        self.info.as_ref().ok_or_else(|| LogError::Layout {
+            path: self.path.clone(),
+            why: format!("no {INFO_METADATA} metadata record: not a log written by omniloc ingest"),
+        })
+    }
+
+    fn expect_topic(&self, topic: &str, schema: &str) -> Result<(), LogError> {
+        match self.topics.get(topic) {
+            Some(s) if s == schema => Ok(()),
+            Some(s) => Err(LogError::Layout {
+                path: self.path.clone(),
+                why: format!("topic {topic} has schema {s:?}, expected {schema:?}"),
+            }),
+            None => Err(LogError::Layout {
+                path: self.path.clone(),
+                why: format!("no topic {topic} (topics: {})", self.topics.keys().cloned().collect::<Vec<_>>().join(", ")),
+            }),
+        }
+    }
+
+    fn messages(&self) -> Result<RecordReader, LogError> {
+        let file = File::open(&self.path).map_err(|source| LogError::Io { path: self.path.clone(), source })?;
+        Ok(RecordReader { path: self.path.clone(), inner: mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, file)), record: 0 })
+    }
+
+    /// Streams the images with pose and label, in log order. Memory stays at one chunk.
+    pub fn frames(&self) -> Result<Frames, LogError> {
+        self.info()?;
+        self.expect_topic(IMAGE_TOPIC, "foxglove.CompressedImage")?;
+        self.expect_topic(POSE_TOPIC, "foxglove.PoseInFrame")?;
+        self.expect_topic(LABEL_TOPIC, "omniloc.PlaceLabel")?;
+        Ok(Frames { reader: self.messages()?, pending: None, index: 0 })
+    }
+
+    /// Streams the odometry samples.
+    pub fn odometry(&self) -> Result<impl Iterator<Item = Result<OdometrySample, LogError>>, LogError> {
+        let reader = self.messages()?;
+        Ok(reader.filter_map(|r| match r {
+            Err(e) => Some(Err(e)),
+            Ok(m) if &*m.topic == ODOMETRY_TOPIC => Some(
+                PoseInFrame::decode(&m.data[..])
+                    .ok()
+                    .and_then(|p| pose_from_message(&p))
+                    .map(|pose| OdometrySample { time: ColdTime::from_nanos(m.log_time), pose })
+                    .ok_or_else(|| m.error("not a foxglove.PoseInFrame with a pose")),
+            ),
+            Ok(_) => None,
+        }))
+    }
+
+    /// The descriptor configuration (JSON) of a descriptor log.
+    pub fn descriptor_config(&self) -> Result<&str, LogError> {
+        self.expect_topic(DESCRIPTOR_TOPIC, "omniloc.Descriptor")?;
+        self.descriptor_config.as_deref().ok_or_else(|| LogError::Layout {
+            path: self.path.clone(),
+            why: format!("channel {DESCRIPTOR_TOPIC} has no descriptor_config metadata"),
+        })
+    }
+
+    /// Streams the descriptors of a descriptor log.
+    pub fn descriptors(&self) -> Result<impl Iterator<Item = Result<DescriptorRecord, LogError>>, LogError> {
+        self.descriptor_config()?;
+        let reader = self.messages()?;
+        Ok(reader.filter_map(|r| match r {
+            Err(e) => Some(Err(e)),
+            Ok(m) if &*m.topic == DESCRIPTOR_TOPIC => {
+                Some(serde_json::from_slice::<DescriptorRecord>(&m.data).map_err(|e| m.error(&format!("not an omniloc.Descriptor: {e}"))))
+            }
+            Ok(_) => None,
+        }))
+    }
+}
+
+/// A message with what is needed to name it in an error.
+struct RawRecord {
+    path: Arc<PathBuf>,
+    record: usize,
+    topic: Arc<str>,
+    log_time: u64,
+    data: Vec<u8>,
+}
+
+impl RawRecord {
+    fn error(&self, why: &str) -> LogError {
+        LogError::Record {
+            path: self.path.as_ref().clone(),
+            record: self.record,
+            topic: self.topic.to_string(),
+            log_time: self.log_time,
+            why: why.to_string(),
+        }
+    }
+}
+
+struct RecordReader {
+    path: PathBuf,
+    inner: mcap::io::MessageReader<BufReader<File>>,
+    record: usize,
+}
+
+impl Iterator for RecordReader {
+    type Item = Result<RawRecord, LogError>;
+    fn next(&mut self) -> Option<Self::Item> {
+        let m = self.inner.next()?;
+        self.record += 1;
+        Some(match m {
+            Ok(m) => Ok(RawRecord {
+                path: Arc::new(self.path.clone()),
+                record: self.record,
+                topic: Arc::from(m.channel.topic.as_str()),
+                log_time: m.log_time,
+                data: m.data.into_owned(),
+            }),
+            Err(e) => Err(LogError::Mcap {
+                path: self.path.clone(),
+                why: format!("after record {}: {e} (truncated or corrupt log?)", self.record - 1),
+            }),
+        })
+    }
+}
+
+#[derive(Default)]
+struct PartialFrame {
+    log_time: u64,
+    record: usize,
+    label: Option<PlaceLabel>,
+    pose: Option<Pose2>,
+    jpeg: Option<Vec<u8>>,
+}
+
+/// Iterator over a log's frames; see [`Log::frames`].
+pub struct Frames {
+    reader: RecordReader,
+    pending: Option<PartialFrame>,
+    index: usize,
+}
+
+impl Frames {
+    fn complete(&mut self) -> Option<Frame> {
+        let p = self.pending.as_mut()?;
+        if p.label.is_some() && p.pose.is_some() && p.jpeg.is_some() {
+            let p = self.pending.take()?;
+            let label = p.label?;
+            let frame = Frame {
+                index: self.index,
+                time: ColdTime::from_nanos(p.log_time),
+                image_name: label.image_name,
+                jpeg: p.jpeg?,
+                pose: p.pose?,
+                room: label.room,
+            };
+            self.index += 1;
+            Some(frame)
+        } else {
+            None
+        }
+    }
+
+    fn incomplete_error(&self, p: &PartialFrame) -> LogError {
+        let missing: Vec<&str> = [(p.label.is_none(), LABEL_TOPIC), (p.pose.is_none(), POSE_TOPIC), (p.jpeg.is_none(), IMAGE_TOPIC)]
+            .into_iter()
+            .filter_map(|(m, t)| m.then_some(t))
+            .collect();
+        LogError::Record {
+            path: self.reader.path.clone(),
+            record: p.record,
+            topic: "frame".into(),
+            log_time: p.log_time,
+            why: format!("frame has no {} message at its time", missing.join(", ")),
+        }
+    }
+}
+
+impl Iterator for Frames {
+    type Item = Result<Frame, LogError>;
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            let Some(r) = self.reader.next() else {
+                let p = self.pending.take()?;
+                return Some(Err(self.incomplete_error(&p)));
+            };
+            let m = match r {
+                Ok(m) => m,
+                Err(e) => return Some(Err(e)),
+            };
+            let topic: &str = &m.topic;
+            if topic != LABEL_TOPIC && topic != POSE_TOPIC && topic != IMAGE_TOPIC {
+                continue;
+            }
+            if self.pending.as_ref().is_some_and(|p| p.log_time != m.log_time) {
+                let p = self.pending.take()?;
+                return Some(Err(self.incomplete_error(&p)));
+            }
+            let p = self.pending.get_or_insert_with(|| PartialFrame { log_time: m.log_time, record: m.record, ..Default::default() });
+            match topic {
+                LABEL_TOPIC => match serde_json::from_slice::<PlaceLabel>(&m.data) {
+                    Ok(l) => p.label = Some(l),
+                    Err(e) => return Some(Err(m.error(&format!("not an omniloc.PlaceLabel: {e}")))),
+                },
+                POSE_TOPIC => match PoseInFrame::decode(&m.data[..]).ok().and_then(|x| pose_from_message(&x)) {
+                    Some(pose) => p.pose = Some(pose),
+                    None => return Some(Err(m.error("not a foxglove.PoseInFrame with a pose"))),
+                },
+                _ => match CompressedImage::decode(&m.data[..]) {
+                    Ok(img) if img.format == "jpeg" => p.jpeg = Some(img.data.to_vec()),
+                    Ok(img) => return Some(Err(m.error(&format!("image format {:?}, expected jpeg", img.format)))),
+                    Err(e) => return Some(Err(m.error(&format!("not a foxglove.CompressedImage: {e}")))),
+                },
+            }
+            if let Some(f) = self.complete() {
+                return Some(Ok(f));
+            }
+        }
+    }
+}

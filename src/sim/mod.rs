@@ -1,0 +1,368 @@
+//! The rendered twin of the COLD labs: `simulate` writes a COLD sequence folder.
+
+pub mod path;
+pub mod render;
+pub mod rng;
+pub mod world;
+
+use std::path::{Path, PathBuf};
+
+use indicatif::ProgressBar;
+use rayon::prelude::*;
+
+pub use render::Condition;
+use render::{dynamic_objects, expose, render_panorama, rotation_blur, to_omni, OmniLookup};
+use rng::Rng;
+use world::{builtin_lab, grown_world, PathPoint, World};
+
+use crate::cold::{self, Calibration, ColdTime, ImageName, OdometrySample, Pose2, SequenceFacts};
+
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    #[error(transparent)]
+    Cold(#[from] cold::ColdError),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Params(String),
+}
+
+/// Which world to render.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Lab {
+    /// The built-in lab modelled on COLD Freiburg part A, toured along `path_seed`'s path.
+    Builtin,
+    /// A world grown around real `places.lst` trajectories (one map frame); the first is rendered.
+    Trajectories(Vec<PathBuf>),
+}
+
+/// What to render (unchecked; see [`SimParams::check`]).
+#[derive(Debug, Clone)]
+pub struct SimParams {
+    pub lab: Lab,
+    pub condition: Condition,
+    /// Draws everything that changes between recordings: people, chair and box positions, noise.
+    pub seed: u64,
+    /// Draws the tour through the built-in lab.
+    pub path_seed: u64,
+    /// At most this many frames, spread evenly over the whole path.
+    pub frames: Option<usize>,
+    pub width: u32,
+    pub height: u32,
+    pub jpeg_quality: u8,
+    /// Replace an existing output folder.
+    pub force: bool,
+}
+
+impl Default for SimParams {
+    fn default() -> Self {
+        Self { lab: Lab::Builtin, condition: Condition::Cloudy, seed: 0, path_seed: 0, frames: None, width: 640, height: 480, jpeg_quality: 85, force: false }
+    }
+}
+
+impl SimParams {
+    pub fn check(self) -> Result<Self, SimError> {
+        if self.width < 64 || self.height < 64 || self.width > 4096 || self.height > 4096 {
+            return Err(SimError::Params(format!("image size {}x{} must be 64..4096 on each side", self.width, self.height)));
+        }
+        if !(10..=100).contains(&self.jpeg_quality) {
+            return Err(SimError::Params(format!("JPEG quality {} must be 10..100", self.jpeg_quality)));
+        }
+        if self.frames == Some(0) {
+            return Err(SimError::Params("--frames 0 renders nothing".into()));
+        }
+        if let Lab::Trajectories(t) = &self.lab {
+            if t.is_empty() {
+                return Err(SimError::Params("no trajectory given".into()));
+            }
+        }
+        Ok(self)
+    }
+
+    /// The command line that reproduces this sequence, recorded in `sequence.json`.
+    pub fn describe(&self) -> String {
+        let lab = match &self.lab {
+            Lab::Builtin => "--lab builtin".to_string(),
+            Lab::Trajectories(t) => t.iter().map(|p| format!("--trajectory {}", p.display())).collect::<Vec<_>>().join(" "),
+        };
+        let frames = self.frames.map(|n| format!(" --frames {n}")).unwrap_or_default();
+        format!(
+            "omniloc simulate {lab} --condition {} --seed {} --path-seed {}{frames} --size {}x{}",
+            self.condition.name(),
+            self.seed,
+            self.path_seed,
+            self.width,
+            self.height
+        )
+    }
+}
+
+/// One frame to render: when, where, and in which room.
+#[derive(Debug, Clone)]
+pub struct Shot {
+    pub name: ImageName,
+    /// The file name: COLD's own name for real trajectories (kept byte for byte), else formatted.
+    pub file_name: String,
+    pub room: String,
+    /// Heading change since the previous frame (rad), for motion blur.
+    pub turn: f64,
+}
+
+/// A world with the shots to render in it.
+pub struct Scene {
+    pub world: World,
+    pub shots: Vec<Shot>,
+    pub facts: SequenceFacts,
+}
+
+/// Sim time of the first frame: July 2006, when COLD was recorded.
+const START_SECONDS: u64 = 1_152_900_000;
+
+pub fn build_scene(params: &SimParams) -> Result<Scene, SimError> {
+    match &params.lab {
+        Lab::Builtin => {
+            let world = builtin_lab();
+            let tour = path::builtin_tour(&world, params.path_seed);
+            let picked = path::spread(tour.len(), params.frames);
+            let mut shots = Vec::with_capacity(picked.len());
+            for &i in &picked {
+                let tp = &tour[i];
+                // Integer microseconds: the names must not carry float rounding (…4.487999).
+                let us = (START_SECONDS + params.path_seed.min(100_000) * 10_000) * 1_000_000 + i as u64 * path::FRAME_PERIOD_US;
+                let time = ColdTime { sec: us / 1_000_000, usec: (us % 1_000_000) as u32 };
+                let name = ImageName { time, pose: tp.pose };
+                let turn = if i > 0 { heading_change(tour[i - 1].pose.heading, tp.pose.heading) } else { 0.0 };
+                shots.push(Shot { file_name: name.format(), name, room: tp.room.clone(), turn });
+            }
+            let facts = SequenceFacts {
+                lab: "freiburg-twin".into(),
+                part: "A".into(),
+                condition: params.condition.name().into(),
+                sequence: format!("tour{}", params.path_seed),
+                source: params.describe(),
+            };
+            Ok(Scene { world, shots, facts })
+        }
+        Lab::Trajectories(files) => {
+            let mut lists = Vec::new();
+            for f in files {
+                lists.push(cold::read_places(f)?);
+            }
+            let mut labels: Vec<String> = lists.iter().flatten().map(|p| p.room.clone()).collect();
+            labels.sort();
+            labels.dedup();
+            if labels.len() > 250 {
+                return Err(SimError::Params(format!("{} room labels; at most 250 are supported", labels.len())));
+            }
+            let index = |l: &str| labels.iter().position(|x| x == l).unwrap_or(0);
+            let paths: Vec<Vec<PathPoint>> = lists
+                .iter()
+                .map(|list| list.iter().map(|p| PathPoint { x: p.image.pose.x, y: p.image.pose.y, room: index(&p.room) }).collect())
+                .collect();
+            let world = grown_world(&labels, &paths);
+            let first = &lists[0];
+            let picked = path::spread(first.len(), params.frames);
+            let shots = picked
+                .iter()
+                .map(|&i| {
+                    let p = &first[i];
+                    let turn = if i > 0 { heading_change(first[i - 1].image.pose.heading, p.image.pose.heading) } else { 0.0 };
+                    Shot { name: p.image.clone(), file_name: p.name.clone(), room: p.room.clone(), turn }
+                })
+                .collect();
+            let lab_dir = files[0].parent().and_then(|p| p.parent()).map(|p| p.to_path_buf()).unwrap_or_default();
+            let guessed = SequenceFacts::guess(&lab_dir);
+            let facts = SequenceFacts {
+                lab: format!("{}-twin", guessed.lab),
+                part: String::new(),
+                condition: params.condition.name().into(),
+                sequence: guessed.sequence,
+                source: params.describe(),
+            };
+            Ok(Scene { world, shots, facts })
+        }
+    }
+}
+
+fn heading_change(a: f64, b: f64) -> f64 {
+    let d = (b - a).rem_euclid(2.0 * std::f64::consts::PI);
+    if d > std::f64::consts::PI {
+        d - 2.0 * std::f64::consts::PI
+    } else {
+        d
+    }
+}
+
+/// Rendering resolution of the intermediate panorama: fine enough for a 640x480 ring.
+fn pano_size(calib: &Calibration) -> (usize, usize) {
+    let columns = ((2.0 * std::f64::consts::PI * calib.outer_radius * 0.75) as usize).clamp(256, 2048);
+    let rows = ((calib.outer_radius - calib.inner_radius) as usize).clamp(32, 512);
+    (rows, columns)
+}
+
+/// A renderer for one scene and condition: lookup tables are built once.
+pub struct Renderer<'a> {
+    pub scene: &'a Scene,
+    pub calibration: Calibration,
+    pub condition: Condition,
+    pub seed: u64,
+    lut: OmniLookup,
+    rows: usize,
+    columns: usize,
+    noise: Vec<f32>,
+}
+
+/// What one frame looks like before noise and compression, with where dynamic objects show.
+pub struct CleanFrame {
+    pub rgb: Vec<[f32; 3]>,
+    pub dynamic: Vec<bool>,
+}
+
+impl<'a> Renderer<'a> {
+    pub fn new(scene: &'a Scene, calibration: Calibration, condition: Condition, seed: u64) -> Self {
+        let (rows, columns) = pano_size(&calibration);
+        let mut rng = Rng::keyed(&[0x5EED, 1]);
+        let noise = (0..4096).map(|_| rng.normal() as f32).collect();
+        Self { lut: OmniLookup::new(&calibration, rows, columns), scene, calibration, condition, seed, rows, columns, noise }
+    }
+
+    /// Seconds from the start of the sequence (people walk on this clock).
+    fn clock(&self, shot: &Shot) -> f64 {
+        let first = self.scene.shots.first().map(|s| s.name.time.seconds()).unwrap_or(0.0);
+        shot.name.time.seconds() - first
+    }
+
+    /// The frame at `pose` without sensor noise or JPEG: what tests compare.
+    pub fn render_clean(&self, pose: &Pose2, t: f64, turn: f64) -> CleanFrame {
+        let dynamic = dynamic_objects(&self.scene.world, self.seed, t);
+        let mut pano = render_panorama(&self.scene.world, &self.calibration, pose, self.condition, &dynamic, self.rows, self.columns);
+        // Exposure ~0.07 s: a turn of `turn` rad per frame period smears over this many columns.
+        let blur = turn.abs() / path::FRAME_PERIOD * 0.07 * self.columns as f64 / (2.0 * std::f64::consts::PI);
+        rotation_blur(&mut pano, blur);
+        let (rgb, dynamic) = to_omni(&pano, &self.lut);
+        CleanFrame { rgb, dynamic }
+    }
+
+    /// The final JPEG of shot `index`.
+    pub fn render_jpeg(&self, index: usize, quality: u8) -> Vec<u8> {
+        let shot = &self.scene.shots[index];
+        let clean = self.render_clean(&shot.name.pose, self.clock(shot), shot.turn);
+        let mut rng = Rng::keyed(&[self.seed, 0x0153, shot.name.time.nanos()]);
+        let sigma = match self.condition {
+            Condition::Night => 0.03, // higher gain in the dark
+            _ => 0.015,
+        };
+        let img = expose(&clean.rgb, self.calibration.width, self.calibration.height, sigma, Some((&self.noise, &mut rng)));
+        let mut out = Vec::with_capacity(64 << 10);
+        // Encoding into a Vec cannot fail for an 8-bit RGB image.
+        let _ = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality).encode_image(&img);
+        out
+    }
+}
+
+/// Wheel odometry along the ground truth: each step's motion in the robot frame, with a 2 % scale
+/// error, a heading bias per metre, and noise, integrated from the origin. Drifts as wheels do.
+pub fn drift_odometry(shots: &[Shot], seed: u64) -> Vec<OdometrySample> {
+    let mut rng = Rng::keyed(&[seed, 0x0D0]);
+    let mut odo = Pose2 { x: 0.0, y: 0.0, heading: 0.0 };
+    let mut out = Vec::with_capacity(shots.len());
+    let mut prev: Option<Pose2> = None;
+    for s in shots {
+        let p = s.name.pose;
+        if let Some(q) = prev {
+            let (c, sn) = q.heading.sin_cos();
+            let (dxw, dyw) = (p.x - q.x, p.y - q.y);
+            // Motion in the previous robot frame.
+            let fwd = dxw * sn + dyw * c;
+            let side = -dxw * c + dyw * sn;
+            let dth = heading_change(q.heading, p.heading);
+            let dist = fwd.hypot(side);
+            let fwd = fwd * 1.02 + 0.003 * rng.normal() * dist.sqrt();
+            let dth = dth * 1.01 + 0.01 * dist + 0.002 * rng.normal();
+            let (oc, os) = odo.heading.cos_sin();
+            odo.x += fwd * oc - side * os;
+            odo.y += fwd * os + side * oc;
+            odo.heading = wrap_angle(odo.heading + dth);
+        }
+        prev = Some(p);
+        out.push(OdometrySample { time: s.name.time, pose: odo });
+    }
+    out
+}
+
+trait CosSin {
+    fn cos_sin(self) -> (f64, f64);
+}
+impl CosSin for f64 {
+    fn cos_sin(self) -> (f64, f64) {
+        let (s, c) = self.sin_cos();
+        (c, s)
+    }
+}
+
+fn wrap_angle(a: f64) -> f64 {
+    heading_change(0.0, a)
+}
+
+/// What `simulate` did.
+#[derive(Debug, Clone)]
+pub struct SimReport {
+    pub frames: usize,
+    pub bytes: u64,
+    pub seconds: f64,
+}
+
+/// Renders the sequence into `output` (a COLD sequence folder), atomically.
+pub fn simulate(params: &SimParams, output: &Path, progress: &ProgressBar) -> Result<SimReport, SimError> {
+    let start = std::time::Instant::now();
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| SimError::Io { path, source }
+    };
+    if output.exists() && !params.force {
+        return Err(SimError::Params(format!("{} exists; remove it or pass --force", output.display())));
+    }
+    let scene = build_scene(params)?;
+    let calibration = Calibration::centred(params.width, params.height);
+    let parent = output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(io(parent))?;
+    let name = output.file_name().and_then(|n| n.to_str()).unwrap_or("sequence");
+    let temp = tempfile::Builder::new().prefix(&format!(".{name}.")).suffix(".partial").tempdir_in(parent).map_err(io(parent))?;
+    let root = temp.path();
+    let images = root.join("omni_cam");
+    std::fs::create_dir_all(&images).map_err(io(&images))?;
+    std::fs::create_dir_all(root.join("localization")).map_err(io(root))?;
+    std::fs::create_dir_all(root.join("odom_scans")).map_err(io(root))?;
+
+    let renderer = Renderer::new(&scene, calibration, params.condition, params.seed);
+    progress.set_length(scene.shots.len() as u64);
+    let bytes: Result<Vec<u64>, SimError> = (0..scene.shots.len())
+        .into_par_iter()
+        .map(|i| {
+            let jpeg = renderer.render_jpeg(i, params.jpeg_quality);
+            let path = images.join(&scene.shots[i].file_name);
+            std::fs::write(&path, &jpeg).map_err(io(&path))?;
+            progress.inc(1);
+            Ok(jpeg.len() as u64)
+        })
+        .collect();
+    let bytes: u64 = bytes?.iter().sum();
+
+    let places: Vec<(String, String)> = scene.shots.iter().map(|s| (s.file_name.clone(), s.room.clone())).collect();
+    let write = |path: PathBuf, text: String| std::fs::write(&path, text).map_err(io(&path));
+    write(root.join("localization").join("places.lst"), cold::format_places(&places))?;
+    write(root.join("odom_scans").join("odom.tdf"), cold::format_odometry(&drift_odometry(&scene.shots, params.seed)))?;
+    write(images.join(Calibration::FILE_NAME), serde_json::to_string_pretty(&calibration).unwrap_or_default())?;
+    write(root.join(SequenceFacts::FILE_NAME), serde_json::to_string_pretty(&scene.facts).unwrap_or_default())?;
+
+    if output.exists() {
+        std::fs::remove_dir_all(output).map_err(io(output))?;
+    }
+    let kept = temp.keep();
+    std::fs::rename(&kept, output).map_err(io(output))?;
+    Ok(SimReport { frames: scene.shots.len(), bytes, seconds: start.elapsed().as_secs_f64() })
+}

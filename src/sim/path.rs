@@ -1,0 +1,126 @@
+//! Robot paths: tours of the built-in lab, and real COLD trajectories.
+
+use super::rng::Rng;
+use super::world::{freiburg_rooms, World};
+use crate::cold::Pose2;
+
+/// COLD's image period (s) and the robot's speeds while recording.
+pub const FRAME_PERIOD: f64 = 0.204;
+pub const FRAME_PERIOD_US: u64 = 204_000;
+pub const SPEED: f64 = 0.3;
+pub const TURN_RATE: f64 = 0.6;
+
+/// A pose on the tour with its room label.
+#[derive(Debug, Clone)]
+pub struct TourPose {
+    pub pose: Pose2,
+    pub room: String,
+}
+
+fn wrap(a: f64) -> f64 {
+    let mut a = a.rem_euclid(2.0 * std::f64::consts::PI);
+    if a > std::f64::consts::PI {
+        a -= 2.0 * std::f64::consts::PI;
+    }
+    a
+}
+
+/// True if the straight segment keeps `margin` metres from every obstacle.
+fn clear_line(world: &World, a: (f64, f64), b: (f64, f64), margin: f32) -> bool {
+    let len = (b.0 - a.0).hypot(b.1 - a.1);
+    let n = (len / 0.05).ceil().max(1.0) as usize;
+    (0..=n).all(|k| {
+        let t = k as f64 / n as f64;
+        world.index(a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t).is_some_and(|i| world.clearance[i] >= margin)
+    })
+}
+
+/// A tour of the built-in lab entering every room: along the corridor, through each door, to two or
+/// three places inside (drawn from `path_seed`), back out. Sampled like COLD: 0.3 m/s, 0.6 rad/s
+/// turns on the spot, one pose per 0.204 s.
+pub fn builtin_tour(world: &World, path_seed: u64) -> Vec<TourPose> {
+    let mut rng = Rng::keyed(&[path_seed, 0x70D7]);
+    let mut waypoints: Vec<(f64, f64)> = vec![(0.2, rng.range(-0.15, 0.15))];
+    let mut rooms = freiburg_rooms();
+    rooms.retain(|r| r.door.is_some());
+    rooms.sort_by(|a, b| a.door_center().map(|d| d.0).unwrap_or(0.0).total_cmp(&b.door_center().map(|d| d.0).unwrap_or(0.0)));
+    // Every other seed tours the rooms from the far end of the corridor back.
+    if path_seed % 2 == 1 {
+        rooms.reverse();
+        waypoints.push((23.0, rng.range(-0.2, 0.2)));
+    }
+    for room in &rooms {
+        let Some((dx, dy)) = room.door_center() else { continue };
+        let side = if dy > 0.0 { 1.0 } else { -1.0 };
+        let lane = rng.range(-0.25, 0.25);
+        let corridor = (dx + rng.range(-0.1, 0.1), lane);
+        let inside = (dx, dy + side * 0.9);
+        waypoints.push(corridor);
+        waypoints.push((dx, dy));
+        waypoints.push(inside);
+        let visits = 2 + (rng.uniform() * 2.0) as usize;
+        let mut from = inside;
+        let [x0, y0, x1, y1] = room.rect;
+        for _ in 0..visits {
+            for _attempt in 0..200 {
+                let p = (rng.range(x0 + 0.7, x1 - 0.7), rng.range(y0 + 0.7, y1 - 0.7));
+                if clear_line(world, from, p, 0.35) && clear_line(world, p, inside, 0.35) {
+                    waypoints.push(p);
+                    from = p;
+                    break;
+                }
+            }
+        }
+        waypoints.push(inside);
+        waypoints.push((dx, dy));
+        waypoints.push((dx + rng.range(-0.1, 0.1), rng.range(-0.25, 0.25)));
+    }
+    waypoints.push(if path_seed % 2 == 1 { (0.5, 0.0) } else { (23.0, 0.0) });
+    sample_waypoints(world, &waypoints)
+}
+
+/// Drives through the waypoints: turn on the spot towards the next one, then drive straight.
+fn sample_waypoints(world: &World, waypoints: &[(f64, f64)]) -> Vec<TourPose> {
+    let step = SPEED * FRAME_PERIOD;
+    let turn = TURN_RATE * FRAME_PERIOD;
+    let label = |x: f64, y: f64| {
+        let c = world.cell_at(x, y);
+        world.rooms.get(c.room as usize).map(|r| r.label.clone()).unwrap_or_default()
+    };
+    let mut out = Vec::new();
+    let (mut x, mut y) = waypoints[0];
+    let mut heading = 0.0f64;
+    out.push(TourPose { pose: Pose2 { x, y, heading }, room: label(x, y) });
+    for &(tx, ty) in &waypoints[1..] {
+        let dist = (tx - x).hypot(ty - y);
+        if dist < 1e-6 {
+            continue;
+        }
+        let target = (ty - y).atan2(tx - x);
+        loop {
+            let diff = wrap(target - heading);
+            if diff.abs() < 1e-9 {
+                break;
+            }
+            heading = wrap(heading + diff.clamp(-turn, turn));
+            out.push(TourPose { pose: Pose2 { x, y, heading }, room: label(x, y) });
+        }
+        let n = (dist / step).ceil() as usize;
+        let (sx, sy) = (x, y);
+        for k in 1..=n {
+            let t = k as f64 / n as f64;
+            x = sx + (tx - sx) * t;
+            y = sy + (ty - sy) * t;
+            out.push(TourPose { pose: Pose2 { x, y, heading }, room: label(x, y) });
+        }
+    }
+    out
+}
+
+/// Indices of `n` frames spread evenly over `total` (all of them when n >= total).
+pub fn spread(total: usize, n: Option<usize>) -> Vec<usize> {
+    match n {
+        Some(n) if n < total && n > 0 => (0..n).map(|k| k * (total - 1) / (n - 1).max(1)).collect(),
+        _ => (0..total).collect(),
+    }
+}

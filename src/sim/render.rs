@@ -1,0 +1,626 @@
+//! The renderer: a 2.5-D ray caster draws the panorama around the robot, which is then mapped onto
+//! the mirror ring of a catadioptric image, with blur, sensor noise and JPEG compression.
+
+use image::RgbImage;
+use serde::{Deserialize, Serialize};
+
+use super::rng::{lattice, value_noise, Rng};
+use super::world::{Cell, Furniture, Kind, Style, World, CEILING, CELL};
+use crate::cold::{Calibration, Pose2};
+use crate::image::unwarp::image_to_direction;
+
+/// Illumination, as in COLD's three recording conditions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Condition {
+    /// Overcast daylight: soft, even light through the windows, lamps on.
+    Cloudy,
+    /// Dark: black windows, only the ceiling lamps light the rooms.
+    Night,
+    /// Direct sun: saturated windows, sun patches on the floor, hard contrast.
+    Sunny,
+}
+
+impl Condition {
+    pub fn name(self) -> &'static str {
+        match self {
+            Condition::Cloudy => "cloudy",
+            Condition::Night => "night",
+            Condition::Sunny => "sunny",
+        }
+    }
+}
+
+struct Light {
+    ambient: f32,
+    daylight: f32,
+    lamps: f32,
+    window: [f32; 3],
+    sun: f32,
+    lamp_glow: f32,
+    gamma: f32,
+}
+
+impl Light {
+    fn of(c: Condition) -> Self {
+        match c {
+            Condition::Cloudy => Light { ambient: 0.42, daylight: 0.38, lamps: 0.25, window: [0.86, 0.89, 0.93], sun: 0.0, lamp_glow: 1.0, gamma: 1.0 },
+            Condition::Night => Light { ambient: 0.04, daylight: 0.0, lamps: 0.95, window: [0.03, 0.035, 0.06], sun: 0.0, lamp_glow: 1.6, gamma: 1.1 },
+            Condition::Sunny => Light { ambient: 0.45, daylight: 0.6, lamps: 0.15, window: [1.6, 1.6, 1.55], sun: 1.4, lamp_glow: 0.95, gamma: 1.25 },
+        }
+    }
+}
+
+/// Height of the omnidirectional camera's mirror above the floor (m).
+pub const CAMERA_HEIGHT: f64 = 1.15;
+
+/// Something that moves between frames or between recordings: people, chairs, boxes.
+#[derive(Debug, Clone, Copy)]
+pub struct Dynamic {
+    pub x: f64,
+    pub y: f64,
+    pub radius: f64,
+    pub height: f32,
+    pub look: Look,
+}
+
+#[derive(Debug, Clone, Copy)]
+pub enum Look {
+    Person { shirt: [f32; 3], trousers: [f32; 3] },
+    Chair,
+    Box { color: [f32; 3] },
+}
+
+/// The dynamic objects at time `t` (seconds from the start) for recording seed `seed`: chairs pushed
+/// away from their desks, a few boxes, and people walking back and forth in some rooms.
+pub fn dynamic_objects(world: &World, seed: u64, t: f64) -> Vec<Dynamic> {
+    let mut out = Vec::new();
+    let mut rng = Rng::keyed(&[seed, 0xC4A1]);
+    for &[x, y] in &world.chairs {
+        let (dx, dy) = (rng.range(-0.35, 0.35), rng.range(-0.35, 0.35));
+        if rng.uniform() < 0.85 {
+            out.push(Dynamic { x: x + dx, y: y + dy, radius: 0.26, height: 0.95, look: Look::Chair });
+        }
+    }
+    for (r, room) in world.rooms.iter().enumerate() {
+        if room.open_cells.is_empty() {
+            continue;
+        }
+        let mut rr = Rng::keyed(&[seed, 0xB0C5, r as u64]);
+        let pick = |rr: &mut Rng| world.center(room.open_cells[(rr.uniform() * room.open_cells.len() as f64) as usize % room.open_cells.len()] as usize);
+        if rr.uniform() < 0.5 {
+            let (x, y) = pick(&mut rr);
+            let c = [rr.range(0.2, 0.9) as f32, rr.range(0.2, 0.9) as f32, rr.range(0.2, 0.9) as f32];
+            out.push(Dynamic { x, y, radius: 0.22, height: rr.range(0.3, 0.7) as f32, look: Look::Box { color: c } });
+        }
+        let people = if room.style == Style::Corridor { 2 } else { 1 };
+        for k in 0..people {
+            let mut pr = Rng::keyed(&[seed, 0x9E0F, r as u64, k]);
+            if pr.uniform() > 0.45 {
+                continue;
+            }
+            let (ax, ay) = pick(&mut pr);
+            let (bx, by) = pick(&mut pr);
+            let len = (bx - ax).hypot(by - ay).max(0.5);
+            let speed = pr.range(0.5, 1.1);
+            let phase = pr.uniform() * 2.0 * len;
+            let s = (t * speed + phase).rem_euclid(2.0 * len);
+            let f = if s < len { s / len } else { 2.0 - s / len };
+            let shirt = [pr.range(0.1, 0.9) as f32, pr.range(0.1, 0.9) as f32, pr.range(0.1, 0.9) as f32];
+            let trousers = [pr.range(0.05, 0.35) as f32, pr.range(0.05, 0.35) as f32, pr.range(0.1, 0.45) as f32];
+            out.push(Dynamic { x: ax + (bx - ax) * f, y: ay + (by - ay) * f, radius: 0.24, height: pr.range(1.6, 1.9) as f32, look: Look::Person { shirt, trousers } });
+        }
+    }
+    out
+}
+
+#[derive(Debug, Clone, Copy)]
+enum HitKind {
+    Wall { window: bool },
+    Furniture { cell: Cell },
+    Dynamic(usize),
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Hit {
+    near: f64,
+    far: f64,
+    kind: HitKind,
+    /// Texture coordinate along the face at `near`.
+    u: f64,
+    /// Faces seen along x look a little darker than faces along y: edges stay visible.
+    x_face: bool,
+    /// Room of the floor just in front of the hit, whose style and lamps apply.
+    room: u8,
+}
+
+/// A rendered panorama in linear RGB, rows from the highest elevation down.
+pub struct RenderedPanorama {
+    pub rows: usize,
+    pub columns: usize,
+    pub rgb: Vec<[f32; 3]>,
+    /// True where a dynamic object is visible.
+    pub dynamic: Vec<bool>,
+}
+
+/// Casts one ray through the grid and collects what it passes, near to far.
+fn cast(world: &World, ox: f64, oy: f64, dx: f64, dy: f64, hits: &mut Vec<Hit>) {
+    hits.clear();
+    let (mut gx, mut gy) = (((ox - world.x0) / CELL).floor() as i64, ((oy - world.y0) / CELL).floor() as i64);
+    let step_x = if dx > 0.0 { 1 } else { -1 };
+    let step_y = if dy > 0.0 { 1 } else { -1 };
+    let next_boundary = |g: i64, step: i64, o: f64, d: f64, base: f64| {
+        if d.abs() < 1e-12 {
+            f64::INFINITY
+        } else {
+            let edge = base + (g + i64::from(step > 0)) as f64 * CELL;
+            (edge - o) / d
+        }
+    };
+    let mut t_x = next_boundary(gx, step_x, ox, dx, world.x0);
+    let mut t_y = next_boundary(gy, step_y, oy, dy, world.y0);
+    let dt_x = if dx.abs() < 1e-12 { f64::INFINITY } else { CELL / dx.abs() };
+    let dt_y = if dy.abs() < 1e-12 { f64::INFINITY } else { CELL / dy.abs() };
+    let mut last_free_room = world.cell_at(ox, oy).room;
+    let mut open: Option<Hit> = None;
+    loop {
+        let (t, x_face) = if t_x < t_y {
+            gx += step_x;
+            let t = t_x;
+            t_x += dt_x;
+            (t, true)
+        } else {
+            gy += step_y;
+            let t = t_y;
+            t_y += dt_y;
+            (t, false)
+        };
+        let cell = if gx < 0 || gy < 0 || gx >= world.nx as i64 || gy >= world.ny as i64 || t > 40.0 {
+            None
+        } else {
+            Some(world.cells[gy as usize * world.nx + gx as usize])
+        };
+        let u = if x_face { oy + dy * t } else { ox + dx * t };
+        match cell {
+            Some(c) if c.kind == Kind::Free => {
+                if let Some(mut h) = open.take() {
+                    h.far = t;
+                    hits.push(h);
+                }
+                last_free_room = c.room;
+            }
+            Some(c) if c.kind == Kind::Furniture => {
+                let same = open.as_ref().is_some_and(|h| matches!(h.kind, HitKind::Furniture { cell } if cell.height == c.height && cell.furniture == c.furniture));
+                if !same {
+                    if let Some(mut h) = open.take() {
+                        h.far = t;
+                        hits.push(h);
+                    }
+                    open = Some(Hit { near: t, far: t, kind: HitKind::Furniture { cell: c }, u, x_face, room: last_free_room });
+                }
+            }
+            other => {
+                if let Some(mut h) = open.take() {
+                    h.far = t;
+                    hits.push(h);
+                }
+                let c = other.unwrap_or(Cell { kind: Kind::Wall, room: last_free_room, furniture: Furniture::Desk, height: CEILING });
+                hits.push(Hit { near: t, far: t, kind: HitKind::Wall { window: c.kind == Kind::Window }, u, x_face, room: last_free_room });
+                return;
+            }
+        }
+    }
+}
+
+fn mul(a: [f32; 3], s: f32) -> [f32; 3] {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+
+fn tinted(a: [f32; 3], t: [f32; 3]) -> [f32; 3] {
+    [a[0] * t[0], a[1] * t[1], a[2] * t[2]]
+}
+
+fn wall_albedo(style: Style, room: u8, u: f64, z: f32) -> [f32; 3] {
+    let (uf, zf) = (u as f32, z);
+    let base = match style {
+        Style::Corridor => [0.80, 0.78, 0.72],
+        Style::Printer => [0.78, 0.80, 0.80],
+        Style::Kitchen => [0.86, 0.84, 0.70],
+        Style::LargeOffice => [0.82, 0.82, 0.80],
+        Style::Office => [0.84, 0.83, 0.80],
+        Style::Stairs => [0.70, 0.70, 0.72],
+        Style::Toilet => [0.90, 0.92, 0.94],
+        Style::Generic => [0.75, 0.75, 0.75],
+    };
+    let grain = 0.93 + 0.07 * value_noise(uf * 3.0, zf * 3.0, 11);
+    if z < 0.1 {
+        return [0.25, 0.24, 0.22];
+    }
+    if style == Style::Toilet && z < 1.6 {
+        // Tiles with grout lines.
+        let grout = (uf / 0.2).fract() < 0.08 || (zf / 0.2).fract() < 0.08;
+        return if grout { [0.6, 0.62, 0.64] } else { [0.93, 0.95, 0.97] };
+    }
+    if style == Style::Corridor {
+        // Office doors every 3.2 m: the long, repetitive corridor.
+        let f = (uf / 3.2).rem_euclid(1.0);
+        if (0.3..0.59).contains(&f) && z < 2.05 {
+            if !(0.31..0.58).contains(&f) || z > 2.0 {
+                return [0.35, 0.33, 0.30];
+            }
+            if (0.54..0.56).contains(&f) && (0.95..1.1).contains(&z) {
+                return [0.75, 0.75, 0.78];
+            }
+            let wood = 0.9 + 0.1 * value_noise(uf * 40.0, zf * 2.0, 5);
+            return mul([0.55, 0.40, 0.26], wood);
+        }
+    }
+    // Posters and boards, placed by a hash of room and wall slot.
+    let slot = (uf / 1.5).floor() as i64;
+    let p = lattice(slot, i64::from(room), 77);
+    let f = (uf / 1.5).rem_euclid(1.0);
+    let density = if style == Style::Corridor { 0.35 } else { 0.5 };
+    if p < density && (0.25..0.75).contains(&f) && (1.15..1.85).contains(&z) {
+        let c = [lattice(slot, 1, 78), lattice(slot, 2, 79), lattice(slot, 3, 80)];
+        let pattern = 0.7 + 0.3 * value_noise(uf * 8.0, zf * 8.0, slot as u64);
+        return [0.2 + 0.8 * c[0] * pattern, 0.2 + 0.8 * c[1] * pattern, 0.2 + 0.8 * c[2] * pattern];
+    }
+    mul(base, grain)
+}
+
+fn floor_albedo(style: Style, x: f64, y: f64) -> [f32; 3] {
+    let (xf, yf) = (x as f32, y as f32);
+    match style {
+        Style::Corridor | Style::Stairs => {
+            let grout = (xf / 0.4).rem_euclid(1.0) < 0.04 || (yf / 0.4).rem_euclid(1.0) < 0.04;
+            if grout {
+                [0.35, 0.34, 0.32]
+            } else {
+                mul([0.62, 0.58, 0.52], 0.9 + 0.1 * value_noise(xf * 5.0, yf * 5.0, 3))
+            }
+        }
+        Style::Kitchen | Style::Toilet => {
+            let check = ((xf / 0.3).floor() as i64 + (yf / 0.3).floor() as i64).rem_euclid(2) == 0;
+            if check { [0.75, 0.75, 0.74] } else { [0.42, 0.42, 0.44] }
+        }
+        Style::Printer => mul([0.55, 0.57, 0.50], 0.85 + 0.15 * value_noise(xf * 2.0, yf * 2.0, 4)),
+        _ => mul([0.36, 0.40, 0.48], 0.8 + 0.2 * value_noise(xf * 9.0, yf * 9.0, 6)),
+    }
+}
+
+fn furniture_albedo(kind: Furniture, u: f64, z: f32, top: bool) -> [f32; 3] {
+    let uf = u as f32;
+    match kind {
+        Furniture::Desk => {
+            if top {
+                [0.62, 0.56, 0.46]
+            } else if z > 0.74 {
+                [0.12, 0.12, 0.14] // monitor
+            } else if z < 0.68 && (uf / 0.8).rem_euclid(1.0) > 0.15 {
+                [0.16, 0.15, 0.14] // knee space
+            } else {
+                [0.58, 0.50, 0.40]
+            }
+        }
+        Furniture::Shelf => {
+            if top || (z / 0.38).fract() < 0.07 {
+                [0.45, 0.35, 0.25]
+            } else {
+                let b = (uf / 0.045).floor() as i64;
+                let shelf = (z / 0.38).floor() as i64;
+                [0.15 + 0.7 * lattice(b, shelf, 1), 0.15 + 0.6 * lattice(b, shelf, 2), 0.15 + 0.6 * lattice(b, shelf, 3)]
+            }
+        }
+        Furniture::Cabinet => {
+            if (z / 0.36).fract() < 0.04 { [0.3, 0.3, 0.32] } else { [0.62, 0.64, 0.66] }
+        }
+        Furniture::Counter => {
+            if top { [0.35, 0.33, 0.3] } else if (uf / 0.6).rem_euclid(1.0) < 0.03 { [0.4, 0.4, 0.4] } else { [0.88, 0.86, 0.80] }
+        }
+        Furniture::Fridge => [0.92, 0.92, 0.93],
+        Furniture::Printer => {
+            if top || z > 0.95 { [0.25, 0.25, 0.27] } else { [0.80, 0.80, 0.78] }
+        }
+        Furniture::Stall => [0.70, 0.78, 0.86],
+        Furniture::Sink => [0.95, 0.95, 0.96],
+        Furniture::Step => {
+            if top { [0.58, 0.56, 0.54] } else { [0.32, 0.31, 0.30] }
+        }
+        Furniture::Bench => [0.50, 0.36, 0.24],
+    }
+}
+
+fn dynamic_albedo(d: &Dynamic, z: f32, top: bool) -> [f32; 3] {
+    match d.look {
+        Look::Person { shirt, trousers } => {
+            if z > d.height - 0.25 || top {
+                [0.75, 0.58, 0.48]
+            } else if z > 0.9 {
+                shirt
+            } else {
+                trousers
+            }
+        }
+        Look::Chair => {
+            if top || (0.42..0.5).contains(&z) { [0.18, 0.18, 0.2] } else if z < 0.42 { [0.08, 0.08, 0.09] } else { [0.22, 0.24, 0.3] }
+        }
+        Look::Box { color } => color,
+    }
+}
+
+/// Illumination at a point of room `room`, before albedo.
+fn illumination(world: &World, light: &Light, room: u8, x: f64, y: f64, z: f64, floor: bool) -> f32 {
+    let mut e = light.ambient;
+    let idx = world.index(x, y);
+    if let Some(i) = idx {
+        e += light.daylight * world.daylight[i];
+        if floor && light.sun > 0.0 && world.sunlit[i] {
+            e += light.sun;
+        }
+    }
+    if let Some(r) = world.rooms.get(room as usize) {
+        let mut sum = 0.0;
+        for l in &r.lamps {
+            let d2 = (x - l[0]).powi(2) + (y - l[1]).powi(2) + (f64::from(CEILING) - z).powi(2);
+            sum += 1.0 / (1.0 + d2 / 2.0);
+        }
+        e += light.lamps * (sum as f32).min(2.0);
+    }
+    e
+}
+
+/// Renders the panorama seen from `pose` (rows span the calibration's elevation range).
+pub fn render_panorama(world: &World, calib: &Calibration, pose: &Pose2, condition: Condition, dynamic: &[Dynamic], rows: usize, columns: usize) -> RenderedPanorama {
+    let light = Light::of(condition);
+    let mut rgb = vec![[0.0f32; 3]; rows * columns];
+    let mut dyn_mask = vec![false; rows * columns];
+    let tans: Vec<f64> = (0..rows)
+        .map(|j| {
+            let t = (j as f64 + 0.5) / rows as f64;
+            let elev = calib.elevation_outer_deg + t * (calib.elevation_inner_deg - calib.elevation_outer_deg);
+            elev.to_radians().tan()
+        })
+        .collect();
+    let hc = CAMERA_HEIGHT;
+    let mut hits = Vec::with_capacity(16);
+    let mut all: Vec<Hit> = Vec::with_capacity(32);
+    for c in 0..columns {
+        let az = pose.heading + 2.0 * std::f64::consts::PI * c as f64 / columns as f64;
+        let (dy, dx) = az.sin_cos();
+        cast(world, pose.x, pose.y, dx, dy, &mut hits);
+        all.clear();
+        all.extend_from_slice(&hits);
+        for (k, d) in dynamic.iter().enumerate() {
+            // Ray-circle intersection for the upright cylinder.
+            let (fx, fy) = (pose.x - d.x, pose.y - d.y);
+            let b = fx * dx + fy * dy;
+            let cc = fx * fx + fy * fy - d.radius * d.radius;
+            let disc = b * b - cc;
+            if disc <= 0.0 || cc <= 0.0 {
+                continue;
+            }
+            let s = disc.sqrt();
+            let (near, far) = (-b - s, -b + s);
+            if near > 0.05 {
+                let ang = (fy + near * dy).atan2(fx + near * dx);
+                let room = world.cell_at(d.x, d.y).room;
+                all.push(Hit { near, far, kind: HitKind::Dynamic(k), u: ang * d.radius, x_face: false, room });
+            }
+        }
+        all.sort_by(|a, b| a.near.total_cmp(&b.near));
+        let here_room = world.cell_at(pose.x, pose.y).room;
+        for (j, &t) in tans.iter().enumerate() {
+            let d_fc = if t < 0.0 { hc / -t } else if t > 0.0 { (f64::from(CEILING) - hc) / t } else { f64::INFINITY };
+            let mut out: Option<([f32; 3], bool)> = None;
+            let mut fc_room = here_room;
+            for h in &all {
+                if d_fc <= h.near {
+                    break;
+                }
+                fc_room = h.room;
+                let z0 = hc + h.near * t;
+                let (top_h, top_d) = match h.kind {
+                    HitKind::Wall { .. } => (f64::from(CEILING), f64::NAN),
+                    HitKind::Furniture { cell } => (f64::from(cell.height), (hc - f64::from(cell.height)) / -t),
+                    HitKind::Dynamic(k) => (f64::from(dynamic[k].height), (hc - f64::from(dynamic[k].height)) / -t),
+                };
+                let (front, top) = if z0 <= top_h { (true, false) } else if t < 0.0 && top_d <= h.far { (false, true) } else { (false, false) };
+                if !front && !top {
+                    continue;
+                }
+                let dist = if front { h.near } else { top_d };
+                let (px, py, pz) = (pose.x + dx * dist, pose.y + dy * dist, if front { z0 } else { top_h });
+                let room = world.rooms.get(h.room as usize);
+                let style = room.map_or(Style::Generic, |r| r.style);
+                let tint = room.map_or([1.0; 3], |r| r.tint);
+                let shade = if front && h.x_face { 0.88 } else { 1.0 };
+                let e = illumination(world, &light, h.room, px, py, pz, top);
+                let color = match h.kind {
+                    HitKind::Wall { window, .. } => {
+                        let u = h.u;
+                        let frame = (u / 0.65).rem_euclid(1.0) < 0.07 || !(0.94..2.26).contains(&pz);
+                        if window && (0.9..2.3).contains(&pz) && !frame {
+                            // The view outside: sky above, a darker band of trees and buildings below.
+                            let outside = if pz > 1.5 + 0.3 * f64::from(value_noise(u as f32 * 1.5, 0.0, 21)) { 1.0 } else { 0.55 };
+                            mul(light.window, outside)
+                        } else {
+                            mul(tinted(wall_albedo(style, h.room, u, pz as f32), tint), e * shade)
+                        }
+                    }
+                    HitKind::Furniture { cell } => {
+                        let u = if front { h.u } else { px + py };
+                        mul(furniture_albedo(cell.furniture, u, pz as f32, top), e * shade)
+                    }
+                    HitKind::Dynamic(k) => {
+                        dyn_mask[j * columns + c] = true;
+                        mul(dynamic_albedo(&dynamic[k], pz as f32, top), e)
+                    }
+                };
+                out = Some((color, true));
+                break;
+            }
+            let color = match out {
+                Some((c, _)) => c,
+                None => {
+                    let (px, py) = (pose.x + dx * d_fc, pose.y + dy * d_fc);
+                    let cell = world.cell_at(px, py);
+                    let room_id = if cell.kind == Kind::Free { cell.room } else { fc_room };
+                    let room = world.rooms.get(room_id as usize);
+                    let style = room.map_or(Style::Generic, |r| r.style);
+                    if t < 0.0 {
+                        let e = illumination(world, &light, room_id, px, py, 0.0, true);
+                        mul(floor_albedo(style, px, py), e)
+                    } else {
+                        let lamp = room.is_some_and(|r| r.lamps.iter().any(|l| (px - l[0]).abs() < 0.6 && (py - l[1]).abs() < 0.17));
+                        if lamp {
+                            [light.lamp_glow; 3]
+                        } else {
+                            let grid = (px / 0.6).rem_euclid(1.0) < 0.03 || (py / 0.6).rem_euclid(1.0) < 0.03;
+                            let e = illumination(world, &light, room_id, px, py, f64::from(CEILING), false);
+                            mul(if grid { [0.62, 0.62, 0.62] } else { [0.86, 0.86, 0.84] }, e)
+                        }
+                    }
+                }
+            };
+            rgb[j * columns + c] = color;
+        }
+    }
+    if light.gamma != 1.0 {
+        for p in &mut rgb {
+            for v in p.iter_mut() {
+                *v = v.max(0.0).powf(light.gamma);
+            }
+        }
+    }
+    RenderedPanorama { rows, columns, rgb, dynamic: dyn_mask }
+}
+
+/// Circular box blur along each row: the smear of a panorama while the robot turns.
+pub fn rotation_blur(p: &mut RenderedPanorama, width_columns: f64) {
+    let k = width_columns.round() as usize;
+    if k < 2 {
+        return;
+    }
+    let w = p.columns;
+    let mut row = vec![[0.0f32; 3]; w];
+    for r in 0..p.rows {
+        let src = &p.rgb[r * w..(r + 1) * w];
+        let mut acc = [0.0f32; 3];
+        for i in 0..k {
+            let v = src[(w + i - k / 2) % w];
+            acc = [acc[0] + v[0], acc[1] + v[1], acc[2] + v[2]];
+        }
+        for (c, out) in row.iter_mut().enumerate() {
+            *out = mul(acc, 1.0 / k as f32);
+            let add = src[(c + k - k / 2) % w];
+            let sub = src[(w + c - k / 2) % w];
+            acc = [acc[0] + add[0] - sub[0], acc[1] + add[1] - sub[1], acc[2] + add[2] - sub[2]];
+        }
+        p.rgb[r * w..(r + 1) * w].copy_from_slice(&row);
+    }
+}
+
+/// Where each image pixel samples the panorama (column, row), or None off the mirror ring.
+pub struct OmniLookup {
+    taps: Vec<Option<(f32, f32)>>,
+    radius_fraction: Vec<f32>,
+}
+
+impl OmniLookup {
+    pub fn new(calib: &Calibration, rows: usize, columns: usize) -> Self {
+        let (w, h) = (calib.width as usize, calib.height as usize);
+        let mut taps = Vec::with_capacity(w * h);
+        let mut radius_fraction = Vec::with_capacity(w * h);
+        for y in 0..h {
+            for x in 0..w {
+                let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
+                let r = (px - calib.center_x).hypot(py - calib.center_y);
+                radius_fraction.push(((r - calib.inner_radius) / (calib.outer_radius - calib.inner_radius)) as f32);
+                taps.push(image_to_direction(calib, px, py).map(|(az, elev)| {
+                    let col = az / (2.0 * std::f64::consts::PI) * columns as f64;
+                    let row = (calib.elevation_outer_deg - elev) / (calib.elevation_outer_deg - calib.elevation_inner_deg) * rows as f64 - 0.5;
+                    (col as f32, row.clamp(0.0, rows as f64 - 1.0) as f32)
+                }));
+            }
+        }
+        Self { taps, radius_fraction }
+    }
+}
+
+/// Maps the panorama onto the mirror ring; returns linear RGB per pixel and the dynamic mask.
+pub fn to_omni(p: &RenderedPanorama, lut: &OmniLookup) -> (Vec<[f32; 3]>, Vec<bool>) {
+    let w = p.columns;
+    let mut rgb = Vec::with_capacity(lut.taps.len());
+    let mut mask = Vec::with_capacity(lut.taps.len());
+    for (k, tap) in lut.taps.iter().enumerate() {
+        match tap {
+            Some((col, row)) => {
+                let (c0, r0) = (col.floor(), row.floor());
+                let (fc, fr) = (col - c0, row - r0);
+                let c0 = (c0 as i64).rem_euclid(w as i64) as usize;
+                let c1 = (c0 + 1) % w;
+                let r0 = r0 as usize;
+                let r1 = (r0 + 1).min(p.rows - 1);
+                let g = |r: usize, c: usize| p.rgb[r * w + c];
+                let (a, b, c, d) = (g(r0, c0), g(r0, c1), g(r1, c0), g(r1, c1));
+                let mut v = [0.0f32; 3];
+                for ch in 0..3 {
+                    let top = a[ch] + (b[ch] - a[ch]) * fc;
+                    let bottom = c[ch] + (d[ch] - c[ch]) * fc;
+                    v[ch] = top + (bottom - top) * fr;
+                }
+                // Mirror vignetting: the outer ring is a little darker.
+                let f = lut.radius_fraction[k];
+                rgb.push(mul(v, 1.0 - 0.18 * f * f));
+                mask.push(p.dynamic[r0 * w + c0] || p.dynamic[r0 * w + c1] || p.dynamic[r1 * w + c0] || p.dynamic[r1 * w + c1]);
+            }
+            None => {
+                let f = lut.radius_fraction[k];
+                // The robot's mount hides the centre; outside the mirror the image is black.
+                let v = if f < 0.0 {
+                    if f > -0.12 { [0.05, 0.05, 0.06] } else { [0.22, 0.22, 0.24] }
+                } else {
+                    [0.01, 0.01, 0.01]
+                };
+                rgb.push(v);
+                mask.push(false);
+            }
+        }
+    }
+    (rgb, mask)
+}
+
+/// Sensor noise and 8-bit quantisation. Noise values come from a table of normal samples indexed by
+/// the frame's random stream: a per-pixel Box-Muller would cost more than the whole render.
+pub fn expose(rgb: &[[f32; 3]], width: u32, height: u32, sigma: f32, noise: Option<(&[f32], &mut Rng)>) -> RgbImage {
+    let mut img = RgbImage::new(width, height);
+    match noise {
+        Some((table, rng)) if !table.is_empty() => {
+            let mask = table.len().next_power_of_two() - 1;
+            let mut bits = 0u64;
+            let mut left = 0;
+            for (k, px) in img.pixels_mut().enumerate() {
+                let v = rgb[k];
+                let mut out = [0u8; 3];
+                for ch in 0..3 {
+                    if left == 0 {
+                        bits = rng.next_u64();
+                        left = 5;
+                    }
+                    let n = table[(bits as usize & mask) % table.len()];
+                    bits >>= 12;
+                    left -= 1;
+                    out[ch] = ((v[ch] + sigma * n).clamp(0.0, 1.0) * 255.0).round() as u8;
+                }
+                *px = image::Rgb(out);
+            }
+        }
+        _ => {
+            for (k, px) in img.pixels_mut().enumerate() {
+                let v = rgb[k];
+                *px = image::Rgb(v.map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8));
+            }
+        }
+    }
+    img
+}
