@@ -57,7 +57,7 @@ impl GistParams {
                 // Rows are mirrored to twice their number so the FFT's wrap-around joins like edges.
                 let padded = rows * 2;
                 let filters = (0..self.orientations)
-                    .map(|k| gabor(padded, columns, std::f32::consts::PI * k as f32 / self.orientations as f32, self.frequency))
+                    .map(|k| gabor(padded, columns, std::f32::consts::PI * k as f32 / self.orientations as f32, self.frequency, self.orientations))
                     .collect();
                 Level {
                     rows,
@@ -77,8 +77,11 @@ impl GistParams {
 
 /// A one-sided Gabor filter in the frequency domain: a Gaussian around `f0` along `theta`; its
 /// inverse transform is complex and the magnitude is the local energy of that orientation.
-fn gabor(rows: usize, columns: usize, theta: f32, f0: f32) -> Vec<f32> {
-    let (sr, sa) = (0.55 * f0, 0.4 * f0);
+fn gabor(rows: usize, columns: usize, theta: f32, f0: f32, orientations: usize) -> Vec<f32> {
+    // Angular width shrinks with the number of orientations so neighbouring filters overlap
+    // at about half height and no more.
+    let sr = 0.55 * f0;
+    let sa = 0.6 * f0 * (std::f32::consts::PI / (2.0 * orientations as f32)).tan().min(1.0);
     let (s, c) = theta.sin_cos();
     let mut g = vec![0.0; rows * columns];
     for y in 0..rows {

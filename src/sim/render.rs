@@ -45,7 +45,7 @@ impl Light {
     fn of(c: Condition) -> Self {
         match c {
             Condition::Cloudy => Light { ambient: 0.42, daylight: 0.38, lamps: 0.25, window: [0.86, 0.89, 0.93], sun: 0.0, lamp_glow: 1.0, gamma: 1.0 },
-            Condition::Night => Light { ambient: 0.04, daylight: 0.0, lamps: 0.95, window: [0.03, 0.035, 0.06], sun: 0.0, lamp_glow: 1.6, gamma: 1.1 },
+            Condition::Night => Light { ambient: 0.04, daylight: 0.0, lamps: 0.38, window: [0.03, 0.035, 0.06], sun: 0.0, lamp_glow: 1.6, gamma: 1.1 },
             Condition::Sunny => Light { ambient: 0.45, daylight: 0.6, lamps: 0.15, window: [1.6, 1.6, 1.55], sun: 1.4, lamp_glow: 0.95, gamma: 1.25 },
         }
     }
