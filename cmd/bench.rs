@@ -50,10 +50,10 @@ pub fn run(a: Args) -> Result<()> {
     let cnn = DescriptorKind::Cnn(CnnParams { model: model.display().to_string(), layer, ..CnnParams::new("", "") });
     let panorama = a.params.panorama();
     let defaults = vec![
-        DescriptorConfig::new(panorama, DescriptorKind::Hog(HogParams { cells: a.params.hog_cells, bins: a.params.hog_bins })),
+        DescriptorConfig::new(panorama, DescriptorKind::Hog(HogParams { cells: a.params.hog_cells, bins: a.params.hog_bins, normalise_cells: a.params.hog_cell_norm, prefilter_radius: a.params.hog_prefilter })),
         DescriptorConfig::new(
             panorama,
-            DescriptorKind::Gist(GistParams { orientations: a.params.gist_orientations, scales: a.params.gist_scales, blocks: a.params.gist_blocks, frequency: a.params.gist_frequency }),
+            DescriptorKind::Gist(GistParams { orientations: a.params.gist_orientations, scales: a.params.gist_scales, blocks: a.params.gist_blocks, frequency: a.params.gist_frequency, prefilter_radius: a.params.gist_prefilter }),
         ),
         DescriptorConfig::new(panorama, cnn),
     ];
@@ -65,13 +65,19 @@ pub fn run(a: Args) -> Result<()> {
         if a.sweep {
             for cells in [4, 8, 16, 32] {
                 for bins in [8, 16, 32] {
-                    configs.push(DescriptorConfig::new(panorama, DescriptorKind::Hog(HogParams { cells, bins })));
+                    for normalise_cells in [false, true] {
+                        for prefilter_radius in [0, 6] {
+                            configs.push(DescriptorConfig::new(panorama, DescriptorKind::Hog(HogParams { cells, bins, normalise_cells, prefilter_radius })));
+                        }
+                    }
                 }
             }
             for orientations in [4, 8] {
                 for scales in [1, 2, 3] {
                     for blocks in [4, 8, 16] {
-                        configs.push(DescriptorConfig::new(panorama, DescriptorKind::Gist(GistParams { orientations, scales, blocks, frequency: 0.18 })));
+                        for prefilter_radius in [0, 6] {
+                            configs.push(DescriptorConfig::new(panorama, DescriptorKind::Gist(GistParams { orientations, scales, blocks, frequency: 0.18, prefilter_radius })));
+                        }
                     }
                 }
             }
@@ -83,8 +89,8 @@ pub fn run(a: Args) -> Result<()> {
 
 fn params_text(c: &DescriptorConfig) -> String {
     match &c.descriptor {
-        DescriptorKind::Hog(p) => format!("k1={} b={}", p.cells, p.bins),
-        DescriptorKind::Gist(p) => format!("m1={} m2={} k2={}", p.orientations, p.scales, p.blocks),
+        DescriptorKind::Hog(p) => format!("k1={} b={}{} lcn={}", p.cells, p.bins, if p.normalise_cells { " cellnorm" } else { "" }, p.prefilter_radius),
+        DescriptorKind::Gist(p) => format!("m1={} m2={} k2={} lcn={}", p.orientations, p.scales, p.blocks, p.prefilter_radius),
         DescriptorKind::Cnn(p) => format!("{} @ {}", Path::new(&p.model).file_name().and_then(|n| n.to_str()).unwrap_or(""), p.layer),
     }
 }

@@ -29,6 +29,15 @@ pub struct DescriptorArgs {
     /// HOG b: orientation bins over 180 degrees.
     #[arg(long, default_value_t = HogParams::default().bins)]
     pub hog_bins: usize,
+    /// HOG: normalise each cell's histogram before the whole vector (true/false).
+    #[arg(long, default_value_t = HogParams::default().normalise_cells, action = clap::ArgAction::Set)]
+    pub hog_cell_norm: bool,
+    /// HOG: local contrast normalisation radius in pixels before the gradients (0 = off).
+    #[arg(long, default_value_t = HogParams::default().prefilter_radius)]
+    pub hog_prefilter: usize,
+    /// gist: local contrast normalisation radius in pixels before the filters (0 = off).
+    #[arg(long, default_value_t = GistParams::default().prefilter_radius)]
+    pub gist_prefilter: usize,
     /// gist m1: Gabor orientations.
     #[arg(long, default_value_t = GistParams::default().orientations)]
     pub gist_orientations: usize,
@@ -69,12 +78,13 @@ impl DescriptorArgs {
 
     pub fn config(&self, which: Which) -> Result<DescriptorConfig> {
         let kind = match which {
-            Which::Hog => DescriptorKind::Hog(HogParams { cells: self.hog_cells, bins: self.hog_bins }),
+            Which::Hog => DescriptorKind::Hog(HogParams { cells: self.hog_cells, bins: self.hog_bins, normalise_cells: self.hog_cell_norm, prefilter_radius: self.hog_prefilter }),
             Which::Gist => DescriptorKind::Gist(GistParams {
                 orientations: self.gist_orientations,
                 scales: self.gist_scales,
                 blocks: self.gist_blocks,
                 frequency: self.gist_frequency,
+                prefilter_radius: self.gist_prefilter,
             }),
             Which::Cnn => {
                 let (Some(model), Some(layer)) = (&self.model, &self.layer) else {

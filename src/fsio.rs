@@ -29,6 +29,12 @@ impl AtomicOutput {
         std::fs::create_dir_all(&dir).map_err(err)?;
         let name = dest.file_name().and_then(|n| n.to_str()).unwrap_or("out");
         let temp = tempfile::Builder::new().prefix(&format!(".{name}.")).suffix(".partial").tempfile_in(&dir).map_err(err)?;
+        // tempfile creates 0600 files; an output is an ordinary file, readable like any other.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            temp.as_file().set_permissions(std::fs::Permissions::from_mode(0o644)).map_err(err)?;
+        }
         Ok(Self { temp, dest: dest.to_path_buf() })
     }
 

@@ -63,8 +63,8 @@ fn descriptors_have_the_stated_lengths_and_unit_norm() {
     fs::write(&model, tiny_network(64, 64)).unwrap();
     let cnn = CnnParams { input_width: 64, input_height: 64, ..CnnParams::new(model.to_str().unwrap(), "fc7") };
     for (kind, len) in [
-        (DescriptorKind::Hog(HogParams { cells: 8, bins: 12 }), 96),
-        (DescriptorKind::Gist(GistParams { orientations: 4, scales: 3, blocks: 8, frequency: 0.2 }), 96),
+        (DescriptorKind::Hog(HogParams { cells: 8, bins: 12, normalise_cells: true, prefilter_radius: 0 }), 96),
+        (DescriptorKind::Gist(GistParams { orientations: 4, scales: 3, blocks: 8, frequency: 0.2, prefilter_radius: 6 }), 96),
         (DescriptorKind::Cnn(cnn), 32),
     ] {
         let d = DescriptorConfig::new(size, kind.clone()).build().unwrap();
@@ -106,7 +106,7 @@ fn bad_models_and_calibrations_get_clear_errors() {
     calib = Calibration::centred(640, 480);
     calib.center_y = -5.0;
     assert!(Unwarper::new(&calib, size).unwrap_err().contains("outside"));
-    assert!(DescriptorConfig::new(size, DescriptorKind::Hog(HogParams { cells: 0, bins: 8 })).build().is_err());
+    assert!(DescriptorConfig::new(size, DescriptorKind::Hog(HogParams { cells: 0, bins: 8, normalise_cells: true, prefilter_radius: 0 })).build().is_err());
     assert!(DescriptorConfig::new(size, DescriptorKind::Gist(GistParams { scales: 9, ..GistParams::default() })).build().is_err());
 }
 

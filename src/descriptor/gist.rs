@@ -9,6 +9,7 @@ use rustfft::{Fft, FftPlanner};
 use serde::{Deserialize, Serialize};
 
 use super::{check_size, l2_normalise, Descriptor, DescriptorError};
+use crate::image::filter::local_contrast;
 use crate::image::{Panorama, PanoramaSize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -22,11 +23,15 @@ pub struct GistParams {
     pub blocks: usize,
     /// Centre frequency of the filters, cycles per pixel at every resolution.
     pub frequency: f32,
+    /// Local contrast normalisation before filtering (radius in pixels; 0 = off), as gist's
+    /// prefilter does: the energy then reflects structure, not illumination.
+    #[serde(default)]
+    pub prefilter_radius: usize,
 }
 
 impl Default for GistParams {
     fn default() -> Self {
-        Self { orientations: 8, scales: 2, blocks: 16, frequency: 0.18 }
+        Self { orientations: 8, scales: 2, blocks: 16, frequency: 0.18, prefilter_radius: 6 }
     }
 }
 
@@ -156,7 +161,7 @@ impl Descriptor for Gist {
     fn describe(&self, p: &Panorama) -> Result<Vec<f32>, DescriptorError> {
         check_size(self.panorama, p)?;
         let mut out = Vec::with_capacity(self.len());
-        let mut image = p.data.clone();
+        let mut image = if self.params.prefilter_radius > 0 { local_contrast(p, self.params.prefilter_radius).data } else { p.data.clone() };
         let (mut rows, mut columns) = (p.rows, p.columns);
         let mut spectrum = Vec::new();
         let mut work = Vec::new();
@@ -215,7 +220,7 @@ mod tests {
                 p.data[r * 64 + c] = 0.5 + 0.5 * (2.0 * std::f32::consts::PI * 12.0 * c as f32 / 64.0).sin();
             }
         }
-        let g = GistParams { orientations: 4, scales: 1, blocks: 2, frequency: 0.1875 }.check(size).unwrap();
+        let g = GistParams { orientations: 4, scales: 1, blocks: 2, frequency: 0.1875, prefilter_radius: 0 }.check(size).unwrap();
         let d = g.describe(&p).unwrap();
         assert_eq!(d.len(), 8);
         // Orientation 0 looks along x: it must hold nearly all the energy.

@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{check_size, l2_normalise, Descriptor, DescriptorError};
+use crate::image::filter::local_contrast;
 use crate::image::{Panorama, PanoramaSize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -14,11 +15,22 @@ pub struct HogParams {
     /// b: orientation bins over [0, 180) degrees (unsigned gradients: light/dark flips between
     /// day and night do not move a bin).
     pub bins: usize,
+    /// Scale each cell's histogram to unit length before the whole vector: a band's shape of
+    /// gradients then counts, not how bright it is lit (day vs night lamps).
+    #[serde(default = "yes")]
+    pub normalise_cells: bool,
+    /// Local contrast normalisation of the panorama first (radius in pixels; 0 = off).
+    #[serde(default)]
+    pub prefilter_radius: usize,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for HogParams {
     fn default() -> Self {
-        Self { cells: 16, bins: 16 }
+        Self { cells: 16, bins: 16, normalise_cells: true, prefilter_radius: 0 }
     }
 }
 
@@ -47,6 +59,13 @@ impl Descriptor for Hog {
 
     fn describe(&self, p: &Panorama) -> Result<Vec<f32>, DescriptorError> {
         check_size(self.panorama, p)?;
+        let filtered;
+        let p = if self.params.prefilter_radius > 0 {
+            filtered = local_contrast(p, self.params.prefilter_radius);
+            &filtered
+        } else {
+            p
+        };
         let (rows, cols) = (p.rows, p.columns);
         let (cells, bins) = (self.params.cells, self.params.bins);
         let mut out = vec![0.0f32; cells * bins];
@@ -78,6 +97,9 @@ impl Descriptor for Hog {
                 hist[(lo + 1) % bins] += mag * frac;
             }
         }
+        if self.params.normalise_cells {
+            out.chunks_mut(bins).for_each(l2_normalise);
+        }
         l2_normalise(&mut out);
         Ok(out)
     }
@@ -96,7 +118,7 @@ mod tests {
                 p.data[r * 32 + c] = 1.0;
             }
         }
-        let hog = HogParams { cells: 2, bins: 4 }.check(size).unwrap();
+        let hog = HogParams { cells: 2, bins: 4, normalise_cells: false, prefilter_radius: 0 }.check(size).unwrap();
         let d = hog.describe(&p).unwrap();
         assert_eq!(d.len(), 8);
         // Bins centre on 22.5, 67.5, ...: a horizontal gradient (0 rad) splits between bins 0 and 3.
@@ -107,7 +129,7 @@ mod tests {
     #[test]
     fn impossible_parameters_are_refused() {
         let size = PanoramaSize { rows: 8, columns: 32 };
-        assert!(HogParams { cells: 9, bins: 8 }.check(size).is_err());
-        assert!(HogParams { cells: 2, bins: 1 }.check(size).is_err());
+        assert!(HogParams { cells: 9, bins: 8, normalise_cells: true, prefilter_radius: 0 }.check(size).is_err());
+        assert!(HogParams { cells: 2, bins: 1, normalise_cells: true, prefilter_radius: 0 }.check(size).is_err());
     }
 }

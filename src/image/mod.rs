@@ -1,6 +1,7 @@
 //! Images: one decode path for the JPEGs in the logs, and the omni -> panorama unwarp.
 
 pub mod decode;
+pub mod filter;
 pub mod unwarp;
 
 pub use decode::{check_jpeg, decode_rgb, JpegInfo};
