@@ -173,6 +173,9 @@ impl LogWriter {
             .profile("")
             .library(concat!("omniloc ", env!("CARGO_PKG_VERSION")))
             .chunk_size(Some(4 << 20))
+            // JPEG payloads do not compress; level 1 keeps the zstd chunks (other readers expect
+            // them) at a fraction of level 3's cost, and descriptor JSON still shrinks ~3x.
+            .compression_level(1)
             .create(w)
             .map_err(|e| LogError::Mcap { path: path.into(), why: e.to_string() })?;
         Ok(Self { out, writer, channels: BTreeMap::new(), sequence: 0, first_time: None })

@@ -30,7 +30,7 @@ fn yes() -> bool {
 
 impl Default for HogParams {
     fn default() -> Self {
-        Self { cells: 16, bins: 16, normalise_cells: true, prefilter_radius: 0 }
+        Self { cells: 32, bins: 8, normalise_cells: false, prefilter_radius: 6 }
     }
 }
 

@@ -68,11 +68,16 @@ pub fn check_jpeg(bytes: &[u8]) -> Result<JpegInfo, String> {
             scans += 1;
             // Entropy-coded data runs to the next marker that is not a stuffed 0xFF00 or a restart.
             loop {
-                match bytes.get(i..i + 2) {
+                // memchr finds the next 0xFF at memory speed; entropy data is most of the file.
+                match memchr::memchr(0xFF, &bytes[i..]) {
                     None => return Err("image data ends without an end-of-image marker (truncated)".into()),
-                    Some([0xFF, b]) if *b == 0x00 || (0xD0..=0xD7).contains(b) || *b == 0xFF => i += if *b == 0xFF { 1 } else { 2 },
-                    Some([0xFF, _]) => break,
-                    Some(_) => i += 1,
+                    Some(k) => i += k,
+                }
+                match bytes.get(i + 1) {
+                    None => return Err("image data ends without an end-of-image marker (truncated)".into()),
+                    Some(0x00) | Some(0xD0..=0xD7) => i += 2,
+                    Some(0xFF) => i += 1,
+                    Some(_) => break,
                 }
             }
         }

@@ -4,8 +4,8 @@
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
-use super::rng::{lattice, value_noise, Rng};
-use super::world::{Cell, Furniture, Kind, Style, World, CEILING, CELL};
+use super::rng::{fast_floor, lattice, value_noise, wrap01, Rng};
+use super::world::{lamp_sum, Cell, Furniture, Kind, Style, World, CEILING, CELL};
 use crate::cold::{Calibration, Pose2};
 use crate::image::unwarp::image_to_direction;
 
@@ -238,12 +238,12 @@ fn wall_albedo(style: Style, room: u8, u: f64, z: f32) -> [f32; 3] {
     }
     if style == Style::Toilet && z < 1.6 {
         // Tiles with grout lines.
-        let grout = (uf / 0.2).fract() < 0.08 || (zf / 0.2).fract() < 0.08;
+        let grout = wrap01(uf / 0.2) < 0.08 || wrap01(zf / 0.2) < 0.08;
         return if grout { [0.6, 0.62, 0.64] } else { [0.93, 0.95, 0.97] };
     }
     if style == Style::Corridor {
         // Office doors every 3.2 m: the long, repetitive corridor.
-        let f = (uf / 3.2).rem_euclid(1.0);
+        let f = wrap01(uf / 3.2);
         if (0.3..0.59).contains(&f) && z < 2.05 {
             if !(0.31..0.58).contains(&f) || z > 2.0 {
                 return [0.35, 0.33, 0.30];
@@ -256,9 +256,9 @@ fn wall_albedo(style: Style, room: u8, u: f64, z: f32) -> [f32; 3] {
         }
     }
     // Posters and boards, placed by a hash of room and wall slot.
-    let slot = (uf / 1.5).floor() as i64;
+    let slot = fast_floor(uf / 1.5) as i64;
     let p = lattice(slot, i64::from(room), 77);
-    let f = (uf / 1.5).rem_euclid(1.0);
+    let f = wrap01(uf / 1.5);
     let density = if style == Style::Corridor { 0.35 } else { 0.5 };
     if p < density && (0.25..0.75).contains(&f) && (1.15..1.85).contains(&z) {
         let c = [lattice(slot, 1, 78), lattice(slot, 2, 79), lattice(slot, 3, 80)];
@@ -272,7 +272,7 @@ fn floor_albedo(style: Style, x: f64, y: f64) -> [f32; 3] {
     let (xf, yf) = (x as f32, y as f32);
     match style {
         Style::Corridor | Style::Stairs => {
-            let grout = (xf / 0.4).rem_euclid(1.0) < 0.04 || (yf / 0.4).rem_euclid(1.0) < 0.04;
+            let grout = wrap01(xf / 0.4) < 0.04 || wrap01(yf / 0.4) < 0.04;
             if grout {
                 [0.35, 0.34, 0.32]
             } else {
@@ -280,7 +280,7 @@ fn floor_albedo(style: Style, x: f64, y: f64) -> [f32; 3] {
             }
         }
         Style::Kitchen | Style::Toilet => {
-            let check = ((xf / 0.3).floor() as i64 + (yf / 0.3).floor() as i64).rem_euclid(2) == 0;
+            let check = (fast_floor(xf / 0.3) as i64 + fast_floor(yf / 0.3) as i64).rem_euclid(2) == 0;
             if check { [0.75, 0.75, 0.74] } else { [0.42, 0.42, 0.44] }
         }
         Style::Printer => mul([0.55, 0.57, 0.50], 0.85 + 0.15 * value_noise(xf * 2.0, yf * 2.0, 4)),
@@ -296,26 +296,26 @@ fn furniture_albedo(kind: Furniture, u: f64, z: f32, top: bool) -> [f32; 3] {
                 [0.62, 0.56, 0.46]
             } else if z > 0.74 {
                 [0.12, 0.12, 0.14] // monitor
-            } else if z < 0.68 && (uf / 0.8).rem_euclid(1.0) > 0.15 {
+            } else if z < 0.68 && wrap01(uf / 0.8) > 0.15 {
                 [0.16, 0.15, 0.14] // knee space
             } else {
                 [0.58, 0.50, 0.40]
             }
         }
         Furniture::Shelf => {
-            if top || (z / 0.38).fract() < 0.07 {
+            if top || wrap01(z / 0.38) < 0.07 {
                 [0.45, 0.35, 0.25]
             } else {
-                let b = (uf / 0.045).floor() as i64;
-                let shelf = (z / 0.38).floor() as i64;
+                let b = fast_floor(uf / 0.045) as i64;
+                let shelf = fast_floor(z / 0.38) as i64;
                 [0.15 + 0.7 * lattice(b, shelf, 1), 0.15 + 0.6 * lattice(b, shelf, 2), 0.15 + 0.6 * lattice(b, shelf, 3)]
             }
         }
         Furniture::Cabinet => {
-            if (z / 0.36).fract() < 0.04 { [0.3, 0.3, 0.32] } else { [0.62, 0.64, 0.66] }
+            if wrap01(z / 0.36) < 0.04 { [0.3, 0.3, 0.32] } else { [0.62, 0.64, 0.66] }
         }
         Furniture::Counter => {
-            if top { [0.35, 0.33, 0.3] } else if (uf / 0.6).rem_euclid(1.0) < 0.03 { [0.4, 0.4, 0.4] } else { [0.88, 0.86, 0.80] }
+            if top { [0.35, 0.33, 0.3] } else if wrap01(uf / 0.6) < 0.03 { [0.4, 0.4, 0.4] } else { [0.88, 0.86, 0.80] }
         }
         Furniture::Fridge => [0.92, 0.92, 0.93],
         Furniture::Printer => {
@@ -351,20 +351,24 @@ fn dynamic_albedo(d: &Dynamic, z: f32, top: bool) -> [f32; 3] {
 /// Illumination at a point of room `room`, before albedo.
 fn illumination(world: &World, light: &Light, room: u8, x: f64, y: f64, z: f64, floor: bool) -> f32 {
     let mut e = light.ambient;
-    let idx = world.index(x, y);
-    if let Some(i) = idx {
-        e += light.daylight * world.daylight[i];
-        if floor && light.sun > 0.0 && world.sunlit[i] {
-            e += light.sun;
+    match world.index(x, y) {
+        Some(i) if matches!(world.cells[i].kind, Kind::Free | Kind::Furniture) => {
+            e += light.daylight * world.daylight[i];
+            if floor && light.sun > 0.0 && world.sunlit[i] {
+                e += light.sun;
+            }
+            let [a, b, c] = world.lamp_light[i];
+            let t = (z / f64::from(CEILING)).clamp(0.0, 1.0) as f32 * 2.0;
+            e += light.lamps * if t < 1.0 { a + (b - a) * t } else { b + (c - b) * (t - 1.0) };
         }
-    }
-    if let Some(r) = world.rooms.get(room as usize) {
-        let mut sum = 0.0;
-        for l in &r.lamps {
-            let d2 = (x - l[0]).powi(2) + (y - l[1]).powi(2) + (f64::from(CEILING) - z).powi(2);
-            sum += 1.0 / (1.0 + d2 / 2.0);
+        other => {
+            if let Some(i) = other {
+                e += light.daylight * world.daylight[i];
+            }
+            if let Some(r) = world.rooms.get(room as usize) {
+                e += light.lamps * lamp_sum(&r.lamps, x, y, z);
+            }
         }
-        e += light.lamps * (sum as f32).min(2.0);
     }
     e
 }
@@ -434,11 +438,13 @@ pub fn render_panorama(world: &World, calib: &Calibration, pose: &Pose2, conditi
                 let style = room.map_or(Style::Generic, |r| r.style);
                 let tint = room.map_or([1.0; 3], |r| r.tint);
                 let shade = if front && h.x_face { 0.88 } else { 1.0 };
-                let e = illumination(world, &light, h.room, px, py, pz, top);
+                // Light a face from the floor cell just in front of it (whose room and lamps apply).
+                let back = if front { 0.03 } else { 0.0 };
+                let e = illumination(world, &light, h.room, px - dx * back, py - dy * back, pz, top);
                 let color = match h.kind {
                     HitKind::Wall { window, .. } => {
                         let u = h.u;
-                        let frame = (u / 0.65).rem_euclid(1.0) < 0.07 || !(0.94..2.26).contains(&pz);
+                        let frame = wrap01((u / 0.65) as f32) < 0.07 || !(0.94..2.26).contains(&pz);
                         if window && (0.9..2.3).contains(&pz) && !frame {
                             // The view outside: sky above, a darker band of trees and buildings below.
                             let outside = if pz > 1.5 + 0.3 * f64::from(value_noise(u as f32 * 1.5, 0.0, 21)) { 1.0 } else { 0.55 };
@@ -475,7 +481,7 @@ pub fn render_panorama(world: &World, calib: &Calibration, pose: &Pose2, conditi
                         if lamp {
                             [light.lamp_glow; 3]
                         } else {
-                            let grid = (px / 0.6).rem_euclid(1.0) < 0.03 || (py / 0.6).rem_euclid(1.0) < 0.03;
+                            let grid = wrap01((px / 0.6) as f32) < 0.03 || wrap01((py / 0.6) as f32) < 0.03;
                             let e = illumination(world, &light, room_id, px, py, f64::from(CEILING), false);
                             mul(if grid { [0.62, 0.62, 0.62] } else { [0.86, 0.86, 0.84] }, e)
                         }
@@ -555,11 +561,11 @@ pub fn to_omni(p: &RenderedPanorama, lut: &OmniLookup) -> (Vec<[f32; 3]>, Vec<bo
     for (k, tap) in lut.taps.iter().enumerate() {
         match tap {
             Some((col, row)) => {
-                let (c0, r0) = (col.floor(), row.floor());
-                let (fc, fr) = (col - c0, row - r0);
-                let c0 = (c0 as i64).rem_euclid(w as i64) as usize;
+                // Both are non-negative here, so truncation is floor.
+                let (c0, r0) = (*col as usize, *row as usize);
+                let (fc, fr) = (col - c0 as f32, row - r0 as f32);
+                let c0 = c0 % w;
                 let c1 = (c0 + 1) % w;
-                let r0 = r0 as usize;
                 let r1 = (r0 + 1).min(p.rows - 1);
                 let g = |r: usize, c: usize| p.rgb[r * w + c];
                 let (a, b, c, d) = (g(r0, c0), g(r0, c1), g(r1, c0), g(r1, c1));
@@ -610,7 +616,7 @@ pub fn expose(rgb: &[[f32; 3]], width: u32, height: u32, sigma: f32, noise: Opti
                     let n = table[(bits as usize & mask) % table.len()];
                     bits >>= 12;
                     left -= 1;
-                    out[ch] = ((v[ch] + sigma * n).clamp(0.0, 1.0) * 255.0).round() as u8;
+                    out[ch] = ((v[ch] + sigma * n).clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
                 }
                 *px = image::Rgb(out);
             }
@@ -618,7 +624,7 @@ pub fn expose(rgb: &[[f32; 3]], width: u32, height: u32, sigma: f32, noise: Opti
         _ => {
             for (k, px) in img.pixels_mut().enumerate() {
                 let v = rgb[k];
-                *px = image::Rgb(v.map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8));
+                *px = image::Rgb(v.map(|c| (c.clamp(0.0, 1.0) * 255.0 + 0.5) as u8));
             }
         }
     }

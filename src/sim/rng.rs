@@ -49,10 +49,23 @@ pub fn lattice(x: i64, y: i64, salt: u64) -> f32 {
     (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
 }
 
+/// floor() without the libm call the baseline x86-64 target makes for it (it was 10 % of a render).
+#[inline]
+pub fn fast_floor(x: f32) -> f32 {
+    let t = x as i64 as f32;
+    if t > x { t - 1.0 } else { t }
+}
+
+/// x - floor(x), in [0, 1): the position within a repeating pattern.
+#[inline]
+pub fn wrap01(x: f32) -> f32 {
+    x - fast_floor(x)
+}
+
 /// Smooth value noise in [0, 1) with unit lattice spacing.
 #[inline]
 pub fn value_noise(x: f32, y: f32, salt: u64) -> f32 {
-    let (x0, y0) = (x.floor(), y.floor());
+    let (x0, y0) = (fast_floor(x), fast_floor(y));
     let (fx, fy) = (x - x0, y - y0);
     let (sx, sy) = (fx * fx * (3.0 - 2.0 * fx), fy * fy * (3.0 - 2.0 * fy));
     let (ix, iy) = (x0 as i64, y0 as i64);

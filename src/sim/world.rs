@@ -147,6 +147,19 @@ pub struct World {
     pub clearance: Vec<f32>,
     /// Nominal chair positions (x, y); where exactly each chair stands is drawn per seed.
     pub chairs: Vec<[f64; 2]>,
+    /// Light from the room's lamps at each floor cell, at heights 0, CEILING/2 and CEILING (the
+    /// renderer interpolates): precomputed because summing the lamps per pixel was half the render.
+    pub lamp_light: Vec<[f32; 3]>,
+}
+
+/// Light at (x, y, z) from a room's ceiling lamps: inverse-square-like falloff, saturating.
+pub fn lamp_sum(lamps: &[[f64; 2]], x: f64, y: f64, z: f64) -> f32 {
+    let mut sum = 0.0;
+    for l in lamps {
+        let d2 = (x - l[0]).powi(2) + (y - l[1]).powi(2) + (f64::from(CEILING) - z).powi(2);
+        sum += 1.0 / (1.0 + d2 / 2.0);
+    }
+    (sum as f32).min(2.0)
 }
 
 impl World {
@@ -164,14 +177,16 @@ impl World {
             sunlit: Vec::new(),
             clearance: Vec::new(),
             chairs: Vec::new(),
+            lamp_light: Vec::new(),
         }
     }
 
     #[inline]
     pub fn index(&self, x: f64, y: f64) -> Option<usize> {
-        let gx = ((x - self.x0) / CELL).floor();
-        let gy = ((y - self.y0) / CELL).floor();
-        if gx < 0.0 || gy < 0.0 || gx >= self.nx as f64 || gy >= self.ny as f64 {
+        let gx = (x - self.x0) / CELL;
+        let gy = (y - self.y0) / CELL;
+        // Checked before truncating, so `as usize` is floor here (and no libm call).
+        if !(gx >= 0.0 && gy >= 0.0 && gx < self.nx as f64 && gy < self.ny as f64) {
             None
         } else {
             Some(gy as usize * self.nx + gx as usize)
@@ -240,6 +255,18 @@ impl World {
         self.place_windows();
         self.furnish(keep_free);
         self.place_lamps();
+        self.lamp_light = (0..self.cells.len())
+            .map(|i| {
+                let c = self.cells[i];
+                match (c.kind, self.rooms.get(c.room as usize)) {
+                    (Kind::Free | Kind::Furniture, Some(room)) => {
+                        let (x, y) = self.center(i);
+                        [0.0, f64::from(CEILING) / 2.0, f64::from(CEILING)].map(|z| lamp_sum(&room.lamps, x, y, z))
+                    }
+                    _ => [0.0; 3],
+                }
+            })
+            .collect();
         let windows = (0..self.cells.len()).filter(|&i| self.cells[i].kind == Kind::Window);
         let cells = &self.cells;
         let d = self.bfs(windows, |n| matches!(cells[n].kind, Kind::Free | Kind::Furniture), 9.0);
