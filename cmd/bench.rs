@@ -3,10 +3,15 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use indicatif::ProgressBar;
-use omniloc::descriptor::{cnn::tiny_network, CnnParams, DescriptorConfig, DescriptorKind, Describer, GistParams, HogParams};
+use omniloc::descriptor::{
+    cnn::tiny_network, CnnParams, Describer, DescriptorConfig, DescriptorKind, GistParams,
+    HogParams,
+};
 use omniloc::eval::nearest_neighbour_quality;
 use omniloc::image::{decode_rgb, Unwarper};
+use omniloc::ingest::{ingest, IngestParams};
 use omniloc::log::DescriptorRecord;
+use omniloc::sim::{simulate, Condition, SimParams};
 use omniloc::Log;
 use rayon::prelude::*;
 
@@ -29,6 +34,10 @@ pub struct Args {
     /// Also rank a grid of HOG and gist parameters by quality (how the defaults were chosen).
     #[arg(long)]
     sweep: bool,
+    /// Instead of --train/--test, render a fresh set of the built-in lab at 640x480: a cloudy
+    /// training tour of N frames and cloudy, night and sunny test tours of N/4 frames on other paths.
+    #[arg(long, value_name = "N")]
+    render: Option<usize>,
     /// Images timed per stage.
     #[arg(long, default_value_t = 24)]
     images: usize,
@@ -36,7 +45,47 @@ pub struct Args {
     params: DescriptorArgs,
 }
 
-pub fn run(a: Args) -> Result<()> {
+/// Renders and ingests one sequence of the built-in lab into `dir`.
+fn rendered(
+    dir: &Path,
+    name: &str,
+    condition: Condition,
+    seed: u64,
+    path_seed: u64,
+    frames: usize,
+) -> Result<PathBuf> {
+    let params = SimParams {
+        condition,
+        seed,
+        path_seed,
+        frames: Some(frames.max(2)),
+        ..SimParams::default()
+    }
+    .check()?;
+    let folder = dir.join(name);
+    let bar = crate::progress::bar(name);
+    simulate(&params, &folder, &bar)?;
+    bar.finish_and_clear();
+    let log = dir.join(format!("{name}.mcap"));
+    ingest(
+        &[folder],
+        &log,
+        &IngestParams::default(),
+        &ProgressBar::hidden(),
+    )?;
+    Ok(log)
+}
+
+pub fn run(mut a: Args) -> Result<()> {
+    let sets = tempfile::tempdir()?;
+    if let Some(n) = a.render {
+        a.train = rendered(sets.path(), "train-cloudy", Condition::Cloudy, 1, 0, n)?;
+        a.test = vec![
+            rendered(sets.path(), "test-cloudy", Condition::Cloudy, 2, 1, n / 4)?,
+            rendered(sets.path(), "test-night", Condition::Night, 3, 2, n / 4)?,
+            rendered(sets.path(), "test-sunny", Condition::Sunny, 4, 3, n / 4)?,
+        ];
+    }
     // Without a user model, time and rank the tiny built-in network: the same tract path, small weights.
     let temp = tempfile::tempdir()?;
     let (model, layer) = match (&a.params.model, &a.params.layer) {
@@ -47,13 +96,31 @@ pub fn run(a: Args) -> Result<()> {
             (path, "fc7".to_string())
         }
     };
-    let cnn = DescriptorKind::Cnn(CnnParams { model: model.display().to_string(), layer, ..CnnParams::new("", "") });
+    let cnn = DescriptorKind::Cnn(CnnParams {
+        model: model.display().to_string(),
+        layer,
+        ..CnnParams::new("", "")
+    });
     let panorama = a.params.panorama();
     let defaults = vec![
-        DescriptorConfig::new(panorama, DescriptorKind::Hog(HogParams { cells: a.params.hog_cells, bins: a.params.hog_bins, normalise_cells: a.params.hog_cell_norm, prefilter_radius: a.params.hog_prefilter })),
         DescriptorConfig::new(
             panorama,
-            DescriptorKind::Gist(GistParams { orientations: a.params.gist_orientations, scales: a.params.gist_scales, blocks: a.params.gist_blocks, frequency: a.params.gist_frequency, prefilter_radius: a.params.gist_prefilter }),
+            DescriptorKind::Hog(HogParams {
+                cells: a.params.hog_cells,
+                bins: a.params.hog_bins,
+                normalise_cells: a.params.hog_cell_norm,
+                prefilter_radius: a.params.hog_prefilter,
+            }),
+        ),
+        DescriptorConfig::new(
+            panorama,
+            DescriptorKind::Gist(GistParams {
+                orientations: a.params.gist_orientations,
+                scales: a.params.gist_scales,
+                blocks: a.params.gist_blocks,
+                frequency: a.params.gist_frequency,
+                prefilter_radius: a.params.gist_prefilter,
+            }),
         ),
         DescriptorConfig::new(panorama, cnn),
     ];
@@ -67,7 +134,15 @@ pub fn run(a: Args) -> Result<()> {
                 for bins in [8, 16, 32] {
                     for normalise_cells in [false, true] {
                         for prefilter_radius in [0, 6] {
-                            configs.push(DescriptorConfig::new(panorama, DescriptorKind::Hog(HogParams { cells, bins, normalise_cells, prefilter_radius })));
+                            configs.push(DescriptorConfig::new(
+                                panorama,
+                                DescriptorKind::Hog(HogParams {
+                                    cells,
+                                    bins,
+                                    normalise_cells,
+                                    prefilter_radius,
+                                }),
+                            ));
                         }
                     }
                 }
@@ -76,7 +151,16 @@ pub fn run(a: Args) -> Result<()> {
                 for scales in [1, 2, 3] {
                     for blocks in [4, 8, 16] {
                         for prefilter_radius in [0, 6] {
-                            configs.push(DescriptorConfig::new(panorama, DescriptorKind::Gist(GistParams { orientations, scales, blocks, frequency: 0.18, prefilter_radius })));
+                            configs.push(DescriptorConfig::new(
+                                panorama,
+                                DescriptorKind::Gist(GistParams {
+                                    orientations,
+                                    scales,
+                                    blocks,
+                                    frequency: 0.18,
+                                    prefilter_radius,
+                                }),
+                            ));
                         }
                     }
                 }
@@ -89,9 +173,25 @@ pub fn run(a: Args) -> Result<()> {
 
 fn params_text(c: &DescriptorConfig) -> String {
     match &c.descriptor {
-        DescriptorKind::Hog(p) => format!("k1={} b={}{} lcn={}", p.cells, p.bins, if p.normalise_cells { " cellnorm" } else { "" }, p.prefilter_radius),
-        DescriptorKind::Gist(p) => format!("m1={} m2={} k2={} lcn={}", p.orientations, p.scales, p.blocks, p.prefilter_radius),
-        DescriptorKind::Cnn(p) => format!("{} @ {}", Path::new(&p.model).file_name().and_then(|n| n.to_str()).unwrap_or(""), p.layer),
+        DescriptorKind::Hog(p) => format!(
+            "k1={} b={}{} lcn={}",
+            p.cells,
+            p.bins,
+            if p.normalise_cells { " cellnorm" } else { "" },
+            p.prefilter_radius
+        ),
+        DescriptorKind::Gist(p) => format!(
+            "m1={} m2={} k2={} lcn={}",
+            p.orientations, p.scales, p.blocks, p.prefilter_radius
+        ),
+        DescriptorKind::Cnn(p) => format!(
+            "{} @ {}",
+            Path::new(&p.model)
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or(""),
+            p.layer
+        ),
     }
 }
 
@@ -113,10 +213,23 @@ fn time_per_image<T: Sync>(items: &[T], parallel: bool, f: impl Fn(&T) + Sync) -
 fn speed(train: &Path, images: usize, configs: &[DescriptorConfig]) -> Result<()> {
     let log = Log::open(train)?;
     let info = log.info()?.clone();
-    let jpegs: Vec<Vec<u8>> = log.frames()?.take(images.max(1)).map(|f| f.map(|f| f.jpeg)).collect::<Result<_, _>>()?;
-    let decoded: Vec<_> = jpegs.iter().map(|j| decode_rgb(j)).collect::<Result<_, _>>().map_err(anyhow::Error::msg)?;
-    let unwarper = Unwarper::new(&info.calibration, configs[0].panorama).map_err(anyhow::Error::msg)?;
-    let panoramas: Vec<_> = decoded.iter().map(|d| unwarper.unwarp(d)).collect::<Result<_, _>>().map_err(anyhow::Error::msg)?;
+    let jpegs: Vec<Vec<u8>> = log
+        .frames()?
+        .take(images.max(1))
+        .map(|f| f.map(|f| f.jpeg))
+        .collect::<Result<_, _>>()?;
+    let decoded: Vec<_> = jpegs
+        .iter()
+        .map(|j| decode_rgb(j))
+        .collect::<Result<_, _>>()
+        .map_err(anyhow::Error::msg)?;
+    let unwarper =
+        Unwarper::new(&info.calibration, configs[0].panorama).map_err(anyhow::Error::msg)?;
+    let panoramas: Vec<_> = decoded
+        .iter()
+        .map(|d| unwarper.unwarp(d))
+        .collect::<Result<_, _>>()
+        .map_err(anyhow::Error::msg)?;
     let threads = rayon::current_num_threads();
     println!(
         "speed: {} images of {}x{} from {}, panorama {}x{}, {} threads ({} cores)",
@@ -127,13 +240,24 @@ fn speed(train: &Path, images: usize, configs: &[DescriptorConfig]) -> Result<()
         unwarper.size().rows,
         unwarper.size().columns,
         threads,
-        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
     );
-    println!("{:<28} {:>14} {:>14} {:>10} {:>12}", "stage", "ms/img 1 thr", "ms/img all", "speed-up", "x decode");
+    println!(
+        "{:<28} {:>14} {:>14} {:>10} {:>12}",
+        "stage", "ms/img 1 thr", "ms/img all", "speed-up", "x decode"
+    );
     let decode_1 = time_per_image(&jpegs, false, |j| {
         let _ = decode_rgb(j);
     });
-    let row = |name: String, one: f64, all: f64| println!("{name:<28} {one:>14.3} {all:>14.3} {:>9.2}x {:>11.2}x", one / all, one / decode_1);
+    let row = |name: String, one: f64, all: f64| {
+        println!(
+            "{name:<28} {one:>14.3} {all:>14.3} {:>9.2}x {:>11.2}x",
+            one / all,
+            one / decode_1
+        )
+    };
     let decode_all = time_per_image(&jpegs, true, |j| {
         let _ = decode_rgb(j);
     });
@@ -146,14 +270,20 @@ fn speed(train: &Path, images: usize, configs: &[DescriptorConfig]) -> Result<()
     });
     row("unwarp".into(), u1, ua);
     for c in configs {
-        let d = c.build().with_context(|| format!("building {}", c.name()))?;
+        let d = c
+            .build()
+            .with_context(|| format!("building {}", c.name()))?;
         let one = time_per_image(&panoramas, false, |p| {
             let _ = d.describe(p);
         });
         let all = time_per_image(&panoramas, true, |p| {
             let _ = d.describe(p);
         });
-        row(format!("{} {} ({})", c.name(), params_text(c), d.len()), one, all);
+        row(
+            format!("{} {} ({})", c.name(), params_text(c), d.len()),
+            one,
+            all,
+        );
     }
     Ok(())
 }
@@ -164,15 +294,30 @@ fn describe_all(path: &Path, config: &DescriptorConfig) -> Result<Vec<Descriptor
     let describer = Describer::new(config, &info, path)?;
     let mut out = Vec::new();
     describer.for_each(&log, &ProgressBar::hidden(), |f, _, values| {
-        out.push(DescriptorRecord { timestamp: f.time.into(), image_name: f.image_name, room: f.room, pose: f.pose, values });
+        out.push(DescriptorRecord {
+            timestamp: f.time.into(),
+            image_name: f.image_name,
+            room: f.room,
+            pose: f.pose,
+            values,
+        });
         Ok(())
     })?;
     Ok(out)
 }
 
 fn quality(train: &Path, tests: &[PathBuf], configs: &[DescriptorConfig]) -> Result<()> {
-    let label = |p: &Path| p.file_stem().and_then(|s| s.to_str()).unwrap_or("?").to_string();
-    println!("\nnearest-neighbour quality: train {} ({} test logs); room hit % / mean error cm", label(train), tests.len());
+    let label = |p: &Path| {
+        p.file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("?")
+            .to_string()
+    };
+    println!(
+        "\nnearest-neighbour quality: train {} ({} test logs); room hit % / mean error cm",
+        label(train),
+        tests.len()
+    );
     print!("{:<36}", "descriptor");
     for t in tests {
         print!(" {:>22}", label(t));
@@ -185,7 +330,11 @@ fn quality(train: &Path, tests: &[PathBuf], configs: &[DescriptorConfig]) -> Res
         let mut line = format!("{:<36}", format!("{} {}", c.name(), params_text(c)));
         for t in tests {
             let q = nearest_neighbour_quality(&map, &describe_all(t, c)?);
-            line.push_str(&format!(" {:>12.1}% {:>7.0}cm", q.room_hit_ratio * 100.0, q.mean_error_cm));
+            line.push_str(&format!(
+                " {:>12.1}% {:>7.0}cm",
+                q.room_hit_ratio * 100.0,
+                q.mean_error_cm
+            ));
         }
         bar.inc(1);
         bar.suspend(|| println!("{line}"));

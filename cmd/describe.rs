@@ -1,7 +1,10 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use omniloc::descriptor::{describe_log, CnnParams, DescribeOutputs, DescriptorConfig, DescriptorKind, GistParams, HogParams};
+use omniloc::descriptor::{
+    describe_log, CnnParams, DescribeOutputs, DescriptorConfig, DescriptorKind, GistParams,
+    HogParams,
+};
 use omniloc::image::PanoramaSize;
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -68,17 +71,31 @@ pub struct DescriptorArgs {
 }
 
 fn floats(s: &str, what: &str) -> Result<Vec<f32>> {
-    s.split(',').map(|v| v.trim().parse::<f32>().map_err(|_| anyhow::anyhow!("--{what}: {v:?} is not a number"))).collect()
+    s.split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f32>()
+                .map_err(|_| anyhow::anyhow!("--{what}: {v:?} is not a number"))
+        })
+        .collect()
 }
 
 impl DescriptorArgs {
     pub fn panorama(&self) -> PanoramaSize {
-        PanoramaSize { rows: self.rows, columns: self.columns }
+        PanoramaSize {
+            rows: self.rows,
+            columns: self.columns,
+        }
     }
 
     pub fn config(&self, which: Which) -> Result<DescriptorConfig> {
         let kind = match which {
-            Which::Hog => DescriptorKind::Hog(HogParams { cells: self.hog_cells, bins: self.hog_bins, normalise_cells: self.hog_cell_norm, prefilter_radius: self.hog_prefilter }),
+            Which::Hog => DescriptorKind::Hog(HogParams {
+                cells: self.hog_cells,
+                bins: self.hog_bins,
+                normalise_cells: self.hog_cell_norm,
+                prefilter_radius: self.hog_prefilter,
+            }),
             Which::Gist => DescriptorKind::Gist(GistParams {
                 orientations: self.gist_orientations,
                 scales: self.gist_scales,
@@ -94,10 +111,20 @@ impl DescriptorArgs {
                     .input_size
                     .split_once('x')
                     .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
-                    .ok_or_else(|| anyhow::anyhow!("--input-size {:?}: expected WIDTHxHEIGHT", self.input_size))?;
+                    .ok_or_else(|| {
+                        anyhow::anyhow!("--input-size {:?}: expected WIDTHxHEIGHT", self.input_size)
+                    })?;
                 let mean = floats(&self.mean, "mean")?;
                 let std = floats(&self.std, "std")?;
-                DescriptorKind::Cnn(CnnParams { model: model.display().to_string(), layer: layer.clone(), input_width: w, input_height: h, channels: mean.len(), mean, std })
+                DescriptorKind::Cnn(CnnParams {
+                    model: model.display().to_string(),
+                    layer: layer.clone(),
+                    input_width: w,
+                    input_height: h,
+                    channels: mean.len(),
+                    mean,
+                    std,
+                })
             }
         };
         Ok(DescriptorConfig::new(self.panorama(), kind))
@@ -108,8 +135,8 @@ impl DescriptorArgs {
 pub struct Args {
     /// An image log written by `omniloc ingest`.
     log: PathBuf,
-    /// Which descriptor.
-    #[arg(long, value_enum, default_value = "hog")]
+    /// Which descriptor. gist is the default: it held up best across illumination in `omniloc bench`.
+    #[arg(long, value_enum, default_value = "gist")]
     descriptor: Which,
     #[command(flatten)]
     params: DescriptorArgs,
@@ -130,7 +157,11 @@ pub fn run(a: Args) -> Result<()> {
     }
     let config = a.params.config(a.descriptor)?;
     let bar = crate::progress::bar("describe");
-    let outputs = DescribeOutputs { mcap: a.output.clone(), npy_prefix: a.npy.clone(), rrd: a.rrd.clone() };
+    let outputs = DescribeOutputs {
+        mcap: a.output.clone(),
+        npy_prefix: a.npy.clone(),
+        rrd: a.rrd.clone(),
+    };
     let report = describe_log(&a.log, &config, &outputs, &bar)?;
     bar.finish_and_clear();
     println!(

@@ -53,7 +53,11 @@ pub struct Args {
 
 fn pair(s: &str) -> Result<(f64, f64), String> {
     let (a, b) = s.split_once(',').ok_or("expected two numbers, \"A,B\"")?;
-    let num = |v: &str| v.trim().parse::<f64>().map_err(|_| format!("{v:?} is not a number"));
+    let num = |v: &str| {
+        v.trim()
+            .parse::<f64>()
+            .map_err(|_| format!("{v:?} is not a number"))
+    };
     Ok((num(a)?, num(b)?))
 }
 

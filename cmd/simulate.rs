@@ -52,8 +52,21 @@ pub fn run(a: Args) -> Result<()> {
         .size
         .split_once('x')
         .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
-        .ok_or_else(|| anyhow::anyhow!("--size {:?}: expected WIDTHxHEIGHT, e.g. 640x480", a.size))?;
-    let params = SimParams { lab, condition: a.condition, seed: a.seed, path_seed: a.path_seed, frames: a.frames, width, height, jpeg_quality: a.quality, force: a.force }.check()?;
+        .ok_or_else(|| {
+            anyhow::anyhow!("--size {:?}: expected WIDTHxHEIGHT, e.g. 640x480", a.size)
+        })?;
+    let params = SimParams {
+        lab,
+        condition: a.condition,
+        seed: a.seed,
+        path_seed: a.path_seed,
+        frames: a.frames,
+        width,
+        height,
+        jpeg_quality: a.quality,
+        force: a.force,
+    }
+    .check()?;
     let bar = crate::progress::bar("render");
     let report = simulate(&params, &a.output, &bar)?;
     bar.finish_and_clear();

@@ -19,16 +19,29 @@ pub enum ColdError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: image name {name:?} does not parse as t<sec>.<usec>_x<m>_y<m>_a<rad>.jpeg: {why}")]
-    BadName { path: PathBuf, name: String, why: String },
+    #[error(
+        "{path}: image name {name:?} does not parse as t<sec>.<usec>_x<m>_y<m>_a<rad>.jpeg: {why}"
+    )]
+    BadName {
+        path: PathBuf,
+        name: String,
+        why: String,
+    },
     #[error("{path}:{line}: {why}")]
-    BadLine { path: PathBuf, line: usize, why: String },
+    BadLine {
+        path: PathBuf,
+        line: usize,
+        why: String,
+    },
     #[error("{path}: {why}")]
     BadFile { path: PathBuf, why: String },
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ColdError + '_ {
-    move |source| ColdError::Io { path: path.to_path_buf(), source }
+    move |source| ColdError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// A planar pose in metres and radians, in the lab's map frame.
@@ -54,7 +67,10 @@ pub struct ColdTime {
 
 impl ColdTime {
     pub fn from_nanos(ns: u64) -> Self {
-        Self { sec: ns / 1_000_000_000, usec: ((ns % 1_000_000_000) / 1000) as u32 }
+        Self {
+            sec: ns / 1_000_000_000,
+            usec: ((ns % 1_000_000_000) / 1000) as u32,
+        }
     }
     pub fn nanos(&self) -> u64 {
         self.sec * 1_000_000_000 + u64::from(self.usec) * 1000
@@ -91,14 +107,20 @@ impl ImageName {
         let (x, rest) = rest.split_once("_y").ok_or("no '_y' field")?;
         let (y, a) = rest.split_once("_a").ok_or("no '_a' field")?;
         let (sec, usec) = t.split_once('.').ok_or("the timestamp has no '.'")?;
-        let sec: u64 = sec.parse().map_err(|_| format!("seconds {sec:?} are not a whole number"))?;
+        let sec: u64 = sec
+            .parse()
+            .map_err(|_| format!("seconds {sec:?} are not a whole number"))?;
         if usec.is_empty() || usec.len() > 6 || !usec.bytes().all(|b| b.is_ascii_digit()) {
             return Err(format!("microseconds {usec:?} are not 1 to 6 digits"));
         }
         // "5" after the dot means 500000 us, as a decimal fraction.
-        let usec: u32 = format!("{usec:0<6}").parse().map_err(|_| "bad microseconds".to_string())?;
+        let usec: u32 = format!("{usec:0<6}")
+            .parse()
+            .map_err(|_| "bad microseconds".to_string())?;
         let num = |what: &str, s: &str| -> Result<f64, String> {
-            let v: f64 = s.parse().map_err(|_| format!("{what} {s:?} is not a number"))?;
+            let v: f64 = s
+                .parse()
+                .map_err(|_| format!("{what} {s:?} is not a number"))?;
             if v.is_finite() {
                 Ok(v)
             } else {
@@ -107,7 +129,11 @@ impl ImageName {
         };
         Ok(Self {
             time: ColdTime { sec, usec },
-            pose: Pose2 { x: num("x", x)?, y: num("y", y)?, heading: num("heading", a)? },
+            pose: Pose2 {
+                x: num("x", x)?,
+                y: num("y", y)?,
+                heading: num("heading", a)?,
+            },
         })
     }
 
@@ -150,17 +176,27 @@ pub fn read_places(path: &Path) -> Result<Vec<Place>, ColdError> {
             line: i + 1,
             why: format!("image name {name:?}: {why}"),
         })?;
-        places.push(Place { name: name.to_string(), image, room: room.to_string() });
+        places.push(Place {
+            name: name.to_string(),
+            image,
+            room: room.to_string(),
+        });
     }
     if places.is_empty() {
-        return Err(ColdError::BadFile { path: path.into(), why: "no labelled images".into() });
+        return Err(ColdError::BadFile {
+            path: path.into(),
+            why: "no labelled images".into(),
+        });
     }
     Ok(places)
 }
 
 /// Writes `places.lst` in COLD's form.
 pub fn format_places(places: &[(String, String)]) -> String {
-    places.iter().map(|(name, room)| format!("{name} {room}\n")).collect()
+    places
+        .iter()
+        .map(|(name, room)| format!("{name} {room}\n"))
+        .collect()
 }
 
 /// One odometry sample of `odom.tdf`.
@@ -180,22 +216,43 @@ pub fn read_odometry(path: &Path) -> Result<Vec<OdometrySample>, ColdError> {
         if fields.is_empty() {
             continue;
         }
-        let bad = |why: String| ColdError::BadLine { path: path.into(), line: i + 1, why };
+        let bad = |why: String| ColdError::BadLine {
+            path: path.into(),
+            line: i + 1,
+            why,
+        };
         if fields.len() < 12 {
-            return Err(bad(format!("expected at least 12 fields, found {}", fields.len())));
+            return Err(bad(format!(
+                "expected at least 12 fields, found {}",
+                fields.len()
+            )));
         }
-        let int = |k: usize| fields[k].parse::<u64>().map_err(|_| bad(format!("field {k} {:?} is not a whole number", fields[k])));
+        let int = |k: usize| {
+            fields[k]
+                .parse::<u64>()
+                .map_err(|_| bad(format!("field {k} {:?} is not a whole number", fields[k])))
+        };
         let num = |k: usize| match fields[k].parse::<f64>() {
             Ok(v) if v.is_finite() => Ok(v),
-            _ => Err(bad(format!("field {k} {:?} is not a finite number", fields[k]))),
+            _ => Err(bad(format!(
+                "field {k} {:?} is not a finite number",
+                fields[k]
+            ))),
         };
         let usec = int(4)?;
         if usec >= 1_000_000 {
             return Err(bad(format!("microseconds {usec} are 1000000 or more")));
         }
         samples.push(OdometrySample {
-            time: ColdTime { sec: int(3)?, usec: usec as u32 },
-            pose: Pose2 { x: num(8)?, y: num(9)?, heading: num(11)? },
+            time: ColdTime {
+                sec: int(3)?,
+                usec: usec as u32,
+            },
+            pose: Pose2 {
+                x: num(8)?,
+                y: num(9)?,
+                heading: num(11)?,
+            },
         });
     }
     Ok(samples)
@@ -267,12 +324,21 @@ impl Calibration {
 
     /// Checks that the ring lies inside the image; names what is wrong.
     pub fn validate(&self) -> Result<(), String> {
-        let finite = [self.center_x, self.center_y, self.inner_radius, self.outer_radius, self.first_column_angle];
+        let finite = [
+            self.center_x,
+            self.center_y,
+            self.inner_radius,
+            self.outer_radius,
+            self.first_column_angle,
+        ];
         if finite.iter().any(|v| !v.is_finite()) {
             return Err("a calibration value is not a finite number".into());
         }
         if self.width == 0 || self.height == 0 {
-            return Err(format!("image size {}x{} is empty", self.width, self.height));
+            return Err(format!(
+                "image size {}x{} is empty",
+                self.width, self.height
+            ));
         }
         let (w, h) = (f64::from(self.width), f64::from(self.height));
         if !(0.0..w).contains(&self.center_x) || !(0.0..h).contains(&self.center_y) {
@@ -303,9 +369,14 @@ impl Calibration {
 
     pub fn read(path: &Path) -> Result<Self, ColdError> {
         let text = std::fs::read_to_string(path).map_err(io_err(path))?;
-        let calib: Self = serde_json::from_str(&text)
-            .map_err(|e| ColdError::BadFile { path: path.into(), why: format!("not a calibration: {e}") })?;
-        calib.validate().map_err(|why| ColdError::BadFile { path: path.into(), why })?;
+        let calib: Self = serde_json::from_str(&text).map_err(|e| ColdError::BadFile {
+            path: path.into(),
+            why: format!("not a calibration: {e}"),
+        })?;
+        calib.validate().map_err(|why| ColdError::BadFile {
+            path: path.into(),
+            why,
+        })?;
         Ok(calib)
     }
 }
@@ -337,12 +408,20 @@ impl SequenceFacts {
             .unwrap_or("")
             .to_string();
         let (sequence, condition) = match name.split_once('_') {
-            Some((seq, cond)) if seq.starts_with("seq") => {
-                (seq.to_string(), cond.trim_end_matches(|c: char| c.is_ascii_digit()).to_string())
-            }
+            Some((seq, cond)) if seq.starts_with("seq") => (
+                seq.to_string(),
+                cond.trim_end_matches(|c: char| c.is_ascii_digit())
+                    .to_string(),
+            ),
             _ => (name.to_string(), String::new()),
         };
-        Self { lab, part: String::new(), condition, sequence, source: "COLD".into() }
+        Self {
+            lab,
+            part: String::new(),
+            condition,
+            sequence,
+            source: "COLD".into(),
+        }
     }
 }
 
@@ -361,10 +440,17 @@ pub struct SequenceFolder {
 impl SequenceFolder {
     pub fn open(root: &Path) -> Result<Self, ColdError> {
         if !root.is_dir() {
-            return Err(ColdError::BadFile { path: root.into(), why: "not a folder".into() });
+            return Err(ColdError::BadFile {
+                path: root.into(),
+                why: "not a folder".into(),
+            });
         }
         let omni = root.join("omni_cam");
-        let image_dir = if omni.is_dir() { omni } else { root.to_path_buf() };
+        let image_dir = if omni.is_dir() {
+            omni
+        } else {
+            root.to_path_buf()
+        };
         let places = root.join("localization").join("places.lst");
         if !places.is_file() {
             return Err(ColdError::BadFile {
@@ -409,21 +495,49 @@ mod tests {
 
     #[test]
     fn parses_a_real_name() {
-        let n = ImageName::parse("t1152291930.750647_x0.2008560_y-0.0070142_a-0.0349152.jpeg").unwrap();
-        assert_eq!(n.time, ColdTime { sec: 1152291930, usec: 750647 });
-        assert_eq!(n.pose, Pose2 { x: 0.2008560, y: -0.0070142, heading: -0.0349152 });
+        let n =
+            ImageName::parse("t1152291930.750647_x0.2008560_y-0.0070142_a-0.0349152.jpeg").unwrap();
+        assert_eq!(
+            n.time,
+            ColdTime {
+                sec: 1152291930,
+                usec: 750647
+            }
+        );
+        assert_eq!(
+            n.pose,
+            Pose2 {
+                x: 0.2008560,
+                y: -0.0070142,
+                heading: -0.0349152
+            }
+        );
     }
 
     #[test]
     fn rejects_bad_names() {
-        for bad in ["x.jpeg", "t1.5_x1_y2.jpeg", "t1.5_x1_y2_anan.jpeg", "t1.5_xinf_y2_a0.jpeg", "t1.5_x1_y2_a0.png", "t1.1234567_x1_y2_a0.jpeg"] {
+        for bad in [
+            "x.jpeg",
+            "t1.5_x1_y2.jpeg",
+            "t1.5_x1_y2_anan.jpeg",
+            "t1.5_xinf_y2_a0.jpeg",
+            "t1.5_x1_y2_a0.png",
+            "t1.1234567_x1_y2_a0.jpeg",
+        ] {
             assert!(ImageName::parse(bad).is_err(), "{bad} parsed");
         }
     }
 
     #[test]
     fn name_format_round_trips() {
-        let n = ImageName { time: ColdTime { sec: 12, usec: 5 }, pose: Pose2 { x: -1.5, y: 2.25, heading: 0.125 } };
+        let n = ImageName {
+            time: ColdTime { sec: 12, usec: 5 },
+            pose: Pose2 {
+                x: -1.5,
+                y: 2.25,
+                heading: 0.125,
+            },
+        };
         assert_eq!(n.format(), "t12.000005_x-1.500000_y2.250000_a0.125000.jpeg");
         assert_eq!(ImageName::parse(&n.format()).unwrap(), n);
     }
@@ -431,7 +545,10 @@ mod tests {
     #[test]
     fn guesses_facts_from_folder_names() {
         let f = SequenceFacts::guess(Path::new("/data/freiburg/seq2_cloudy1"));
-        assert_eq!((f.lab.as_str(), f.sequence.as_str(), f.condition.as_str()), ("freiburg", "seq2", "cloudy"));
+        assert_eq!(
+            (f.lab.as_str(), f.sequence.as_str(), f.condition.as_str()),
+            ("freiburg", "seq2", "cloudy")
+        );
     }
 
     #[test]

@@ -21,7 +21,12 @@ pub fn nearest(train: &[DescriptorRecord], query: &[f32]) -> Option<usize> {
         if t.values.len() != query.len() {
             continue;
         }
-        let d: f32 = t.values.iter().zip(query).map(|(a, b)| (a - b) * (a - b)).sum();
+        let d: f32 = t
+            .values
+            .iter()
+            .zip(query)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum();
         if d < best_d {
             best_d = d;
             best = Some(i);
@@ -31,13 +36,19 @@ pub fn nearest(train: &[DescriptorRecord], query: &[f32]) -> Option<usize> {
 }
 
 /// Global nearest neighbour over the whole training set: the simplest baseline of the method.
-pub fn nearest_neighbour_quality(train: &[DescriptorRecord], test: &[DescriptorRecord]) -> NearestNeighbourQuality {
+pub fn nearest_neighbour_quality(
+    train: &[DescriptorRecord],
+    test: &[DescriptorRecord],
+) -> NearestNeighbourQuality {
     use rayon::prelude::*;
     let results: Vec<(bool, f64)> = test
         .par_iter()
         .filter_map(|q| {
             let i = nearest(train, &q.values)?;
-            Some((train[i].room == q.room, train[i].pose.distance(&q.pose) * 100.0))
+            Some((
+                train[i].room == q.room,
+                train[i].pose.distance(&q.pose) * 100.0,
+            ))
         })
         .collect();
     let n = results.len();
@@ -47,7 +58,11 @@ pub fn nearest_neighbour_quality(train: &[DescriptorRecord], test: &[DescriptorR
     NearestNeighbourQuality {
         images: n,
         room_hit_ratio: if n == 0 { 0.0 } else { hits as f64 / n as f64 },
-        mean_error_cm: if n == 0 { 0.0 } else { errors.iter().sum::<f64>() / n as f64 },
+        mean_error_cm: if n == 0 {
+            0.0
+        } else {
+            errors.iter().sum::<f64>() / n as f64
+        },
         median_error_cm: errors.get(n / 2).copied().unwrap_or(0.0),
     }
 }
@@ -59,7 +74,17 @@ mod tests {
     use crate::log::JsonTime;
 
     fn rec(room: &str, x: f64, v: [f32; 2]) -> DescriptorRecord {
-        DescriptorRecord { timestamp: JsonTime { sec: 0, nsec: 0 }, image_name: String::new(), room: room.into(), pose: Pose2 { x, y: 0.0, heading: 0.0 }, values: v.to_vec() }
+        DescriptorRecord {
+            timestamp: JsonTime { sec: 0, nsec: 0 },
+            image_name: String::new(),
+            room: room.into(),
+            pose: Pose2 {
+                x,
+                y: 0.0,
+                heading: 0.0,
+            },
+            values: v.to_vec(),
+        }
     }
 
     #[test]

@@ -6,7 +6,9 @@ use std::time::Instant;
 
 use indicatif::ProgressBar;
 
-use crate::cold::{self, Calibration, ColdError, ImageName, OdometrySample, SequenceFacts, SequenceFolder};
+use crate::cold::{
+    self, Calibration, ColdError, ImageName, OdometrySample, SequenceFacts, SequenceFolder,
+};
 use crate::image::check_jpeg;
 use crate::log::{LogError, LogInfo, LogWriter, FORMAT_VERSION};
 
@@ -45,17 +47,29 @@ pub struct IngestParams {
 
 impl Default for IngestParams {
     fn default() -> Self {
-        Self { calibration: None, lab: None, part: None, condition: None, skip_bad: false, match_tolerance_s: 0.05, decode_check: false }
+        Self {
+            calibration: None,
+            lab: None,
+            part: None,
+            condition: None,
+            skip_bad: false,
+            match_tolerance_s: 0.05,
+            decode_check: false,
+        }
     }
 }
 
 impl IngestParams {
     pub fn check(self) -> Result<Self, IngestError> {
         if !(self.match_tolerance_s >= 0.0 && self.match_tolerance_s < 10.0) {
-            return Err(IngestError::Params(format!("match tolerance {} s must be in [0, 10)", self.match_tolerance_s)));
+            return Err(IngestError::Params(format!(
+                "match tolerance {} s must be in [0, 10)",
+                self.match_tolerance_s
+            )));
         }
         if let Some(c) = self.calibration.filter(|c| c.width != 0) {
-            c.validate().map_err(|why| IngestError::Params(format!("calibration: {why}")))?;
+            c.validate()
+                .map_err(|why| IngestError::Params(format!("calibration: {why}")))?;
         }
         Ok(self)
     }
@@ -86,22 +100,41 @@ struct PlannedFrame {
 }
 
 /// Matches images to labels: by name first, else the nearest label in time within the tolerance.
-fn plan_folder(folder: &SequenceFolder, params: &IngestParams, skipped: &mut Vec<(PathBuf, String)>) -> Result<Vec<PlannedFrame>, IngestError> {
+fn plan_folder(
+    folder: &SequenceFolder,
+    params: &IngestParams,
+    skipped: &mut Vec<(PathBuf, String)>,
+) -> Result<Vec<PlannedFrame>, IngestError> {
     let places = cold::read_places(&folder.places)?;
-    let by_name: HashMap<&str, &cold::Place> = places.iter().map(|p| (p.name.as_str(), p)).collect();
-    let mut by_time: Vec<(f64, &cold::Place)> = places.iter().map(|p| (p.image.time.seconds(), p)).collect();
+    let by_name: HashMap<&str, &cold::Place> =
+        places.iter().map(|p| (p.name.as_str(), p)).collect();
+    let mut by_time: Vec<(f64, &cold::Place)> =
+        places.iter().map(|p| (p.image.time.seconds(), p)).collect();
     by_time.sort_by(|a, b| a.0.total_cmp(&b.0));
     let files = folder.image_files()?;
     if files.is_empty() {
-        return Err(IngestError::Folder { path: folder.image_dir.clone(), why: "no JPEG images (*.jpeg) in this folder".into() });
+        return Err(IngestError::Folder {
+            path: folder.image_dir.clone(),
+            why: "no JPEG images (*.jpeg) in this folder".into(),
+        });
     }
     let mut planned = Vec::with_capacity(files.len());
     let mut used = vec![false; places.len()];
-    let index_of: HashMap<*const cold::Place, usize> = places.iter().enumerate().map(|(i, p)| (p as *const _, i)).collect();
+    let index_of: HashMap<*const cold::Place, usize> = places
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p as *const _, i))
+        .collect();
     for path in files {
-        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string();
+        let name = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("")
+            .to_string();
         let outcome = (|| {
-            let image = ImageName::parse(&name).map_err(|why| format!("image name does not parse as t<sec>.<usec>_x<m>_y<m>_a<rad>.jpeg: {why}"))?;
+            let image = ImageName::parse(&name).map_err(|why| {
+                format!("image name does not parse as t<sec>.<usec>_x<m>_y<m>_a<rad>.jpeg: {why}")
+            })?;
             let place = match by_name.get(name.as_str()) {
                 Some(p) => *p,
                 None => {
@@ -129,19 +162,37 @@ fn plan_folder(folder: &SequenceFolder, params: &IngestParams, skipped: &mut Vec
         match outcome {
             Ok((image, place)) => {
                 used[index_of[&(place as *const _)]] = true;
-                planned.push(PlannedFrame { path, name, image, room: place.room.clone() });
+                planned.push(PlannedFrame {
+                    path,
+                    name,
+                    image,
+                    room: place.room.clone(),
+                });
             }
             Err(why) if params.skip_bad => skipped.push((path, why)),
             Err(why) => return Err(IngestError::BadImage { path, why }),
         }
     }
-    let unused: Vec<&str> = places.iter().zip(&used).filter(|(_, u)| !**u).map(|(p, _)| p.name.as_str()).collect();
+    let unused: Vec<&str> = places
+        .iter()
+        .zip(&used)
+        .filter(|(_, u)| !**u)
+        .map(|(p, _)| p.name.as_str())
+        .collect();
     if !unused.is_empty() {
-        let why = format!("lists {} image(s) not in {} (first: {})", unused.len(), folder.image_dir.display(), unused[0]);
+        let why = format!(
+            "lists {} image(s) not in {} (first: {})",
+            unused.len(),
+            folder.image_dir.display(),
+            unused[0]
+        );
         if params.skip_bad {
             skipped.push((folder.places.clone(), why));
         } else {
-            return Err(IngestError::Folder { path: folder.places.clone(), why });
+            return Err(IngestError::Folder {
+                path: folder.places.clone(),
+                why,
+            });
         }
     }
     Ok(planned)
@@ -150,15 +201,26 @@ fn plan_folder(folder: &SequenceFolder, params: &IngestParams, skipped: &mut Vec
 fn read_facts(folder: &SequenceFolder) -> Result<SequenceFacts, IngestError> {
     match &folder.facts {
         Some(path) => {
-            let text = std::fs::read_to_string(path).map_err(|source| ColdError::Io { path: path.clone(), source })?;
-            serde_json::from_str(&text).map_err(|e| IngestError::Folder { path: path.clone(), why: format!("not sequence facts: {e}") })
+            let text = std::fs::read_to_string(path).map_err(|source| ColdError::Io {
+                path: path.clone(),
+                source,
+            })?;
+            serde_json::from_str(&text).map_err(|e| IngestError::Folder {
+                path: path.clone(),
+                why: format!("not sequence facts: {e}"),
+            })
         }
         None => Ok(SequenceFacts::guess(&folder.root)),
     }
 }
 
 /// Ingests the folders into one log at `output`. Nothing is left at `output` on error.
-pub fn ingest(folders: &[PathBuf], output: &Path, params: &IngestParams, progress: &ProgressBar) -> Result<IngestReport, IngestError> {
+pub fn ingest(
+    folders: &[PathBuf],
+    output: &Path,
+    params: &IngestParams,
+    progress: &ProgressBar,
+) -> Result<IngestReport, IngestError> {
     let start = Instant::now();
     if folders.is_empty() {
         return Err(IngestError::Params("no sequence folder given".into()));
@@ -198,7 +260,8 @@ pub fn ingest(folders: &[PathBuf], output: &Path, params: &IngestParams, progres
             facts = Some(read_facts(&folder)?);
         }
     }
-    let mut calibration = calibration.ok_or_else(|| IngestError::Params("no calibration".into()))?;
+    let mut calibration =
+        calibration.ok_or_else(|| IngestError::Params("no calibration".into()))?;
     let mut facts = facts.unwrap_or_default();
     if let Some(v) = &params.lab {
         facts.lab = v.clone();
@@ -210,8 +273,14 @@ pub fn ingest(folders: &[PathBuf], output: &Path, params: &IngestParams, progres
         facts.condition = v.clone();
     }
     frames.sort_by(|a, b| a.image.time.cmp(&b.image.time).then(a.name.cmp(&b.name)));
-    if let Some(w) = frames.windows(2).find(|w| w[0].image.time == w[1].image.time) {
-        return Err(IngestError::BadImage { path: w[1].path.clone(), why: format!("has the same timestamp as {}", w[0].name) });
+    if let Some(w) = frames
+        .windows(2)
+        .find(|w| w[0].image.time == w[1].image.time)
+    {
+        return Err(IngestError::BadImage {
+            path: w[1].path.clone(),
+            why: format!("has the same timestamp as {}", w[0].name),
+        });
     }
     odometry.sort_by_key(|s| s.time);
 
@@ -220,25 +289,28 @@ pub fn ingest(folders: &[PathBuf], output: &Path, params: &IngestParams, progres
     let mut odom = odometry.iter().peekable();
     for f in &frames {
         progress.inc(1);
-        let checked = std::fs::read(&f.path).map_err(|e| e.to_string()).and_then(|bytes| {
-            let info = check_jpeg(&bytes)?;
-            if calibration.width == 0 {
-                // Calibration from flags: the image size comes from the first image.
-                calibration.width = info.width;
-                calibration.height = info.height;
-                calibration.validate()?;
-            }
-            if (info.width, info.height) != (calibration.width, calibration.height) {
-                return Err(format!(
-                    "image is {}x{}, the calibration is for {}x{}",
-                    info.width, info.height, calibration.width, calibration.height
-                ));
-            }
-            if params.decode_check {
-                image::load_from_memory_with_format(&bytes, image::ImageFormat::Jpeg).map_err(|e| format!("JPEG does not decode: {e}"))?;
-            }
-            Ok(bytes)
-        });
+        let checked = std::fs::read(&f.path)
+            .map_err(|e| e.to_string())
+            .and_then(|bytes| {
+                let info = check_jpeg(&bytes)?;
+                if calibration.width == 0 {
+                    // Calibration from flags: the image size comes from the first image.
+                    calibration.width = info.width;
+                    calibration.height = info.height;
+                    calibration.validate()?;
+                }
+                if (info.width, info.height) != (calibration.width, calibration.height) {
+                    return Err(format!(
+                        "image is {}x{}, the calibration is for {}x{}",
+                        info.width, info.height, calibration.width, calibration.height
+                    ));
+                }
+                if params.decode_check {
+                    image::load_from_memory_with_format(&bytes, image::ImageFormat::Jpeg)
+                        .map_err(|e| format!("JPEG does not decode: {e}"))?;
+                }
+                Ok(bytes)
+            });
         let bytes = match checked {
             Ok(b) => b,
             Err(why) if params.skip_bad => {
@@ -246,7 +318,12 @@ pub fn ingest(folders: &[PathBuf], output: &Path, params: &IngestParams, progres
                 report.skipped.push((f.path.clone(), why));
                 continue;
             }
-            Err(why) => return Err(IngestError::BadImage { path: f.path.clone(), why }),
+            Err(why) => {
+                return Err(IngestError::BadImage {
+                    path: f.path.clone(),
+                    why,
+                })
+            }
         };
         while let Some(s) = odom.next_if(|s| s.time <= f.image.time) {
             writer.write_odometry(s)?;
@@ -261,7 +338,9 @@ pub fn ingest(folders: &[PathBuf], output: &Path, params: &IngestParams, progres
         report.odometry += 1;
     }
     if report.frames == 0 {
-        return Err(IngestError::Params("no usable image in the given folders; nothing written".into()));
+        return Err(IngestError::Params(
+            "no usable image in the given folders; nothing written".into(),
+        ));
     }
     let info = LogInfo {
         format_version: FORMAT_VERSION,

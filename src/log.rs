@@ -54,7 +54,13 @@ pub enum LogError {
     #[error("{path}: {why}")]
     Mcap { path: PathBuf, why: String },
     #[error("{path}: record {record} (topic {topic}, log time {log_time} ns): {why}")]
-    Record { path: PathBuf, record: usize, topic: String, log_time: u64, why: String },
+    Record {
+        path: PathBuf,
+        record: usize,
+        topic: String,
+        log_time: u64,
+        why: String,
+    },
     #[error("{path}: {why}")]
     Layout { path: PathBuf, why: String },
 }
@@ -100,7 +106,10 @@ pub struct JsonTime {
 
 impl From<ColdTime> for JsonTime {
     fn from(t: ColdTime) -> Self {
-        Self { sec: t.sec, nsec: t.usec * 1000 }
+        Self {
+            sec: t.sec,
+            nsec: t.usec * 1000,
+        }
     }
 }
 
@@ -128,8 +137,17 @@ fn pose_message(t: ColdTime, frame_id: &str, p: &Pose2) -> PoseInFrame {
         timestamp: Some(foxglove_time(t)),
         frame_id: frame_id.to_string(),
         pose: Some(Pose {
-            position: Some(Vector3 { x: p.x, y: p.y, z: 0.0 }),
-            orientation: Some(Quaternion { x: 0.0, y: 0.0, z: half.sin(), w: half.cos() }),
+            position: Some(Vector3 {
+                x: p.x,
+                y: p.y,
+                z: 0.0,
+            }),
+            orientation: Some(Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: half.sin(),
+                w: half.cos(),
+            }),
         }),
     }
 }
@@ -145,7 +163,11 @@ fn pose_from_message(m: &PoseInFrame) -> Option<Pose2> {
     } else if heading <= -std::f64::consts::PI {
         heading += 2.0 * std::f64::consts::PI;
     }
-    Some(Pose2 { x: pos.x, y: pos.y, heading })
+    Some(Pose2 {
+        x: pos.x,
+        y: pos.y,
+        heading,
+    })
 }
 
 fn encode<T: Encode>(m: &T) -> Vec<u8> {
@@ -177,12 +199,24 @@ impl LogWriter {
             // them) at a fraction of level 3's cost, and descriptor JSON still shrinks ~3x.
             .compression_level(1)
             .create(w)
-            .map_err(|e| LogError::Mcap { path: path.into(), why: e.to_string() })?;
-        Ok(Self { out, writer, channels: BTreeMap::new(), sequence: 0, first_time: None })
+            .map_err(|e| LogError::Mcap {
+                path: path.into(),
+                why: e.to_string(),
+            })?;
+        Ok(Self {
+            out,
+            writer,
+            channels: BTreeMap::new(),
+            sequence: 0,
+            first_time: None,
+        })
     }
 
     fn mcap_err(&self, e: mcap::McapError) -> LogError {
-        LogError::Mcap { path: self.out.dest().to_path_buf(), why: e.to_string() }
+        LogError::Mcap {
+            path: self.out.dest().to_path_buf(),
+            why: e.to_string(),
+        }
     }
 
     fn channel(
@@ -195,8 +229,14 @@ impl LogWriter {
         if let Some(&id) = self.channels.get(topic) {
             return Ok(id);
         }
-        let schema_id = self.writer.add_schema(schema.0, schema.1, schema.2).map_err(|e| self.mcap_err(e))?;
-        let id = self.writer.add_channel(schema_id, topic, encoding, metadata).map_err(|e| self.mcap_err(e))?;
+        let schema_id = self
+            .writer
+            .add_schema(schema.0, schema.1, schema.2)
+            .map_err(|e| self.mcap_err(e))?;
+        let id = self
+            .writer
+            .add_channel(schema_id, topic, encoding, metadata)
+            .map_err(|e| self.mcap_err(e))?;
         self.channels.insert(topic, id);
         Ok(id)
     }
@@ -206,23 +246,51 @@ impl LogWriter {
             path: self.out.dest().to_path_buf(),
             why: format!("no schema for {topic}"),
         })?;
-        self.channel(topic, (&schema.name, &schema.encoding, &schema.data), "protobuf", &BTreeMap::new())
+        self.channel(
+            topic,
+            (&schema.name, &schema.encoding, &schema.data),
+            "protobuf",
+            &BTreeMap::new(),
+        )
     }
 
     fn put(&mut self, channel_id: u16, log_time: u64, data: &[u8]) -> Result<(), LogError> {
         self.sequence += 1;
         self.first_time.get_or_insert(log_time);
-        let header = mcap::records::MessageHeader { channel_id, sequence: self.sequence, log_time, publish_time: log_time };
-        self.writer.write_to_known_channel(&header, data).map_err(|e| self.mcap_err(e))
+        let header = mcap::records::MessageHeader {
+            channel_id,
+            sequence: self.sequence,
+            log_time,
+            publish_time: log_time,
+        };
+        self.writer
+            .write_to_known_channel(&header, data)
+            .map_err(|e| self.mcap_err(e))
     }
 
     /// Writes one image with its pose and label, all at the image's time.
-    pub fn write_frame(&mut self, time: ColdTime, image_name: &str, jpeg: &[u8], pose: &Pose2, room: &str) -> Result<(), LogError> {
-        let label_ch = self.channel(LABEL_TOPIC, ("omniloc.PlaceLabel", "jsonschema", PLACE_LABEL_SCHEMA), "json", &BTreeMap::new())?;
+    pub fn write_frame(
+        &mut self,
+        time: ColdTime,
+        image_name: &str,
+        jpeg: &[u8],
+        pose: &Pose2,
+        room: &str,
+    ) -> Result<(), LogError> {
+        let label_ch = self.channel(
+            LABEL_TOPIC,
+            ("omniloc.PlaceLabel", "jsonschema", PLACE_LABEL_SCHEMA),
+            "json",
+            &BTreeMap::new(),
+        )?;
         let pose_ch = self.foxglove_channel::<PoseInFrame>(POSE_TOPIC)?;
         let image_ch = self.foxglove_channel::<CompressedImage>(IMAGE_TOPIC)?;
         let t = time.nanos();
-        let label = PlaceLabel { timestamp: time.into(), image_name: image_name.to_string(), room: room.to_string() };
+        let label = PlaceLabel {
+            timestamp: time.into(),
+            image_name: image_name.to_string(),
+            room: room.to_string(),
+        };
         self.put(label_ch, t, &serde_json::to_vec(&label).unwrap_or_default())?;
         self.put(pose_ch, t, &encode(&pose_message(time, "map", pose)))?;
         let image = CompressedImage {
@@ -236,34 +304,65 @@ impl LogWriter {
 
     pub fn write_odometry(&mut self, sample: &OdometrySample) -> Result<(), LogError> {
         let ch = self.foxglove_channel::<PoseInFrame>(ODOMETRY_TOPIC)?;
-        self.put(ch, sample.time.nanos(), &encode(&pose_message(sample.time, "odom", &sample.pose)))
+        self.put(
+            ch,
+            sample.time.nanos(),
+            &encode(&pose_message(sample.time, "odom", &sample.pose)),
+        )
     }
 
     /// Writes one descriptor; the channel's metadata carries the descriptor configuration (JSON).
-    pub fn write_descriptor(&mut self, record: &DescriptorRecord, config_json: &str) -> Result<(), LogError> {
+    pub fn write_descriptor(
+        &mut self,
+        record: &DescriptorRecord,
+        config_json: &str,
+    ) -> Result<(), LogError> {
         let meta = BTreeMap::from([("descriptor_config".to_string(), config_json.to_string())]);
-        let ch = self.channel(DESCRIPTOR_TOPIC, ("omniloc.Descriptor", "jsonschema", DESCRIPTOR_SCHEMA), "json", &meta)?;
-        let data = serde_json::to_vec(record).map_err(|e| LogError::Mcap { path: self.out.dest().to_path_buf(), why: e.to_string() })?;
+        let ch = self.channel(
+            DESCRIPTOR_TOPIC,
+            ("omniloc.Descriptor", "jsonschema", DESCRIPTOR_SCHEMA),
+            "json",
+            &meta,
+        )?;
+        let data = serde_json::to_vec(record).map_err(|e| LogError::Mcap {
+            path: self.out.dest().to_path_buf(),
+            why: e.to_string(),
+        })?;
         self.put(ch, record.timestamp.nanos(), &data)
     }
 
     /// Adds a metadata record (string map).
-    pub fn write_metadata(&mut self, name: &str, fields: BTreeMap<String, String>) -> Result<(), LogError> {
-        let m = mcap::records::Metadata { name: name.to_string(), metadata: fields };
+    pub fn write_metadata(
+        &mut self,
+        name: &str,
+        fields: BTreeMap<String, String>,
+    ) -> Result<(), LogError> {
+        let m = mcap::records::Metadata {
+            name: name.to_string(),
+            metadata: fields,
+        };
         self.writer.write_metadata(&m).map_err(|e| self.mcap_err(e))
     }
 
     /// Writes the per-log facts (message and metadata record), closes the file and renames it into place.
     pub fn finish(mut self, info: &LogInfo) -> Result<(), LogError> {
         let json = serde_json::to_string(info).unwrap_or_default();
-        let ch = self.channel(INFO_TOPIC, ("omniloc.LogInfo", "jsonschema", LOG_INFO_SCHEMA), "json", &BTreeMap::new())?;
+        let ch = self.channel(
+            INFO_TOPIC,
+            ("omniloc.LogInfo", "jsonschema", LOG_INFO_SCHEMA),
+            "json",
+            &BTreeMap::new(),
+        )?;
         let t = self.first_time.unwrap_or(0);
         self.put(ch, t, json.as_bytes())?;
         self.write_metadata(INFO_METADATA, info_metadata(info))?;
         self.writer.finish().map_err(|e| self.mcap_err(e))?;
         let LogWriter { out, writer, .. } = self;
         let mut inner = writer.into_inner();
-        std::io::Write::flush(&mut inner).map_err(|source| LogError::Io { path: out.dest().to_path_buf(), source })?;
+        std::io::Write::flush(&mut inner).map_err(|source| LogError::Io {
+            path: out.dest().to_path_buf(),
+            source,
+        })?;
         drop(inner);
         out.commit()?;
         Ok(())
@@ -284,7 +383,10 @@ fn info_metadata(info: &LogInfo) -> BTreeMap<String, String> {
 }
 
 fn info_from_metadata(m: &BTreeMap<String, String>) -> Result<LogInfo, String> {
-    let get = |k: &str| m.get(k).ok_or_else(|| format!("metadata {INFO_METADATA} has no field {k:?}"));
+    let get = |k: &str| {
+        m.get(k)
+            .ok_or_else(|| format!("metadata {INFO_METADATA} has no field {k:?}"))
+    };
     let parse = |k: &str| -> Result<serde_json::Value, String> {
         serde_json::from_str(get(k)?).map_err(|e| format!("metadata field {k:?}: {e}"))
     };
@@ -309,22 +411,34 @@ pub struct Log {
 
 impl Log {
     pub fn open(path: &Path) -> Result<Self, LogError> {
-        let io = |source| LogError::Io { path: path.into(), source };
+        let io = |source| LogError::Io {
+            path: path.into(),
+            source,
+        };
         let file = File::open(path).map_err(io)?;
         // The summary sits at the end of the file; mapping it reads only the pages touched.
         // SAFETY: the file is opened read-only and omniloc never writes a log in place (atomic renames).
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
-        let bad = |why: String| LogError::Mcap { path: path.into(), why };
+        let bad = |why: String| LogError::Mcap {
+            path: path.into(),
+            why,
+        };
         if map.len() < 8 || &map[..8] != mcap::MAGIC {
             return Err(bad("not an MCAP file (no MCAP magic at the start)".into()));
         }
         let summary = mcap::read::Summary::read(&map)
             .map_err(|e| bad(format!("truncated or corrupt MCAP file: {e}")))?
-            .ok_or_else(|| bad("MCAP file has no summary section (was it written to the end?)".into()))?;
+            .ok_or_else(|| {
+                bad("MCAP file has no summary section (was it written to the end?)".into())
+            })?;
         let mut topics = BTreeMap::new();
         let mut descriptor_config = None;
         for ch in summary.channels.values() {
-            let schema = ch.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+            let schema = ch
+                .schema
+                .as_ref()
+                .map(|s| s.name.clone())
+                .unwrap_or_default();
             if ch.topic == DESCRIPTOR_TOPIC {
                 descriptor_config = ch.metadata.get("descriptor_config").cloned();
             }
@@ -333,7 +447,8 @@ impl Log {
         let mut info = None;
         for index in &summary.metadata_indexes {
             if index.name == INFO_METADATA {
-                let m = mcap::read::metadata(&map, index).map_err(|e| bad(format!("metadata {INFO_METADATA}: {e}")))?;
+                let m = mcap::read::metadata(&map, index)
+                    .map_err(|e| bad(format!("metadata {INFO_METADATA}: {e}")))?;
                 info = Some(info_from_metadata(&m.metadata).map_err(bad)?);
             }
         }
@@ -341,12 +456,21 @@ impl Log {
             if i.format_version > FORMAT_VERSION {
                 return Err(LogError::Layout {
                     path: path.into(),
-                    why: format!("log format version {} is newer than this omniloc reads ({FORMAT_VERSION})", i.format_version),
+                    why: format!(
+                        "log format version {} is newer than this omniloc reads ({FORMAT_VERSION})",
+                        i.format_version
+                    ),
                 });
             }
         }
         let message_count = summary.stats.as_ref().map(|s| s.message_count).unwrap_or(0);
-        Ok(Self { path: path.into(), info, topics, descriptor_config, message_count })
+        Ok(Self {
+            path: path.into(),
+            info,
+            topics,
+            descriptor_config,
+            message_count,
+        })
     }
 
     pub fn path(&self) -> &Path {
@@ -375,14 +499,24 @@ impl Log {
             }),
             None => Err(LogError::Layout {
                 path: self.path.clone(),
-                why: format!("no topic {topic} (topics: {})", self.topics.keys().cloned().collect::<Vec<_>>().join(", ")),
+                why: format!(
+                    "no topic {topic} (topics: {})",
+                    self.topics.keys().cloned().collect::<Vec<_>>().join(", ")
+                ),
             }),
         }
     }
 
     fn messages(&self) -> Result<RecordReader, LogError> {
-        let file = File::open(&self.path).map_err(|source| LogError::Io { path: self.path.clone(), source })?;
-        Ok(RecordReader { path: self.path.clone(), inner: mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, file)), record: 0 })
+        let file = File::open(&self.path).map_err(|source| LogError::Io {
+            path: self.path.clone(),
+            source,
+        })?;
+        Ok(RecordReader {
+            path: self.path.clone(),
+            inner: mcap::io::MessageReader::new(BufReader::with_capacity(1 << 20, file)),
+            record: 0,
+        })
     }
 
     /// Streams the images with pose and label, in log order. Memory stays at one chunk.
@@ -391,11 +525,17 @@ impl Log {
         self.expect_topic(IMAGE_TOPIC, "foxglove.CompressedImage")?;
         self.expect_topic(POSE_TOPIC, "foxglove.PoseInFrame")?;
         self.expect_topic(LABEL_TOPIC, "omniloc.PlaceLabel")?;
-        Ok(Frames { reader: self.messages()?, pending: None, index: 0 })
+        Ok(Frames {
+            reader: self.messages()?,
+            pending: None,
+            index: 0,
+        })
     }
 
     /// Streams the odometry samples.
-    pub fn odometry(&self) -> Result<impl Iterator<Item = Result<OdometrySample, LogError>>, LogError> {
+    pub fn odometry(
+        &self,
+    ) -> Result<impl Iterator<Item = Result<OdometrySample, LogError>>, LogError> {
         let reader = self.messages()?;
         Ok(reader.filter_map(|r| match r {
             Err(e) => Some(Err(e)),
@@ -403,7 +543,10 @@ impl Log {
                 PoseInFrame::decode(&m.data[..])
                     .ok()
                     .and_then(|p| pose_from_message(&p))
-                    .map(|pose| OdometrySample { time: ColdTime::from_nanos(m.log_time), pose })
+                    .map(|pose| OdometrySample {
+                        time: ColdTime::from_nanos(m.log_time),
+                        pose,
+                    })
                     .ok_or_else(|| m.error("not a foxglove.PoseInFrame with a pose")),
             ),
             Ok(_) => None,
@@ -413,21 +556,26 @@ impl Log {
     /// The descriptor configuration (JSON) of a descriptor log.
     pub fn descriptor_config(&self) -> Result<&str, LogError> {
         self.expect_topic(DESCRIPTOR_TOPIC, "omniloc.Descriptor")?;
-        self.descriptor_config.as_deref().ok_or_else(|| LogError::Layout {
-            path: self.path.clone(),
-            why: format!("channel {DESCRIPTOR_TOPIC} has no descriptor_config metadata"),
-        })
+        self.descriptor_config
+            .as_deref()
+            .ok_or_else(|| LogError::Layout {
+                path: self.path.clone(),
+                why: format!("channel {DESCRIPTOR_TOPIC} has no descriptor_config metadata"),
+            })
     }
 
     /// Streams the descriptors of a descriptor log.
-    pub fn descriptors(&self) -> Result<impl Iterator<Item = Result<DescriptorRecord, LogError>>, LogError> {
+    pub fn descriptors(
+        &self,
+    ) -> Result<impl Iterator<Item = Result<DescriptorRecord, LogError>>, LogError> {
         self.descriptor_config()?;
         let reader = self.messages()?;
         Ok(reader.filter_map(|r| match r {
             Err(e) => Some(Err(e)),
-            Ok(m) if &*m.topic == DESCRIPTOR_TOPIC => {
-                Some(serde_json::from_slice::<DescriptorRecord>(&m.data).map_err(|e| m.error(&format!("not an omniloc.Descriptor: {e}"))))
-            }
+            Ok(m) if &*m.topic == DESCRIPTOR_TOPIC => Some(
+                serde_json::from_slice::<DescriptorRecord>(&m.data)
+                    .map_err(|e| m.error(&format!("not an omniloc.Descriptor: {e}"))),
+            ),
             Ok(_) => None,
         }))
     }
@@ -475,7 +623,10 @@ impl Iterator for RecordReader {
             }),
             Err(e) => Err(LogError::Mcap {
                 path: self.path.clone(),
-                why: format!("after record {}: {e} (truncated or corrupt log?)", self.record - 1),
+                why: format!(
+                    "after record {}: {e} (truncated or corrupt log?)",
+                    self.record - 1
+                ),
             }),
         })
     }
@@ -519,10 +670,14 @@ impl Frames {
     }
 
     fn incomplete_error(&self, p: &PartialFrame) -> LogError {
-        let missing: Vec<&str> = [(p.label.is_none(), LABEL_TOPIC), (p.pose.is_none(), POSE_TOPIC), (p.jpeg.is_none(), IMAGE_TOPIC)]
-            .into_iter()
-            .filter_map(|(m, t)| m.then_some(t))
-            .collect();
+        let missing: Vec<&str> = [
+            (p.label.is_none(), LABEL_TOPIC),
+            (p.pose.is_none(), POSE_TOPIC),
+            (p.jpeg.is_none(), IMAGE_TOPIC),
+        ]
+        .into_iter()
+        .filter_map(|(m, t)| m.then_some(t))
+        .collect();
         LogError::Record {
             path: self.reader.path.clone(),
             record: p.record,
@@ -549,24 +704,43 @@ impl Iterator for Frames {
             if topic != LABEL_TOPIC && topic != POSE_TOPIC && topic != IMAGE_TOPIC {
                 continue;
             }
-            if self.pending.as_ref().is_some_and(|p| p.log_time != m.log_time) {
+            if self
+                .pending
+                .as_ref()
+                .is_some_and(|p| p.log_time != m.log_time)
+            {
                 let p = self.pending.take()?;
                 return Some(Err(self.incomplete_error(&p)));
             }
-            let p = self.pending.get_or_insert_with(|| PartialFrame { log_time: m.log_time, record: m.record, ..Default::default() });
+            let p = self.pending.get_or_insert_with(|| PartialFrame {
+                log_time: m.log_time,
+                record: m.record,
+                ..Default::default()
+            });
             match topic {
                 LABEL_TOPIC => match serde_json::from_slice::<PlaceLabel>(&m.data) {
                     Ok(l) => p.label = Some(l),
-                    Err(e) => return Some(Err(m.error(&format!("not an omniloc.PlaceLabel: {e}")))),
+                    Err(e) => {
+                        return Some(Err(m.error(&format!("not an omniloc.PlaceLabel: {e}"))))
+                    }
                 },
-                POSE_TOPIC => match PoseInFrame::decode(&m.data[..]).ok().and_then(|x| pose_from_message(&x)) {
+                POSE_TOPIC => match PoseInFrame::decode(&m.data[..])
+                    .ok()
+                    .and_then(|x| pose_from_message(&x))
+                {
                     Some(pose) => p.pose = Some(pose),
                     None => return Some(Err(m.error("not a foxglove.PoseInFrame with a pose"))),
                 },
                 _ => match CompressedImage::decode(&m.data[..]) {
                     Ok(img) if img.format == "jpeg" => p.jpeg = Some(img.data.to_vec()),
-                    Ok(img) => return Some(Err(m.error(&format!("image format {:?}, expected jpeg", img.format)))),
-                    Err(e) => return Some(Err(m.error(&format!("not a foxglove.CompressedImage: {e}")))),
+                    Ok(img) => {
+                        return Some(Err(
+                            m.error(&format!("image format {:?}, expected jpeg", img.format))
+                        ))
+                    }
+                    Err(e) => {
+                        return Some(Err(m.error(&format!("not a foxglove.CompressedImage: {e}"))))
+                    }
                 },
             }
             if let Some(f) = self.complete() {

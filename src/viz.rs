@@ -28,11 +28,23 @@ pub struct VizError {
 /// A stable colour per room label, so the same room looks the same in every recording.
 pub fn room_color(room: &str) -> [u8; 3] {
     const PALETTE: [[u8; 3]; 12] = [
-        [31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189], [140, 86, 75],
-        [227, 119, 194], [127, 127, 127], [188, 189, 34], [23, 190, 207], [255, 187, 120], [152, 223, 138],
+        [31, 119, 180],
+        [255, 127, 14],
+        [44, 160, 44],
+        [214, 39, 40],
+        [148, 103, 189],
+        [140, 86, 75],
+        [227, 119, 194],
+        [127, 127, 127],
+        [188, 189, 34],
+        [23, 190, 207],
+        [255, 187, 120],
+        [152, 223, 138],
     ];
     // FNV-1a: tiny, stable across platforms and releases (std's hasher is not).
-    let h = room.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3));
+    let h = room.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
+    });
     PALETTE[(h % PALETTE.len() as u64) as usize]
 }
 
@@ -43,7 +55,10 @@ pub struct Recorder {
 
 impl Recorder {
     pub fn create(path: &Path, application: &'static str) -> Result<Self, VizError> {
-        let err = |why: String| VizError { path: path.into(), why };
+        let err = |why: String| VizError {
+            path: path.into(),
+            why,
+        };
         let out = AtomicOutput::create(path).map_err(|e| err(e.to_string()))?;
         let rec = rerun::RecordingStreamBuilder::new(application)
             .save(out.temp_path())
@@ -52,7 +67,10 @@ impl Recorder {
     }
 
     fn err(&self, e: impl std::fmt::Display) -> VizError {
-        VizError { path: self.out.dest().to_path_buf(), why: e.to_string() }
+        VizError {
+            path: self.out.dest().to_path_buf(),
+            why: e.to_string(),
+        }
     }
 
     pub fn set_frame(&self, index: usize) {
@@ -61,16 +79,26 @@ impl Recorder {
 
     /// The whole trajectory as static points coloured by room, with the room as label.
     pub fn log_trajectory(&self, poses: &[Pose2], rooms: &[String]) -> Result<(), VizError> {
-        let points: Vec<[f32; 3]> = poses.iter().map(|p| [p.x as f32, p.y as f32, 0.0]).collect();
-        let colors: Vec<rerun::Color> = rooms.iter().map(|r| {
-            let [r, g, b] = room_color(r);
-            rerun::Color::from_rgb(r, g, b)
-        }).collect();
+        let points: Vec<[f32; 3]> = poses
+            .iter()
+            .map(|p| [p.x as f32, p.y as f32, 0.0])
+            .collect();
+        let colors: Vec<rerun::Color> = rooms
+            .iter()
+            .map(|r| {
+                let [r, g, b] = room_color(r);
+                rerun::Color::from_rgb(r, g, b)
+            })
+            .collect();
         let labels: Vec<String> = rooms.to_vec();
         self.rec
             .log_static(
                 "world/trajectory",
-                &rerun::Points3D::new(points).with_colors(colors).with_radii([0.04f32]).with_labels(labels).with_show_labels(false),
+                &rerun::Points3D::new(points)
+                    .with_colors(colors)
+                    .with_radii([0.04f32])
+                    .with_labels(labels)
+                    .with_show_labels(false),
             )
             .map_err(|e| self.err(e))
     }
@@ -93,24 +121,44 @@ impl Recorder {
 
     pub fn log_jpeg(&self, entity: &str, jpeg: &[u8]) -> Result<(), VizError> {
         self.rec
-            .log(entity, &rerun::EncodedImage::from_file_contents(jpeg.to_vec()).with_media_type(rerun::MediaType::JPEG))
+            .log(
+                entity,
+                &rerun::EncodedImage::from_file_contents(jpeg.to_vec())
+                    .with_media_type(rerun::MediaType::JPEG),
+            )
             .map_err(|e| self.err(e))
     }
 
     /// A grey image with values in [0, 1].
-    pub fn log_gray(&self, entity: &str, width: usize, height: usize, values: &[f32]) -> Result<(), VizError> {
-        let bytes: Vec<u8> = values.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8).collect();
+    pub fn log_gray(
+        &self,
+        entity: &str,
+        width: usize,
+        height: usize,
+        values: &[f32],
+    ) -> Result<(), VizError> {
+        let bytes: Vec<u8> = values
+            .iter()
+            .map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)
+            .collect();
         self.rec
-            .log(entity, &rerun::Image::from_l8(bytes, [width as u32, height as u32]))
+            .log(
+                entity,
+                &rerun::Image::from_l8(bytes, [width as u32, height as u32]),
+            )
             .map_err(|e| self.err(e))
     }
 
     pub fn log_bars(&self, entity: &str, values: &[f32]) -> Result<(), VizError> {
-        self.rec.log(entity, &rerun::BarChart::new(values.to_vec())).map_err(|e| self.err(e))
+        self.rec
+            .log(entity, &rerun::BarChart::new(values.to_vec()))
+            .map_err(|e| self.err(e))
     }
 
     pub fn log_text(&self, entity: &str, text: &str) -> Result<(), VizError> {
-        self.rec.log_static(entity, &rerun::TextDocument::new(text)).map_err(|e| self.err(e))
+        self.rec
+            .log_static(entity, &rerun::TextDocument::new(text))
+            .map_err(|e| self.err(e))
     }
 
     /// Flushes everything and renames the recording into place.
@@ -118,6 +166,9 @@ impl Recorder {
         self.rec.flush_blocking().map_err(|e| self.err(e))?;
         let Recorder { rec, out } = self;
         drop(rec);
-        out.commit().map_err(|e| VizError { path: e.path.clone(), why: e.source.to_string() })
+        out.commit().map_err(|e| VizError {
+            path: e.path.clone(),
+            why: e.source.to_string(),
+        })
     }
 }

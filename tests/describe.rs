@@ -7,7 +7,9 @@ use std::process::Command;
 
 use common::*;
 use omniloc::cold::{Calibration, Pose2};
-use omniloc::descriptor::{cnn::tiny_network, CnnParams, DescriptorConfig, DescriptorKind, GistParams, HogParams};
+use omniloc::descriptor::{
+    cnn::tiny_network, CnnParams, DescriptorConfig, DescriptorKind, GistParams, HogParams,
+};
 use omniloc::image::{decode_rgb, Panorama, PanoramaSize, Unwarper};
 use omniloc::sim::render::expose;
 use omniloc::sim::{build_scene, Condition, Renderer};
@@ -20,18 +22,30 @@ fn rendered_panorama(heading: f64, size: PanoramaSize) -> Panorama {
 fn rendered_panorama_at(x: f64, y: f64, heading: f64, size: PanoramaSize) -> Panorama {
     let scene = build_scene(&small_sim(4, Condition::Cloudy, 0, 0)).unwrap();
     let calib = Calibration::centred(640, 480);
-    let f = Renderer::new(&scene, calib, Condition::Cloudy, 5).render_clean(&Pose2 { x, y, heading }, 0.0, 0.0);
+    let f = Renderer::new(&scene, calib, Condition::Cloudy, 5).render_clean(
+        &Pose2 { x, y, heading },
+        0.0,
+        0.0,
+    );
     let img = expose(&f.rgb, 640, 480, 0.0, None);
     Unwarper::new(&calib, size).unwrap().unwarp(&img).unwrap()
 }
 
 fn mean_abs(a: &Panorama, b: &Panorama) -> f32 {
-    a.data.iter().zip(&b.data).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.data.len() as f32
+    a.data
+        .iter()
+        .zip(&b.data)
+        .map(|(x, y)| (x - y).abs())
+        .sum::<f32>()
+        / a.data.len() as f32
 }
 
 #[test]
 fn turning_the_robot_shifts_the_panorama() {
-    let size = PanoramaSize { rows: 64, columns: 256 };
+    let size = PanoramaSize {
+        rows: 64,
+        columns: 256,
+    };
     let k = 40;
     let turn = 2.0 * std::f64::consts::PI * k as f64 / size.columns as f64;
     let a = rendered_panorama(0.3, size);
@@ -41,16 +55,38 @@ fn turning_the_robot_shifts_the_panorama() {
     let unaligned = mean_abs(&b, &a);
     let wrong = mean_abs(&b, &a.shifted(k));
     assert!(aligned < 0.03, "aligned difference {aligned}");
-    assert!(aligned * 5.0 < unaligned && aligned * 5.0 < wrong, "{aligned} {unaligned} {wrong}");
+    assert!(
+        aligned * 5.0 < unaligned && aligned * 5.0 < wrong,
+        "{aligned} {unaligned} {wrong}"
+    );
     // Band descriptors hardly care about the heading: turning moves them far less than a step
     // of 1.5 m across the same room does.
     let elsewhere = rendered_panorama_at(16.0, 3.6, 0.3, size);
-    for kind in [DescriptorKind::Hog(HogParams::default()), DescriptorKind::Gist(GistParams { blocks: 8, ..GistParams::default() })] {
+    for kind in [
+        DescriptorKind::Hog(HogParams::default()),
+        DescriptorKind::Gist(GistParams {
+            blocks: 8,
+            ..GistParams::default()
+        }),
+    ] {
         let d = DescriptorConfig::new(size, kind).build().unwrap();
-        let (da, db, dc) = (d.describe(&a).unwrap(), d.describe(&b).unwrap(), d.describe(&elsewhere).unwrap());
-        let dist = |u: &[f32], v: &[f32]| u.iter().zip(v).map(|(x, y)| (x - y).powi(2)).sum::<f32>().sqrt();
+        let (da, db, dc) = (
+            d.describe(&a).unwrap(),
+            d.describe(&b).unwrap(),
+            d.describe(&elsewhere).unwrap(),
+        );
+        let dist = |u: &[f32], v: &[f32]| {
+            u.iter()
+                .zip(v)
+                .map(|(x, y)| (x - y).powi(2))
+                .sum::<f32>()
+                .sqrt()
+        };
         let (turned, moved) = (dist(&da, &db), dist(&da, &dc));
-        assert!(turned < 0.5 * moved, "turning moved the descriptor by {turned}, a 1.5 m step by {moved}");
+        assert!(
+            turned < 0.5 * moved,
+            "turning moved the descriptor by {turned}, a 1.5 m step by {moved}"
+        );
     }
 }
 
@@ -61,10 +97,31 @@ fn descriptors_have_the_stated_lengths_and_unit_norm() {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("tiny.onnx");
     fs::write(&model, tiny_network(64, 64)).unwrap();
-    let cnn = CnnParams { input_width: 64, input_height: 64, ..CnnParams::new(model.to_str().unwrap(), "fc7") };
+    let cnn = CnnParams {
+        input_width: 64,
+        input_height: 64,
+        ..CnnParams::new(model.to_str().unwrap(), "fc7")
+    };
     for (kind, len) in [
-        (DescriptorKind::Hog(HogParams { cells: 8, bins: 12, normalise_cells: true, prefilter_radius: 0 }), 96),
-        (DescriptorKind::Gist(GistParams { orientations: 4, scales: 3, blocks: 8, frequency: 0.2, prefilter_radius: 6 }), 96),
+        (
+            DescriptorKind::Hog(HogParams {
+                cells: 8,
+                bins: 12,
+                normalise_cells: true,
+                prefilter_radius: 0,
+            }),
+            96,
+        ),
+        (
+            DescriptorKind::Gist(GistParams {
+                orientations: 4,
+                scales: 3,
+                blocks: 8,
+                frequency: 0.2,
+                prefilter_radius: 6,
+            }),
+            96,
+        ),
         (DescriptorKind::Cnn(cnn), 32),
     ] {
         let d = DescriptorConfig::new(size, kind.clone()).build().unwrap();
@@ -85,7 +142,14 @@ fn bad_models_and_calibrations_get_clear_errors() {
     let cnn = |m: &std::path::Path, layer: &str, w: usize, ch: usize| {
         DescriptorConfig::new(
             size,
-            DescriptorKind::Cnn(CnnParams { input_width: w, input_height: w, channels: ch, mean: vec![0.5; ch], std: vec![0.25; ch], ..CnnParams::new(m.to_str().unwrap(), layer) }),
+            DescriptorKind::Cnn(CnnParams {
+                input_width: w,
+                input_height: w,
+                channels: ch,
+                mean: vec![0.5; ch],
+                std: vec![0.25; ch],
+                ..CnnParams::new(m.to_str().unwrap(), layer)
+            }),
         )
         .build()
         .err()
@@ -93,21 +157,47 @@ fn bad_models_and_calibrations_get_clear_errors() {
         .unwrap_or_default()
     };
     let e = cnn(&model, "fc6", 64, 3);
-    assert!(e.contains("no layer named \"fc6\"") && e.contains("fc7") && e.contains("conv1"), "{e}");
+    assert!(
+        e.contains("no layer named \"fc6\"") && e.contains("fc7") && e.contains("conv1"),
+        "{e}"
+    );
     let junk = dir.path().join("junk.onnx");
     fs::write(&junk, b"definitely not protobuf \xff\xfe").unwrap();
     let e = cnn(&junk, "fc7", 64, 3);
-    assert!(e.contains("junk.onnx") && e.contains("not a readable ONNX model"), "{e}");
+    assert!(
+        e.contains("junk.onnx") && e.contains("not a readable ONNX model"),
+        "{e}"
+    );
     let e = cnn(&model, "fc7", 64, 2);
     assert!(e.contains("refuses input shape"), "{e}");
     let mut calib = Calibration::centred(640, 480);
     calib.outer_radius = 300.0;
-    assert!(Unwarper::new(&calib, size).unwrap_err().contains("beyond the image"));
+    assert!(Unwarper::new(&calib, size)
+        .unwrap_err()
+        .contains("beyond the image"));
     calib = Calibration::centred(640, 480);
     calib.center_y = -5.0;
     assert!(Unwarper::new(&calib, size).unwrap_err().contains("outside"));
-    assert!(DescriptorConfig::new(size, DescriptorKind::Hog(HogParams { cells: 0, bins: 8, normalise_cells: true, prefilter_radius: 0 })).build().is_err());
-    assert!(DescriptorConfig::new(size, DescriptorKind::Gist(GistParams { scales: 9, ..GistParams::default() })).build().is_err());
+    assert!(DescriptorConfig::new(
+        size,
+        DescriptorKind::Hog(HogParams {
+            cells: 0,
+            bins: 8,
+            normalise_cells: true,
+            prefilter_radius: 0
+        })
+    )
+    .build()
+    .is_err());
+    assert!(DescriptorConfig::new(
+        size,
+        DescriptorKind::Gist(GistParams {
+            scales: 9,
+            ..GistParams::default()
+        })
+    )
+    .build()
+    .is_err());
 }
 
 #[test]
@@ -117,7 +207,13 @@ fn describe_writes_mcap_npy_csv_and_rrd_deterministically() {
     let d = dir.path();
     let run = |out: &str, npy: &str, extra: &[&str]| {
         let o = omniloc()
-            .args(["describe", log.to_str().unwrap(), "--descriptor", "gist", "-o"])
+            .args([
+                "describe",
+                log.to_str().unwrap(),
+                "--descriptor",
+                "gist",
+                "-o",
+            ])
             .arg(d.join(out))
             .arg("--npy")
             .arg(d.join(npy))
@@ -129,27 +225,67 @@ fn describe_writes_mcap_npy_csv_and_rrd_deterministically() {
     run("a.mcap", "a", &["--rrd", d.join("a.rrd").to_str().unwrap()]);
     run("b.mcap", "b", &[]);
     let npy = fs::read(d.join("a.npy")).unwrap();
-    assert_eq!(npy, fs::read(d.join("b.npy")).unwrap(), "npy differs between runs");
-    assert_eq!(fs::read(d.join("a.mcap")).unwrap(), fs::read(d.join("b.mcap")).unwrap(), "descriptor log differs between runs");
+    assert_eq!(
+        npy,
+        fs::read(d.join("b.npy")).unwrap(),
+        "npy differs between runs"
+    );
+    assert_eq!(
+        fs::read(d.join("a.mcap")).unwrap(),
+        fs::read(d.join("b.mcap")).unwrap(),
+        "descriptor log differs between runs"
+    );
     assert_eq!(&npy[..6], b"\x93NUMPY");
-    let header = String::from_utf8_lossy(&npy[10..10 + u16::from_le_bytes([npy[8], npy[9]]) as usize]).to_string();
-    let len = GistParams::default().orientations * GistParams::default().scales * GistParams::default().blocks;
-    assert!(header.contains(&format!("'shape': (12, {len})")), "{header}");
+    let header =
+        String::from_utf8_lossy(&npy[10..10 + u16::from_le_bytes([npy[8], npy[9]]) as usize])
+            .to_string();
+    let len = GistParams::default().orientations
+        * GistParams::default().scales
+        * GistParams::default().blocks;
+    assert!(
+        header.contains(&format!("'shape': (12, {len})")),
+        "{header}"
+    );
     let csv = fs::read_to_string(d.join("a.csv")).unwrap();
     assert_eq!(csv.lines().count(), 13);
     assert!(csv.starts_with("name,timestamp,x,y,heading,room\n"));
-    let frames: Vec<_> = Log::open(&log).unwrap().frames().unwrap().collect::<Result<_, _>>().unwrap();
+    let frames: Vec<_> = Log::open(&log)
+        .unwrap()
+        .frames()
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
     let desc = Log::open(&d.join("a.mcap")).unwrap();
-    assert!(desc.descriptor_config().unwrap().contains("\"kind\":\"gist\""));
-    let records: Vec<_> = desc.descriptors().unwrap().collect::<Result<_, _>>().unwrap();
+    assert!(desc
+        .descriptor_config()
+        .unwrap()
+        .contains("\"kind\":\"gist\""));
+    let records: Vec<_> = desc
+        .descriptors()
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
     assert_eq!(records.len(), 12);
     for (r, f) in records.iter().zip(&frames) {
         assert_eq!(r.timestamp.nanos(), f.time.nanos());
         assert_eq!(r.image_name, f.image_name);
         assert_eq!(r.values.len(), len);
         // Recomputing one image gives the stored values.
-        let p = Unwarper::new(&Log::open(&log).unwrap().info().unwrap().calibration, PanoramaSize::default()).unwrap().unwarp(&decode_rgb(&f.jpeg).unwrap()).unwrap();
-        let again = DescriptorConfig::new(PanoramaSize::default(), DescriptorKind::Gist(GistParams::default())).build().unwrap().describe(&p).unwrap();
+        let p = Unwarper::new(
+            &Log::open(&log).unwrap().info().unwrap().calibration,
+            PanoramaSize::default(),
+        )
+        .unwrap()
+        .unwarp(&decode_rgb(&f.jpeg).unwrap())
+        .unwrap();
+        let again = DescriptorConfig::new(
+            PanoramaSize::default(),
+            DescriptorKind::Gist(GistParams::default()),
+        )
+        .build()
+        .unwrap()
+        .describe(&p)
+        .unwrap();
         assert_eq!(again, r.values);
     }
     if let Some(rerun) = tool("rerun") {
@@ -157,7 +293,11 @@ fn describe_writes_mcap_npy_csv_and_rrd_deterministically() {
     }
     if let Some(python) = tool("python") {
         let out = run_ok(Command::new(python).args(["-c", "import sys,numpy; a=numpy.load(sys.argv[1]); print(a.shape, a.dtype, float((a*a).sum(1).mean()))", d.join("a.npy").to_str().unwrap()]));
-        assert!(out.contains(&format!("(12, {len}) float32 1.0")) || out.contains(&format!("(12, {len}) float32 0.99")), "{out}");
+        assert!(
+            out.contains(&format!("(12, {len}) float32 1.0"))
+                || out.contains(&format!("(12, {len}) float32 0.99")),
+            "{out}"
+        );
     }
 }
 
@@ -167,10 +307,24 @@ fn describe_refuses_an_image_log_it_cannot_use() {
     let log = rendered_log(dir.path(), "seq", &small_sim(3, Condition::Cloudy, 1, 0));
     // A descriptor log is not an image log.
     let d = dir.path().join("d.mcap");
-    let o = omniloc().args(["describe", log.to_str().unwrap(), "-o", d.to_str().unwrap()]).output().unwrap();
+    let o = omniloc()
+        .args(["describe", log.to_str().unwrap(), "-o", d.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(o.status.success());
-    let o = omniloc().args(["describe", d.to_str().unwrap(), "-o", dir.path().join("e.mcap").to_str().unwrap()]).output().unwrap();
+    let o = omniloc()
+        .args([
+            "describe",
+            d.to_str().unwrap(),
+            "-o",
+            dir.path().join("e.mcap").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("/omni/image") && err.contains("d.mcap"), "{err}");
+    assert!(
+        !o.status.success() && err.contains("/omni/image") && err.contains("d.mcap"),
+        "{err}"
+    );
     assert!(!dir.path().join("e.mcap").exists());
 }

@@ -27,13 +27,29 @@ fn copy_dir(from: &Path, to: &Path) {
 }
 
 fn images(folder: &Path) -> Vec<std::path::PathBuf> {
-    let mut v: Vec<_> = fs::read_dir(folder.join("omni_cam")).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "jpeg")).collect();
+    let mut v: Vec<_> = fs::read_dir(folder.join("omni_cam"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "jpeg"))
+        .collect();
     v.sort();
     v
 }
 
-fn try_ingest(folder: &Path, out: &Path, skip_bad: bool) -> Result<omniloc::ingest::IngestReport, IngestError> {
-    ingest(&[folder.to_path_buf()], out, &IngestParams { skip_bad, ..Default::default() }, &ProgressBar::hidden())
+fn try_ingest(
+    folder: &Path,
+    out: &Path,
+    skip_bad: bool,
+) -> Result<omniloc::ingest::IngestReport, IngestError> {
+    ingest(
+        &[folder.to_path_buf()],
+        out,
+        &IngestParams {
+            skip_bad,
+            ..Default::default()
+        },
+        &ProgressBar::hidden(),
+    )
 }
 
 #[test]
@@ -58,8 +74,16 @@ fn round_trip_keeps_every_pose_label_and_image_byte() {
         assert_eq!(f.time, p.image.time);
         let named = ImageName::parse(&f.image_name).unwrap().pose;
         assert_eq!((f.pose.x, f.pose.y), (named.x, named.y));
-        assert!((f.pose.heading - named.heading).abs() < 1e-12, "{} vs {}", f.pose.heading, named.heading);
-        assert_eq!(f.jpeg, fs::read(folder.join("omni_cam").join(&p.name)).unwrap());
+        assert!(
+            (f.pose.heading - named.heading).abs() < 1e-12,
+            "{} vs {}",
+            f.pose.heading,
+            named.heading
+        );
+        assert_eq!(
+            f.jpeg,
+            fs::read(folder.join("omni_cam").join(&p.name)).unwrap()
+        );
     }
     let odom: Vec<_> = log.odometry().unwrap().collect::<Result<_, _>>().unwrap();
     assert_eq!(odom.len(), 14);
@@ -69,10 +93,18 @@ fn round_trip_keeps_every_pose_label_and_image_byte() {
 fn real_cold_names_parse() {
     let Some(cold) = shared_cold() else { return };
     let mut total = 0;
-    for seq in ["freiburg/seq1_cloudy1", "freiburg/seq2_cloudy1", "freiburg/seq3_cloudy1", "saarbruecken/seq4_cloudy1"] {
+    for seq in [
+        "freiburg/seq1_cloudy1",
+        "freiburg/seq2_cloudy1",
+        "freiburg/seq3_cloudy1",
+        "saarbruecken/seq4_cloudy1",
+    ] {
         let places = read_places(&cold.join(seq).join("localization/places.lst")).unwrap();
         assert!(places.len() > 1000, "{seq}: {}", places.len());
-        assert!(places.windows(2).all(|w| w[0].image.time < w[1].image.time), "{seq}: times not increasing");
+        assert!(
+            places.windows(2).all(|w| w[0].image.time < w[1].image.time),
+            "{seq}: times not increasing"
+        );
         total += places.len();
     }
     assert_eq!(total, 7212);
@@ -84,7 +116,11 @@ fn bad_inputs_are_named_and_leave_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let good = render(dir.path(), "good", &small_sim(6, Condition::Cloudy, 1, 0));
     let cases: Vec<(&str, Box<dyn Fn(&Path)>, &str)> = vec![
-        ("missing places.lst", Box::new(|f: &Path| fs::remove_file(f.join("localization/places.lst")).unwrap()), "places.lst"),
+        (
+            "missing places.lst",
+            Box::new(|f: &Path| fs::remove_file(f.join("localization/places.lst")).unwrap()),
+            "places.lst",
+        ),
         (
             "name that does not parse",
             Box::new(|f: &Path| {
@@ -96,7 +132,11 @@ fn bad_inputs_are_named_and_leave_nothing() {
         (
             "image without a label",
             Box::new(|f: &Path| {
-                fs::copy(&images(f)[0], f.join("omni_cam/t1152999999.000000_x1.000000_y1.000000_a0.000000.jpeg")).unwrap();
+                fs::copy(
+                    &images(f)[0],
+                    f.join("omni_cam/t1152999999.000000_x1.000000_y1.000000_a0.000000.jpeg"),
+                )
+                .unwrap();
             }),
             "t1152999999.000000",
         ),
@@ -131,7 +171,11 @@ fn bad_inputs_are_named_and_leave_nothing() {
             Box::new(|f: &Path| {
                 let img = images(f)[1].clone();
                 let name = img.file_name().unwrap().to_str().unwrap().to_string();
-                let bad = format!("{}_xnan_{}", name.split("_x").next().unwrap(), name.split_once("_y").map(|(_, r)| format!("y{r}")).unwrap());
+                let bad = format!(
+                    "{}_xnan_{}",
+                    name.split("_x").next().unwrap(),
+                    name.split_once("_y").map(|(_, r)| format!("y{r}")).unwrap()
+                );
                 fs::rename(&img, f.join("omni_cam").join(&bad)).unwrap();
                 let lst = f.join("localization/places.lst");
                 let text = fs::read_to_string(&lst).unwrap().replace(&name, &bad);
@@ -145,17 +189,42 @@ fn bad_inputs_are_named_and_leave_nothing() {
         copy_dir(&good, &folder);
         spoil(&folder);
         let out = dir.path().join(format!("case{k}.mcap"));
-        let err = try_ingest(&folder, &out, false).expect_err(what).to_string();
+        let err = try_ingest(&folder, &out, false)
+            .expect_err(what)
+            .to_string();
         assert!(err.contains(expect), "{what}: {err}");
-        assert!(err.contains(folder.to_str().unwrap()), "{what}: error does not name the file: {err}");
+        assert!(
+            err.contains(folder.to_str().unwrap()),
+            "{what}: error does not name the file: {err}"
+        );
         assert!(!out.exists(), "{what}: output left behind");
-        let leftovers: Vec<_> = fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n.to_string_lossy().ends_with(".partial")).collect();
-        assert!(leftovers.is_empty(), "{what}: temporary files left: {leftovers:?}");
+        let leftovers: Vec<_> = fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .filter(|n| n.to_string_lossy().ends_with(".partial"))
+            .collect();
+        assert!(
+            leftovers.is_empty(),
+            "{what}: temporary files left: {leftovers:?}"
+        );
         // Through the binary: non-zero exit, one clear line.
-        let o = omniloc().args(["ingest", folder.to_str().unwrap(), "-o", out.to_str().unwrap()]).output().unwrap();
+        let o = omniloc()
+            .args([
+                "ingest",
+                folder.to_str().unwrap(),
+                "-o",
+                out.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
         assert!(!o.status.success(), "{what}: exit 0");
         let stderr = String::from_utf8_lossy(&o.stderr);
-        assert!(stderr.starts_with("error: ") && stderr.contains(expect) && !stderr.contains("panicked"), "{what}: {stderr}");
+        assert!(
+            stderr.starts_with("error: ")
+                && stderr.contains(expect)
+                && !stderr.contains("panicked"),
+            "{what}: {stderr}"
+        );
     }
 }
 
@@ -171,10 +240,26 @@ fn skip_bad_warns_counts_and_keeps_the_rest() {
     assert_eq!(report.frames, 7);
     assert_eq!(report.skipped.len(), 1);
     assert_eq!(report.skipped[0].0, img);
-    let o = omniloc().args(["ingest", folder.to_str().unwrap(), "-o", out.to_str().unwrap(), "--skip-bad"]).output().unwrap();
+    let o = omniloc()
+        .args([
+            "ingest",
+            folder.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--skip-bad",
+        ])
+        .output()
+        .unwrap();
     assert!(o.status.success());
-    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-    assert!(text.contains("skipped 1") && text.contains("warning"), "{text}");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        text.contains("skipped 1") && text.contains("warning"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -184,11 +269,21 @@ fn truncated_or_foreign_logs_are_refused() {
     let bytes = fs::read(&log).unwrap();
     let cut = dir.path().join("cut.mcap");
     fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
-    let err = Log::open(&cut).err().expect("truncated log opened").to_string();
-    assert!(err.contains("cut.mcap") && err.contains("truncated"), "{err}");
+    let err = Log::open(&cut)
+        .err()
+        .expect("truncated log opened")
+        .to_string();
+    assert!(
+        err.contains("cut.mcap") && err.contains("truncated"),
+        "{err}"
+    );
     let text = dir.path().join("x.mcap");
     fs::write(&text, "hello").unwrap();
-    assert!(Log::open(&text).err().unwrap().to_string().contains("not an MCAP file"));
+    assert!(Log::open(&text)
+        .err()
+        .unwrap()
+        .to_string()
+        .contains("not an MCAP file"));
 }
 
 #[test]
@@ -197,10 +292,23 @@ fn external_readers_open_the_log_and_rrd() {
     let folder = render(dir.path(), "seq", &small_sim(10, Condition::Sunny, 4, 2));
     let log = dir.path().join("seq.mcap");
     let rrd = dir.path().join("seq.rrd");
-    let o = omniloc().args(["ingest", folder.to_str().unwrap(), "-o", log.to_str().unwrap(), "--rrd", rrd.to_str().unwrap()]).output().unwrap();
+    let o = omniloc()
+        .args([
+            "ingest",
+            folder.to_str().unwrap(),
+            "-o",
+            log.to_str().unwrap(),
+            "--rrd",
+            rrd.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let head = fs::read(&rrd).unwrap();
-    assert!(head.len() > 10_000 && &head[..4] == b"RRF2", "not an rrd file");
+    assert!(
+        head.len() > 10_000 && &head[..4] == b"RRF2",
+        "not an rrd file"
+    );
     if let Some(python) = tool("python") {
         let script = r#"
 import sys
@@ -222,16 +330,32 @@ with open(sys.argv[1], "rb") as f:
 print(dict(counts)); print(names)
 "#;
         let out = run_ok(Command::new(&python).args(["-c", check, log.to_str().unwrap()]));
-        assert!(out.contains("('/omni/image', 'foxglove.CompressedImage'): 10"), "{out}");
-        assert!(out.contains("('/ground_truth/pose', 'foxglove.PoseInFrame'): 10"), "{out}");
+        assert!(
+            out.contains("('/omni/image', 'foxglove.CompressedImage'): 10"),
+            "{out}"
+        );
+        assert!(
+            out.contains("('/ground_truth/pose', 'foxglove.PoseInFrame'): 10"),
+            "{out}"
+        );
         assert!(out.contains("omniloc.log_info"), "{out}");
     }
     if let Some(rerun) = tool("rerun") {
         run_ok(Command::new(&rerun).args(["rrd", "verify", rrd.to_str().unwrap()]));
         run_ok(Command::new(&rerun).args(["mcap", "check", log.to_str().unwrap()]));
         let converted = dir.path().join("converted.rrd");
-        run_ok(Command::new(&rerun).args(["mcap", "convert", log.to_str().unwrap(), "-o", converted.to_str().unwrap()]));
-        let listed = run_ok(Command::new(&rerun).args(["rrd", "stats", converted.to_str().unwrap()]));
-        assert!(listed.contains("EncodedImage") || listed.contains("encoded_image"), "no encoded images in the converted recording:\n{listed}");
+        run_ok(Command::new(&rerun).args([
+            "mcap",
+            "convert",
+            log.to_str().unwrap(),
+            "-o",
+            converted.to_str().unwrap(),
+        ]));
+        let listed =
+            run_ok(Command::new(&rerun).args(["rrd", "stats", converted.to_str().unwrap()]));
+        assert!(
+            listed.contains("EncodedImage") || listed.contains("encoded_image"),
+            "no encoded images in the converted recording:\n{listed}"
+        );
     }
 }

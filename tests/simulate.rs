@@ -10,7 +10,9 @@ use omniloc::sim::world::Kind;
 use omniloc::sim::{build_scene, Condition, Lab, Renderer, Scene, SimParams};
 
 fn luminance(rgb: &[[f32; 3]]) -> Vec<f32> {
-    rgb.iter().map(|p| 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2]).collect()
+    rgb.iter()
+        .map(|p| 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2])
+        .collect()
 }
 
 fn builtin_scene() -> Scene {
@@ -18,7 +20,12 @@ fn builtin_scene() -> Scene {
 }
 
 /// The ring pixels of a clean frame at `pose`.
-fn clean(scene: &Scene, condition: Condition, seed: u64, pose: &Pose2) -> (Vec<[f32; 3]>, Vec<bool>) {
+fn clean(
+    scene: &Scene,
+    condition: Condition,
+    seed: u64,
+    pose: &Pose2,
+) -> (Vec<[f32; 3]>, Vec<bool>) {
     let calib = Calibration::centred(320, 240);
     let r = Renderer::new(scene, calib, condition, seed);
     let f = r.render_clean(pose, 3.0, 0.0);
@@ -31,45 +38,102 @@ fn same_arguments_give_the_same_bytes() {
     let p = small_sim(6, Condition::Night, 9, 3);
     let a = render(dir.path(), "a", &p);
     let b = render(dir.path(), "b", &p);
-    for sub in ["localization/places.lst", "odom_scans/odom.tdf", "omni_cam/omni_calib.json"] {
-        assert_eq!(fs::read(a.join(sub)).unwrap(), fs::read(b.join(sub)).unwrap(), "{sub}");
+    for sub in [
+        "localization/places.lst",
+        "odom_scans/odom.tdf",
+        "omni_cam/omni_calib.json",
+    ] {
+        assert_eq!(
+            fs::read(a.join(sub)).unwrap(),
+            fs::read(b.join(sub)).unwrap(),
+            "{sub}"
+        );
     }
-    let names: Vec<_> = read_places(&a.join("localization/places.lst")).unwrap().into_iter().map(|p| p.name).collect();
+    let names: Vec<_> = read_places(&a.join("localization/places.lst"))
+        .unwrap()
+        .into_iter()
+        .map(|p| p.name)
+        .collect();
     for n in &names {
-        assert_eq!(fs::read(a.join("omni_cam").join(n)).unwrap(), fs::read(b.join("omni_cam").join(n)).unwrap(), "{n}");
+        assert_eq!(
+            fs::read(a.join("omni_cam").join(n)).unwrap(),
+            fs::read(b.join("omni_cam").join(n)).unwrap(),
+            "{n}"
+        );
     }
     // Another seed changes the images, not the path.
-    let c = render(dir.path(), "c", &SimParams { seed: 10, ..p.clone() });
-    assert_eq!(fs::read(a.join("localization/places.lst")).unwrap(), fs::read(c.join("localization/places.lst")).unwrap());
-    assert_ne!(fs::read(a.join("omni_cam").join(&names[0])).unwrap(), fs::read(c.join("omni_cam").join(&names[0])).unwrap());
+    let c = render(
+        dir.path(),
+        "c",
+        &SimParams {
+            seed: 10,
+            ..p.clone()
+        },
+    );
+    assert_eq!(
+        fs::read(a.join("localization/places.lst")).unwrap(),
+        fs::read(c.join("localization/places.lst")).unwrap()
+    );
+    assert_ne!(
+        fs::read(a.join("omni_cam").join(&names[0])).unwrap(),
+        fs::read(c.join("omni_cam").join(&names[0])).unwrap()
+    );
 }
 
 #[test]
 fn night_is_darker_except_at_lamps() {
     let scene = builtin_scene();
-    let pose = Pose2 { x: 5.0, y: 3.0, heading: 0.3 }; // a two-person office
+    let pose = Pose2 {
+        x: 5.0,
+        y: 3.0,
+        heading: 0.3,
+    }; // a two-person office
     let (day, _) = clean(&scene, Condition::Cloudy, 1, &pose);
     let (night, _) = clean(&scene, Condition::Night, 1, &pose);
     let (d, n) = (luminance(&day), luminance(&night));
     let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
-    assert!(mean(&n) < 0.7 * mean(&d), "night {} vs cloudy {}", mean(&n), mean(&d));
+    assert!(
+        mean(&n) < 0.7 * mean(&d),
+        "night {} vs cloudy {}",
+        mean(&n),
+        mean(&d)
+    );
     let brighter: Vec<usize> = (0..d.len()).filter(|&i| n[i] > d[i] + 0.05).collect();
-    assert!(brighter.len() < d.len() / 50, "{} of {} pixels brighter at night", brighter.len(), d.len());
+    assert!(
+        brighter.len() < d.len() / 50,
+        "{} of {} pixels brighter at night",
+        brighter.len(),
+        d.len()
+    );
     // What is brighter at night is lamp glow: saturated, and its anti-aliased rim.
     let glowing = brighter.iter().filter(|&&i| n[i] > 0.9).count();
-    assert!(!brighter.is_empty() && glowing * 10 >= brighter.len() * 7, "{glowing} of {} brighter pixels glow", brighter.len());
-    assert!(brighter.iter().all(|&i| n[i] > 0.3), "a dim pixel is brighter at night");
+    assert!(
+        !brighter.is_empty() && glowing * 10 >= brighter.len() * 7,
+        "{glowing} of {} brighter pixels glow",
+        brighter.len()
+    );
+    assert!(
+        brighter.iter().all(|&i| n[i] > 0.3),
+        "a dim pixel is brighter at night"
+    );
 }
 
 #[test]
 fn sunny_windows_saturate() {
     let scene = builtin_scene();
-    let pose = Pose2 { x: 9.5, y: 3.5, heading: 1.57 }; // facing the north windows
+    let pose = Pose2 {
+        x: 9.5,
+        y: 3.5,
+        heading: 1.57,
+    }; // facing the north windows
     let saturated = |rgb: &[[f32; 3]]| rgb.iter().filter(|p| p.iter().all(|&c| c >= 0.99)).count();
     let (sunny, _) = clean(&scene, Condition::Sunny, 2, &pose);
     let (cloudy, _) = clean(&scene, Condition::Cloudy, 2, &pose);
     let (s, c) = (saturated(&sunny), saturated(&cloudy));
-    assert!(s > 500 && s > 5 * c.max(1), "saturated pixels: sunny {s}, cloudy {c}");
+    assert!(
+        s > 500 && s > 5 * c.max(1),
+        "saturated pixels: sunny {s}, cloudy {c}"
+    );
     // Sun patches on the floor in the south-facing printer area.
     assert!(scene.world.sunlit.iter().any(|&x| x));
 }
@@ -78,12 +142,31 @@ fn sunny_windows_saturate() {
 fn seeds_differ_only_where_dynamic_objects_are() {
     let scene = builtin_scene();
     let mut any = false;
-    for pose in [Pose2 { x: 3.0, y: 0.0, heading: 0.0 }, Pose2 { x: 14.0, y: 3.5, heading: 2.0 }, Pose2 { x: 21.5, y: 3.0, heading: -1.0 }] {
+    for pose in [
+        Pose2 {
+            x: 3.0,
+            y: 0.0,
+            heading: 0.0,
+        },
+        Pose2 {
+            x: 14.0,
+            y: 3.5,
+            heading: 2.0,
+        },
+        Pose2 {
+            x: 21.5,
+            y: 3.0,
+            heading: -1.0,
+        },
+    ] {
         let (a, ma) = clean(&scene, Condition::Cloudy, 11, &pose);
         let (b, mb) = clean(&scene, Condition::Cloudy, 12, &pose);
         for i in 0..a.len() {
             if a[i] != b[i] {
-                assert!(ma[i] || mb[i], "pixel {i} differs outside dynamic objects at {pose:?}");
+                assert!(
+                    ma[i] || mb[i],
+                    "pixel {i} differs outside dynamic objects at {pose:?}"
+                );
                 any = true;
             }
         }
@@ -96,7 +179,12 @@ fn a_world_grown_around_real_seq2_keeps_every_pose_and_label() {
     let Some(cold) = shared_cold() else { return };
     let lst = cold.join("freiburg/seq2_cloudy1/localization/places.lst");
     let dir = tempfile::tempdir().unwrap();
-    let p = SimParams { lab: Lab::Trajectories(vec![lst.clone()]), width: 128, height: 96, ..small_sim(1, Condition::Cloudy, 0, 0) };
+    let p = SimParams {
+        lab: Lab::Trajectories(vec![lst.clone()]),
+        width: 128,
+        height: 96,
+        ..small_sim(1, Condition::Cloudy, 0, 0)
+    };
     let p = SimParams { frames: None, ..p };
     let scene = build_scene(&p).unwrap();
     let real = read_places(&lst).unwrap();
@@ -105,7 +193,13 @@ fn a_world_grown_around_real_seq2_keeps_every_pose_and_label() {
     for (shot, place) in scene.shots.iter().zip(&real) {
         assert_eq!((&shot.file_name, &shot.room), (&place.name, &place.room));
         let cell = scene.world.cell_at(place.image.pose.x, place.image.pose.y);
-        assert_eq!(cell.kind, Kind::Free, "{} stands in {:?}", place.name, cell.kind);
+        assert_eq!(
+            cell.kind,
+            Kind::Free,
+            "{} stands in {:?}",
+            place.name,
+            cell.kind
+        );
     }
     let out = render(dir.path(), "seq2", &p);
     let written = read_places(&out.join("localization/places.lst")).unwrap();
@@ -115,8 +209,22 @@ fn a_world_grown_around_real_seq2_keeps_every_pose_and_label() {
     }
     // The rendered folder ingests and reads back with the real names and labels.
     let log = dir.path().join("seq2.mcap");
-    omniloc::ingest::ingest(&[out], &log, &Default::default(), &indicatif::ProgressBar::hidden()).unwrap();
-    let frames: Vec<_> = omniloc::Log::open(&log).unwrap().frames().unwrap().collect::<Result<_, _>>().unwrap();
+    omniloc::ingest::ingest(
+        &[out],
+        &log,
+        &Default::default(),
+        &indicatif::ProgressBar::hidden(),
+    )
+    .unwrap();
+    let frames: Vec<_> = omniloc::Log::open(&log)
+        .unwrap()
+        .frames()
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
     assert_eq!(frames.len(), real.len());
-    assert!(frames.iter().zip(&real).all(|(f, r)| f.image_name == r.name && f.room == r.room));
+    assert!(frames
+        .iter()
+        .zip(&real)
+        .all(|(f, r)| f.image_name == r.name && f.room == r.room));
 }

@@ -45,11 +45,24 @@ impl CnnParams {
     /// Loads the model, cuts it at `layer` and checks one run on the input shape.
     pub fn check(self, panorama: PanoramaSize) -> Result<Cnn, DescriptorError> {
         let model_path = self.model.clone();
-        let model_err = |why: String| DescriptorError::Model { path: model_path.clone(), why };
-        if self.input_width == 0 || self.input_height == 0 || self.input_width > 4096 || self.input_height > 4096 {
-            return Err(DescriptorError::Params(format!("CNN input {}x{} must be 1..4096 per side", self.input_width, self.input_height)));
+        let model_err = |why: String| DescriptorError::Model {
+            path: model_path.clone(),
+            why,
+        };
+        if self.input_width == 0
+            || self.input_height == 0
+            || self.input_width > 4096
+            || self.input_height > 4096
+        {
+            return Err(DescriptorError::Params(format!(
+                "CNN input {}x{} must be 1..4096 per side",
+                self.input_width, self.input_height
+            )));
         }
-        if !(1..=4).contains(&self.channels) || self.mean.len() != self.channels || self.std.len() != self.channels {
+        if !(1..=4).contains(&self.channels)
+            || self.mean.len() != self.channels
+            || self.std.len() != self.channels
+        {
             return Err(DescriptorError::Params(format!(
                 "CNN channels {} need as many means ({}) and stds ({})",
                 self.channels,
@@ -58,7 +71,9 @@ impl CnnParams {
             )));
         }
         if self.std.iter().any(|s| !(*s > 0.0)) {
-            return Err(DescriptorError::Params("CNN std values must be positive".into()));
+            return Err(DescriptorError::Params(
+                "CNN std values must be positive".into(),
+            ));
         }
         let path = Path::new(&self.model);
         if !path.is_file() {
@@ -70,20 +85,38 @@ impl CnnParams {
         let names: Vec<String> = model.nodes().iter().map(|n| n.name.clone()).collect();
         model
             .select_outputs_by_name([self.layer.as_str()])
-            .map_err(|_| model_err(format!("no layer named {:?}; its layers are: {}", self.layer, names.join(", "))))?;
+            .map_err(|_| {
+                model_err(format!(
+                    "no layer named {:?}; its layers are: {}",
+                    self.layer,
+                    names.join(", ")
+                ))
+            })?;
         let shape = [1, self.channels, self.input_height, self.input_width];
         let plan = model
             .with_input_fact(0, f32::fact(shape).into())
             .and_then(|m| m.into_optimized())
             .and_then(|m| m.into_runnable())
             .map_err(|e| model_err(format!("refuses input shape {shape:?}: {}", root_cause(&e))))?;
-        let mut cnn = Cnn { params: self, panorama, plan, len: 0 };
-        let probe = cnn.run(&Panorama::new(panorama.rows, panorama.columns)).map_err(|e| match e {
-            DescriptorError::Model { why, .. } => model_err(format!("refuses input shape {shape:?}: {why}")),
-            other => other,
-        })?;
+        let mut cnn = Cnn {
+            params: self,
+            panorama,
+            plan,
+            len: 0,
+        };
+        let probe = cnn
+            .run(&Panorama::new(panorama.rows, panorama.columns))
+            .map_err(|e| match e {
+                DescriptorError::Model { why, .. } => {
+                    model_err(format!("refuses input shape {shape:?}: {why}"))
+                }
+                other => other,
+            })?;
         if probe.is_empty() {
-            return Err(model_err(format!("layer {:?} has an empty output", cnn.params.layer)));
+            return Err(model_err(format!(
+                "layer {:?} has an empty output",
+                cnn.params.layer
+            )));
         }
         cnn.len = probe.len();
         Ok(cnn)
@@ -104,16 +137,24 @@ pub struct Cnn {
 
 impl std::fmt::Debug for Cnn {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Cnn").field("params", &self.params).field("len", &self.len).finish()
+        f.debug_struct("Cnn")
+            .field("params", &self.params)
+            .field("len", &self.len)
+            .finish()
     }
 }
 
 impl Cnn {
     fn input(&self, p: &Panorama) -> Tensor {
-        let (w, h, ch) = (self.params.input_width, self.params.input_height, self.params.channels);
+        let (w, h, ch) = (
+            self.params.input_width,
+            self.params.input_height,
+            self.params.channels,
+        );
         let mut data = vec![0.0f32; ch * w * h];
         for y in 0..h {
-            let sy = ((y as f32 + 0.5) * p.rows as f32 / h as f32 - 0.5).clamp(0.0, (p.rows - 1) as f32);
+            let sy =
+                ((y as f32 + 0.5) * p.rows as f32 / h as f32 - 0.5).clamp(0.0, (p.rows - 1) as f32);
             let (y0, fy) = (sy.floor() as usize, sy.fract());
             let y1 = (y0 + 1).min(p.rows - 1);
             for x in 0..w {
@@ -131,14 +172,23 @@ impl Cnn {
             }
         }
         // The shape and the data length agree by construction.
-        Tensor::from_shape(&[1, ch, h, w], &data).unwrap_or_else(|_| Tensor::zero::<f32>(&[1, ch, h, w]).unwrap_or_default())
+        Tensor::from_shape(&[1, ch, h, w], &data)
+            .unwrap_or_else(|_| Tensor::zero::<f32>(&[1, ch, h, w]).unwrap_or_default())
     }
 
     fn run(&self, p: &Panorama) -> Result<Vec<f32>, DescriptorError> {
-        let model_err = |why: String| DescriptorError::Model { path: self.params.model.clone(), why };
-        let out = self.plan.run(tvec!(self.input(p).into())).map_err(|e| model_err(root_cause(&e)))?;
+        let model_err = |why: String| DescriptorError::Model {
+            path: self.params.model.clone(),
+            why,
+        };
+        let out = self
+            .plan
+            .run(tvec!(self.input(p).into()))
+            .map_err(|e| model_err(root_cause(&e)))?;
         let first = out.first().ok_or_else(|| model_err("no output".into()))?;
-        let view = first.to_plain_array_view::<f32>().map_err(|e| model_err(format!("layer output is not f32: {}", root_cause(&e))))?;
+        let view = first
+            .to_plain_array_view::<f32>()
+            .map_err(|e| model_err(format!("layer output is not f32: {}", root_cause(&e))))?;
         Ok(view.iter().copied().collect())
     }
 }
@@ -162,8 +212,9 @@ impl Descriptor for Cnn {
 pub fn tiny_network(input_width: usize, input_height: usize) -> Vec<u8> {
     use prost::Message;
     use tract_onnx::pb::{
-        attribute_proto::AttributeType, tensor_proto::DataType, tensor_shape_proto, type_proto, AttributeProto, GraphProto, ModelProto, NodeProto,
-        OperatorSetIdProto, TensorProto, TensorShapeProto, TypeProto, ValueInfoProto,
+        attribute_proto::AttributeType, tensor_proto::DataType, tensor_shape_proto, type_proto,
+        AttributeProto, GraphProto, ModelProto, NodeProto, OperatorSetIdProto, TensorProto,
+        TensorShapeProto, TypeProto, ValueInfoProto,
     };
     let mut state = 0x1234_5678u64;
     let mut weights = |n: usize, scale: f32| -> Vec<f32> {
@@ -174,9 +225,25 @@ pub fn tiny_network(input_width: usize, input_height: usize) -> Vec<u8> {
             })
             .collect()
     };
-    let tensor = |name: &str, dims: &[i64], data: Vec<f32>| TensorProto { name: name.into(), dims: dims.to_vec(), data_type: DataType::Float as i32, float_data: data, ..Default::default() };
-    let ints = |name: &str, v: &[i64]| AttributeProto { name: name.into(), r#type: AttributeType::Ints as i32, ints: v.to_vec(), ..Default::default() };
-    let int = |name: &str, v: i64| AttributeProto { name: name.into(), r#type: AttributeType::Int as i32, i: v, ..Default::default() };
+    let tensor = |name: &str, dims: &[i64], data: Vec<f32>| TensorProto {
+        name: name.into(),
+        dims: dims.to_vec(),
+        data_type: DataType::Float as i32,
+        float_data: data,
+        ..Default::default()
+    };
+    let ints = |name: &str, v: &[i64]| AttributeProto {
+        name: name.into(),
+        r#type: AttributeType::Ints as i32,
+        ints: v.to_vec(),
+        ..Default::default()
+    };
+    let int = |name: &str, v: i64| AttributeProto {
+        name: name.into(),
+        r#type: AttributeType::Int as i32,
+        i: v,
+        ..Default::default()
+    };
     let node = |name: &str, op: &str, inputs: &[&str], attrs: Vec<AttributeProto>| NodeProto {
         name: name.into(),
         op_type: op.into(),
@@ -191,26 +258,58 @@ pub fn tiny_network(input_width: usize, input_height: usize) -> Vec<u8> {
             value: Some(type_proto::Value::TensorType(type_proto::Tensor {
                 elem_type: DataType::Float as i32,
                 shape: Some(TensorShapeProto {
-                    dim: dims.iter().map(|&d| tensor_shape_proto::Dimension { value: Some(tensor_shape_proto::dimension::Value::DimValue(d)), ..Default::default() }).collect(),
+                    dim: dims
+                        .iter()
+                        .map(|&d| tensor_shape_proto::Dimension {
+                            value: Some(tensor_shape_proto::dimension::Value::DimValue(d)),
+                            ..Default::default()
+                        })
+                        .collect(),
                 }),
             })),
             ..Default::default()
         }),
         ..Default::default()
     };
-    let conv_attrs = || vec![ints("kernel_shape", &[3, 3]), ints("strides", &[2, 2]), ints("pads", &[1, 1, 1, 1])];
+    let conv_attrs = || {
+        vec![
+            ints("kernel_shape", &[3, 3]),
+            ints("strides", &[2, 2]),
+            ints("pads", &[1, 1, 1, 1]),
+        ]
+    };
     let graph = GraphProto {
         name: "omniloc-tiny".into(),
         node: vec![
-            node("conv1", "Conv", &["image", "conv1.w", "conv1.b"], conv_attrs()),
+            node(
+                "conv1",
+                "Conv",
+                &["image", "conv1.w", "conv1.b"],
+                conv_attrs(),
+            ),
             node("relu1", "Relu", &["conv1"], vec![]),
-            node("conv2", "Conv", &["relu1", "conv2.w", "conv2.b"], conv_attrs()),
+            node(
+                "conv2",
+                "Conv",
+                &["relu1", "conv2.w", "conv2.b"],
+                conv_attrs(),
+            ),
             node("relu2", "Relu", &["conv2"], vec![]),
             node("pool", "GlobalAveragePool", &["relu2"], vec![]),
             node("flatten", "Flatten", &["pool"], vec![int("axis", 1)]),
-            node("fc7", "Gemm", &["flatten", "fc7.w", "fc7.b"], vec![int("transB", 1)]),
+            node(
+                "fc7",
+                "Gemm",
+                &["flatten", "fc7.w", "fc7.b"],
+                vec![int("transB", 1)],
+            ),
             node("relu7", "Relu", &["fc7"], vec![]),
-            node("fc8", "Gemm", &["relu7", "fc8.w", "fc8.b"], vec![int("transB", 1)]),
+            node(
+                "fc8",
+                "Gemm",
+                &["relu7", "fc8.w", "fc8.b"],
+                vec![int("transB", 1)],
+            ),
             node("prob", "Softmax", &["fc8"], vec![int("axis", 1)]),
         ],
         initializer: vec![
@@ -223,13 +322,19 @@ pub fn tiny_network(input_width: usize, input_height: usize) -> Vec<u8> {
             tensor("fc8.w", &[10, 32], weights(320, 0.5)),
             tensor("fc8.b", &[10], weights(10, 0.1)),
         ],
-        input: vec![value("image", &[1, 3, input_height as i64, input_width as i64])],
+        input: vec![value(
+            "image",
+            &[1, 3, input_height as i64, input_width as i64],
+        )],
         output: vec![value("prob", &[1, 10])],
         ..Default::default()
     };
     let model = ModelProto {
         ir_version: 7,
-        opset_import: vec![OperatorSetIdProto { domain: String::new(), version: 13 }],
+        opset_import: vec![OperatorSetIdProto {
+            domain: String::new(),
+            version: 13,
+        }],
         producer_name: "omniloc".into(),
         graph: Some(graph),
         ..Default::default()

@@ -31,7 +31,13 @@ pub struct GistParams {
 
 impl Default for GistParams {
     fn default() -> Self {
-        Self { orientations: 8, scales: 2, blocks: 16, frequency: 0.18, prefilter_radius: 6 }
+        Self {
+            orientations: 8,
+            scales: 2,
+            blocks: 16,
+            frequency: 0.18,
+            prefilter_radius: 6,
+        }
     }
 }
 
@@ -39,20 +45,35 @@ impl GistParams {
     pub fn check(self, panorama: PanoramaSize) -> Result<Gist, DescriptorError> {
         let bad = |why: String| Err(DescriptorError::Params(why));
         if !(1..=32).contains(&self.orientations) {
-            return bad(format!("gist orientations m1={} must be 1..=32", self.orientations));
+            return bad(format!(
+                "gist orientations m1={} must be 1..=32",
+                self.orientations
+            ));
         }
         if !(1..=6).contains(&self.scales) {
             return bad(format!("gist scales m2={} must be 1..=6", self.scales));
         }
-        let smallest = (panorama.rows >> (self.scales - 1), panorama.columns >> (self.scales - 1));
+        let smallest = (
+            panorama.rows >> (self.scales - 1),
+            panorama.columns >> (self.scales - 1),
+        );
         if smallest.0 < 4 || smallest.1 < 8 {
-            return bad(format!("gist: {} scales shrink the {}x{} panorama below 4x8", self.scales, panorama.rows, panorama.columns));
+            return bad(format!(
+                "gist: {} scales shrink the {}x{} panorama below 4x8",
+                self.scales, panorama.rows, panorama.columns
+            ));
         }
         if self.blocks == 0 || self.blocks > smallest.0 {
-            return bad(format!("gist blocks k2={} must be 1..={} (rows at the coarsest scale)", self.blocks, smallest.0));
+            return bad(format!(
+                "gist blocks k2={} must be 1..={} (rows at the coarsest scale)",
+                self.blocks, smallest.0
+            ));
         }
         if !(self.frequency > 0.02 && self.frequency < 0.5) {
-            return bad(format!("gist frequency {} must be in (0.02, 0.5) cycles/pixel", self.frequency));
+            return bad(format!(
+                "gist frequency {} must be in (0.02, 0.5) cycles/pixel",
+                self.frequency
+            ));
         }
         let mut planner = FftPlanner::<f32>::new();
         let levels = (0..self.scales)
@@ -62,7 +83,15 @@ impl GistParams {
                 // Rows are mirrored to twice their number so the FFT's wrap-around joins like edges.
                 let padded = rows * 2;
                 let filters = (0..self.orientations)
-                    .map(|k| gabor(padded, columns, std::f32::consts::PI * k as f32 / self.orientations as f32, self.frequency, self.orientations))
+                    .map(|k| {
+                        gabor(
+                            padded,
+                            columns,
+                            std::f32::consts::PI * k as f32 / self.orientations as f32,
+                            self.frequency,
+                            self.orientations,
+                        )
+                    })
                     .collect();
                 Level {
                     rows,
@@ -76,7 +105,11 @@ impl GistParams {
                 }
             })
             .collect();
-        Ok(Gist { params: self, panorama, levels })
+        Ok(Gist {
+            params: self,
+            panorama,
+            levels,
+        })
     }
 }
 
@@ -86,16 +119,29 @@ fn gabor(rows: usize, columns: usize, theta: f32, f0: f32, orientations: usize) 
     // Angular width shrinks with the number of orientations so neighbouring filters overlap
     // at about half height and no more.
     let sr = 0.55 * f0;
-    let sa = 0.6 * f0 * (std::f32::consts::PI / (2.0 * orientations as f32)).tan().min(1.0);
+    let sa = 0.6
+        * f0
+        * (std::f32::consts::PI / (2.0 * orientations as f32))
+            .tan()
+            .min(1.0);
     let (s, c) = theta.sin_cos();
     let mut g = vec![0.0; rows * columns];
     for y in 0..rows {
-        let fy = if y <= rows / 2 { y as f32 } else { y as f32 - rows as f32 } / rows as f32;
+        let fy = if y <= rows / 2 {
+            y as f32
+        } else {
+            y as f32 - rows as f32
+        } / rows as f32;
         for x in 0..columns {
-            let fx = if x <= columns / 2 { x as f32 } else { x as f32 - columns as f32 } / columns as f32;
+            let fx = if x <= columns / 2 {
+                x as f32
+            } else {
+                x as f32 - columns as f32
+            } / columns as f32;
             let u = fx * c + fy * s;
             let v = -fx * s + fy * c;
-            g[y * columns + x] = (-(u - f0).powi(2) / (2.0 * sr * sr) - v * v / (2.0 * sa * sa)).exp();
+            g[y * columns + x] =
+                (-(u - f0).powi(2) / (2.0 * sr * sr) - v * v / (2.0 * sa * sa)).exp();
         }
     }
     g
@@ -120,12 +166,22 @@ pub struct Gist {
 
 impl std::fmt::Debug for Gist {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Gist").field("params", &self.params).field("panorama", &self.panorama).finish()
+        f.debug_struct("Gist")
+            .field("params", &self.params)
+            .field("panorama", &self.panorama)
+            .finish()
     }
 }
 
 /// 2-D FFT in place: rows, then columns through a transpose buffer.
-fn fft2(data: &mut [Complex32], rows: usize, columns: usize, row_fft: &dyn Fft<f32>, col_fft: &dyn Fft<f32>, t: &mut Vec<Complex32>) {
+fn fft2(
+    data: &mut [Complex32],
+    rows: usize,
+    columns: usize,
+    row_fft: &dyn Fft<f32>,
+    col_fft: &dyn Fft<f32>,
+    t: &mut Vec<Complex32>,
+) {
     row_fft.process(data);
     t.resize(rows * columns, Complex32::default());
     for y in 0..rows {
@@ -146,7 +202,10 @@ fn halve(p: &[f32], rows: usize, columns: usize) -> Vec<f32> {
     let mut out = vec![0.0; r2 * c2];
     for y in 0..r2 {
         for x in 0..c2 {
-            let a = p[2 * y * columns + 2 * x] + p[2 * y * columns + 2 * x + 1] + p[(2 * y + 1) * columns + 2 * x] + p[(2 * y + 1) * columns + 2 * x + 1];
+            let a = p[2 * y * columns + 2 * x]
+                + p[2 * y * columns + 2 * x + 1]
+                + p[(2 * y + 1) * columns + 2 * x]
+                + p[(2 * y + 1) * columns + 2 * x + 1];
             out[y * c2 + x] = a / 4.0;
         }
     }
@@ -161,7 +220,11 @@ impl Descriptor for Gist {
     fn describe(&self, p: &Panorama) -> Result<Vec<f32>, DescriptorError> {
         check_size(self.panorama, p)?;
         let mut out = Vec::with_capacity(self.len());
-        let mut image = if self.params.prefilter_radius > 0 { local_contrast(p, self.params.prefilter_radius).data } else { p.data.clone() };
+        let mut image = if self.params.prefilter_radius > 0 {
+            local_contrast(p, self.params.prefilter_radius).data
+        } else {
+            p.data.clone()
+        };
         let (mut rows, mut columns) = (p.rows, p.columns);
         let mut spectrum = Vec::new();
         let mut work = Vec::new();
@@ -180,20 +243,39 @@ impl Descriptor for Gist {
             for y in 0..level.padded {
                 let src = if y < rows { y } else { 2 * rows - 1 - y };
                 for x in 0..columns {
-                    spectrum[y * columns + x] = Complex32::new(image[src * columns + x] - mean, 0.0);
+                    spectrum[y * columns + x] =
+                        Complex32::new(image[src * columns + x] - mean, 0.0);
                 }
             }
-            fft2(&mut spectrum, level.padded, columns, level.row_fwd.as_ref(), level.col_fwd.as_ref(), &mut t);
+            fft2(
+                &mut spectrum,
+                level.padded,
+                columns,
+                level.row_fwd.as_ref(),
+                level.col_fwd.as_ref(),
+                &mut t,
+            );
             for filter in &level.filters {
                 work.clear();
                 work.extend(spectrum.iter().zip(filter).map(|(a, g)| a * g));
-                fft2(&mut work, level.padded, columns, level.row_inv.as_ref(), level.col_inv.as_ref(), &mut t);
+                fft2(
+                    &mut work,
+                    level.padded,
+                    columns,
+                    level.row_inv.as_ref(),
+                    level.col_inv.as_ref(),
+                    &mut t,
+                );
                 let scale = 1.0 / (level.padded * columns) as f32;
                 let blocks = self.params.blocks;
                 let mut sums = vec![0.0f32; blocks];
                 for y in 0..rows {
                     let b = y * blocks / rows;
-                    sums[b] += work[y * columns..(y + 1) * columns].iter().map(|z| z.norm()).sum::<f32>() * scale;
+                    sums[b] += work[y * columns..(y + 1) * columns]
+                        .iter()
+                        .map(|z| z.norm())
+                        .sum::<f32>()
+                        * scale;
                 }
                 for (b, sum) in sums.iter().enumerate() {
                     let count = ((b + 1) * rows).div_ceil(blocks) - (b * rows).div_ceil(blocks);
@@ -212,15 +294,27 @@ mod tests {
 
     #[test]
     fn stripes_answer_the_matching_orientation() {
-        let size = PanoramaSize { rows: 32, columns: 64 };
+        let size = PanoramaSize {
+            rows: 32,
+            columns: 64,
+        };
         // Vertical stripes: intensity varies along x only, period 1/0.1875 = 5.33 px.
         let mut p = Panorama::new(32, 64);
         for r in 0..32 {
             for c in 0..64 {
-                p.data[r * 64 + c] = 0.5 + 0.5 * (2.0 * std::f32::consts::PI * 12.0 * c as f32 / 64.0).sin();
+                p.data[r * 64 + c] =
+                    0.5 + 0.5 * (2.0 * std::f32::consts::PI * 12.0 * c as f32 / 64.0).sin();
             }
         }
-        let g = GistParams { orientations: 4, scales: 1, blocks: 2, frequency: 0.1875, prefilter_radius: 0 }.check(size).unwrap();
+        let g = GistParams {
+            orientations: 4,
+            scales: 1,
+            blocks: 2,
+            frequency: 0.1875,
+            prefilter_radius: 0,
+        }
+        .check(size)
+        .unwrap();
         let d = g.describe(&p).unwrap();
         assert_eq!(d.len(), 8);
         // Orientation 0 looks along x: it must hold nearly all the energy.

@@ -30,19 +30,33 @@ fn yes() -> bool {
 
 impl Default for HogParams {
     fn default() -> Self {
-        Self { cells: 32, bins: 8, normalise_cells: false, prefilter_radius: 6 }
+        Self {
+            cells: 32,
+            bins: 8,
+            normalise_cells: false,
+            prefilter_radius: 6,
+        }
     }
 }
 
 impl HogParams {
     pub fn check(self, panorama: PanoramaSize) -> Result<Hog, DescriptorError> {
         if self.cells == 0 || self.cells > panorama.rows {
-            return Err(DescriptorError::Params(format!("HOG cells k1={} must be 1..={} (panorama rows)", self.cells, panorama.rows)));
+            return Err(DescriptorError::Params(format!(
+                "HOG cells k1={} must be 1..={} (panorama rows)",
+                self.cells, panorama.rows
+            )));
         }
         if !(2..=180).contains(&self.bins) {
-            return Err(DescriptorError::Params(format!("HOG bins b={} must be 2..=180", self.bins)));
+            return Err(DescriptorError::Params(format!(
+                "HOG bins b={} must be 2..=180",
+                self.bins
+            )));
         }
-        Ok(Hog { params: self, panorama })
+        Ok(Hog {
+            params: self,
+            panorama,
+        })
     }
 }
 
@@ -111,25 +125,55 @@ mod tests {
 
     #[test]
     fn vertical_edges_fill_the_horizontal_gradient_bin() {
-        let size = PanoramaSize { rows: 8, columns: 32 };
+        let size = PanoramaSize {
+            rows: 8,
+            columns: 32,
+        };
         let mut p = Panorama::new(8, 32);
         for r in 0..8 {
             for c in 16..32 {
                 p.data[r * 32 + c] = 1.0;
             }
         }
-        let hog = HogParams { cells: 2, bins: 4, normalise_cells: false, prefilter_radius: 0 }.check(size).unwrap();
+        let hog = HogParams {
+            cells: 2,
+            bins: 4,
+            normalise_cells: false,
+            prefilter_radius: 0,
+        }
+        .check(size)
+        .unwrap();
         let d = hog.describe(&p).unwrap();
         assert_eq!(d.len(), 8);
         // Bins centre on 22.5, 67.5, ...: a horizontal gradient (0 rad) splits between bins 0 and 3.
-        assert!(d[0] > 0.4 && d[3] > 0.4 && d[1] < 1e-6 && d[2] < 1e-6, "{d:?}");
+        assert!(
+            d[0] > 0.4 && d[3] > 0.4 && d[1] < 1e-6 && d[2] < 1e-6,
+            "{d:?}"
+        );
         assert!((d.iter().map(|x| x * x).sum::<f32>() - 1.0).abs() < 1e-5);
     }
 
     #[test]
     fn impossible_parameters_are_refused() {
-        let size = PanoramaSize { rows: 8, columns: 32 };
-        assert!(HogParams { cells: 9, bins: 8, normalise_cells: true, prefilter_radius: 0 }.check(size).is_err());
-        assert!(HogParams { cells: 2, bins: 1, normalise_cells: true, prefilter_radius: 0 }.check(size).is_err());
+        let size = PanoramaSize {
+            rows: 8,
+            columns: 32,
+        };
+        assert!(HogParams {
+            cells: 9,
+            bins: 8,
+            normalise_cells: true,
+            prefilter_radius: 0
+        }
+        .check(size)
+        .is_err());
+        assert!(HogParams {
+            cells: 2,
+            bins: 1,
+            normalise_cells: true,
+            prefilter_radius: 0
+        }
+        .check(size)
+        .is_err());
     }
 }

@@ -26,7 +26,12 @@ pub enum DescriptorError {
     #[error("model {path}: {why}")]
     Model { path: String, why: String },
     #[error("panorama {got_rows}x{got_columns} does not match the descriptor's {rows}x{columns}")]
-    Size { rows: usize, columns: usize, got_rows: usize, got_columns: usize },
+    Size {
+        rows: usize,
+        columns: usize,
+        got_rows: usize,
+        got_columns: usize,
+    },
 }
 
 /// A ready descriptor.
@@ -56,7 +61,11 @@ pub struct DescriptorConfig {
 
 impl DescriptorConfig {
     pub fn new(panorama: PanoramaSize, descriptor: DescriptorKind) -> Self {
-        Self { panorama, descriptor, normalisation: "l2".into() }
+        Self {
+            panorama,
+            descriptor,
+            normalisation: "l2".into(),
+        }
     }
 
     pub fn name(&self) -> &'static str {
@@ -70,7 +79,10 @@ impl DescriptorConfig {
     /// Validates the parameters and builds the descriptor (a CNN loads its model here).
     pub fn build(&self) -> Result<Box<dyn Descriptor>, DescriptorError> {
         if self.normalisation != "l2" {
-            return Err(DescriptorError::Params(format!("normalisation {:?}: only \"l2\" is supported", self.normalisation)));
+            return Err(DescriptorError::Params(format!(
+                "normalisation {:?}: only \"l2\" is supported",
+                self.normalisation
+            )));
         }
         Ok(match &self.descriptor {
             DescriptorKind::Hog(p) => Box::new(p.clone().check(self.panorama)?),
@@ -89,8 +101,16 @@ pub fn l2_normalise(v: &mut [f32]) {
 }
 
 fn check_size(expected: PanoramaSize, p: &Panorama) -> Result<(), DescriptorError> {
-    if p.rows != expected.rows || p.columns != expected.columns || p.data.len() != p.rows * p.columns {
-        return Err(DescriptorError::Size { rows: expected.rows, columns: expected.columns, got_rows: p.rows, got_columns: p.columns });
+    if p.rows != expected.rows
+        || p.columns != expected.columns
+        || p.data.len() != p.rows * p.columns
+    {
+        return Err(DescriptorError::Size {
+            rows: expected.rows,
+            columns: expected.columns,
+            got_rows: p.rows,
+            got_columns: p.columns,
+        });
     }
     Ok(())
 }

@@ -25,7 +25,12 @@ pub enum DescribeError {
     #[error(transparent)]
     Viz(#[from] VizError),
     #[error("{log}: frame {index} ({image}): {why}")]
-    Frame { log: PathBuf, index: usize, image: String, why: String },
+    Frame {
+        log: PathBuf,
+        index: usize,
+        image: String,
+        why: String,
+    },
     #[error("{log}: calibration: {why}")]
     Calibration { log: PathBuf, why: String },
 }
@@ -41,10 +46,22 @@ pub struct Describer {
 }
 
 impl Describer {
-    pub fn new(config: &DescriptorConfig, info: &LogInfo, log_path: &Path) -> Result<Self, DescribeError> {
-        let unwarper = Unwarper::new(&info.calibration, config.panorama)
-            .map_err(|why| DescribeError::Calibration { log: log_path.into(), why })?;
-        Ok(Self { config: config.clone(), descriptor: config.build()?, unwarper })
+    pub fn new(
+        config: &DescriptorConfig,
+        info: &LogInfo,
+        log_path: &Path,
+    ) -> Result<Self, DescribeError> {
+        let unwarper = Unwarper::new(&info.calibration, config.panorama).map_err(|why| {
+            DescribeError::Calibration {
+                log: log_path.into(),
+                why,
+            }
+        })?;
+        Ok(Self {
+            config: config.clone(),
+            descriptor: config.build()?,
+            unwarper,
+        })
     }
 
     /// One image: decode, unwarp, describe.
@@ -68,7 +85,10 @@ impl Describer {
             if batch.is_empty() {
                 return Ok(());
             }
-            let done: Vec<Result<(Panorama, Vec<f32>), String>> = batch.par_iter().map(|f| self.describe_jpeg(&f.jpeg)).collect();
+            let done: Vec<Result<(Panorama, Vec<f32>), String>> = batch
+                .par_iter()
+                .map(|f| self.describe_jpeg(&f.jpeg))
+                .collect();
             for (frame, result) in batch.into_iter().zip(done) {
                 let (pano, values) = result.map_err(|why| DescribeError::Frame {
                     log: log.path().to_path_buf(),
@@ -101,7 +121,12 @@ pub struct DescribeOutputs {
 }
 
 /// Describes every image of the log at `log_path`. Outputs appear only if everything succeeds.
-pub fn describe_log(log_path: &Path, config: &DescriptorConfig, outputs: &DescribeOutputs, progress: &ProgressBar) -> Result<DescribeReport, DescribeError> {
+pub fn describe_log(
+    log_path: &Path,
+    config: &DescriptorConfig,
+    outputs: &DescribeOutputs,
+    progress: &ProgressBar,
+) -> Result<DescribeReport, DescribeError> {
     let start = Instant::now();
     let log = Log::open(log_path)?;
     let info = log.info()?.clone();
@@ -109,12 +134,22 @@ pub fn describe_log(log_path: &Path, config: &DescriptorConfig, outputs: &Descri
     progress.set_length(info.frames as u64);
     let config_json = serde_json::to_string(config).unwrap_or_default();
     let mut writer = outputs.mcap.as_deref().map(LogWriter::create).transpose()?;
-    let recorder = outputs.rrd.as_deref().map(|p| Recorder::create(p, "omniloc_describe")).transpose()?;
+    let recorder = outputs
+        .rrd
+        .as_deref()
+        .map(|p| Recorder::create(p, "omniloc_describe"))
+        .transpose()?;
     let mut rows: Vec<f32> = Vec::new();
     let mut csv = String::from("name,timestamp,x,y,heading,room\n");
     let mut count = 0usize;
     describer.for_each(&log, progress, |frame, pano, values| {
-        let record = DescriptorRecord { timestamp: frame.time.into(), image_name: frame.image_name.clone(), room: frame.room.clone(), pose: frame.pose, values };
+        let record = DescriptorRecord {
+            timestamp: frame.time.into(),
+            image_name: frame.image_name.clone(),
+            room: frame.room.clone(),
+            pose: frame.pose,
+            values,
+        };
         if let Some(w) = writer.as_mut() {
             w.write_descriptor(&record, &config_json)?;
         }
@@ -122,7 +157,12 @@ pub fn describe_log(log_path: &Path, config: &DescriptorConfig, outputs: &Descri
             rows.extend_from_slice(&record.values);
             csv.push_str(&format!(
                 "{},{},{},{},{},{}\n",
-                record.image_name, frame.time, record.pose.x, record.pose.y, record.pose.heading, record.room
+                record.image_name,
+                frame.time,
+                record.pose.x,
+                record.pose.y,
+                record.pose.heading,
+                record.room
             ));
         }
         if let Some(rec) = &recorder {
@@ -142,7 +182,10 @@ pub fn describe_log(log_path: &Path, config: &DescriptorConfig, outputs: &Descri
             ("length".to_string(), length.to_string()),
         ]);
         w.write_metadata(DESCRIPTOR_METADATA, meta)?;
-        w.finish(&LogInfo { frames: count, ..info.clone() })?;
+        w.finish(&LogInfo {
+            frames: count,
+            ..info.clone()
+        })?;
     }
     if let Some(prefix) = &outputs.npy_prefix {
         write_npy(&with_ext(prefix, "npy"), count, length, &rows)?;
@@ -151,7 +194,11 @@ pub fn describe_log(log_path: &Path, config: &DescriptorConfig, outputs: &Descri
     if let Some(rec) = recorder {
         rec.finish()?;
     }
-    Ok(DescribeReport { frames: count, length, seconds: start.elapsed().as_secs_f64() })
+    Ok(DescribeReport {
+        frames: count,
+        length,
+        seconds: start.elapsed().as_secs_f64(),
+    })
 }
 
 fn with_ext(prefix: &Path, ext: &str) -> PathBuf {
@@ -163,8 +210,14 @@ fn with_ext(prefix: &Path, ext: &str) -> PathBuf {
 
 /// NPY format 1.0, little-endian float32, C order. Written by hand: the format is a 10-byte preamble
 /// and a Python-literal header, not worth a dependency on ndarray.
-pub fn write_npy(path: &Path, rows: usize, columns: usize, data: &[f32]) -> Result<(), OutputError> {
-    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({rows}, {columns}), }}");
+pub fn write_npy(
+    path: &Path,
+    rows: usize,
+    columns: usize,
+    data: &[f32],
+) -> Result<(), OutputError> {
+    let mut header =
+        format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({rows}, {columns}), }}");
     // Preamble (10 bytes) + header + newline must be a multiple of 64.
     while (10 + header.len() + 1) % 64 != 0 {
         header.push(' ');
@@ -172,9 +225,13 @@ pub fn write_npy(path: &Path, rows: usize, columns: usize, data: &[f32]) -> Resu
     header.push('\n');
     let out = AtomicOutput::create(path)?;
     let mut w = out.writer()?;
-    let err = |source| OutputError { path: path.to_path_buf(), source };
+    let err = |source| OutputError {
+        path: path.to_path_buf(),
+        source,
+    };
     w.write_all(b"\x93NUMPY\x01\x00").map_err(err)?;
-    w.write_all(&(header.len() as u16).to_le_bytes()).map_err(err)?;
+    w.write_all(&(header.len() as u16).to_le_bytes())
+        .map_err(err)?;
     w.write_all(header.as_bytes()).map_err(err)?;
     for v in data {
         w.write_all(&v.to_le_bytes()).map_err(err)?;

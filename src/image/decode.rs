@@ -25,7 +25,10 @@ pub fn check_jpeg(bytes: &[u8]) -> Result<JpegInfo, String> {
     let mut scans = 0;
     while i < bytes.len() {
         if bytes[i] != 0xFF {
-            return Err(format!("expected a marker at byte {i}, found {:#04x}", bytes[i]));
+            return Err(format!(
+                "expected a marker at byte {i}, found {:#04x}",
+                bytes[i]
+            ));
         }
         // Fill bytes (0xFF 0xFF ...) may precede a marker.
         while i < bytes.len() && bytes[i] == 0xFF {
@@ -49,19 +52,30 @@ pub fn check_jpeg(bytes: &[u8]) -> Result<JpegInfo, String> {
             None => return Err("truncated inside a segment header".into()),
         };
         if len < 2 || i + len > bytes.len() {
-            return Err(format!("segment {marker:#04x} at byte {i} runs past the end of the file (truncated)"));
+            return Err(format!(
+                "segment {marker:#04x} at byte {i} runs past the end of the file (truncated)"
+            ));
         }
         let seg = &bytes[i + 2..i + len];
         if matches!(marker, 0xC0..=0xC3 | 0xC5..=0xC7 | 0xC9..=0xCB | 0xCD..=0xCF) {
             if seg.len() < 6 {
                 return Err("frame header too short".into());
             }
-            let (precision, height, width, components) =
-                (seg[0], u16::from_be_bytes([seg[1], seg[2]]), u16::from_be_bytes([seg[3], seg[4]]), seg[5]);
+            let (precision, height, width, components) = (
+                seg[0],
+                u16::from_be_bytes([seg[1], seg[2]]),
+                u16::from_be_bytes([seg[3], seg[4]]),
+                seg[5],
+            );
             if width == 0 || height == 0 {
                 return Err(format!("frame header says {width}x{height}"));
             }
-            info = Some(JpegInfo { width: width.into(), height: height.into(), components, precision });
+            info = Some(JpegInfo {
+                width: width.into(),
+                height: height.into(),
+                components,
+                precision,
+            });
         }
         i += len;
         if marker == 0xDA {
@@ -70,11 +84,19 @@ pub fn check_jpeg(bytes: &[u8]) -> Result<JpegInfo, String> {
             loop {
                 // memchr finds the next 0xFF at memory speed; entropy data is most of the file.
                 match memchr::memchr(0xFF, &bytes[i..]) {
-                    None => return Err("image data ends without an end-of-image marker (truncated)".into()),
+                    None => {
+                        return Err(
+                            "image data ends without an end-of-image marker (truncated)".into()
+                        )
+                    }
                     Some(k) => i += k,
                 }
                 match bytes.get(i + 1) {
-                    None => return Err("image data ends without an end-of-image marker (truncated)".into()),
+                    None => {
+                        return Err(
+                            "image data ends without an end-of-image marker (truncated)".into()
+                        )
+                    }
                     Some(0x00) | Some(0xD0..=0xD7) => i += 2,
                     Some(0xFF) => i += 1,
                     Some(_) => break,
@@ -89,19 +111,30 @@ pub fn check_jpeg(bytes: &[u8]) -> Result<JpegInfo, String> {
 pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, String> {
     let header = check_jpeg(bytes)?;
     if header.precision != 8 {
-        return Err(format!("{}-bit JPEG; omniloc reads 8-bit colour images", header.precision));
+        return Err(format!(
+            "{}-bit JPEG; omniloc reads 8-bit colour images",
+            header.precision
+        ));
     }
     if header.components != 3 {
         return Err(format!(
             "{} colour component(s) ({}); omniloc expects the colour omnidirectional camera (3)",
             header.components,
-            if header.components == 1 { "a grey image" } else { "not RGB" }
+            if header.components == 1 {
+                "a grey image"
+            } else {
+                "not RGB"
+            }
         ));
     }
-    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Jpeg).map_err(|e| format!("JPEG decode failed: {e}"))?;
+    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Jpeg)
+        .map_err(|e| format!("JPEG decode failed: {e}"))?;
     match img {
         image::DynamicImage::ImageRgb8(rgb) => Ok(rgb),
-        other => Err(format!("decoded as {:?}, expected 8-bit RGB", other.color())),
+        other => Err(format!(
+            "decoded as {:?}, expected 8-bit RGB",
+            other.color()
+        )),
     }
 }
 
@@ -112,14 +145,19 @@ mod tests {
     fn jpeg(w: u32, h: u32) -> Vec<u8> {
         let img = RgbImage::from_fn(w, h, |x, y| image::Rgb([(x * 7) as u8, (y * 5) as u8, 90]));
         let mut out = Vec::new();
-        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 80).encode_image(&img).unwrap();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 80)
+            .encode_image(&img)
+            .unwrap();
         out
     }
 
     #[test]
     fn accepts_a_real_jpeg_and_reads_its_size() {
         let info = check_jpeg(&jpeg(40, 30)).unwrap();
-        assert_eq!((info.width, info.height, info.components, info.precision), (40, 30, 3, 8));
+        assert_eq!(
+            (info.width, info.height, info.components, info.precision),
+            (40, 30, 3, 8)
+        );
     }
 
     #[test]
@@ -134,7 +172,9 @@ mod tests {
     fn refuses_grey_images_on_decode() {
         let img = image::GrayImage::from_fn(16, 16, |x, _| image::Luma([x as u8 * 10]));
         let mut out = Vec::new();
-        image::codecs::jpeg::JpegEncoder::new(&mut out).encode_image(&img).unwrap();
+        image::codecs::jpeg::JpegEncoder::new(&mut out)
+            .encode_image(&img)
+            .unwrap();
         assert!(check_jpeg(&out).is_ok());
         assert!(decode_rgb(&out).unwrap_err().contains("grey"));
     }

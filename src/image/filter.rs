@@ -20,7 +20,11 @@ pub fn local_contrast(p: &Panorama, radius: usize) -> Panorama {
             (v - m) / (var.sqrt() + 0.02)
         })
         .collect();
-    Panorama { rows, columns: cols, data }
+    Panorama {
+        rows,
+        columns: cols,
+        data,
+    }
 }
 
 /// Separable box mean; columns wrap, rows clamp.
@@ -30,7 +34,9 @@ fn box_blur(v: &[f32], rows: usize, cols: usize, radius: usize) -> Vec<f32> {
     let mut horizontal = vec![0.0f32; v.len()];
     for y in 0..rows {
         let row = &v[y * cols..(y + 1) * cols];
-        let mut acc: f32 = (-r..=r).map(|k| row[k.rem_euclid(cols as isize) as usize]).sum();
+        let mut acc: f32 = (-r..=r)
+            .map(|k| row[k.rem_euclid(cols as isize) as usize])
+            .sum();
         for x in 0..cols {
             horizontal[y * cols + x] = acc / n;
             let add = row[(x as isize + r + 1).rem_euclid(cols as isize) as usize];
@@ -66,7 +72,12 @@ mod tests {
         let mut b = a.clone();
         b.data.iter_mut().for_each(|v| *v = 0.1 + 0.5 * *v);
         let (fa, fb) = (local_contrast(&a, 3), local_contrast(&b, 3));
-        let diff = fa.data.iter().zip(&fb.data).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        let diff = fa
+            .data
+            .iter()
+            .zip(&fb.data)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max);
         let peak = fa.data.iter().fold(0.0f32, |m, v| m.max(v.abs()));
         // The small epsilon keeps flat regions from exploding, so invariance is close, not exact.
         assert!(diff < 0.15 * peak, "{diff} of {peak}");

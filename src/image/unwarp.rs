@@ -20,7 +20,10 @@ pub struct PanoramaSize {
 impl Default for PanoramaSize {
     /// 128 x 512, the size the method was published with for 640 x 480 COLD images.
     fn default() -> Self {
-        Self { rows: 128, columns: 512 }
+        Self {
+            rows: 128,
+            columns: 512,
+        }
     }
 }
 
@@ -34,7 +37,11 @@ pub struct Panorama {
 
 impl Panorama {
     pub fn new(rows: usize, columns: usize) -> Self {
-        Self { rows, columns, data: vec![0.0; rows * columns] }
+        Self {
+            rows,
+            columns,
+            data: vec![0.0; rows * columns],
+        }
     }
     #[inline]
     pub fn at(&self, row: usize, column: usize) -> f32 {
@@ -55,11 +62,20 @@ impl Panorama {
 }
 
 /// The image position (x, y) that a panorama cell centre looks at.
-pub fn panorama_to_image(calib: &Calibration, size: PanoramaSize, row: f64, column: f64) -> (f64, f64) {
-    let radius = calib.outer_radius - (calib.outer_radius - calib.inner_radius) * (row + 0.5) / size.rows as f64;
+pub fn panorama_to_image(
+    calib: &Calibration,
+    size: PanoramaSize,
+    row: f64,
+    column: f64,
+) -> (f64, f64) {
+    let radius = calib.outer_radius
+        - (calib.outer_radius - calib.inner_radius) * (row + 0.5) / size.rows as f64;
     let azimuth = 2.0 * std::f64::consts::PI * column / size.columns as f64;
     let angle = calib.first_column_angle - azimuth;
-    (calib.center_x + radius * angle.cos(), calib.center_y + radius * angle.sin())
+    (
+        calib.center_x + radius * angle.cos(),
+        calib.center_y + radius * angle.sin(),
+    )
 }
 
 /// Robot-relative azimuth (rad, counterclockwise) and elevation (degrees) seen at image pixel (x, y),
@@ -72,7 +88,10 @@ pub fn image_to_direction(calib: &Calibration, x: f64, y: f64) -> Option<(f64, f
     }
     let azimuth = (calib.first_column_angle - dy.atan2(dx)).rem_euclid(2.0 * std::f64::consts::PI);
     let t = (radius - calib.inner_radius) / (calib.outer_radius - calib.inner_radius);
-    Some((azimuth, calib.elevation_inner_deg + t * (calib.elevation_outer_deg - calib.elevation_inner_deg)))
+    Some((
+        azimuth,
+        calib.elevation_inner_deg + t * (calib.elevation_outer_deg - calib.elevation_inner_deg),
+    ))
 }
 
 /// A precomputed unwarp: for each panorama cell, four source pixels and bilinear weights.
@@ -89,7 +108,10 @@ impl Unwarper {
     pub fn new(calib: &Calibration, size: PanoramaSize) -> Result<Self, String> {
         calib.validate()?;
         if size.rows < 4 || size.columns < 8 || size.rows > 4096 || size.columns > 16384 {
-            return Err(format!("panorama size {}x{} must be 4..4096 rows and 8..16384 columns", size.rows, size.columns));
+            return Err(format!(
+                "panorama size {}x{} must be 4..4096 rows and 8..16384 columns",
+                size.rows, size.columns
+            ));
         }
         let (w, h) = (calib.width as i64, calib.height as i64);
         let mut taps = Vec::with_capacity(size.rows * size.columns);
@@ -104,12 +126,27 @@ impl Unwarper {
                 let (x0, y0) = (x0 as i64, y0 as i64);
                 let idx = |xx: i64, yy: i64| clamp(yy, h) * calib.width + clamp(xx, w);
                 taps.push((
-                    [idx(x0, y0), idx(x0 + 1, y0), idx(x0, y0 + 1), idx(x0 + 1, y0 + 1)],
-                    [(1.0 - ax) * (1.0 - ay), ax * (1.0 - ay), (1.0 - ax) * ay, ax * ay],
+                    [
+                        idx(x0, y0),
+                        idx(x0 + 1, y0),
+                        idx(x0, y0 + 1),
+                        idx(x0 + 1, y0 + 1),
+                    ],
+                    [
+                        (1.0 - ax) * (1.0 - ay),
+                        ax * (1.0 - ay),
+                        (1.0 - ax) * ay,
+                        ax * ay,
+                    ],
                 ));
             }
         }
-        Ok(Self { size, width: calib.width, height: calib.height, taps })
+        Ok(Self {
+            size,
+            width: calib.width,
+            height: calib.height,
+            taps,
+        })
     }
 
     pub fn size(&self) -> PanoramaSize {
@@ -129,14 +166,26 @@ impl Unwarper {
         }
         let grey: Vec<f32> = image
             .pixels()
-            .map(|p| (0.299 * f32::from(p[0]) + 0.587 * f32::from(p[1]) + 0.114 * f32::from(p[2])) / 255.0)
+            .map(|p| {
+                (0.299 * f32::from(p[0]) + 0.587 * f32::from(p[1]) + 0.114 * f32::from(p[2]))
+                    / 255.0
+            })
             .collect();
         let data = self
             .taps
             .iter()
-            .map(|(i, w)| w[0] * grey[i[0] as usize] + w[1] * grey[i[1] as usize] + w[2] * grey[i[2] as usize] + w[3] * grey[i[3] as usize])
+            .map(|(i, w)| {
+                w[0] * grey[i[0] as usize]
+                    + w[1] * grey[i[1] as usize]
+                    + w[2] * grey[i[2] as usize]
+                    + w[3] * grey[i[3] as usize]
+            })
             .collect();
-        Ok(Panorama { rows: self.size.rows, columns: self.size.columns, data })
+        Ok(Panorama {
+            rows: self.size.rows,
+            columns: self.size.columns,
+            data,
+        })
     }
 }
 
@@ -147,19 +196,35 @@ mod tests {
     #[test]
     fn panorama_and_image_directions_agree() {
         let calib = Calibration::centred(640, 480);
-        let size = PanoramaSize { rows: 64, columns: 256 };
+        let size = PanoramaSize {
+            rows: 64,
+            columns: 256,
+        };
         for (r, c) in [(0.0, 0.0), (10.0, 64.0), (63.0, 200.0)] {
             let (x, y) = panorama_to_image(&calib, size, r, c);
             let (az, _) = image_to_direction(&calib, x, y).unwrap();
             let expect = 2.0 * std::f64::consts::PI * c / 256.0;
             let diff = (az - expect).rem_euclid(2.0 * std::f64::consts::PI);
-            assert!(diff < 1e-9 || diff > 2.0 * std::f64::consts::PI - 1e-9, "{az} vs {expect}");
+            assert!(
+                diff < 1e-9 || diff > 2.0 * std::f64::consts::PI - 1e-9,
+                "{az} vs {expect}"
+            );
         }
     }
 
     #[test]
     fn refuses_image_of_another_size() {
-        let u = Unwarper::new(&Calibration::centred(64, 48), PanoramaSize { rows: 8, columns: 32 }).unwrap();
-        assert!(u.unwarp(&RgbImage::new(65, 48)).unwrap_err().contains("65x48"));
+        let u = Unwarper::new(
+            &Calibration::centred(64, 48),
+            PanoramaSize {
+                rows: 8,
+                columns: 32,
+            },
+        )
+        .unwrap();
+        assert!(u
+            .unwarp(&RgbImage::new(65, 48))
+            .unwrap_err()
+            .contains("65x48"));
     }
 }

@@ -60,17 +60,33 @@ pub struct SimParams {
 
 impl Default for SimParams {
     fn default() -> Self {
-        Self { lab: Lab::Builtin, condition: Condition::Cloudy, seed: 0, path_seed: 0, frames: None, width: 640, height: 480, jpeg_quality: 85, force: false }
+        Self {
+            lab: Lab::Builtin,
+            condition: Condition::Cloudy,
+            seed: 0,
+            path_seed: 0,
+            frames: None,
+            width: 640,
+            height: 480,
+            jpeg_quality: 85,
+            force: false,
+        }
     }
 }
 
 impl SimParams {
     pub fn check(self) -> Result<Self, SimError> {
         if self.width < 64 || self.height < 64 || self.width > 4096 || self.height > 4096 {
-            return Err(SimError::Params(format!("image size {}x{} must be 64..4096 on each side", self.width, self.height)));
+            return Err(SimError::Params(format!(
+                "image size {}x{} must be 64..4096 on each side",
+                self.width, self.height
+            )));
         }
         if !(10..=100).contains(&self.jpeg_quality) {
-            return Err(SimError::Params(format!("JPEG quality {} must be 10..100", self.jpeg_quality)));
+            return Err(SimError::Params(format!(
+                "JPEG quality {} must be 10..100",
+                self.jpeg_quality
+            )));
         }
         if self.frames == Some(0) {
             return Err(SimError::Params("--frames 0 renders nothing".into()));
@@ -87,9 +103,16 @@ impl SimParams {
     pub fn describe(&self) -> String {
         let lab = match &self.lab {
             Lab::Builtin => "--lab builtin".to_string(),
-            Lab::Trajectories(t) => t.iter().map(|p| format!("--trajectory {}", p.display())).collect::<Vec<_>>().join(" "),
+            Lab::Trajectories(t) => t
+                .iter()
+                .map(|p| format!("--trajectory {}", p.display()))
+                .collect::<Vec<_>>()
+                .join(" "),
         };
-        let frames = self.frames.map(|n| format!(" --frames {n}")).unwrap_or_default();
+        let frames = self
+            .frames
+            .map(|n| format!(" --frames {n}"))
+            .unwrap_or_default();
         format!(
             "omniloc simulate {lab} --condition {} --seed {} --path-seed {}{frames} --size {}x{}",
             self.condition.name(),
@@ -132,11 +155,27 @@ pub fn build_scene(params: &SimParams) -> Result<Scene, SimError> {
             for &i in &picked {
                 let tp = &tour[i];
                 // Integer microseconds: the names must not carry float rounding (…4.487999).
-                let us = (START_SECONDS + params.path_seed.min(100_000) * 10_000) * 1_000_000 + i as u64 * path::FRAME_PERIOD_US;
-                let time = ColdTime { sec: us / 1_000_000, usec: (us % 1_000_000) as u32 };
-                let name = ImageName { time, pose: tp.pose };
-                let turn = if i > 0 { heading_change(tour[i - 1].pose.heading, tp.pose.heading) } else { 0.0 };
-                shots.push(Shot { file_name: name.format(), name, room: tp.room.clone(), turn });
+                let us = (START_SECONDS + params.path_seed.min(100_000) * 10_000) * 1_000_000
+                    + i as u64 * path::FRAME_PERIOD_US;
+                let time = ColdTime {
+                    sec: us / 1_000_000,
+                    usec: (us % 1_000_000) as u32,
+                };
+                let name = ImageName {
+                    time,
+                    pose: tp.pose,
+                };
+                let turn = if i > 0 {
+                    heading_change(tour[i - 1].pose.heading, tp.pose.heading)
+                } else {
+                    0.0
+                };
+                shots.push(Shot {
+                    file_name: name.format(),
+                    name,
+                    room: tp.room.clone(),
+                    turn,
+                });
             }
             let facts = SequenceFacts {
                 lab: "freiburg-twin".into(),
@@ -145,7 +184,11 @@ pub fn build_scene(params: &SimParams) -> Result<Scene, SimError> {
                 sequence: format!("tour{}", params.path_seed),
                 source: params.describe(),
             };
-            Ok(Scene { world, shots, facts })
+            Ok(Scene {
+                world,
+                shots,
+                facts,
+            })
         }
         Lab::Trajectories(files) => {
             let mut lists = Vec::new();
@@ -156,12 +199,23 @@ pub fn build_scene(params: &SimParams) -> Result<Scene, SimError> {
             labels.sort();
             labels.dedup();
             if labels.len() > 250 {
-                return Err(SimError::Params(format!("{} room labels; at most 250 are supported", labels.len())));
+                return Err(SimError::Params(format!(
+                    "{} room labels; at most 250 are supported",
+                    labels.len()
+                )));
             }
             let index = |l: &str| labels.iter().position(|x| x == l).unwrap_or(0);
             let paths: Vec<Vec<PathPoint>> = lists
                 .iter()
-                .map(|list| list.iter().map(|p| PathPoint { x: p.image.pose.x, y: p.image.pose.y, room: index(&p.room) }).collect())
+                .map(|list| {
+                    list.iter()
+                        .map(|p| PathPoint {
+                            x: p.image.pose.x,
+                            y: p.image.pose.y,
+                            room: index(&p.room),
+                        })
+                        .collect()
+                })
                 .collect();
             let world = grown_world(&labels, &paths);
             let first = &lists[0];
@@ -170,11 +224,24 @@ pub fn build_scene(params: &SimParams) -> Result<Scene, SimError> {
                 .iter()
                 .map(|&i| {
                     let p = &first[i];
-                    let turn = if i > 0 { heading_change(first[i - 1].image.pose.heading, p.image.pose.heading) } else { 0.0 };
-                    Shot { name: p.image.clone(), file_name: p.name.clone(), room: p.room.clone(), turn }
+                    let turn = if i > 0 {
+                        heading_change(first[i - 1].image.pose.heading, p.image.pose.heading)
+                    } else {
+                        0.0
+                    };
+                    Shot {
+                        name: p.image.clone(),
+                        file_name: p.name.clone(),
+                        room: p.room.clone(),
+                        turn,
+                    }
                 })
                 .collect();
-            let lab_dir = files[0].parent().and_then(|p| p.parent()).map(|p| p.to_path_buf()).unwrap_or_default();
+            let lab_dir = files[0]
+                .parent()
+                .and_then(|p| p.parent())
+                .map(|p| p.to_path_buf())
+                .unwrap_or_default();
             let guessed = SequenceFacts::guess(&lab_dir);
             let facts = SequenceFacts {
                 lab: format!("{}-twin", guessed.lab),
@@ -183,7 +250,11 @@ pub fn build_scene(params: &SimParams) -> Result<Scene, SimError> {
                 sequence: guessed.sequence,
                 source: params.describe(),
             };
-            Ok(Scene { world, shots, facts })
+            Ok(Scene {
+                world,
+                shots,
+                facts,
+            })
         }
     }
 }
@@ -199,7 +270,8 @@ fn heading_change(a: f64, b: f64) -> f64 {
 
 /// Rendering resolution of the intermediate panorama: fine enough for a 640x480 ring.
 fn pano_size(calib: &Calibration) -> (usize, usize) {
-    let columns = ((2.0 * std::f64::consts::PI * calib.outer_radius * 0.75) as usize).clamp(256, 2048);
+    let columns =
+        ((2.0 * std::f64::consts::PI * calib.outer_radius * 0.75) as usize).clamp(256, 2048);
     let rows = ((calib.outer_radius - calib.inner_radius) as usize).clamp(32, 512);
     (rows, columns)
 }
@@ -223,25 +295,53 @@ pub struct CleanFrame {
 }
 
 impl<'a> Renderer<'a> {
-    pub fn new(scene: &'a Scene, calibration: Calibration, condition: Condition, seed: u64) -> Self {
+    pub fn new(
+        scene: &'a Scene,
+        calibration: Calibration,
+        condition: Condition,
+        seed: u64,
+    ) -> Self {
         let (rows, columns) = pano_size(&calibration);
         let mut rng = Rng::keyed(&[0x5EED, 1]);
         let noise = (0..4096).map(|_| rng.normal() as f32).collect();
-        Self { lut: OmniLookup::new(&calibration, rows, columns), scene, calibration, condition, seed, rows, columns, noise }
+        Self {
+            lut: OmniLookup::new(&calibration, rows, columns),
+            scene,
+            calibration,
+            condition,
+            seed,
+            rows,
+            columns,
+            noise,
+        }
     }
 
     /// Seconds from the start of the sequence (people walk on this clock).
     fn clock(&self, shot: &Shot) -> f64 {
-        let first = self.scene.shots.first().map(|s| s.name.time.seconds()).unwrap_or(0.0);
+        let first = self
+            .scene
+            .shots
+            .first()
+            .map(|s| s.name.time.seconds())
+            .unwrap_or(0.0);
         shot.name.time.seconds() - first
     }
 
     /// The frame at `pose` without sensor noise or JPEG: what tests compare.
     pub fn render_clean(&self, pose: &Pose2, t: f64, turn: f64) -> CleanFrame {
         let dynamic = dynamic_objects(&self.scene.world, self.seed, t);
-        let mut pano = render_panorama(&self.scene.world, &self.calibration, pose, self.condition, &dynamic, self.rows, self.columns);
+        let mut pano = render_panorama(
+            &self.scene.world,
+            &self.calibration,
+            pose,
+            self.condition,
+            &dynamic,
+            self.rows,
+            self.columns,
+        );
         // Exposure ~0.07 s: a turn of `turn` rad per frame period smears over this many columns.
-        let blur = turn.abs() / path::FRAME_PERIOD * 0.07 * self.columns as f64 / (2.0 * std::f64::consts::PI);
+        let blur = turn.abs() / path::FRAME_PERIOD * 0.07 * self.columns as f64
+            / (2.0 * std::f64::consts::PI);
         rotation_blur(&mut pano, blur);
         let (rgb, dynamic) = to_omni(&pano, &self.lut);
         CleanFrame { rgb, dynamic }
@@ -256,11 +356,22 @@ impl<'a> Renderer<'a> {
             Condition::Night => 0.03, // higher gain in the dark
             _ => 0.015,
         };
-        let img = expose(&clean.rgb, self.calibration.width, self.calibration.height, sigma, Some((&self.noise, &mut rng)));
+        let img = expose(
+            &clean.rgb,
+            self.calibration.width,
+            self.calibration.height,
+            sigma,
+            Some((&self.noise, &mut rng)),
+        );
         let mut out = Vec::with_capacity(64 << 10);
         // jpeg-encoder rather than image's encoder: about twice as fast, and encoding was a fifth
         // of the render. Encoding an RGB buffer of the stated size into a Vec cannot fail.
-        let _ = jpeg_encoder::Encoder::new(&mut out, quality).encode(img.as_raw(), self.calibration.width as u16, self.calibration.height as u16, jpeg_encoder::ColorType::Rgb);
+        let _ = jpeg_encoder::Encoder::new(&mut out, quality).encode(
+            img.as_raw(),
+            self.calibration.width as u16,
+            self.calibration.height as u16,
+            jpeg_encoder::ColorType::Rgb,
+        );
         out
     }
 }
@@ -269,7 +380,11 @@ impl<'a> Renderer<'a> {
 /// error, a heading bias per metre, and noise, integrated from the origin. Drifts as wheels do.
 pub fn drift_odometry(shots: &[Shot], seed: u64) -> Vec<OdometrySample> {
     let mut rng = Rng::keyed(&[seed, 0x0D0]);
-    let mut odo = Pose2 { x: 0.0, y: 0.0, heading: 0.0 };
+    let mut odo = Pose2 {
+        x: 0.0,
+        y: 0.0,
+        heading: 0.0,
+    };
     let mut out = Vec::with_capacity(shots.len());
     let mut prev: Option<Pose2> = None;
     for s in shots {
@@ -290,7 +405,10 @@ pub fn drift_odometry(shots: &[Shot], seed: u64) -> Vec<OdometrySample> {
             odo.heading = wrap_angle(odo.heading + dth);
         }
         prev = Some(p);
-        out.push(OdometrySample { time: s.name.time, pose: odo });
+        out.push(OdometrySample {
+            time: s.name.time,
+            pose: odo,
+        });
     }
     out
 }
@@ -318,21 +436,38 @@ pub struct SimReport {
 }
 
 /// Renders the sequence into `output` (a COLD sequence folder), atomically.
-pub fn simulate(params: &SimParams, output: &Path, progress: &ProgressBar) -> Result<SimReport, SimError> {
+pub fn simulate(
+    params: &SimParams,
+    output: &Path,
+    progress: &ProgressBar,
+) -> Result<SimReport, SimError> {
     let start = std::time::Instant::now();
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| SimError::Io { path, source }
     };
     if output.exists() && !params.force {
-        return Err(SimError::Params(format!("{} exists; remove it or pass --force", output.display())));
+        return Err(SimError::Params(format!(
+            "{} exists; remove it or pass --force",
+            output.display()
+        )));
     }
     let scene = build_scene(params)?;
     let calibration = Calibration::centred(params.width, params.height);
-    let parent = output.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let parent = output
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent).map_err(io(parent))?;
-    let name = output.file_name().and_then(|n| n.to_str()).unwrap_or("sequence");
-    let temp = tempfile::Builder::new().prefix(&format!(".{name}.")).suffix(".partial").tempdir_in(parent).map_err(io(parent))?;
+    let name = output
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("sequence");
+    let temp = tempfile::Builder::new()
+        .prefix(&format!(".{name}."))
+        .suffix(".partial")
+        .tempdir_in(parent)
+        .map_err(io(parent))?;
     let root = temp.path();
     let images = root.join("omni_cam");
     std::fs::create_dir_all(&images).map_err(io(&images))?;
@@ -353,17 +488,37 @@ pub fn simulate(params: &SimParams, output: &Path, progress: &ProgressBar) -> Re
         .collect();
     let bytes: u64 = bytes?.iter().sum();
 
-    let places: Vec<(String, String)> = scene.shots.iter().map(|s| (s.file_name.clone(), s.room.clone())).collect();
+    let places: Vec<(String, String)> = scene
+        .shots
+        .iter()
+        .map(|s| (s.file_name.clone(), s.room.clone()))
+        .collect();
     let write = |path: PathBuf, text: String| std::fs::write(&path, text).map_err(io(&path));
-    write(root.join("localization").join("places.lst"), cold::format_places(&places))?;
-    write(root.join("odom_scans").join("odom.tdf"), cold::format_odometry(&drift_odometry(&scene.shots, params.seed)))?;
-    write(images.join(Calibration::FILE_NAME), serde_json::to_string_pretty(&calibration).unwrap_or_default())?;
-    write(root.join(SequenceFacts::FILE_NAME), serde_json::to_string_pretty(&scene.facts).unwrap_or_default())?;
+    write(
+        root.join("localization").join("places.lst"),
+        cold::format_places(&places),
+    )?;
+    write(
+        root.join("odom_scans").join("odom.tdf"),
+        cold::format_odometry(&drift_odometry(&scene.shots, params.seed)),
+    )?;
+    write(
+        images.join(Calibration::FILE_NAME),
+        serde_json::to_string_pretty(&calibration).unwrap_or_default(),
+    )?;
+    write(
+        root.join(SequenceFacts::FILE_NAME),
+        serde_json::to_string_pretty(&scene.facts).unwrap_or_default(),
+    )?;
 
     if output.exists() {
         std::fs::remove_dir_all(output).map_err(io(output))?;
     }
     let kept = temp.keep();
     std::fs::rename(&kept, output).map_err(io(output))?;
-    Ok(SimReport { frames: scene.shots.len(), bytes, seconds: start.elapsed().as_secs_f64() })
+    Ok(SimReport {
+        frames: scene.shots.len(),
+        bytes,
+        seconds: start.elapsed().as_secs_f64(),
+    })
 }

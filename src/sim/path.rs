@@ -31,7 +31,9 @@ fn clear_line(world: &World, a: (f64, f64), b: (f64, f64), margin: f32) -> bool 
     let n = (len / 0.05).ceil().max(1.0) as usize;
     (0..=n).all(|k| {
         let t = k as f64 / n as f64;
-        world.index(a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t).is_some_and(|i| world.clearance[i] >= margin)
+        world
+            .index(a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t)
+            .is_some_and(|i| world.clearance[i] >= margin)
     })
 }
 
@@ -43,14 +45,21 @@ pub fn builtin_tour(world: &World, path_seed: u64) -> Vec<TourPose> {
     let mut waypoints: Vec<(f64, f64)> = vec![(0.2, rng.range(-0.15, 0.15))];
     let mut rooms = freiburg_rooms();
     rooms.retain(|r| r.door.is_some());
-    rooms.sort_by(|a, b| a.door_center().map(|d| d.0).unwrap_or(0.0).total_cmp(&b.door_center().map(|d| d.0).unwrap_or(0.0)));
+    rooms.sort_by(|a, b| {
+        a.door_center()
+            .map(|d| d.0)
+            .unwrap_or(0.0)
+            .total_cmp(&b.door_center().map(|d| d.0).unwrap_or(0.0))
+    });
     // Every other seed tours the rooms from the far end of the corridor back.
     if path_seed % 2 == 1 {
         rooms.reverse();
         waypoints.push((23.0, rng.range(-0.2, 0.2)));
     }
     for room in &rooms {
-        let Some((dx, dy)) = room.door_center() else { continue };
+        let Some((dx, dy)) = room.door_center() else {
+            continue;
+        };
         let side = if dy > 0.0 { 1.0 } else { -1.0 };
         let lane = rng.range(-0.25, 0.25);
         let corridor = (dx + rng.range(-0.1, 0.1), lane);
@@ -75,7 +84,11 @@ pub fn builtin_tour(world: &World, path_seed: u64) -> Vec<TourPose> {
         waypoints.push((dx, dy));
         waypoints.push((dx + rng.range(-0.1, 0.1), rng.range(-0.25, 0.25)));
     }
-    waypoints.push(if path_seed % 2 == 1 { (0.5, 0.0) } else { (23.0, 0.0) });
+    waypoints.push(if path_seed % 2 == 1 {
+        (0.5, 0.0)
+    } else {
+        (23.0, 0.0)
+    });
     sample_waypoints(world, &waypoints)
 }
 
@@ -85,12 +98,19 @@ fn sample_waypoints(world: &World, waypoints: &[(f64, f64)]) -> Vec<TourPose> {
     let turn = TURN_RATE * FRAME_PERIOD;
     let label = |x: f64, y: f64| {
         let c = world.cell_at(x, y);
-        world.rooms.get(c.room as usize).map(|r| r.label.clone()).unwrap_or_default()
+        world
+            .rooms
+            .get(c.room as usize)
+            .map(|r| r.label.clone())
+            .unwrap_or_default()
     };
     let mut out = Vec::new();
     let (mut x, mut y) = waypoints[0];
     let mut heading = 0.0f64;
-    out.push(TourPose { pose: Pose2 { x, y, heading }, room: label(x, y) });
+    out.push(TourPose {
+        pose: Pose2 { x, y, heading },
+        room: label(x, y),
+    });
     for &(tx, ty) in &waypoints[1..] {
         let dist = (tx - x).hypot(ty - y);
         if dist < 1e-6 {
@@ -103,7 +123,10 @@ fn sample_waypoints(world: &World, waypoints: &[(f64, f64)]) -> Vec<TourPose> {
                 break;
             }
             heading = wrap(heading + diff.clamp(-turn, turn));
-            out.push(TourPose { pose: Pose2 { x, y, heading }, room: label(x, y) });
+            out.push(TourPose {
+                pose: Pose2 { x, y, heading },
+                room: label(x, y),
+            });
         }
         let n = (dist / step).ceil() as usize;
         let (sx, sy) = (x, y);
@@ -111,7 +134,10 @@ fn sample_waypoints(world: &World, waypoints: &[(f64, f64)]) -> Vec<TourPose> {
             let t = k as f64 / n as f64;
             x = sx + (tx - sx) * t;
             y = sy + (ty - sy) * t;
-            out.push(TourPose { pose: Pose2 { x, y, heading }, room: label(x, y) });
+            out.push(TourPose {
+                pose: Pose2 { x, y, heading },
+                room: label(x, y),
+            });
         }
     }
     out

@@ -44,9 +44,33 @@ struct Light {
 impl Light {
     fn of(c: Condition) -> Self {
         match c {
-            Condition::Cloudy => Light { ambient: 0.42, daylight: 0.38, lamps: 0.25, window: [0.86, 0.89, 0.93], sun: 0.0, lamp_glow: 1.0, gamma: 1.0 },
-            Condition::Night => Light { ambient: 0.04, daylight: 0.0, lamps: 0.38, window: [0.03, 0.035, 0.06], sun: 0.0, lamp_glow: 1.6, gamma: 1.1 },
-            Condition::Sunny => Light { ambient: 0.45, daylight: 0.6, lamps: 0.15, window: [1.6, 1.6, 1.55], sun: 1.4, lamp_glow: 0.95, gamma: 1.25 },
+            Condition::Cloudy => Light {
+                ambient: 0.42,
+                daylight: 0.38,
+                lamps: 0.25,
+                window: [0.86, 0.89, 0.93],
+                sun: 0.0,
+                lamp_glow: 1.0,
+                gamma: 1.0,
+            },
+            Condition::Night => Light {
+                ambient: 0.04,
+                daylight: 0.0,
+                lamps: 0.38,
+                window: [0.03, 0.035, 0.06],
+                sun: 0.0,
+                lamp_glow: 1.6,
+                gamma: 1.1,
+            },
+            Condition::Sunny => Light {
+                ambient: 0.45,
+                daylight: 0.6,
+                lamps: 0.15,
+                window: [1.6, 1.6, 1.55],
+                sun: 1.4,
+                lamp_glow: 0.95,
+                gamma: 1.25,
+            },
         }
     }
 }
@@ -79,7 +103,13 @@ pub fn dynamic_objects(world: &World, seed: u64, t: f64) -> Vec<Dynamic> {
     for &[x, y] in &world.chairs {
         let (dx, dy) = (rng.range(-0.35, 0.35), rng.range(-0.35, 0.35));
         if rng.uniform() < 0.85 {
-            out.push(Dynamic { x: x + dx, y: y + dy, radius: 0.26, height: 0.95, look: Look::Chair });
+            out.push(Dynamic {
+                x: x + dx,
+                y: y + dy,
+                radius: 0.26,
+                height: 0.95,
+                look: Look::Chair,
+            });
         }
     }
     for (r, room) in world.rooms.iter().enumerate() {
@@ -87,11 +117,27 @@ pub fn dynamic_objects(world: &World, seed: u64, t: f64) -> Vec<Dynamic> {
             continue;
         }
         let mut rr = Rng::keyed(&[seed, 0xB0C5, r as u64]);
-        let pick = |rr: &mut Rng| world.center(room.open_cells[(rr.uniform() * room.open_cells.len() as f64) as usize % room.open_cells.len()] as usize);
+        let pick = |rr: &mut Rng| {
+            world.center(
+                room.open_cells
+                    [(rr.uniform() * room.open_cells.len() as f64) as usize % room.open_cells.len()]
+                    as usize,
+            )
+        };
         if rr.uniform() < 0.5 {
             let (x, y) = pick(&mut rr);
-            let c = [rr.range(0.2, 0.9) as f32, rr.range(0.2, 0.9) as f32, rr.range(0.2, 0.9) as f32];
-            out.push(Dynamic { x, y, radius: 0.22, height: rr.range(0.3, 0.7) as f32, look: Look::Box { color: c } });
+            let c = [
+                rr.range(0.2, 0.9) as f32,
+                rr.range(0.2, 0.9) as f32,
+                rr.range(0.2, 0.9) as f32,
+            ];
+            out.push(Dynamic {
+                x,
+                y,
+                radius: 0.22,
+                height: rr.range(0.3, 0.7) as f32,
+                look: Look::Box { color: c },
+            });
         }
         let people = if room.style == Style::Corridor { 2 } else { 1 };
         for k in 0..people {
@@ -106,9 +152,23 @@ pub fn dynamic_objects(world: &World, seed: u64, t: f64) -> Vec<Dynamic> {
             let phase = pr.uniform() * 2.0 * len;
             let s = (t * speed + phase).rem_euclid(2.0 * len);
             let f = if s < len { s / len } else { 2.0 - s / len };
-            let shirt = [pr.range(0.1, 0.9) as f32, pr.range(0.1, 0.9) as f32, pr.range(0.1, 0.9) as f32];
-            let trousers = [pr.range(0.05, 0.35) as f32, pr.range(0.05, 0.35) as f32, pr.range(0.1, 0.45) as f32];
-            out.push(Dynamic { x: ax + (bx - ax) * f, y: ay + (by - ay) * f, radius: 0.24, height: pr.range(1.6, 1.9) as f32, look: Look::Person { shirt, trousers } });
+            let shirt = [
+                pr.range(0.1, 0.9) as f32,
+                pr.range(0.1, 0.9) as f32,
+                pr.range(0.1, 0.9) as f32,
+            ];
+            let trousers = [
+                pr.range(0.05, 0.35) as f32,
+                pr.range(0.05, 0.35) as f32,
+                pr.range(0.1, 0.45) as f32,
+            ];
+            out.push(Dynamic {
+                x: ax + (bx - ax) * f,
+                y: ay + (by - ay) * f,
+                radius: 0.24,
+                height: pr.range(1.6, 1.9) as f32,
+                look: Look::Person { shirt, trousers },
+            });
         }
     }
     out
@@ -146,7 +206,10 @@ pub struct RenderedPanorama {
 /// Casts one ray through the grid and collects what it passes, near to far.
 fn cast(world: &World, ox: f64, oy: f64, dx: f64, dy: f64, hits: &mut Vec<Hit>) {
     hits.clear();
-    let (mut gx, mut gy) = (((ox - world.x0) / CELL).floor() as i64, ((oy - world.y0) / CELL).floor() as i64);
+    let (mut gx, mut gy) = (
+        ((ox - world.x0) / CELL).floor() as i64,
+        ((oy - world.y0) / CELL).floor() as i64,
+    );
     let step_x = if dx > 0.0 { 1 } else { -1 };
     let step_y = if dy > 0.0 { 1 } else { -1 };
     let next_boundary = |g: i64, step: i64, o: f64, d: f64, base: f64| {
@@ -159,8 +222,16 @@ fn cast(world: &World, ox: f64, oy: f64, dx: f64, dy: f64, hits: &mut Vec<Hit>) 
     };
     let mut t_x = next_boundary(gx, step_x, ox, dx, world.x0);
     let mut t_y = next_boundary(gy, step_y, oy, dy, world.y0);
-    let dt_x = if dx.abs() < 1e-12 { f64::INFINITY } else { CELL / dx.abs() };
-    let dt_y = if dy.abs() < 1e-12 { f64::INFINITY } else { CELL / dy.abs() };
+    let dt_x = if dx.abs() < 1e-12 {
+        f64::INFINITY
+    } else {
+        CELL / dx.abs()
+    };
+    let dt_y = if dy.abs() < 1e-12 {
+        f64::INFINITY
+    } else {
+        CELL / dy.abs()
+    };
     let mut last_free_room = world.cell_at(ox, oy).room;
     let mut open: Option<Hit> = None;
     loop {
@@ -175,7 +246,8 @@ fn cast(world: &World, ox: f64, oy: f64, dx: f64, dy: f64, hits: &mut Vec<Hit>) 
             t_y += dt_y;
             (t, false)
         };
-        let cell = if gx < 0 || gy < 0 || gx >= world.nx as i64 || gy >= world.ny as i64 || t > 40.0 {
+        let cell = if gx < 0 || gy < 0 || gx >= world.nx as i64 || gy >= world.ny as i64 || t > 40.0
+        {
             None
         } else {
             Some(world.cells[gy as usize * world.nx + gx as usize])
@@ -196,7 +268,14 @@ fn cast(world: &World, ox: f64, oy: f64, dx: f64, dy: f64, hits: &mut Vec<Hit>) 
                         h.far = t;
                         hits.push(h);
                     }
-                    open = Some(Hit { near: t, far: t, kind: HitKind::Furniture { cell: c }, u, x_face, room: last_free_room });
+                    open = Some(Hit {
+                        near: t,
+                        far: t,
+                        kind: HitKind::Furniture { cell: c },
+                        u,
+                        x_face,
+                        room: last_free_room,
+                    });
                 }
             }
             other => {
@@ -204,8 +283,22 @@ fn cast(world: &World, ox: f64, oy: f64, dx: f64, dy: f64, hits: &mut Vec<Hit>) 
                     h.far = t;
                     hits.push(h);
                 }
-                let c = other.unwrap_or(Cell { kind: Kind::Wall, room: last_free_room, furniture: Furniture::Desk, height: CEILING });
-                hits.push(Hit { near: t, far: t, kind: HitKind::Wall { window: c.kind == Kind::Window }, u, x_face, room: last_free_room });
+                let c = other.unwrap_or(Cell {
+                    kind: Kind::Wall,
+                    room: last_free_room,
+                    furniture: Furniture::Desk,
+                    height: CEILING,
+                });
+                hits.push(Hit {
+                    near: t,
+                    far: t,
+                    kind: HitKind::Wall {
+                        window: c.kind == Kind::Window,
+                    },
+                    u,
+                    x_face,
+                    room: last_free_room,
+                });
                 return;
             }
         }
@@ -239,7 +332,11 @@ fn wall_albedo(style: Style, room: u8, u: f64, z: f32) -> [f32; 3] {
     if style == Style::Toilet && z < 1.6 {
         // Tiles with grout lines.
         let grout = wrap01(uf / 0.2) < 0.08 || wrap01(zf / 0.2) < 0.08;
-        return if grout { [0.6, 0.62, 0.64] } else { [0.93, 0.95, 0.97] };
+        return if grout {
+            [0.6, 0.62, 0.64]
+        } else {
+            [0.93, 0.95, 0.97]
+        };
     }
     if style == Style::Corridor {
         // Office doors every 3.2 m: the long, repetitive corridor.
@@ -261,9 +358,17 @@ fn wall_albedo(style: Style, room: u8, u: f64, z: f32) -> [f32; 3] {
     let f = wrap01(uf / 1.5);
     let density = if style == Style::Corridor { 0.35 } else { 0.5 };
     if p < density && (0.25..0.75).contains(&f) && (1.15..1.85).contains(&z) {
-        let c = [lattice(slot, 1, 78), lattice(slot, 2, 79), lattice(slot, 3, 80)];
+        let c = [
+            lattice(slot, 1, 78),
+            lattice(slot, 2, 79),
+            lattice(slot, 3, 80),
+        ];
         let pattern = 0.7 + 0.3 * value_noise(uf * 8.0, zf * 8.0, slot as u64);
-        return [0.2 + 0.8 * c[0] * pattern, 0.2 + 0.8 * c[1] * pattern, 0.2 + 0.8 * c[2] * pattern];
+        return [
+            0.2 + 0.8 * c[0] * pattern,
+            0.2 + 0.8 * c[1] * pattern,
+            0.2 + 0.8 * c[2] * pattern,
+        ];
     }
     mul(base, grain)
 }
@@ -276,15 +381,29 @@ fn floor_albedo(style: Style, x: f64, y: f64) -> [f32; 3] {
             if grout {
                 [0.35, 0.34, 0.32]
             } else {
-                mul([0.62, 0.58, 0.52], 0.9 + 0.1 * value_noise(xf * 5.0, yf * 5.0, 3))
+                mul(
+                    [0.62, 0.58, 0.52],
+                    0.9 + 0.1 * value_noise(xf * 5.0, yf * 5.0, 3),
+                )
             }
         }
         Style::Kitchen | Style::Toilet => {
-            let check = (fast_floor(xf / 0.3) as i64 + fast_floor(yf / 0.3) as i64).rem_euclid(2) == 0;
-            if check { [0.75, 0.75, 0.74] } else { [0.42, 0.42, 0.44] }
+            let check =
+                (fast_floor(xf / 0.3) as i64 + fast_floor(yf / 0.3) as i64).rem_euclid(2) == 0;
+            if check {
+                [0.75, 0.75, 0.74]
+            } else {
+                [0.42, 0.42, 0.44]
+            }
         }
-        Style::Printer => mul([0.55, 0.57, 0.50], 0.85 + 0.15 * value_noise(xf * 2.0, yf * 2.0, 4)),
-        _ => mul([0.36, 0.40, 0.48], 0.8 + 0.2 * value_noise(xf * 9.0, yf * 9.0, 6)),
+        Style::Printer => mul(
+            [0.55, 0.57, 0.50],
+            0.85 + 0.15 * value_noise(xf * 2.0, yf * 2.0, 4),
+        ),
+        _ => mul(
+            [0.36, 0.40, 0.48],
+            0.8 + 0.2 * value_noise(xf * 9.0, yf * 9.0, 6),
+        ),
     }
 }
 
@@ -308,23 +427,45 @@ fn furniture_albedo(kind: Furniture, u: f64, z: f32, top: bool) -> [f32; 3] {
             } else {
                 let b = fast_floor(uf / 0.045) as i64;
                 let shelf = fast_floor(z / 0.38) as i64;
-                [0.15 + 0.7 * lattice(b, shelf, 1), 0.15 + 0.6 * lattice(b, shelf, 2), 0.15 + 0.6 * lattice(b, shelf, 3)]
+                [
+                    0.15 + 0.7 * lattice(b, shelf, 1),
+                    0.15 + 0.6 * lattice(b, shelf, 2),
+                    0.15 + 0.6 * lattice(b, shelf, 3),
+                ]
             }
         }
         Furniture::Cabinet => {
-            if wrap01(z / 0.36) < 0.04 { [0.3, 0.3, 0.32] } else { [0.62, 0.64, 0.66] }
+            if wrap01(z / 0.36) < 0.04 {
+                [0.3, 0.3, 0.32]
+            } else {
+                [0.62, 0.64, 0.66]
+            }
         }
         Furniture::Counter => {
-            if top { [0.35, 0.33, 0.3] } else if wrap01(uf / 0.6) < 0.03 { [0.4, 0.4, 0.4] } else { [0.88, 0.86, 0.80] }
+            if top {
+                [0.35, 0.33, 0.3]
+            } else if wrap01(uf / 0.6) < 0.03 {
+                [0.4, 0.4, 0.4]
+            } else {
+                [0.88, 0.86, 0.80]
+            }
         }
         Furniture::Fridge => [0.92, 0.92, 0.93],
         Furniture::Printer => {
-            if top || z > 0.95 { [0.25, 0.25, 0.27] } else { [0.80, 0.80, 0.78] }
+            if top || z > 0.95 {
+                [0.25, 0.25, 0.27]
+            } else {
+                [0.80, 0.80, 0.78]
+            }
         }
         Furniture::Stall => [0.70, 0.78, 0.86],
         Furniture::Sink => [0.95, 0.95, 0.96],
         Furniture::Step => {
-            if top { [0.58, 0.56, 0.54] } else { [0.32, 0.31, 0.30] }
+            if top {
+                [0.58, 0.56, 0.54]
+            } else {
+                [0.32, 0.31, 0.30]
+            }
         }
         Furniture::Bench => [0.50, 0.36, 0.24],
     }
@@ -342,14 +483,28 @@ fn dynamic_albedo(d: &Dynamic, z: f32, top: bool) -> [f32; 3] {
             }
         }
         Look::Chair => {
-            if top || (0.42..0.5).contains(&z) { [0.18, 0.18, 0.2] } else if z < 0.42 { [0.08, 0.08, 0.09] } else { [0.22, 0.24, 0.3] }
+            if top || (0.42..0.5).contains(&z) {
+                [0.18, 0.18, 0.2]
+            } else if z < 0.42 {
+                [0.08, 0.08, 0.09]
+            } else {
+                [0.22, 0.24, 0.3]
+            }
         }
         Look::Box { color } => color,
     }
 }
 
 /// Illumination at a point of room `room`, before albedo.
-fn illumination(world: &World, light: &Light, room: u8, x: f64, y: f64, z: f64, floor: bool) -> f32 {
+fn illumination(
+    world: &World,
+    light: &Light,
+    room: u8,
+    x: f64,
+    y: f64,
+    z: f64,
+    floor: bool,
+) -> f32 {
     let mut e = light.ambient;
     match world.index(x, y) {
         Some(i) if matches!(world.cells[i].kind, Kind::Free | Kind::Furniture) => {
@@ -359,7 +514,12 @@ fn illumination(world: &World, light: &Light, room: u8, x: f64, y: f64, z: f64, 
             }
             let [a, b, c] = world.lamp_light[i];
             let t = (z / f64::from(CEILING)).clamp(0.0, 1.0) as f32 * 2.0;
-            e += light.lamps * if t < 1.0 { a + (b - a) * t } else { b + (c - b) * (t - 1.0) };
+            e += light.lamps
+                * if t < 1.0 {
+                    a + (b - a) * t
+                } else {
+                    b + (c - b) * (t - 1.0)
+                };
         }
         other => {
             if let Some(i) = other {
@@ -374,14 +534,23 @@ fn illumination(world: &World, light: &Light, room: u8, x: f64, y: f64, z: f64, 
 }
 
 /// Renders the panorama seen from `pose` (rows span the calibration's elevation range).
-pub fn render_panorama(world: &World, calib: &Calibration, pose: &Pose2, condition: Condition, dynamic: &[Dynamic], rows: usize, columns: usize) -> RenderedPanorama {
+pub fn render_panorama(
+    world: &World,
+    calib: &Calibration,
+    pose: &Pose2,
+    condition: Condition,
+    dynamic: &[Dynamic],
+    rows: usize,
+    columns: usize,
+) -> RenderedPanorama {
     let light = Light::of(condition);
     let mut rgb = vec![[0.0f32; 3]; rows * columns];
     let mut dyn_mask = vec![false; rows * columns];
     let tans: Vec<f64> = (0..rows)
         .map(|j| {
             let t = (j as f64 + 0.5) / rows as f64;
-            let elev = calib.elevation_outer_deg + t * (calib.elevation_inner_deg - calib.elevation_outer_deg);
+            let elev = calib.elevation_outer_deg
+                + t * (calib.elevation_inner_deg - calib.elevation_outer_deg);
             elev.to_radians().tan()
         })
         .collect();
@@ -408,13 +577,26 @@ pub fn render_panorama(world: &World, calib: &Calibration, pose: &Pose2, conditi
             if near > 0.05 {
                 let ang = (fy + near * dy).atan2(fx + near * dx);
                 let room = world.cell_at(d.x, d.y).room;
-                all.push(Hit { near, far, kind: HitKind::Dynamic(k), u: ang * d.radius, x_face: false, room });
+                all.push(Hit {
+                    near,
+                    far,
+                    kind: HitKind::Dynamic(k),
+                    u: ang * d.radius,
+                    x_face: false,
+                    room,
+                });
             }
         }
         all.sort_by(|a, b| a.near.total_cmp(&b.near));
         let here_room = world.cell_at(pose.x, pose.y).room;
         for (j, &t) in tans.iter().enumerate() {
-            let d_fc = if t < 0.0 { hc / -t } else if t > 0.0 { (f64::from(CEILING) - hc) / t } else { f64::INFINITY };
+            let d_fc = if t < 0.0 {
+                hc / -t
+            } else if t > 0.0 {
+                (f64::from(CEILING) - hc) / t
+            } else {
+                f64::INFINITY
+            };
             let mut out: Option<([f32; 3], bool)> = None;
             let mut fc_room = here_room;
             for h in &all {
@@ -425,37 +607,72 @@ pub fn render_panorama(world: &World, calib: &Calibration, pose: &Pose2, conditi
                 let z0 = hc + h.near * t;
                 let (top_h, top_d) = match h.kind {
                     HitKind::Wall { .. } => (f64::from(CEILING), f64::NAN),
-                    HitKind::Furniture { cell } => (f64::from(cell.height), (hc - f64::from(cell.height)) / -t),
-                    HitKind::Dynamic(k) => (f64::from(dynamic[k].height), (hc - f64::from(dynamic[k].height)) / -t),
+                    HitKind::Furniture { cell } => {
+                        (f64::from(cell.height), (hc - f64::from(cell.height)) / -t)
+                    }
+                    HitKind::Dynamic(k) => (
+                        f64::from(dynamic[k].height),
+                        (hc - f64::from(dynamic[k].height)) / -t,
+                    ),
                 };
-                let (front, top) = if z0 <= top_h { (true, false) } else if t < 0.0 && top_d <= h.far { (false, true) } else { (false, false) };
+                let (front, top) = if z0 <= top_h {
+                    (true, false)
+                } else if t < 0.0 && top_d <= h.far {
+                    (false, true)
+                } else {
+                    (false, false)
+                };
                 if !front && !top {
                     continue;
                 }
                 let dist = if front { h.near } else { top_d };
-                let (px, py, pz) = (pose.x + dx * dist, pose.y + dy * dist, if front { z0 } else { top_h });
+                let (px, py, pz) = (
+                    pose.x + dx * dist,
+                    pose.y + dy * dist,
+                    if front { z0 } else { top_h },
+                );
                 let room = world.rooms.get(h.room as usize);
                 let style = room.map_or(Style::Generic, |r| r.style);
                 let tint = room.map_or([1.0; 3], |r| r.tint);
                 let shade = if front && h.x_face { 0.88 } else { 1.0 };
                 // Light a face from the floor cell just in front of it (whose room and lamps apply).
                 let back = if front { 0.03 } else { 0.0 };
-                let e = illumination(world, &light, h.room, px - dx * back, py - dy * back, pz, top);
+                let e = illumination(
+                    world,
+                    &light,
+                    h.room,
+                    px - dx * back,
+                    py - dy * back,
+                    pz,
+                    top,
+                );
                 let color = match h.kind {
                     HitKind::Wall { window, .. } => {
                         let u = h.u;
                         let frame = wrap01((u / 0.65) as f32) < 0.07 || !(0.94..2.26).contains(&pz);
                         if window && (0.9..2.3).contains(&pz) && !frame {
                             // The view outside: sky above, a darker band of trees and buildings below.
-                            let outside = if pz > 1.5 + 0.3 * f64::from(value_noise(u as f32 * 1.5, 0.0, 21)) { 1.0 } else { 0.55 };
+                            let outside = if pz
+                                > 1.5 + 0.3 * f64::from(value_noise(u as f32 * 1.5, 0.0, 21))
+                            {
+                                1.0
+                            } else {
+                                0.55
+                            };
                             mul(light.window, outside)
                         } else {
-                            mul(tinted(wall_albedo(style, h.room, u, pz as f32), tint), e * shade)
+                            mul(
+                                tinted(wall_albedo(style, h.room, u, pz as f32), tint),
+                                e * shade,
+                            )
                         }
                     }
                     HitKind::Furniture { cell } => {
                         let u = if front { h.u } else { px + py };
-                        mul(furniture_albedo(cell.furniture, u, pz as f32, top), e * shade)
+                        mul(
+                            furniture_albedo(cell.furniture, u, pz as f32, top),
+                            e * shade,
+                        )
                     }
                     HitKind::Dynamic(k) => {
                         dyn_mask[j * columns + c] = true;
@@ -470,20 +687,44 @@ pub fn render_panorama(world: &World, calib: &Calibration, pose: &Pose2, conditi
                 None => {
                     let (px, py) = (pose.x + dx * d_fc, pose.y + dy * d_fc);
                     let cell = world.cell_at(px, py);
-                    let room_id = if cell.kind == Kind::Free { cell.room } else { fc_room };
+                    let room_id = if cell.kind == Kind::Free {
+                        cell.room
+                    } else {
+                        fc_room
+                    };
                     let room = world.rooms.get(room_id as usize);
                     let style = room.map_or(Style::Generic, |r| r.style);
                     if t < 0.0 {
                         let e = illumination(world, &light, room_id, px, py, 0.0, true);
                         mul(floor_albedo(style, px, py), e)
                     } else {
-                        let lamp = room.is_some_and(|r| r.lamps.iter().any(|l| (px - l[0]).abs() < 0.6 && (py - l[1]).abs() < 0.17));
+                        let lamp = room.is_some_and(|r| {
+                            r.lamps
+                                .iter()
+                                .any(|l| (px - l[0]).abs() < 0.6 && (py - l[1]).abs() < 0.17)
+                        });
                         if lamp {
                             [light.lamp_glow; 3]
                         } else {
-                            let grid = wrap01((px / 0.6) as f32) < 0.03 || wrap01((py / 0.6) as f32) < 0.03;
-                            let e = illumination(world, &light, room_id, px, py, f64::from(CEILING), false);
-                            mul(if grid { [0.62, 0.62, 0.62] } else { [0.86, 0.86, 0.84] }, e)
+                            let grid = wrap01((px / 0.6) as f32) < 0.03
+                                || wrap01((py / 0.6) as f32) < 0.03;
+                            let e = illumination(
+                                world,
+                                &light,
+                                room_id,
+                                px,
+                                py,
+                                f64::from(CEILING),
+                                false,
+                            );
+                            mul(
+                                if grid {
+                                    [0.62, 0.62, 0.62]
+                                } else {
+                                    [0.86, 0.86, 0.84]
+                                },
+                                e,
+                            )
                         }
                     }
                 }
@@ -498,7 +739,12 @@ pub fn render_panorama(world: &World, calib: &Calibration, pose: &Pose2, conditi
             }
         }
     }
-    RenderedPanorama { rows, columns, rgb, dynamic: dyn_mask }
+    RenderedPanorama {
+        rows,
+        columns,
+        rgb,
+        dynamic: dyn_mask,
+    }
 }
 
 /// Circular box blur along each row: the smear of a panorama while the robot turns.
@@ -520,7 +766,11 @@ pub fn rotation_blur(p: &mut RenderedPanorama, width_columns: f64) {
             *out = mul(acc, 1.0 / k as f32);
             let add = src[(c + k - k / 2) % w];
             let sub = src[(w + c - k / 2) % w];
-            acc = [acc[0] + add[0] - sub[0], acc[1] + add[1] - sub[1], acc[2] + add[2] - sub[2]];
+            acc = [
+                acc[0] + add[0] - sub[0],
+                acc[1] + add[1] - sub[1],
+                acc[2] + add[2] - sub[2],
+            ];
         }
         p.rgb[r * w..(r + 1) * w].copy_from_slice(&row);
     }
@@ -541,15 +791,23 @@ impl OmniLookup {
             for x in 0..w {
                 let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
                 let r = (px - calib.center_x).hypot(py - calib.center_y);
-                radius_fraction.push(((r - calib.inner_radius) / (calib.outer_radius - calib.inner_radius)) as f32);
+                radius_fraction.push(
+                    ((r - calib.inner_radius) / (calib.outer_radius - calib.inner_radius)) as f32,
+                );
                 taps.push(image_to_direction(calib, px, py).map(|(az, elev)| {
                     let col = az / (2.0 * std::f64::consts::PI) * columns as f64;
-                    let row = (calib.elevation_outer_deg - elev) / (calib.elevation_outer_deg - calib.elevation_inner_deg) * rows as f64 - 0.5;
+                    let row = (calib.elevation_outer_deg - elev)
+                        / (calib.elevation_outer_deg - calib.elevation_inner_deg)
+                        * rows as f64
+                        - 0.5;
                     (col as f32, row.clamp(0.0, rows as f64 - 1.0) as f32)
                 }));
             }
         }
-        Self { taps, radius_fraction }
+        Self {
+            taps,
+            radius_fraction,
+        }
     }
 }
 
@@ -578,13 +836,22 @@ pub fn to_omni(p: &RenderedPanorama, lut: &OmniLookup) -> (Vec<[f32; 3]>, Vec<bo
                 // Mirror vignetting: the outer ring is a little darker.
                 let f = lut.radius_fraction[k];
                 rgb.push(mul(v, 1.0 - 0.18 * f * f));
-                mask.push(p.dynamic[r0 * w + c0] || p.dynamic[r0 * w + c1] || p.dynamic[r1 * w + c0] || p.dynamic[r1 * w + c1]);
+                mask.push(
+                    p.dynamic[r0 * w + c0]
+                        || p.dynamic[r0 * w + c1]
+                        || p.dynamic[r1 * w + c0]
+                        || p.dynamic[r1 * w + c1],
+                );
             }
             None => {
                 let f = lut.radius_fraction[k];
                 // The robot's mount hides the centre; outside the mirror the image is black.
                 let v = if f < 0.0 {
-                    if f > -0.12 { [0.05, 0.05, 0.06] } else { [0.22, 0.22, 0.24] }
+                    if f > -0.12 {
+                        [0.05, 0.05, 0.06]
+                    } else {
+                        [0.22, 0.22, 0.24]
+                    }
                 } else {
                     [0.01, 0.01, 0.01]
                 };
@@ -598,7 +865,13 @@ pub fn to_omni(p: &RenderedPanorama, lut: &OmniLookup) -> (Vec<[f32; 3]>, Vec<bo
 
 /// Sensor noise and 8-bit quantisation. Noise values come from a table of normal samples indexed by
 /// the frame's random stream: a per-pixel Box-Muller would cost more than the whole render.
-pub fn expose(rgb: &[[f32; 3]], width: u32, height: u32, sigma: f32, noise: Option<(&[f32], &mut Rng)>) -> RgbImage {
+pub fn expose(
+    rgb: &[[f32; 3]],
+    width: u32,
+    height: u32,
+    sigma: f32,
+    noise: Option<(&[f32], &mut Rng)>,
+) -> RgbImage {
     let mut img = RgbImage::new(width, height);
     match noise {
         Some((table, rng)) if !table.is_empty() => {

@@ -13,7 +13,10 @@ impl Rng {
     }
     /// A stream derived from several keys (seed, frame index, purpose...).
     pub fn keyed(keys: &[u64]) -> Self {
-        Self(keys.iter().fold(0x243F_6A88_85A3_08D3, |h, &k| hash64(h ^ k)))
+        Self(
+            keys.iter()
+                .fold(0x243F_6A88_85A3_08D3, |h, &k| hash64(h ^ k)),
+        )
     }
     pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -45,7 +48,11 @@ pub fn hash64(mut z: u64) -> u64 {
 /// A hash of integer lattice coordinates into [0, 1).
 #[inline]
 pub fn lattice(x: i64, y: i64, salt: u64) -> f32 {
-    let h = hash64((x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (y as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F) ^ salt);
+    let h = hash64(
+        (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            ^ (y as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+            ^ salt,
+    );
     (h >> 40) as f32 * (1.0 / (1u64 << 24) as f32)
 }
 
@@ -53,7 +60,11 @@ pub fn lattice(x: i64, y: i64, salt: u64) -> f32 {
 #[inline]
 pub fn fast_floor(x: f32) -> f32 {
     let t = x as i64 as f32;
-    if t > x { t - 1.0 } else { t }
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
 }
 
 /// x - floor(x), in [0, 1): the position within a repeating pattern.
@@ -83,9 +94,24 @@ mod tests {
     use super::*;
     #[test]
     fn streams_are_reproducible_and_distinct() {
-        let a: Vec<u64> = (0..4).map({ let mut r = Rng::keyed(&[1, 2]); move |_| r.next_u64() }).collect();
-        let b: Vec<u64> = (0..4).map({ let mut r = Rng::keyed(&[1, 2]); move |_| r.next_u64() }).collect();
-        let c: Vec<u64> = (0..4).map({ let mut r = Rng::keyed(&[1, 3]); move |_| r.next_u64() }).collect();
+        let a: Vec<u64> = (0..4)
+            .map({
+                let mut r = Rng::keyed(&[1, 2]);
+                move |_| r.next_u64()
+            })
+            .collect();
+        let b: Vec<u64> = (0..4)
+            .map({
+                let mut r = Rng::keyed(&[1, 2]);
+                move |_| r.next_u64()
+            })
+            .collect();
+        let c: Vec<u64> = (0..4)
+            .map({
+                let mut r = Rng::keyed(&[1, 3]);
+                move |_| r.next_u64()
+            })
+            .collect();
         assert_eq!(a, b);
         assert_ne!(a, c);
         let mut r = Rng::new(7);

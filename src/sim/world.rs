@@ -74,7 +74,12 @@ pub struct Cell {
 }
 
 impl Cell {
-    const OUTSIDE: Cell = Cell { kind: Kind::Outside, room: 0, furniture: Furniture::Desk, height: CEILING };
+    const OUTSIDE: Cell = Cell {
+        kind: Kind::Outside,
+        room: 0,
+        furniture: Furniture::Desk,
+        height: CEILING,
+    };
 }
 
 /// How a room looks; rooms of one style look alike on purpose (visual aliasing as in COLD).
@@ -199,19 +204,30 @@ impl World {
     }
 
     pub fn center(&self, i: usize) -> (f64, f64) {
-        (self.x0 + ((i % self.nx) as f64 + 0.5) * CELL, self.y0 + ((i / self.nx) as f64 + 0.5) * CELL)
+        (
+            self.x0 + ((i % self.nx) as f64 + 0.5) * CELL,
+            self.y0 + ((i / self.nx) as f64 + 0.5) * CELL,
+        )
     }
 
     fn neighbours(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
         let (x, y) = ((i % self.nx) as isize, (i / self.nx) as isize);
-        [(-1, 0), (1, 0), (0, -1), (0, 1)].into_iter().filter_map(move |(dx, dy)| {
-            let (a, b) = (x + dx, y + dy);
-            (a >= 0 && b >= 0 && (a as usize) < self.nx && (b as usize) < self.ny).then(|| b as usize * self.nx + a as usize)
-        })
+        [(-1, 0), (1, 0), (0, -1), (0, 1)]
+            .into_iter()
+            .filter_map(move |(dx, dy)| {
+                let (a, b) = (x + dx, y + dy);
+                (a >= 0 && b >= 0 && (a as usize) < self.nx && (b as usize) < self.ny)
+                    .then(|| b as usize * self.nx + a as usize)
+            })
     }
 
     /// Breadth-first distances (in metres, 4-connected steps) from `sources` through cells `pass` allows.
-    fn bfs(&self, sources: impl Iterator<Item = usize>, pass: impl Fn(usize) -> bool, limit: f64) -> Vec<f32> {
+    fn bfs(
+        &self,
+        sources: impl Iterator<Item = usize>,
+        pass: impl Fn(usize) -> bool,
+        limit: f64,
+    ) -> Vec<f32> {
         let mut dist = vec![f32::INFINITY; self.cells.len()];
         let mut queue = VecDeque::new();
         for s in sources {
@@ -261,7 +277,8 @@ impl World {
                 match (c.kind, self.rooms.get(c.room as usize)) {
                     (Kind::Free | Kind::Furniture, Some(room)) => {
                         let (x, y) = self.center(i);
-                        [0.0, f64::from(CEILING) / 2.0, f64::from(CEILING)].map(|z| lamp_sum(&room.lamps, x, y, z))
+                        [0.0, f64::from(CEILING) / 2.0, f64::from(CEILING)]
+                            .map(|z| lamp_sum(&room.lamps, x, y, z))
                     }
                     _ => [0.0; 3],
                 }
@@ -269,15 +286,26 @@ impl World {
             .collect();
         let windows = (0..self.cells.len()).filter(|&i| self.cells[i].kind == Kind::Window);
         let cells = &self.cells;
-        let d = self.bfs(windows, |n| matches!(cells[n].kind, Kind::Free | Kind::Furniture), 9.0);
-        self.daylight = d.iter().map(|&d| if d.is_finite() { (-d / 3.0).exp() } else { 0.0 }).collect();
+        let d = self.bfs(
+            windows,
+            |n| matches!(cells[n].kind, Kind::Free | Kind::Furniture),
+            9.0,
+        );
+        self.daylight = d
+            .iter()
+            .map(|&d| if d.is_finite() { (-d / 3.0).exp() } else { 0.0 })
+            .collect();
         self.sunlit = self.compute_sunlit();
         let obstacles = (0..self.cells.len()).filter(|&i| self.cells[i].kind != Kind::Free);
         let cells = &self.cells;
         self.clearance = self.bfs(obstacles, |n| cells[n].kind == Kind::Free, 3.0);
         for room in 0..self.rooms.len() {
             let open: Vec<u32> = (0..self.cells.len())
-                .filter(|&i| self.cells[i].kind == Kind::Free && self.cells[i].room as usize == room && self.clearance[i] >= 0.5)
+                .filter(|&i| {
+                    self.cells[i].kind == Kind::Free
+                        && self.cells[i].room as usize == room
+                        && self.clearance[i] >= 0.5
+                })
                 .map(|i| i as u32)
                 .collect();
             self.rooms[room].open_cells = open;
@@ -292,7 +320,10 @@ impl World {
             if self.cells[i].kind != Kind::Wall {
                 continue;
             }
-            let style = self.rooms.get(self.cells[i].room as usize).map_or(Style::Generic, |r| r.style);
+            let style = self
+                .rooms
+                .get(self.cells[i].room as usize)
+                .map_or(Style::Generic, |r| r.style);
             if !style.has_windows() {
                 continue;
             }
@@ -301,7 +332,11 @@ impl World {
             let outside = |dx: isize, dy: isize| {
                 (1..=2).any(|k| {
                     let (a, b) = (x + dx * k, y + dy * k);
-                    a < 0 || b < 0 || a as usize >= self.nx || b as usize >= self.ny || self.cells[b as usize * self.nx + a as usize].kind == Kind::Outside
+                    a < 0
+                        || b < 0
+                        || a as usize >= self.nx
+                        || b as usize >= self.ny
+                        || self.cells[b as usize * self.nx + a as usize].kind == Kind::Outside
                 })
             };
             let (cx, cy) = self.center(i);
@@ -353,7 +388,9 @@ impl World {
             if c.kind != Kind::Free || from[i] == u32::MAX || near_keep[i] < 0.75 {
                 continue;
             }
-            let Some(room) = self.rooms.get(c.room as usize) else { continue };
+            let Some(room) = self.rooms.get(c.room as usize) else {
+                continue;
+            };
             let (wx, wy) = self.center(from[i] as usize);
             let u = wx + wy;
             let segment = (u / 1.6).floor() as i64;
@@ -397,7 +434,9 @@ impl World {
             let height = match kind {
                 // Stairs rise along the wall, one 0.17 m step per 0.3 m.
                 Furniture::Step => 0.17 * (1 + ((along * 1.6) / 0.3) as i32) as f32,
-                Furniture::Desk if (u / 0.8).rem_euclid(1.0) < 0.5 && f64::from(dist[i]) < 0.25 => 1.05, // monitors
+                Furniture::Desk if (u / 0.8).rem_euclid(1.0) < 0.5 && f64::from(dist[i]) < 0.25 => {
+                    1.05
+                } // monitors
                 k => k.height(),
             };
             updates.push((i, kind, height));
@@ -418,7 +457,12 @@ impl World {
                 let c = self.cells[i];
                 if c.room as usize == r && matches!(c.kind, Kind::Free | Kind::Furniture) {
                     let (x, y) = self.center(i);
-                    bbox = [bbox[0].min(x), bbox[1].min(y), bbox[2].max(x), bbox[3].max(y)];
+                    bbox = [
+                        bbox[0].min(x),
+                        bbox[1].min(y),
+                        bbox[2].max(x),
+                        bbox[3].max(y),
+                    ];
                 }
             }
             if bbox[0] > bbox[2] {
@@ -508,7 +552,13 @@ fn tint_for(label: &str) -> [f32; 3] {
 }
 
 fn new_room(label: &str) -> Room {
-    Room { label: label.to_string(), style: Style::from_label(label), lamps: Vec::new(), tint: tint_for(label), open_cells: Vec::new() }
+    Room {
+        label: label.to_string(),
+        style: Style::from_label(label),
+        lamps: Vec::new(),
+        tint: tint_for(label),
+        open_cells: Vec::new(),
+    }
 }
 
 /// A room of the built-in lab: its floor rectangle and the door or opening to the corridor.
@@ -522,7 +572,8 @@ pub struct LabRoom {
 
 impl LabRoom {
     pub fn door_center(&self) -> Option<(f64, f64)> {
-        self.door.map(|d| ((d[0] + d[2]) / 2.0, (d[1] + d[3]) / 2.0))
+        self.door
+            .map(|d| ((d[0] + d[2]) / 2.0, (d[1] + d[3]) / 2.0))
     }
 }
 
@@ -533,15 +584,51 @@ pub fn freiburg_rooms() -> Vec<LabRoom> {
     let n = |x: f64, w: f64| Some([x - w / 2.0, 0.85, x + w / 2.0, 1.15]);
     let s = |x: f64, w: f64| Some([x - w / 2.0, -1.15, x + w / 2.0, -0.85]);
     vec![
-        LabRoom { label: "CR-A", rect: [-1.0, -1.0, 24.0, 1.0], door: None },
-        LabRoom { label: "1PO-A", rect: [-1.0, 1.0, 3.0, 5.5], door: n(1.6, 0.95) },
-        LabRoom { label: "2PO1-A", rect: [3.0, 1.0, 7.5, 5.5], door: n(5.1, 0.95) },
-        LabRoom { label: "2PO2-A", rect: [7.5, 1.0, 12.0, 5.5], door: n(9.6, 0.95) },
-        LabRoom { label: "LO-A", rect: [12.0, 1.0, 19.0, 6.0], door: n(15.4, 1.1) },
-        LabRoom { label: "KT-A", rect: [19.0, 1.0, 24.0, 5.0], door: n(21.0, 0.95) },
-        LabRoom { label: "PA-A", rect: [1.0, -5.0, 6.0, -1.0], door: s(3.5, 3.0) },
-        LabRoom { label: "TL-A", rect: [6.0, -4.5, 9.0, -1.0], door: s(7.6, 0.9) },
-        LabRoom { label: "ST-A", rect: [16.0, -6.0, 22.0, -1.0], door: s(19.0, 4.0) },
+        LabRoom {
+            label: "CR-A",
+            rect: [-1.0, -1.0, 24.0, 1.0],
+            door: None,
+        },
+        LabRoom {
+            label: "1PO-A",
+            rect: [-1.0, 1.0, 3.0, 5.5],
+            door: n(1.6, 0.95),
+        },
+        LabRoom {
+            label: "2PO1-A",
+            rect: [3.0, 1.0, 7.5, 5.5],
+            door: n(5.1, 0.95),
+        },
+        LabRoom {
+            label: "2PO2-A",
+            rect: [7.5, 1.0, 12.0, 5.5],
+            door: n(9.6, 0.95),
+        },
+        LabRoom {
+            label: "LO-A",
+            rect: [12.0, 1.0, 19.0, 6.0],
+            door: n(15.4, 1.1),
+        },
+        LabRoom {
+            label: "KT-A",
+            rect: [19.0, 1.0, 24.0, 5.0],
+            door: n(21.0, 0.95),
+        },
+        LabRoom {
+            label: "PA-A",
+            rect: [1.0, -5.0, 6.0, -1.0],
+            door: s(3.5, 3.0),
+        },
+        LabRoom {
+            label: "TL-A",
+            rect: [6.0, -4.5, 9.0, -1.0],
+            door: s(7.6, 0.9),
+        },
+        LabRoom {
+            label: "ST-A",
+            rect: [16.0, -6.0, 22.0, -1.0],
+            door: s(19.0, 4.0),
+        },
     ]
 }
 
@@ -553,11 +640,23 @@ pub fn builtin_lab() -> World {
     let half = 0.06;
     for (k, r) in rooms.iter().enumerate() {
         let [x0, y0, x1, y1] = r.rect;
-        w.fill_rect(x0, y0, x1, y1, |c| *c = Cell { kind: Kind::Free, room: k as u8, ..Cell::OUTSIDE });
+        w.fill_rect(x0, y0, x1, y1, |c| {
+            *c = Cell {
+                kind: Kind::Free,
+                room: k as u8,
+                ..Cell::OUTSIDE
+            }
+        });
     }
     for (k, r) in rooms.iter().enumerate() {
         let [x0, y0, x1, y1] = r.rect;
-        let wall = |c: &mut Cell| *c = Cell { kind: Kind::Wall, room: k as u8, ..Cell::OUTSIDE };
+        let wall = |c: &mut Cell| {
+            *c = Cell {
+                kind: Kind::Wall,
+                room: k as u8,
+                ..Cell::OUTSIDE
+            }
+        };
         w.fill_rect(x0 - half, y0 - half, x1 + half, y0 + half, wall);
         w.fill_rect(x0 - half, y1 - half, x1 + half, y1 + half, wall);
         w.fill_rect(x0 - half, y0 - half, x0 + half, y1 + half, wall);
@@ -569,11 +668,18 @@ pub fn builtin_lab() -> World {
             let nx = w.nx;
             let (ox, oy) = (w.x0, w.y0);
             for (i, cell) in w.cells.iter_mut().enumerate() {
-                let (cx, cy) = (ox + ((i % nx) as f64 + 0.5) * CELL, oy + ((i / nx) as f64 + 0.5) * CELL);
+                let (cx, cy) = (
+                    ox + ((i % nx) as f64 + 0.5) * CELL,
+                    oy + ((i / nx) as f64 + 0.5) * CELL,
+                );
                 if cx >= x0 && cx < x1 && cy >= y0 && cy < y1 {
                     // The corridor owns the doorway's corridor half.
                     let in_corridor = cy.abs() < 1.0;
-                    *cell = Cell { kind: Kind::Free, room: if in_corridor { 0 } else { k as u8 }, ..Cell::OUTSIDE };
+                    *cell = Cell {
+                        kind: Kind::Free,
+                        room: if in_corridor { 0 } else { k as u8 },
+                        ..Cell::OUTSIDE
+                    };
                     keep[i] = true;
                 }
             }
@@ -669,7 +775,11 @@ pub fn grown_world(labels: &[String], paths: &[Vec<PathPoint>]) -> World {
     }
     for i in 0..n {
         if owner[i] != u32::MAX {
-            w.cells[i] = Cell { kind: Kind::Free, room: owner[i] as u8, ..Cell::OUTSIDE };
+            w.cells[i] = Cell {
+                kind: Kind::Free,
+                room: owner[i] as u8,
+                ..Cell::OUTSIDE
+            };
         }
     }
     // Cells near the path never become walls; cells near a room change become doorways.
@@ -683,7 +793,9 @@ pub fn grown_world(labels: &[String], paths: &[Vec<PathPoint>]) -> World {
             continue;
         }
         let room = w.cells[i].room;
-        let boundary = w.neighbours(i).any(|nb| w.cells[nb].kind == Kind::Outside || w.cells[nb].room != room)
+        let boundary = w
+            .neighbours(i)
+            .any(|nb| w.cells[nb].kind == Kind::Outside || w.cells[nb].room != room)
             || w.neighbours(i).count() < 4;
         if boundary {
             walls.push(i);
@@ -692,7 +804,9 @@ pub fn grown_world(labels: &[String], paths: &[Vec<PathPoint>]) -> World {
     for i in walls {
         w.cells[i].kind = Kind::Wall;
     }
-    let keep: Vec<bool> = (0..n).map(|i| near_path[i] <= 0.35 || near_door[i] <= 0.6).collect();
+    let keep: Vec<bool> = (0..n)
+        .map(|i| near_path[i] <= 0.35 || near_door[i] <= 0.6)
+        .collect();
     w.finish(&keep);
     w
 }
@@ -705,13 +819,24 @@ mod tests {
     fn builtin_lab_has_nine_rooms_with_lamps_and_windows() {
         let w = builtin_lab();
         assert_eq!(w.rooms.len(), 9);
-        assert!(w.rooms.iter().all(|r| !r.lamps.is_empty()), "a room without lamps");
+        assert!(
+            w.rooms.iter().all(|r| !r.lamps.is_empty()),
+            "a room without lamps"
+        );
         assert!(w.cells.iter().any(|c| c.kind == Kind::Window));
-        assert!(w.cells.iter().any(|c| c.kind == Kind::Furniture && c.furniture == Furniture::Step));
+        assert!(w
+            .cells
+            .iter()
+            .any(|c| c.kind == Kind::Furniture && c.furniture == Furniture::Step));
         // Doors are open: the cell in each doorway is free.
         for r in freiburg_rooms() {
             if let Some((x, y)) = r.door_center() {
-                assert_eq!(w.cell_at(x, y).kind, Kind::Free, "door of {} closed", r.label);
+                assert_eq!(
+                    w.cell_at(x, y).kind,
+                    Kind::Free,
+                    "door of {} closed",
+                    r.label
+                );
             }
         }
         assert!(w.sunlit.iter().any(|&s| s), "no sun patch anywhere");

@@ -10,7 +10,17 @@ use omniloc::ingest::{ingest, IngestParams};
 use omniloc::sim::{simulate, Condition, Lab, SimParams};
 
 pub fn small_sim(frames: usize, condition: Condition, seed: u64, path_seed: u64) -> SimParams {
-    SimParams { lab: Lab::Builtin, condition, seed, path_seed, frames: Some(frames), width: 320, height: 240, jpeg_quality: 85, force: true }
+    SimParams {
+        lab: Lab::Builtin,
+        condition,
+        seed,
+        path_seed,
+        frames: Some(frames),
+        width: 320,
+        height: 240,
+        jpeg_quality: 85,
+        force: true,
+    }
 }
 
 /// Renders a small COLD folder into `dir/name`.
@@ -24,7 +34,13 @@ pub fn render(dir: &Path, name: &str, params: &SimParams) -> PathBuf {
 pub fn rendered_log(dir: &Path, name: &str, params: &SimParams) -> PathBuf {
     let folder = render(dir, name, params);
     let log = dir.join(format!("{name}.mcap"));
-    ingest(&[folder], &log, &IngestParams::default(), &ProgressBar::hidden()).expect("ingest");
+    ingest(
+        &[folder],
+        &log,
+        &IngestParams::default(),
+        &ProgressBar::hidden(),
+    )
+    .expect("ingest");
     log
 }
 
@@ -45,7 +61,11 @@ pub fn tool(name: &str) -> Option<PathBuf> {
         .map(|v| vec![PathBuf::from(v).join("bin").join(name)])
         .unwrap_or_default()
         .into_iter()
-        .chain(std::env::var_os("PATH").into_iter().flat_map(|p| std::env::split_paths(&p).map(|d| d.join(name)).collect::<Vec<_>>()));
+        .chain(std::env::var_os("PATH").into_iter().flat_map(|p| {
+            std::env::split_paths(&p)
+                .map(|d| d.join(name))
+                .collect::<Vec<_>>()
+        }));
     for c in candidates {
         if c.is_file() {
             return Some(c);
@@ -60,7 +80,11 @@ pub fn tool(name: &str) -> Option<PathBuf> {
 
 pub fn run_ok(cmd: &mut Command) -> String {
     let out = cmd.output().expect("run checker");
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(out.status.success(), "{cmd:?} failed:\n{text}");
     text
 }
