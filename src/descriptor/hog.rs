@@ -98,10 +98,7 @@ impl Descriptor for Hog {
                 if mag <= 0.0 {
                     continue;
                 }
-                let mut angle = gy.atan2(gx);
-                if angle < 0.0 {
-                    angle += std::f32::consts::PI;
-                }
+                let angle = unsigned_orientation(gx, gy);
                 // Linear interpolation between the two nearest bin centres.
                 let pos = angle / bin_width - 0.5;
                 let lo = pos.floor();
@@ -119,8 +116,34 @@ impl Descriptor for Hog {
     }
 }
 
+/// Gradient orientation folded into [0, pi), by a rational approximation of atan (max error about
+/// 0.005 rad, far below a bin): libm's atan2 was most of HOG's time.
+#[inline]
+fn unsigned_orientation(gx: f32, gy: f32) -> f32 {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (gx.abs(), gy.abs());
+    let (t, swapped) = if ax >= ay { (ay / ax.max(f32::MIN_POSITIVE), false) } else { (ax / ay, true) };
+    // atan(t) for t in [0, 1].
+    let a = t * (std::f32::consts::FRAC_PI_4 + 0.273 * (1.0 - t));
+    let a = if swapped { FRAC_PI_2 - a } else { a };
+    // Same sign of gx and gy: first/third quadrant (angle a); else second/fourth (pi - a).
+    let folded = if (gx >= 0.0) == (gy >= 0.0) { a } else { PI - a };
+    if folded >= PI { 0.0 } else { folded }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn orientation_matches_atan2() {
+        for k in 0..3600 {
+            let t = k as f32 * std::f32::consts::TAU / 3600.0;
+            let (gx, gy) = (t.cos() * 3.0, t.sin() * 3.0);
+            let exact = gy.atan2(gx).rem_euclid(std::f32::consts::PI);
+            let d = (super::unsigned_orientation(gx, gy) - exact).abs();
+            assert!(d < 0.006 || (std::f32::consts::PI - d) < 0.006, "{t}: {d}");
+        }
+    }
+
     use super::*;
 
     #[test]

@@ -44,17 +44,26 @@ fn box_blur(v: &[f32], rows: usize, cols: usize, radius: usize) -> Vec<f32> {
             acc += add - sub;
         }
     }
+    // Vertical pass with running sums over the clamped window.
     let mut out = vec![0.0f32; v.len()];
-    for x in 0..cols {
-        for y in 0..rows {
-            let lo = y.saturating_sub(radius);
-            let hi = (y + radius).min(rows - 1);
-            let mut acc = 0.0;
-            for yy in lo..=hi {
-                acc += horizontal[yy * cols + x];
-            }
-            out[y * cols + x] = acc / (hi - lo + 1) as f32;
+    let mut acc = vec![0.0f32; cols];
+    let mut count = 0usize;
+    let (mut lo, mut hi) = (0usize, 0usize); // window rows [lo, hi)
+    for y in 0..rows {
+        let want_lo = y.saturating_sub(radius);
+        let want_hi = (y + radius + 1).min(rows);
+        while hi < want_hi {
+            acc.iter_mut().zip(&horizontal[hi * cols..(hi + 1) * cols]).for_each(|(a, h)| *a += h);
+            hi += 1;
+            count += 1;
         }
+        while lo < want_lo {
+            acc.iter_mut().zip(&horizontal[lo * cols..(lo + 1) * cols]).for_each(|(a, h)| *a -= h);
+            lo += 1;
+            count -= 1;
+        }
+        let inv = 1.0 / count as f32;
+        out[y * cols..(y + 1) * cols].iter_mut().zip(&acc).for_each(|(o, a)| *o = a * inv);
     }
     out
 }

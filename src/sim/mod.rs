@@ -217,6 +217,18 @@ pub fn build_scene(params: &SimParams) -> Result<Scene, SimError> {
                         .collect()
                 })
                 .collect();
+            let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
+            for p in paths.iter().flatten() {
+                lo = [lo[0].min(p.x), lo[1].min(p.y)];
+                hi = [hi[0].max(p.x), hi[1].max(p.y)];
+            }
+            if hi[0] - lo[0] > 400.0 || hi[1] - lo[1] > 400.0 {
+                return Err(SimError::Params(format!(
+                    "the trajectories span {:.0} x {:.0} m; worlds are grown for one lab (at most 400 m a side): are these files of one map frame?",
+                    hi[0] - lo[0],
+                    hi[1] - lo[1]
+                )));
+            }
             let world = grown_world(&labels, &paths);
             let first = &lists[0];
             let picked = path::spread(first.len(), params.frames);
