@@ -140,8 +140,7 @@ fn gabor(rows: usize, columns: usize, theta: f32, f0: f32, orientations: usize) 
             } / columns as f32;
             let u = fx * c + fy * s;
             let v = -fx * s + fy * c;
-            g[y * columns + x] =
-                (-(u - f0).powi(2) / (2.0 * sr * sr) - v * v / (2.0 * sa * sa)).exp();
+            g[x * rows + y] = (-(u - f0).powi(2) / (2.0 * sr * sr) - v * v / (2.0 * sa * sa)).exp();
         }
     }
     g
@@ -170,30 +169,6 @@ impl std::fmt::Debug for Gist {
             .field("params", &self.params)
             .field("panorama", &self.panorama)
             .finish()
-    }
-}
-
-/// 2-D FFT in place: rows, then columns through a transpose buffer.
-fn fft2(
-    data: &mut [Complex32],
-    rows: usize,
-    columns: usize,
-    row_fft: &dyn Fft<f32>,
-    col_fft: &dyn Fft<f32>,
-    t: &mut Vec<Complex32>,
-) {
-    row_fft.process(data);
-    t.resize(rows * columns, Complex32::default());
-    for y in 0..rows {
-        for x in 0..columns {
-            t[x * rows + y] = data[y * columns + x];
-        }
-    }
-    col_fft.process(t);
-    for y in 0..rows {
-        for x in 0..columns {
-            data[y * columns + x] = t[x * rows + y];
-        }
     }
 }
 
@@ -228,7 +203,9 @@ impl Descriptor for Gist {
         let (mut rows, mut columns) = (p.rows, p.columns);
         let mut spectrum = Vec::new();
         let mut work = Vec::new();
-        let mut t = Vec::new();
+        let mut row = Vec::new();
+        let mut rows_buf = Vec::new();
+        let mut scratch = Vec::new();
         for (s, level) in self.levels.iter().enumerate() {
             if s > 0 {
                 image = halve(&image, rows, columns);
@@ -238,42 +215,62 @@ impl Descriptor for Gist {
             debug_assert_eq!((rows, columns), (level.rows, level.columns));
             // Zero-mean, so the DC term (overall brightness) does not leak into the filters.
             let mean = image.iter().sum::<f32>() / image.len() as f32;
-            spectrum.clear();
-            spectrum.resize(level.padded * columns, Complex32::default());
-            for y in 0..level.padded {
+            // Forward: rows (mirror-padded below), then columns; the spectrum is kept column-major
+            // (x * padded + y) so every later pass reads memory in order.
+            let padded = level.padded;
+            let fwd_scratch = level
+                .row_fwd
+                .get_inplace_scratch_len()
+                .max(level.col_fwd.get_inplace_scratch_len());
+            let inv_scratch = level
+                .row_inv
+                .get_inplace_scratch_len()
+                .max(level.col_inv.get_inplace_scratch_len());
+            scratch.resize(fwd_scratch.max(inv_scratch), Complex32::default());
+            rows_buf.clear();
+            rows_buf.resize(padded * columns, Complex32::default());
+            for y in 0..padded {
                 let src = if y < rows { y } else { 2 * rows - 1 - y };
                 for x in 0..columns {
-                    spectrum[y * columns + x] =
+                    rows_buf[y * columns + x] =
                         Complex32::new(image[src * columns + x] - mean, 0.0);
                 }
             }
-            fft2(
-                &mut spectrum,
-                level.padded,
-                columns,
-                level.row_fwd.as_ref(),
-                level.col_fwd.as_ref(),
-                &mut t,
-            );
+            level
+                .row_fwd
+                .process_with_scratch(&mut rows_buf, &mut scratch[..fwd_scratch]);
+            spectrum.clear();
+            spectrum.resize(padded * columns, Complex32::default());
+            for y in 0..padded {
+                for x in 0..columns {
+                    spectrum[x * padded + y] = rows_buf[y * columns + x];
+                }
+            }
+            level
+                .col_fwd
+                .process_with_scratch(&mut spectrum, &mut scratch[..fwd_scratch]);
+            let scale = 1.0 / (padded * columns) as f32;
+            let blocks = self.params.blocks;
+            row.resize(columns, Complex32::default());
             for filter in &level.filters {
+                // Inverse: columns, then only the rows that are not mirror padding.
                 work.clear();
                 work.extend(spectrum.iter().zip(filter).map(|(a, g)| a * g));
-                fft2(
-                    &mut work,
-                    level.padded,
-                    columns,
-                    level.row_inv.as_ref(),
-                    level.col_inv.as_ref(),
-                    &mut t,
-                );
-                let scale = 1.0 / (level.padded * columns) as f32;
-                let blocks = self.params.blocks;
+                level
+                    .col_inv
+                    .process_with_scratch(&mut work, &mut scratch[..inv_scratch]);
                 let mut sums = vec![0.0f32; blocks];
                 for y in 0..rows {
+                    for (x, r) in row.iter_mut().enumerate() {
+                        *r = work[x * padded + y];
+                    }
+                    level
+                        .row_inv
+                        .process_with_scratch(&mut row, &mut scratch[..inv_scratch]);
                     let b = y * blocks / rows;
-                    sums[b] += work[y * columns..(y + 1) * columns]
+                    sums[b] += row
                         .iter()
-                        .map(|z| z.norm())
+                        .map(|z| (z.re * z.re + z.im * z.im).sqrt())
                         .sum::<f32>()
                         * scale;
                 }

@@ -122,13 +122,25 @@ impl Descriptor for Hog {
 fn unsigned_orientation(gx: f32, gy: f32) -> f32 {
     use std::f32::consts::{FRAC_PI_2, PI};
     let (ax, ay) = (gx.abs(), gy.abs());
-    let (t, swapped) = if ax >= ay { (ay / ax.max(f32::MIN_POSITIVE), false) } else { (ax / ay, true) };
+    let (t, swapped) = if ax >= ay {
+        (ay / ax.max(f32::MIN_POSITIVE), false)
+    } else {
+        (ax / ay, true)
+    };
     // atan(t) for t in [0, 1].
     let a = t * (std::f32::consts::FRAC_PI_4 + 0.273 * (1.0 - t));
     let a = if swapped { FRAC_PI_2 - a } else { a };
     // Same sign of gx and gy: first/third quadrant (angle a); else second/fourth (pi - a).
-    let folded = if (gx >= 0.0) == (gy >= 0.0) { a } else { PI - a };
-    if folded >= PI { 0.0 } else { folded }
+    let folded = if (gx >= 0.0) == (gy >= 0.0) {
+        a
+    } else {
+        PI - a
+    };
+    if folded >= PI {
+        0.0
+    } else {
+        folded
+    }
 }
 
 #[cfg(test)]

@@ -53,17 +53,24 @@ fn box_blur(v: &[f32], rows: usize, cols: usize, radius: usize) -> Vec<f32> {
         let want_lo = y.saturating_sub(radius);
         let want_hi = (y + radius + 1).min(rows);
         while hi < want_hi {
-            acc.iter_mut().zip(&horizontal[hi * cols..(hi + 1) * cols]).for_each(|(a, h)| *a += h);
+            acc.iter_mut()
+                .zip(&horizontal[hi * cols..(hi + 1) * cols])
+                .for_each(|(a, h)| *a += h);
             hi += 1;
             count += 1;
         }
         while lo < want_lo {
-            acc.iter_mut().zip(&horizontal[lo * cols..(lo + 1) * cols]).for_each(|(a, h)| *a -= h);
+            acc.iter_mut()
+                .zip(&horizontal[lo * cols..(lo + 1) * cols])
+                .for_each(|(a, h)| *a -= h);
             lo += 1;
             count -= 1;
         }
         let inv = 1.0 / count as f32;
-        out[y * cols..(y + 1) * cols].iter_mut().zip(&acc).for_each(|(o, a)| *o = a * inv);
+        out[y * cols..(y + 1) * cols]
+            .iter_mut()
+            .zip(&acc)
+            .for_each(|(o, a)| *o = a * inv);
     }
     out
 }
