@@ -359,3 +359,70 @@ print(dict(counts)); print(names)
         );
     }
 }
+
+#[test]
+fn calibration_from_flags_when_the_folder_has_none() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = render(dir.path(), "seq", &small_sim(4, Condition::Cloudy, 5, 0));
+    fs::remove_file(folder.join("omni_cam/omni_calib.json")).unwrap();
+    fs::remove_file(folder.join("sequence.json")).unwrap();
+    let out = dir.path().join("seq.mcap");
+    let err = try_ingest(&folder, &out, false).unwrap_err().to_string();
+    assert!(
+        err.contains("--center") && err.contains("omni_calib.json"),
+        "{err}"
+    );
+    let o = omniloc()
+        .args([
+            "ingest",
+            folder.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--center",
+            "160,120",
+            "--radii",
+            "29,115",
+            "--lab",
+            "freiburg",
+            "--condition",
+            "cloudy",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let log = Log::open(&out).unwrap();
+    let info = log.info().unwrap();
+    assert_eq!(
+        (
+            info.calibration.width,
+            info.calibration.height,
+            info.calibration.outer_radius
+        ),
+        (320, 240, 115.0)
+    );
+    assert_eq!(
+        (info.facts.lab.as_str(), info.facts.condition.as_str()),
+        ("freiburg", "cloudy")
+    );
+    // A ring that does not fit the images is refused, naming the image.
+    let o = omniloc()
+        .args([
+            "ingest",
+            folder.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--center",
+            "160,120",
+            "--radii",
+            "29,200",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && stderr.contains("beyond the image") && stderr.contains(".jpeg"),
+        "{stderr}"
+    );
+    // ... and the log of the earlier, good run is still there, whole.
+    assert_eq!(Log::open(&out).unwrap().info().unwrap().frames, 4);
+}

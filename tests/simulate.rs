@@ -228,3 +228,37 @@ fn a_world_grown_around_real_seq2_keeps_every_pose_and_label() {
         .zip(&real)
         .all(|(f, r)| f.image_name == r.name && f.room == r.room));
 }
+
+#[test]
+fn odometry_drifts_away_from_ground_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = render(
+        dir.path(),
+        "seq",
+        &SimParams {
+            frames: None,
+            width: 64,
+            height: 64,
+            ..small_sim(1, Condition::Cloudy, 6, 0)
+        },
+    );
+    let odom = omniloc::cold::read_odometry(&folder.join("odom_scans/odom.tdf")).unwrap();
+    let truth = read_places(&folder.join("localization/places.lst")).unwrap();
+    assert_eq!(odom.len(), truth.len());
+    // Odometry starts at its own origin; compare distances travelled from the start.
+    let gap = |k: usize| {
+        let (o, t) = (odom[k].pose, truth[k].image.pose);
+        let (t0, o0) = (truth[0].image.pose, odom[0].pose);
+        let truth_d = (t.x - t0.x).hypot(t.y - t0.y);
+        let odom_d = (o.x - o0.x).hypot(o.y - o0.y);
+        (truth_d - odom_d).abs()
+            + (((o.heading - o0.heading) - (t.heading - t0.heading)).sin()).abs()
+    };
+    let early = gap(truth.len() / 20);
+    let late = gap(truth.len() - 1);
+    assert!(
+        late > 0.3 && late > 3.0 * early,
+        "drift early {early}, late {late}"
+    );
+    assert!(odom.windows(2).all(|w| w[0].time < w[1].time));
+}
