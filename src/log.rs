@@ -198,6 +198,10 @@ impl LogWriter {
             // JPEG payloads do not compress; level 1 keeps the zstd chunks (other readers expect
             // them) at a fraction of level 3's cost, and descriptor JSON still shrinks ~3x.
             .compression_level(1)
+            // zstd's own workers: the default counts physical cores, which is 1 on 2-vCPU machines.
+            // With one worker or more, zstd's output does not depend on how many (logs stay
+            // byte-identical across machines; tested).
+            .compression_threads(std::thread::available_parallelism().map_or(1, |n| n.get() as u32))
             .create(w)
             .map_err(|e| LogError::Mcap {
                 path: path.into(),

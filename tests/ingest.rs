@@ -87,6 +87,24 @@ fn round_trip_keeps_every_pose_label_and_image_byte() {
     }
     let odom: Vec<_> = log.odometry().unwrap().collect::<Result<_, _>>().unwrap();
     assert_eq!(odom.len(), 14);
+    // The same folder gives the same bytes, whatever the number of threads.
+    let again = dir.path().join("again.mcap");
+    let o = omniloc()
+        .env("RAYON_NUM_THREADS", "1")
+        .args([
+            "ingest",
+            folder.to_str().unwrap(),
+            "-o",
+            again.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert_eq!(
+        fs::read(&out).unwrap(),
+        fs::read(&again).unwrap(),
+        "ingest is not deterministic"
+    );
 }
 
 #[test]
@@ -425,4 +443,50 @@ fn calibration_from_flags_when_the_folder_has_none() {
     );
     // ... and the log of the earlier, good run is still there, whole.
     assert_eq!(Log::open(&out).unwrap().info().unwrap().frames, 4);
+}
+
+/// COLD's cameras are not synchronised: the omnidirectional images' names differ from the names in
+/// places.lst by a few milliseconds. Labels then come from the nearest entry in time.
+#[test]
+fn labels_match_by_nearest_time_when_names_differ() {
+    let dir = tempfile::tempdir().unwrap();
+    let folder = render(dir.path(), "seq", &small_sim(9, Condition::Cloudy, 8, 4));
+    let places = read_places(&folder.join("localization/places.lst")).unwrap();
+    for p in &places {
+        let mut shifted = p.image.clone();
+        shifted.time.usec = (shifted.time.usec + 7000) % 1_000_000;
+        if shifted.time.usec < 7000 {
+            shifted.time.sec += 1;
+        }
+        fs::rename(
+            folder.join("omni_cam").join(&p.name),
+            folder.join("omni_cam").join(shifted.format()),
+        )
+        .unwrap();
+    }
+    let out = dir.path().join("seq.mcap");
+    assert_eq!(try_ingest(&folder, &out, false).unwrap().frames, 9);
+    let frames: Vec<_> = Log::open(&out)
+        .unwrap()
+        .frames()
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
+    for (f, p) in frames.iter().zip(&places) {
+        assert_eq!(f.room, p.room);
+        assert_ne!(f.image_name, p.name);
+    }
+    // Beyond the tolerance (50 ms by default) an image has no label.
+    let err = ingest(
+        &[folder],
+        &out,
+        &IngestParams {
+            match_tolerance_s: 0.005,
+            ..Default::default()
+        },
+        &ProgressBar::hidden(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("no room label"), "{err}");
 }
