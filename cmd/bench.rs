@@ -103,25 +103,8 @@ pub fn run(mut a: Args) -> Result<()> {
     });
     let panorama = a.params.panorama();
     let defaults = vec![
-        DescriptorConfig::new(
-            panorama,
-            DescriptorKind::Hog(HogParams {
-                cells: a.params.hog_cells,
-                bins: a.params.hog_bins,
-                normalise_cells: a.params.hog_cell_norm,
-                prefilter_radius: a.params.hog_prefilter,
-            }),
-        ),
-        DescriptorConfig::new(
-            panorama,
-            DescriptorKind::Gist(GistParams {
-                orientations: a.params.gist_orientations,
-                scales: a.params.gist_scales,
-                blocks: a.params.gist_blocks,
-                frequency: a.params.gist_frequency,
-                prefilter_radius: a.params.gist_prefilter,
-            }),
-        ),
+        DescriptorConfig::new(panorama, DescriptorKind::Hog(a.params.hog())),
+        DescriptorConfig::new(panorama, DescriptorKind::Gist(a.params.gist())),
         DescriptorConfig::new(panorama, cnn),
     ];
     if !a.quality_only {
@@ -130,19 +113,20 @@ pub fn run(mut a: Args) -> Result<()> {
     if !a.speed_only {
         let mut configs = defaults;
         if a.sweep {
-            for cells in [4, 8, 16, 32] {
-                for bins in [8, 16, 32] {
-                    for normalise_cells in [false, true] {
-                        for prefilter_radius in [0, 6] {
-                            configs.push(DescriptorConfig::new(
-                                panorama,
-                                DescriptorKind::Hog(HogParams {
-                                    cells,
-                                    bins,
-                                    normalise_cells,
-                                    prefilter_radius,
-                                }),
-                            ));
+            // Cell normalisation lost in every setting of an earlier, wider sweep; smoothing is
+            // the axis that matters at night.
+            for cells in [8, 16, 32] {
+                for bins in [8, 16] {
+                    for prefilter_radius in [0, 6] {
+                        for smoothing in [0, 1, 2, 3] {
+                            let hog = HogParams {
+                                cells,
+                                bins,
+                                prefilter_radius,
+                                smoothing,
+                                normalise_cells: false,
+                            };
+                            configs.push(DescriptorConfig::new(panorama, DescriptorKind::Hog(hog)));
                         }
                     }
                 }
@@ -174,11 +158,12 @@ pub fn run(mut a: Args) -> Result<()> {
 fn params_text(c: &DescriptorConfig) -> String {
     match &c.descriptor {
         DescriptorKind::Hog(p) => format!(
-            "k1={} b={}{} lcn={}",
+            "k1={} b={}{} lcn={} sm={}",
             p.cells,
             p.bins,
             if p.normalise_cells { " cellnorm" } else { "" },
-            p.prefilter_radius
+            p.prefilter_radius,
+            p.smoothing
         ),
         DescriptorKind::Gist(p) => format!(
             "m1={} m2={} k2={} lcn={}",

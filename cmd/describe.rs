@@ -38,6 +38,9 @@ pub struct DescriptorArgs {
     /// HOG: local contrast normalisation radius in pixels before the gradients (0 = off).
     #[arg(long, default_value_t = HogParams::default().prefilter_radius)]
     pub hog_prefilter: usize,
+    /// HOG: box smoothing radius in pixels before the gradients (the edge scale; 0 = off).
+    #[arg(long, default_value_t = HogParams::default().smoothing)]
+    pub hog_smoothing: usize,
     /// gist: local contrast normalisation radius in pixels before the filters (0 = off).
     #[arg(long, default_value_t = GistParams::default().prefilter_radius)]
     pub gist_prefilter: usize,
@@ -88,21 +91,30 @@ impl DescriptorArgs {
         }
     }
 
+    pub fn hog(&self) -> HogParams {
+        HogParams {
+            cells: self.hog_cells,
+            bins: self.hog_bins,
+            normalise_cells: self.hog_cell_norm,
+            prefilter_radius: self.hog_prefilter,
+            smoothing: self.hog_smoothing,
+        }
+    }
+
+    pub fn gist(&self) -> GistParams {
+        GistParams {
+            orientations: self.gist_orientations,
+            scales: self.gist_scales,
+            blocks: self.gist_blocks,
+            frequency: self.gist_frequency,
+            prefilter_radius: self.gist_prefilter,
+        }
+    }
+
     pub fn config(&self, which: Which) -> Result<DescriptorConfig> {
         let kind = match which {
-            Which::Hog => DescriptorKind::Hog(HogParams {
-                cells: self.hog_cells,
-                bins: self.hog_bins,
-                normalise_cells: self.hog_cell_norm,
-                prefilter_radius: self.hog_prefilter,
-            }),
-            Which::Gist => DescriptorKind::Gist(GistParams {
-                orientations: self.gist_orientations,
-                scales: self.gist_scales,
-                blocks: self.gist_blocks,
-                frequency: self.gist_frequency,
-                prefilter_radius: self.gist_prefilter,
-            }),
+            Which::Hog => DescriptorKind::Hog(self.hog()),
+            Which::Gist => DescriptorKind::Gist(self.gist()),
             Which::Cnn => {
                 let (Some(model), Some(layer)) = (&self.model, &self.layer) else {
                     bail!("--descriptor cnn needs --model FILE.onnx and --layer NAME");

@@ -109,6 +109,7 @@ fn descriptors_have_the_stated_lengths_and_unit_norm() {
                 bins: 12,
                 normalise_cells: true,
                 prefilter_radius: 0,
+                smoothing: 1,
             }),
             96,
         ),
@@ -184,7 +185,8 @@ fn bad_models_and_calibrations_get_clear_errors() {
             cells: 0,
             bins: 8,
             normalise_cells: true,
-            prefilter_radius: 0
+            prefilter_radius: 0,
+            smoothing: 0
         })
     )
     .build()

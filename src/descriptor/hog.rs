@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{check_size, l2_normalise, Descriptor, DescriptorError};
-use crate::image::filter::local_contrast;
+use crate::image::filter::{box_mean, local_contrast};
 use crate::image::{Panorama, PanoramaSize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -17,15 +17,16 @@ pub struct HogParams {
     pub bins: usize,
     /// Scale each cell's histogram to unit length before the whole vector: a band's shape of
     /// gradients then counts, not how bright it is lit (day vs night lamps).
-    #[serde(default = "yes")]
+    #[serde(default)]
     pub normalise_cells: bool,
     /// Local contrast normalisation of the panorama first (radius in pixels; 0 = off).
     #[serde(default)]
     pub prefilter_radius: usize,
-}
-
-fn yes() -> bool {
-    true
+    /// Box smoothing radius (pixels) before the gradients: the scale at which edges are measured.
+    /// At night, sensor noise swamps one-pixel gradients; radius 2 takes night room hits from
+    /// about 60 % to about 90 % (see the README).
+    #[serde(default)]
+    pub smoothing: usize,
 }
 
 impl Default for HogParams {
@@ -35,6 +36,7 @@ impl Default for HogParams {
             bins: 8,
             normalise_cells: false,
             prefilter_radius: 6,
+            smoothing: 2,
         }
     }
 }
@@ -73,13 +75,17 @@ impl Descriptor for Hog {
 
     fn describe(&self, p: &Panorama) -> Result<Vec<f32>, DescriptorError> {
         check_size(self.panorama, p)?;
-        let filtered;
-        let p = if self.params.prefilter_radius > 0 {
-            filtered = local_contrast(p, self.params.prefilter_radius);
-            &filtered
-        } else {
-            p
-        };
+        let mut filtered = None;
+        if self.params.prefilter_radius > 0 {
+            filtered = Some(local_contrast(p, self.params.prefilter_radius));
+        }
+        if self.params.smoothing > 0 {
+            filtered = Some(box_mean(
+                filtered.as_ref().unwrap_or(p),
+                self.params.smoothing,
+            ));
+        }
+        let p = filtered.as_ref().unwrap_or(p);
         let (rows, cols) = (p.rows, p.columns);
         let (cells, bins) = (self.params.cells, self.params.bins);
         let mut out = vec![0.0f32; cells * bins];
@@ -175,6 +181,7 @@ mod tests {
             bins: 4,
             normalise_cells: false,
             prefilter_radius: 0,
+            smoothing: 0,
         }
         .check(size)
         .unwrap();
@@ -198,7 +205,8 @@ mod tests {
             cells: 9,
             bins: 8,
             normalise_cells: true,
-            prefilter_radius: 0
+            prefilter_radius: 0,
+            smoothing: 0,
         }
         .check(size)
         .is_err());
@@ -206,7 +214,8 @@ mod tests {
             cells: 2,
             bins: 1,
             normalise_cells: true,
-            prefilter_radius: 0
+            prefilter_radius: 0,
+            smoothing: 0,
         }
         .check(size)
         .is_err());

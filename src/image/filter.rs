@@ -27,6 +27,15 @@ pub fn local_contrast(p: &Panorama, radius: usize) -> Panorama {
     }
 }
 
+/// Box smoothing of `(2 radius + 1)^2` pixels (columns wrap, rows clamp).
+pub fn box_mean(p: &Panorama, radius: usize) -> Panorama {
+    Panorama {
+        rows: p.rows,
+        columns: p.columns,
+        data: box_blur(&p.data, p.rows, p.columns, radius),
+    }
+}
+
 /// Separable box mean; columns wrap, rows clamp.
 fn box_blur(v: &[f32], rows: usize, cols: usize, radius: usize) -> Vec<f32> {
     let r = radius as isize;
