@@ -147,8 +147,9 @@ impl DescriptorArgs {
 pub struct Args {
     /// An image log written by `omniloc ingest`.
     log: PathBuf,
-    /// Which descriptor. gist is the default: it held up best across illumination in `omniloc bench`.
-    #[arg(long, value_enum, default_value = "gist")]
+    /// Which descriptor. HOG is the default: as robust to illumination as gist in `omniloc bench`,
+    /// at a third of the cost.
+    #[arg(long, value_enum, default_value = "hog")]
     descriptor: Which,
     #[command(flatten)]
     params: DescriptorArgs,
