@@ -52,6 +52,16 @@ pub struct Pose2 {
     pub heading: f64,
 }
 
+/// An angle wrapped to (-pi, pi].
+pub fn wrap_angle(a: f64) -> f64 {
+    let a = a.rem_euclid(2.0 * std::f64::consts::PI);
+    if a > std::f64::consts::PI {
+        a - 2.0 * std::f64::consts::PI
+    } else {
+        a
+    }
+}
+
 impl Pose2 {
     pub fn distance(&self, other: &Pose2) -> f64 {
         (self.x - other.x).hypot(self.y - other.y)

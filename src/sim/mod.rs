@@ -271,13 +271,9 @@ pub fn build_scene(params: &SimParams) -> Result<Scene, SimError> {
     }
 }
 
+/// Signed turn from heading `a` to heading `b`.
 fn heading_change(a: f64, b: f64) -> f64 {
-    let d = (b - a).rem_euclid(2.0 * std::f64::consts::PI);
-    if d > std::f64::consts::PI {
-        d - 2.0 * std::f64::consts::PI
-    } else {
-        d
-    }
+    cold::wrap_angle(b - a)
 }
 
 /// Rendering resolution of the intermediate panorama: fine enough for a 640x480 ring.
@@ -411,10 +407,10 @@ pub fn drift_odometry(shots: &[Shot], seed: u64) -> Vec<OdometrySample> {
             let dist = fwd.hypot(side);
             let fwd = fwd * 1.02 + 0.003 * rng.normal() * dist.sqrt();
             let dth = dth * 1.01 + 0.01 * dist + 0.002 * rng.normal();
-            let (oc, os) = odo.heading.cos_sin();
+            let (os, oc) = odo.heading.sin_cos();
             odo.x += fwd * oc - side * os;
             odo.y += fwd * os + side * oc;
-            odo.heading = wrap_angle(odo.heading + dth);
+            odo.heading = heading_change(0.0, odo.heading + dth);
         }
         prev = Some(p);
         out.push(OdometrySample {
@@ -423,20 +419,6 @@ pub fn drift_odometry(shots: &[Shot], seed: u64) -> Vec<OdometrySample> {
         });
     }
     out
-}
-
-trait CosSin {
-    fn cos_sin(self) -> (f64, f64);
-}
-impl CosSin for f64 {
-    fn cos_sin(self) -> (f64, f64) {
-        let (s, c) = self.sin_cos();
-        (c, s)
-    }
-}
-
-fn wrap_angle(a: f64) -> f64 {
-    heading_change(0.0, a)
 }
 
 /// What `simulate` did.

@@ -2,7 +2,7 @@
 
 use super::rng::Rng;
 use super::world::{freiburg_rooms, World};
-use crate::cold::Pose2;
+use crate::cold::{wrap_angle, Pose2};
 
 /// COLD's image period (s) and the robot's speeds while recording.
 pub const FRAME_PERIOD: f64 = 0.204;
@@ -15,14 +15,6 @@ pub const TURN_RATE: f64 = 0.6;
 pub struct TourPose {
     pub pose: Pose2,
     pub room: String,
-}
-
-fn wrap(a: f64) -> f64 {
-    let mut a = a.rem_euclid(2.0 * std::f64::consts::PI);
-    if a > std::f64::consts::PI {
-        a -= 2.0 * std::f64::consts::PI;
-    }
-    a
 }
 
 /// True if the straight segment keeps `margin` metres from every obstacle.
@@ -118,11 +110,11 @@ fn sample_waypoints(world: &World, waypoints: &[(f64, f64)]) -> Vec<TourPose> {
         }
         let target = (ty - y).atan2(tx - x);
         loop {
-            let diff = wrap(target - heading);
+            let diff = wrap_angle(target - heading);
             if diff.abs() < 1e-9 {
                 break;
             }
-            heading = wrap(heading + diff.clamp(-turn, turn));
+            heading = wrap_angle(heading + diff.clamp(-turn, turn));
             out.push(TourPose {
                 pose: Pose2 { x, y, heading },
                 room: label(x, y),
