@@ -208,20 +208,19 @@ fn describe_writes_mcap_npy_csv_and_rrd_deterministically() {
     let log = rendered_log(dir.path(), "seq", &small_sim(12, Condition::Cloudy, 1, 0));
     let d = dir.path();
     let run = |out: &str, npy: &str, extra: &[&str]| {
-        let o = omniloc()
-            .args([
-                "describe",
-                log.to_str().unwrap(),
-                "--descriptor",
-                "gist",
-                "-o",
-            ])
-            .arg(d.join(out))
-            .arg("--npy")
-            .arg(d.join(npy))
-            .args(extra)
-            .output()
-            .unwrap();
+        let o = run_omniloc([
+            "describe",
+            log.to_str().unwrap(),
+            "--descriptor",
+            "gist",
+            "-o",
+        ])
+        .arg(d.join(out))
+        .arg("--npy")
+        .arg(d.join(npy))
+        .args(extra)
+        .output()
+        .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     run("a.mcap", "a", &["--rrd", d.join("a.rrd").to_str().unwrap()]);
@@ -309,20 +308,14 @@ fn describe_refuses_an_image_log_it_cannot_use() {
     let log = rendered_log(dir.path(), "seq", &small_sim(3, Condition::Cloudy, 1, 0));
     // A descriptor log is not an image log.
     let d = dir.path().join("d.mcap");
-    let o = omniloc()
-        .args(["describe", log.to_str().unwrap(), "-o", d.to_str().unwrap()])
-        .output()
-        .unwrap();
+    let o = omniloc().args(["describe", log.to_str().unwrap(), "-o", d.to_str().unwrap()]);
     assert!(o.status.success());
-    let o = omniloc()
-        .args([
-            "describe",
-            d.to_str().unwrap(),
-            "-o",
-            dir.path().join("e.mcap").to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = run_omniloc([
+        "describe",
+        d.to_str().unwrap(),
+        "-o",
+        dir.path().join("e.mcap").to_str().unwrap(),
+    ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         !o.status.success() && err.contains("/omni/image") && err.contains("d.mcap"),

@@ -226,15 +226,12 @@ fn bad_inputs_are_named_and_leave_nothing() {
             "{what}: temporary files left: {leftovers:?}"
         );
         // Through the binary: non-zero exit, one clear line.
-        let o = omniloc()
-            .args([
-                "ingest",
-                folder.to_str().unwrap(),
-                "-o",
-                out.to_str().unwrap(),
-            ])
-            .output()
-            .unwrap();
+        let o = run_omniloc([
+            "ingest",
+            folder.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ]);
         assert!(!o.status.success(), "{what}: exit 0");
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert!(
@@ -258,16 +255,13 @@ fn skip_bad_warns_counts_and_keeps_the_rest() {
     assert_eq!(report.frames, 7);
     assert_eq!(report.skipped.len(), 1);
     assert_eq!(report.skipped[0].0, img);
-    let o = omniloc()
-        .args([
-            "ingest",
-            folder.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--skip-bad",
-        ])
-        .output()
-        .unwrap();
+    let o = run_omniloc([
+        "ingest",
+        folder.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--skip-bad",
+    ]);
     assert!(o.status.success());
     let text = format!(
         "{}{}",
@@ -310,17 +304,14 @@ fn external_readers_open_the_log_and_rrd() {
     let folder = render(dir.path(), "seq", &small_sim(10, Condition::Sunny, 4, 2));
     let log = dir.path().join("seq.mcap");
     let rrd = dir.path().join("seq.rrd");
-    let o = omniloc()
-        .args([
-            "ingest",
-            folder.to_str().unwrap(),
-            "-o",
-            log.to_str().unwrap(),
-            "--rrd",
-            rrd.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = run_omniloc([
+        "ingest",
+        folder.to_str().unwrap(),
+        "-o",
+        log.to_str().unwrap(),
+        "--rrd",
+        rrd.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let head = fs::read(&rrd).unwrap();
     assert!(
@@ -390,23 +381,20 @@ fn calibration_from_flags_when_the_folder_has_none() {
         err.contains("--center") && err.contains("omni_calib.json"),
         "{err}"
     );
-    let o = omniloc()
-        .args([
-            "ingest",
-            folder.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--center",
-            "160,120",
-            "--radii",
-            "29,115",
-            "--lab",
-            "freiburg",
-            "--condition",
-            "cloudy",
-        ])
-        .output()
-        .unwrap();
+    let o = run_omniloc([
+        "ingest",
+        folder.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--center",
+        "160,120",
+        "--radii",
+        "29,115",
+        "--lab",
+        "freiburg",
+        "--condition",
+        "cloudy",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let log = Log::open(&out).unwrap();
     let info = log.info().unwrap();
@@ -423,19 +411,16 @@ fn calibration_from_flags_when_the_folder_has_none() {
         ("freiburg", "cloudy")
     );
     // A ring that does not fit the images is refused, naming the image.
-    let o = omniloc()
-        .args([
-            "ingest",
-            folder.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--center",
-            "160,120",
-            "--radii",
-            "29,200",
-        ])
-        .output()
-        .unwrap();
+    let o = run_omniloc([
+        "ingest",
+        folder.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--center",
+        "160,120",
+        "--radii",
+        "29,200",
+    ]);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(
         !o.status.success() && stderr.contains("beyond the image") && stderr.contains(".jpeg"),

@@ -92,3 +92,10 @@ pub fn run_ok(cmd: &mut Command) -> String {
 pub fn omniloc() -> Command {
     Command::new(env!("CARGO_BIN_EXE_omniloc"))
 }
+
+/// Runs the `omniloc` binary to completion.
+pub fn run_omniloc<S: AsRef<std::ffi::OsStr>>(
+    args: impl IntoIterator<Item = S>,
+) -> std::process::Output {
+    omniloc().args(args).output().expect("run omniloc")
+}
