@@ -208,19 +208,20 @@ fn describe_writes_mcap_npy_csv_and_rrd_deterministically() {
     let log = rendered_log(dir.path(), "seq", &small_sim(12, Condition::Cloudy, 1, 0));
     let d = dir.path();
     let run = |out: &str, npy: &str, extra: &[&str]| {
-        let o = run_omniloc([
-            "describe",
-            log.to_str().unwrap(),
-            "--descriptor",
-            "gist",
-            "-o",
-        ])
-        .arg(d.join(out))
-        .arg("--npy")
-        .arg(d.join(npy))
-        .args(extra)
-        .output()
-        .unwrap();
+        let o = omniloc()
+            .args([
+                "describe",
+                log.to_str().unwrap(),
+                "--descriptor",
+                "gist",
+                "-o",
+            ])
+            .arg(d.join(out))
+            .arg("--npy")
+            .arg(d.join(npy))
+            .args(extra)
+            .output()
+            .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     run("a.mcap", "a", &["--rrd", d.join("a.rrd").to_str().unwrap()]);
@@ -308,7 +309,7 @@ fn describe_refuses_an_image_log_it_cannot_use() {
     let log = rendered_log(dir.path(), "seq", &small_sim(3, Condition::Cloudy, 1, 0));
     // A descriptor log is not an image log.
     let d = dir.path().join("d.mcap");
-    let o = omniloc().args(["describe", log.to_str().unwrap(), "-o", d.to_str().unwrap()]);
+    let o = run_omniloc(["describe", log.to_str().unwrap(), "-o", d.to_str().unwrap()]);
     assert!(o.status.success());
     let o = run_omniloc([
         "describe",
