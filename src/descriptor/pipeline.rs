@@ -142,6 +142,7 @@ pub fn describe_log(
     let mut rows: Vec<f32> = Vec::new();
     let mut csv = String::from("name,timestamp,x,y,heading,room\n");
     let mut count = 0usize;
+    let mut trajectory = (Vec::new(), Vec::new());
     describer.for_each(&log, progress, |frame, pano, values| {
         let record = DescriptorRecord {
             timestamp: frame.time.into(),
@@ -170,6 +171,8 @@ pub fn describe_log(
             rec.log_gray("camera/panorama", pano.columns, pano.rows, &pano.data)?;
             rec.log_bars("descriptor", &record.values)?;
             rec.log_pose("world/robot", &record.pose, &record.room)?;
+            trajectory.0.push(record.pose);
+            trajectory.1.push(record.room.clone());
         }
         count += 1;
         Ok(())
@@ -192,6 +195,7 @@ pub fn describe_log(
         write_atomic(&with_ext(prefix, "csv"), csv.as_bytes())?;
     }
     if let Some(rec) = recorder {
+        rec.log_trajectory(&trajectory.0, &trajectory.1)?;
         rec.finish()?;
     }
     Ok(DescribeReport {
