@@ -262,3 +262,46 @@ fn odometry_drifts_away_from_ground_truth() {
     );
     assert!(odom.windows(2).all(|w| w[0].time < w[1].time));
 }
+
+#[test]
+fn another_path_seed_does_not_retrace_the_training_tour() {
+    let world = omniloc::sim::world::builtin_lab();
+    let train = omniloc::sim::path::builtin_tour(&world, 0);
+    for seed in [1, 2, 3] {
+        let test = omniloc::sim::path::builtin_tour(&world, seed);
+        // Every room is entered on every tour.
+        let rooms: std::collections::BTreeSet<_> = test.iter().map(|p| p.room.as_str()).collect();
+        assert_eq!(rooms.len(), 9, "path seed {seed} visits {rooms:?}");
+        // Off the corridor and away from doorways (which every tour must pass through), a test tour
+        // seldom runs along the training tour: it may cross it, but under a fifth of its places lie on it in
+        // the same direction. Places, not poses: turning on the spot gives many poses at one place.
+        let doors: Vec<(f64, f64)> = omniloc::sim::world::freiburg_rooms()
+            .iter()
+            .filter_map(|r| r.door_center())
+            .collect();
+        let away_from_doors = |q: &&omniloc::sim::path::TourPose| {
+            doors
+                .iter()
+                .all(|d| (q.pose.x - d.0).hypot(q.pose.y - d.1) > 1.3)
+        };
+        let mut places: Vec<&omniloc::sim::path::TourPose> = test
+            .iter()
+            .filter(|q| q.room != "CR-A")
+            .filter(away_from_doors)
+            .collect();
+        places.dedup_by(|a, b| a.pose.distance(&b.pose) < 0.01);
+        let along = |q: &omniloc::sim::path::TourPose| {
+            train.iter().any(|t| {
+                let turn =
+                    omniloc::cold::wrap_angle(2.0 * (t.pose.heading - q.pose.heading)).abs() / 2.0;
+                t.pose.distance(&q.pose) < 0.05 && turn < 15f64.to_radians()
+            })
+        };
+        let retraced = places.iter().filter(|q| along(q)).count();
+        assert!(
+            retraced * 5 < places.len(),
+            "path seed {seed}: {retraced} of {} places in rooms retrace the training tour",
+            places.len()
+        );
+    }
+}

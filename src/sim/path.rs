@@ -53,11 +53,23 @@ pub fn builtin_tour(world: &World, path_seed: u64) -> Vec<TourPose> {
             continue;
         };
         let side = if dy > 0.0 { 1.0 } else { -1.0 };
-        let lane = rng.range(-0.25, 0.25);
-        let corridor = (dx + rng.range(-0.1, 0.1), lane);
-        let inside = (dx, dy + side * 0.9);
+        // Cross the doorway somewhere within it, not through one shared point: a robot driven
+        // twice never stands, or turns, at quite the same spot.
+        let half_door = room.door.map_or(0.0, |d| (d[2] - d[0]) / 2.0);
+        let slack = (half_door - 0.3).clamp(0.0, 0.6);
+        let door_in = (dx + rng.range(-slack, slack), dy);
+        let door_out = (dx + rng.range(-slack, slack), dy);
+        let corridor = (door_in.0 + rng.range(-0.3, 0.3), rng.range(-0.25, 0.25));
+        let inside = (
+            door_in.0 + rng.range(-0.3, 0.3),
+            dy + side * rng.range(0.7, 1.1),
+        );
+        let inside_out = (
+            door_out.0 + rng.range(-0.3, 0.3),
+            dy + side * rng.range(0.7, 1.1),
+        );
         waypoints.push(corridor);
-        waypoints.push((dx, dy));
+        waypoints.push(door_in);
         waypoints.push(inside);
         let visits = 2 + (rng.uniform() * 2.0) as usize;
         let mut from = inside;
@@ -65,16 +77,16 @@ pub fn builtin_tour(world: &World, path_seed: u64) -> Vec<TourPose> {
         for _ in 0..visits {
             for _attempt in 0..200 {
                 let p = (rng.range(x0 + 0.7, x1 - 0.7), rng.range(y0 + 0.7, y1 - 0.7));
-                if clear_line(world, from, p, 0.35) && clear_line(world, p, inside, 0.35) {
+                if clear_line(world, from, p, 0.35) && clear_line(world, p, inside_out, 0.35) {
                     waypoints.push(p);
                     from = p;
                     break;
                 }
             }
         }
-        waypoints.push(inside);
-        waypoints.push((dx, dy));
-        waypoints.push((dx + rng.range(-0.1, 0.1), rng.range(-0.25, 0.25)));
+        waypoints.push(inside_out);
+        waypoints.push(door_out);
+        waypoints.push((door_out.0 + rng.range(-0.3, 0.3), rng.range(-0.25, 0.25)));
     }
     waypoints.push(if path_seed % 2 == 1 {
         (0.5, 0.0)
