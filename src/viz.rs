@@ -155,12 +155,6 @@ impl Recorder {
             .map_err(|e| self.err(e))
     }
 
-    pub fn log_text(&self, entity: &str, text: &str) -> Result<(), VizError> {
-        self.rec
-            .log_static(entity, &rerun::TextDocument::new(text))
-            .map_err(|e| self.err(e))
-    }
-
     /// Flushes everything and renames the recording into place.
     pub fn finish(self) -> Result<(), VizError> {
         self.rec.flush_blocking().map_err(|e| self.err(e))?;

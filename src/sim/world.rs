@@ -539,10 +539,6 @@ impl World {
             }
         }
     }
-
-    pub fn room_index(&self, label: &str) -> Option<usize> {
-        self.rooms.iter().position(|r| r.label == label)
-    }
 }
 
 fn tint_for(label: &str) -> [f32; 3] {
