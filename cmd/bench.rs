@@ -62,11 +62,80 @@ pub struct Args {
     /// --localize: frames the visual compass localizes per test log (it is slow by nature).
     #[arg(long, default_value_t = 20)]
     compass_frames: usize,
+    /// Instead of the descriptor tables, localize --test single-image and tracked (causal and
+    /// smoothed) against a map from --train: hit ratios, errors, time per frame, frames to lock on
+    /// from no prior; with --render also after a kidnap (two tours spliced) and with the odometry
+    /// drifting twice as fast.
+    #[arg(long)]
+    track: bool,
+    /// --track: particles.
+    #[arg(long, default_value_t = omniloc::track::DEFAULT_PARTICLES)]
+    particles: usize,
+    /// --track: the appearance temperature (a factor of the map's neighbour distance).
+    #[arg(long, default_value_t = omniloc::track::DEFAULT_TEMPERATURE)]
+    temperature: f64,
+    /// --render: render into DIR and keep the logs (to look at, or to run `localize` on), instead
+    /// of a temporary folder.
+    #[arg(long, value_name = "DIR")]
+    keep_sets: Option<PathBuf>,
     /// Images timed per stage.
     #[arg(long, default_value_t = 24)]
     images: usize,
     #[command(flatten)]
     params: DescriptorArgs,
+}
+
+/// The tracking benchmark's logs: training and three test tours (as --render), the same tours with
+/// the odometry's drift doubled (only the odometry file rewritten and ingested again), and a
+/// kidnap: the cloudy test tour's first half, then another cloudy tour's second half.
+fn track_sets(dir: &Path, n: usize, a: &mut Args) -> Result<crate::bench_track::TrackSets> {
+    a.train = rendered(dir, "train-cloudy", Condition::Cloudy, 1, 0, n)?;
+    let tests = [
+        ("test-cloudy", Condition::Cloudy, 2, 1),
+        ("test-night", Condition::Night, 3, 2),
+        ("test-sunny", Condition::Sunny, 4, 3),
+    ];
+    let mut out = crate::bench_track::TrackSets {
+        tests: Vec::new(),
+        drift_doubled: Vec::new(),
+        kidnap: None,
+    };
+    for (name, condition, seed, path_seed) in tests {
+        out.tests
+            .push(rendered(dir, name, condition, seed, path_seed, n / 4)?);
+        let params = SimParams {
+            condition,
+            seed,
+            path_seed,
+            frames: Some((n / 4).max(2)),
+            odometry_drift: 2.0,
+            ..SimParams::default()
+        }
+        .check()?;
+        let folder = dir.join(name);
+        let scene = omniloc::sim::build_scene(&params)?;
+        std::fs::write(
+            folder.join("odom_scans").join("odom.tdf"),
+            omniloc::cold::format_odometry(&omniloc::sim::drift_odometry(
+                &scene.shots,
+                params.seed,
+                params.odometry_drift,
+            )),
+        )?;
+        let log = dir.join(format!("{name}-drift2.mcap"));
+        ingest(
+            &[folder],
+            &log,
+            &IngestParams::default(),
+            &ProgressBar::hidden(),
+        )?;
+        out.drift_doubled.push(log);
+    }
+    let other = rendered(dir, "other-cloudy", Condition::Cloudy, 5, 4, n / 4)?;
+    let kidnap = dir.join("kidnap-cloudy.mcap");
+    omniloc::sim::splice::kidnap(&out.tests[0], &other, &kidnap)?;
+    out.kidnap = Some(kidnap);
+    Ok(out)
 }
 
 /// Renders and ingests one sequence of the built-in lab into `dir`.
@@ -83,6 +152,7 @@ fn rendered(
         seed,
         path_seed,
         frames: Some(frames.max(2)),
+        force: true,
         ..SimParams::default()
     }
     .check()?;
@@ -101,13 +171,40 @@ fn rendered(
 }
 
 pub fn run(mut a: Args) -> Result<()> {
-    let sets = tempfile::tempdir()?;
+    let temp_sets = tempfile::tempdir()?;
+    let sets_dir = match &a.keep_sets {
+        Some(d) => {
+            std::fs::create_dir_all(d)
+                .with_context(|| format!("{}: cannot create the folder", d.display()))?;
+            d.clone()
+        }
+        None => temp_sets.path().to_path_buf(),
+    };
+    let sets = &sets_dir;
+    if a.track {
+        let track = omniloc::track::TrackParams {
+            particles: a.particles,
+            temperature: a.temperature,
+            ..Default::default()
+        }
+        .check()
+        .map_err(anyhow::Error::msg)?;
+        let track_sets = match a.render {
+            Some(n) => track_sets(sets, n, &mut a)?,
+            None => crate::bench_track::TrackSets {
+                tests: a.test.clone(),
+                drift_doubled: Vec::new(),
+                kidnap: None,
+            },
+        };
+        return crate::bench_track::run(&a.train, &track_sets, a.thin, &track);
+    }
     if let Some(n) = a.render {
-        a.train = rendered(sets.path(), "train-cloudy", Condition::Cloudy, 1, 0, n)?;
+        a.train = rendered(sets, "train-cloudy", Condition::Cloudy, 1, 0, n)?;
         a.test = vec![
-            rendered(sets.path(), "test-cloudy", Condition::Cloudy, 2, 1, n / 4)?,
-            rendered(sets.path(), "test-night", Condition::Night, 3, 2, n / 4)?,
-            rendered(sets.path(), "test-sunny", Condition::Sunny, 4, 3, n / 4)?,
+            rendered(sets, "test-cloudy", Condition::Cloudy, 2, 1, n / 4)?,
+            rendered(sets, "test-night", Condition::Night, 3, 2, n / 4)?,
+            rendered(sets, "test-sunny", Condition::Sunny, 4, 3, n / 4)?,
         ];
     }
     if a.localize {

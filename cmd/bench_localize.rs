@@ -32,6 +32,7 @@ fn localize_all(
         min_confidence: None,
         limit,
         allow_other_camera: false,
+        track: None,
     };
     let mut all = Vec::new();
     let start = Instant::now();
@@ -42,8 +43,8 @@ fn localize_all(
             t,
             &params,
             &ProgressBar::hidden(),
-            &mut |e, _| {
-                all.push(e);
+            &mut |s| {
+                all.push(s.estimate);
                 Ok(())
             },
         )?;
@@ -245,9 +246,10 @@ pub fn run(
                 min_confidence: None,
                 limit: None,
                 allow_other_camera: false,
+                track: None,
             },
             &ProgressBar::hidden(),
-            &mut |_, _| {
+            &mut |_| {
                 count += 1;
                 Ok(())
             },

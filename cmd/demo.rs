@@ -105,6 +105,7 @@ pub fn run(a: Args) -> Result<()> {
         min_confidence: None,
         limit: None,
         allow_other_camera: false,
+        track: None,
     };
     let mut all: Vec<Estimate> = Vec::new();
     let mut conditions = Vec::new();
@@ -115,9 +116,9 @@ pub fn run(a: Args) -> Result<()> {
             .unwrap_or_default();
         conditions.push(condition);
         let bar = crate::progress::bar("localize");
-        localize_log(&map, &map_path, t, &hierarchical, &bar, &mut |e, pano| {
-            record_estimate(&rec, all.len(), &e, pano)?;
-            all.push(e);
+        localize_log(&map, &map_path, t, &hierarchical, &bar, &mut |s| {
+            record_estimate(&rec, all.len(), &s.estimate, s.panorama)?;
+            all.push(s.estimate);
             Ok(())
         })?;
         bar.finish_and_clear();
@@ -137,8 +138,8 @@ pub fn run(a: Args) -> Result<()> {
             t,
             &compass,
             &ProgressBar::hidden(),
-            &mut |e, _| {
-                total.push(e.micros.total / 1000.0);
+            &mut |s| {
+                total.push(s.estimate.micros.total / 1000.0);
                 Ok(())
             },
         )?;

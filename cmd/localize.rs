@@ -5,10 +5,12 @@ use anyhow::{bail, Result};
 use omniloc::cold::Pose2;
 use omniloc::fsio::write_atomic;
 use omniloc::localize::{
-    localize_log, record_estimate, record_map, Estimate, LocalizeParams, Method,
+    localize_log, record_estimate, record_map, record_tracked, Estimate, LocalizeParams, Method,
+    Sighting,
 };
 use omniloc::log::{LogInfo, LogWriter, ESTIMATES_METADATA};
 use omniloc::report::{render, reports, Report};
+use omniloc::track::{TrackParams, TrackSpec};
 use omniloc::train::sha256_file;
 use omniloc::viz::Recorder;
 use omniloc::Map;
@@ -47,31 +49,82 @@ pub struct Args {
     /// Go on with a warning when a log's camera (image size, mirror ring) differs from the map's.
     #[arg(long)]
     allow_other_camera: bool,
+    /// Also track each log as a sequence: a particle filter (Monte Carlo localization) over
+    /// (x, y, heading) moved by the log's odometry with the map's odometry noise and weighed by
+    /// the images' descriptor distances to the map. causal (the default): each estimate from the
+    /// frames up to it, as a robot online; smoothed: from the whole log (forward-backward).
+    /// Starts from no prior and recovers when the images keep disagreeing (augmented MCL). A log
+    /// without odometry is tracked with a wide constant-position model and a warning; add strict
+    /// (`--track strict`, `--track smoothed,strict`) to refuse it instead. The estimates log then
+    /// holds both the single-image and the tracked estimates; the report shows them side by side.
+    #[arg(long, value_name = "causal|smoothed|strict", num_args = 0..=1, default_missing_value = "causal")]
+    track: Option<TrackSpec>,
+    /// --track: particles. More follow a hard start better, at a linear cost per frame.
+    #[arg(long, default_value_t = omniloc::track::DEFAULT_PARTICLES, value_name = "N")]
+    particles: usize,
+    /// --track: the appearance likelihood's temperature, a factor of the map's median distance
+    /// between neighbouring map images' descriptors (printed). Lower trusts each image more.
+    #[arg(long, default_value_t = omniloc::track::DEFAULT_TEMPERATURE, value_name = "K")]
+    temperature: f64,
+    /// --track: seeds the particle filter (the same seed gives the same estimates).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
 }
 
-/// The report of all estimates pooled (its keys at the top) with one per input log.
+/// The report of all estimates pooled (its keys at the top) with one per input log; with
+/// tracking, the tracked estimates at the top and the single-image ones under `single_image`.
 #[derive(serde::Serialize)]
 struct JsonReport<'a> {
+    #[serde(flatten)]
+    all: &'a Report,
+    logs: &'a [Report],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    single_image: Option<JsonReportPart<'a>>,
+}
+
+#[derive(serde::Serialize)]
+struct JsonReportPart<'a> {
     #[serde(flatten)]
     all: &'a Report,
     logs: &'a [Report],
 }
 
 pub fn pooled_json(all: &[Estimate]) -> Result<String> {
-    let groups = reports(all);
-    let mut pooled: Vec<Estimate> = all.to_vec();
-    pooled.iter_mut().for_each(|e| e.source_log = "all".into());
     let methods: std::collections::BTreeSet<_> = all.iter().map(|e| e.method).collect();
     if methods.len() > 1 {
         bail!("estimates of several methods: give them to `omniloc report` one method at a time for --json");
     }
-    let overall = reports(&pooled);
-    let Some(overall) = overall.first() else {
+    let tracks: std::collections::BTreeSet<_> = all.iter().filter_map(|e| e.track).collect();
+    if tracks.len() > 1 {
+        bail!("estimates of several tracking modes: one mode at a time for --json");
+    }
+    let part = |tracked: bool| -> Option<(Report, Vec<Report>)> {
+        let es: Vec<Estimate> = all
+            .iter()
+            .filter(|e| e.track.is_some() == tracked)
+            .cloned()
+            .collect();
+        let groups = reports(&es);
+        let mut pooled = es;
+        pooled.iter_mut().for_each(|e| e.source_log = "all".into());
+        let overall = reports(&pooled).into_iter().next()?;
+        Some((overall, groups))
+    };
+    let single = part(false);
+    let Some((top, top_logs)) = (if tracks.is_empty() {
+        single.clone()
+    } else {
+        part(true)
+    }) else {
         bail!("no estimates");
     };
     Ok(serde_json::to_string_pretty(&JsonReport {
-        all: overall,
-        logs: &groups,
+        all: &top,
+        logs: &top_logs,
+        single_image: single
+            .as_ref()
+            .filter(|_| !tracks.is_empty())
+            .map(|(all, logs)| JsonReportPart { all, logs }),
     })?)
 }
 
@@ -83,10 +136,11 @@ fn csv_row(e: &Estimate) -> String {
         heading: f64::NAN,
     });
     format!(
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
         e.image_name,
         e.source_log,
         e.method,
+        e.track.map_or(String::new(), |t| t.to_string()),
         e.x,
         e.y,
         o(e.heading),
@@ -114,11 +168,26 @@ pub fn run(a: Args) -> Result<()> {
         }
     }
     let map = Map::load(&a.map)?;
+    let track = a
+        .track
+        .map(|spec| {
+            TrackParams {
+                mode: spec.mode,
+                strict: spec.strict,
+                particles: a.particles,
+                temperature: a.temperature,
+                seed: a.seed,
+            }
+            .check()
+            .map_err(anyhow::Error::msg)
+        })
+        .transpose()?;
     let params = LocalizeParams {
         method: a.method,
         min_confidence: a.min_confidence,
         limit: a.limit,
         allow_other_camera: a.allow_other_camera,
+        track: track.clone(),
     };
     let mut writer = LogWriter::create(&a.output)?;
     let recorder = a
@@ -131,19 +200,21 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(rec) = &recorder {
         record_map(rec, &map)?;
     }
-    let mut csv = String::from("image_name,source_log,method,x,y,heading,zone,confidence,margin,rejected,map_image,landed_room,truth_x,truth_y,truth_heading,room,true_zone,error_cm,heading_error_deg,us_total\n");
+    let mut csv = String::from("image_name,source_log,method,track,x,y,heading,zone,confidence,margin,rejected,map_image,landed_room,truth_x,truth_y,truth_heading,room,true_zone,error_cm,heading_error_deg,us_total\n");
     let mut all: Vec<Estimate> = Vec::new();
     let mut first_info: Option<LogInfo> = None;
     let start = std::time::Instant::now();
+    let mut offset = 0usize;
     for log in &a.logs {
         let bar = crate::progress::bar("localize");
         if let Ok(l) = omniloc::Log::open(log) {
             let frames = l.info().map(|i| i.frames).unwrap_or(0);
             bar.set_length(a.limit.map_or(frames, |n| n.min(frames)) as u64);
         }
-        let mut sink = |e: Estimate,
-                        pano: Option<&omniloc::image::Panorama>|
-         -> Result<(), omniloc::localize::LocalizeError> {
+        let mut frames_here = 0usize;
+        let mut sink = |s: Sighting<'_>| -> Result<(), omniloc::localize::LocalizeError> {
+            let e = s.estimate;
+            frames_here = frames_here.max(s.frame + 1);
             let json = serde_json::to_vec(&e).unwrap_or_default();
             let pose = Pose2 {
                 x: e.x,
@@ -155,12 +226,19 @@ pub fn run(a: Args) -> Result<()> {
                 csv.push_str(&csv_row(&e));
             }
             if let Some(rec) = &recorder {
-                record_estimate(rec, all.len(), &e, pano)?;
+                match s.belief {
+                    Some(belief) => record_tracked(rec, offset + s.frame, &e, belief)?,
+                    None => record_estimate(rec, offset + s.frame, &e, s.panorama)?,
+                }
             }
             all.push(e);
             Ok(())
         };
+        if let Some(t) = &track {
+            bar.set_message(format!("then tracking ({})", t.mode));
+        }
         let summary = localize_log(&map, &a.map, log, &params, &bar, &mut sink)?;
+        offset += frames_here;
         bar.finish_and_clear();
         for w in &summary.warnings {
             eprintln!("warning: {w}");
@@ -180,6 +258,19 @@ pub fn run(a: Args) -> Result<()> {
         ("map".to_string(), a.map.display().to_string()),
         ("map_sha256".to_string(), sha256_file(&a.map)?),
         ("method".to_string(), a.method.to_string()),
+        (
+            "track".to_string(),
+            track.as_ref().map_or("none".to_string(), |t| {
+                format!(
+                    "{}{} particles {} temperature {} seed {}",
+                    t.mode,
+                    if t.strict { " strict" } else { "" },
+                    t.particles,
+                    t.temperature,
+                    t.seed
+                )
+            }),
+        ),
         (
             "logs".to_string(),
             serde_json::to_string(
@@ -210,11 +301,14 @@ pub fn run(a: Args) -> Result<()> {
     }
     print!("{}", render(&reports(&all)));
     println!(
-        "localized {} images with {} in {:.2} s ({:.2} ms/image wall, {} threads) -> {}",
-        all.len(),
+        "localized {} images with {}{} in {:.2} s ({:.2} ms/image wall, {} threads) -> {}",
+        offset,
         a.method,
+        track
+            .as_ref()
+            .map_or(String::new(), |t| format!(", then tracked ({})", t.mode)),
         seconds,
-        seconds * 1000.0 / all.len().max(1) as f64,
+        seconds * 1000.0 / offset.max(1) as f64,
         rayon::current_num_threads(),
         a.output.display()
     );

@@ -2,6 +2,7 @@
 
 mod bench;
 mod bench_localize;
+mod bench_track;
 mod demo;
 mod describe;
 mod eval;

@@ -32,6 +32,10 @@ pub struct Args {
     /// JPEG quality (COLD's camera compressed at about this level).
     #[arg(long, default_value_t = 85)]
     quality: u8,
+    /// Multiply the wheel odometry's errors (2: drifts twice as fast as the twin's robot), to test
+    /// how tracking copes with odometry worse than the map's noise estimate.
+    #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
+    odometry_drift: f64,
     /// Replace the output folder if it exists.
     #[arg(long)]
     force: bool,
@@ -64,6 +68,7 @@ pub fn run(a: Args) -> Result<()> {
         width,
         height,
         jpeg_quality: a.quality,
+        odometry_drift: a.odometry_drift,
         force: a.force,
     }
     .check()?;

@@ -344,6 +344,7 @@ pub fn run_grid(
                     min_confidence: None,
                     limit: Some(grid.compass_frames),
                     allow_other_camera: true,
+                    track: None,
                 };
                 let mut scores = Vec::new();
                 for (t, c) in grid.test.iter().zip(&conditions) {
@@ -354,8 +355,8 @@ pub fn run_grid(
                         Path::new(t),
                         &lp,
                         &ProgressBar::hidden(),
-                        &mut |e, _| {
-                            es.push(e);
+                        &mut |s| {
+                            es.push(s.estimate);
                             Ok(())
                         },
                     )?;

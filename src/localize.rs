@@ -29,7 +29,9 @@ use crate::fine::retrieval::retrieve;
 use crate::image::{decode_rgb, Panorama};
 use crate::log::{JsonTime, Log, LogError, LogInfo};
 use crate::map::Map;
+use crate::odometry::{Motion, OdometryTrack};
 use crate::rough::argmax;
+use crate::track::{track, Appearance, Belief, Step, TrackMode, TrackParams};
 
 #[derive(Debug, thiserror::Error)]
 pub enum LocalizeError {
@@ -135,6 +137,21 @@ pub struct Estimate {
     pub error_cm: Option<f64>,
     pub heading_error_deg: Option<f64>,
     pub micros: StepTimes,
+    /// Set on the tracker's estimates (`localize --track`): the filter's mode; the confidence is
+    /// then the belief's mass within 1 m of the estimate. Absent on single-image estimates.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub track: Option<TrackMode>,
+}
+
+/// What a [`localize_log`] sink receives per estimate.
+pub struct Sighting<'a> {
+    /// The frame's position among the frames localized in this log (0-based).
+    pub frame: usize,
+    pub estimate: Estimate,
+    /// The query panorama (single-image estimates of image logs).
+    pub panorama: Option<&'a Panorama>,
+    /// The tracker's belief at this frame (tracked estimates).
+    pub belief: Option<&'a Belief>,
 }
 
 /// What a query brings: its descriptor and, from an image, its compass edge image and signature.
@@ -292,6 +309,9 @@ pub struct LocalizeParams {
     pub limit: Option<usize>,
     /// Go on (with a warning) when the log's camera differs from the map's.
     pub allow_other_camera: bool,
+    /// Also track the recording as a sequence (checked parameters): after the single-image
+    /// estimates of a log, its tracked estimates.
+    pub track: Option<TrackParams>,
 }
 
 /// What [`localize_log`] saw.
@@ -312,6 +332,9 @@ fn same_camera(a: &Calibration, b: &Calibration) -> bool {
         && close(a.outer_radius, b.outer_radius)
         && close(a.first_column_angle, b.first_column_angle)
 }
+
+/// A single-image estimate, with its query when the log is tracked afterwards.
+type WithQuery = (Estimate, Option<Query>);
 
 /// Frames localized at once: every core busy, memory bounded.
 const BATCH: usize = 64;
@@ -334,7 +357,7 @@ pub fn localize_log(
     log_path: &Path,
     params: &LocalizeParams,
     progress: &ProgressBar,
-    sink: &mut dyn FnMut(Estimate, Option<&Panorama>) -> Result<(), LocalizeError>,
+    sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
 ) -> Result<LocalizeSummary, LocalizeError> {
     let log = Log::open(log_path)?;
     let input = |why: String| LocalizeError::Input {
@@ -350,7 +373,8 @@ pub fn localize_log(
             why: "the visual compass needs the map's panoramas: build it without --no-panoramas, from image logs".into(),
         });
     }
-    let estimate = |p: Prepared| -> Result<Estimate, LocalizeError> {
+    let tracking = params.track.is_some();
+    let estimate = |p: Prepared| -> Result<WithQuery, LocalizeError> {
         let located = locate(map, params.method, &p.query).map_err(|why| LocalizeError::Frame {
             log: log_path.into(),
             index: p.index,
@@ -368,7 +392,7 @@ pub fn localize_log(
         micros.fine = located.fine_us;
         micros.total =
             micros.decode + micros.unwarp + micros.descriptor + micros.rough + micros.fine;
-        Ok(Estimate {
+        let e = Estimate {
             timestamp: p.time,
             image_name: p.image_name,
             source_log: log_path.display().to_string(),
@@ -390,8 +414,11 @@ pub fn localize_log(
             error_cm: Some(error_cm),
             heading_error_deg,
             micros,
-        })
+            track: None,
+        };
+        Ok((e, tracking.then_some(p.query)))
     };
+    let mut kept: Vec<(Estimate, Query)> = Vec::new();
     let mut frames = 0usize;
     if log.has_topic(crate::log::DESCRIPTOR_TOPIC) {
         let json = log.descriptor_config()?;
@@ -424,12 +451,24 @@ pub fn localize_log(
                 },
                 micros: StepTimes::default(),
             };
-            sink(estimate(p)?, None)?;
+            let (e, q) = estimate(p)?;
+            if let Some(q) = q {
+                kept.push((e.clone(), q));
+            }
+            sink(Sighting {
+                frame: frames,
+                estimate: e,
+                panorama: None,
+                belief: None,
+            })?;
             progress.inc(1);
             frames += 1;
         }
         if frames == 0 {
             return Err(input("no descriptors: an empty log".into()));
+        }
+        if params.track.is_some() {
+            track_log(map, map_path, &log, params, kept, sink, &mut warnings)?;
         }
         return Ok(LocalizeSummary {
             frames,
@@ -473,7 +512,7 @@ pub fn localize_log(
         if batch.is_empty() {
             break;
         }
-        let done: Vec<Result<(Estimate, Panorama), LocalizeError>> = batch
+        let done: Vec<Result<(WithQuery, Panorama), LocalizeError>> = batch
             .into_par_iter()
             .map(|f| {
                 let bad = |why: String| LocalizeError::Frame {
@@ -518,8 +557,16 @@ pub fn localize_log(
             })
             .collect();
         for r in done {
-            let (e, pano) = r?;
-            sink(e, Some(&pano))?;
+            let ((e, q), pano) = r?;
+            if let Some(q) = q {
+                kept.push((e.clone(), q));
+            }
+            sink(Sighting {
+                frame: frames,
+                estimate: e,
+                panorama: Some(&pano),
+                belief: None,
+            })?;
             progress.inc(1);
             frames += 1;
         }
@@ -527,11 +574,136 @@ pub fn localize_log(
     if frames == 0 {
         return Err(input("no images: an empty log".into()));
     }
+    if params.track.is_some() {
+        track_log(map, map_path, &log, params, kept, sink, &mut warnings)?;
+    }
     Ok(LocalizeSummary {
         frames,
         info: Some(info),
         warnings,
     })
+}
+
+/// The wide model used without odometry, in words (for the warnings).
+const WIDE_MODEL: &str =
+    "a constant-position motion model with wide noise (1 m/s, 1.5 rad/s; at least 0.1 m and 0.2 rad per frame)";
+
+/// Tracks one log from its single-image estimates and queries, handing the tracked estimates to
+/// `sink` in frame order.
+fn track_log(
+    map: &Map,
+    map_path: &Path,
+    log: &Log,
+    localize: &LocalizeParams,
+    frames: Vec<(Estimate, Query)>,
+    sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
+    warnings: &mut Vec<String>,
+) -> Result<(), LocalizeError> {
+    let Some(params) = &localize.track else {
+        return Ok(());
+    };
+    let log_path = log.path();
+    let odometry = if log.has_topic(crate::log::ODOMETRY_TOPIC) {
+        let samples: Vec<_> = log.odometry()?.collect::<Result<_, _>>()?;
+        OdometryTrack::new(samples)
+    } else {
+        None
+    };
+    let noise = map.document.odometry_noise.as_ref();
+    match (&odometry, noise) {
+        (None, _) if params.strict => {
+            return Err(LocalizeError::Input {
+                log: log_path.into(),
+                why: format!("no odometry ({}) to track with: --track strict refuses; without strict it tracks with {WIDE_MODEL}", crate::log::ODOMETRY_TOPIC),
+            })
+        }
+        (None, _) => warnings.push(format!(
+            "{}: no odometry ({}): tracking with {WIDE_MODEL}",
+            log_path.display(),
+            crate::log::ODOMETRY_TOPIC
+        )),
+        (Some(_), None) if params.strict => {
+            return Err(LocalizeError::Map {
+                map: map_path.into(),
+                why: "no odometry noise estimate (its training logs had no odometry): --track strict refuses; build the map from logs with odometry".into(),
+            })
+        }
+        (Some(_), None) => warnings.push(format!(
+            "{}: no odometry noise estimate (its training logs had no odometry): tracking {} with {WIDE_MODEL}",
+            map_path.display(),
+            log_path.display()
+        )),
+        (Some(_), Some(_)) => {}
+    }
+    let times: Vec<u64> = frames.iter().map(|(e, _)| e.timestamp.nanos()).collect();
+    let mut uncovered = 0usize;
+    let steps: Vec<Step> = times
+        .windows(2)
+        .map(|w| {
+            let odometry = odometry.as_ref().and_then(|o| {
+                let m = Motion::between(&o.at(w[0])?, &o.at(w[1])?);
+                Some(m)
+            });
+            if odometry.is_none() && noise.is_some() {
+                uncovered += 1;
+            }
+            Step {
+                odometry: odometry.filter(|_| noise.is_some()),
+                seconds: w[1].saturating_sub(w[0]) as f64 / 1e9,
+            }
+        })
+        .collect();
+    if odometry.is_some() && uncovered > 0 {
+        warnings.push(format!(
+            "{}: {uncovered} of {} steps between frames have no odometry around them: those use {WIDE_MODEL}",
+            log_path.display(),
+            steps.len()
+        ));
+    }
+    let appearance = Appearance::new(map, params.temperature);
+    let observations: Vec<_> = frames
+        .par_iter()
+        .map(|(_, q)| appearance.observe(q))
+        .collect();
+    let tracked = track(map, &appearance, noise, params, &observations, &steps);
+    for (k, ((single, _), (t, obs))) in frames
+        .into_iter()
+        .zip(tracked.iter().zip(&observations))
+        .enumerate()
+    {
+        let (nearest, zone) = (t.map_image, t.zone);
+        let mut micros = single.micros;
+        micros.rough = obs.micros;
+        micros.fine = t.micros;
+        micros.total =
+            micros.decode + micros.unwarp + micros.descriptor + micros.rough + micros.fine;
+        let truth = single.truth;
+        let e = Estimate {
+            method: single.method,
+            x: t.pose.x,
+            y: t.pose.y,
+            heading: Some(t.pose.heading),
+            zone: map.zones.names[zone].clone(),
+            confidence: t.confidence,
+            margin: None,
+            rejected: localize.min_confidence.is_some_and(|m| t.confidence < m),
+            map_image: map.document.image_names[nearest].clone(),
+            landed_room: map.document.image_rooms[nearest].clone(),
+            error_cm: truth.map(|p| (t.pose.x - p.x).hypot(t.pose.y - p.y) * 100.0),
+            heading_error_deg: truth
+                .map(|p| wrap_angle(t.pose.heading - p.heading).abs().to_degrees()),
+            micros,
+            track: Some(params.mode),
+            ..single
+        };
+        sink(Sighting {
+            frame: k,
+            estimate: e,
+            panorama: None,
+            belief: Some(&t.belief),
+        })?;
+    }
+    Ok(())
 }
 
 /// A localization run in rerun, static part: the map's positions coloured by zone.
@@ -584,4 +756,39 @@ pub fn record_estimate(
         rec.log_gray("camera/panorama", p.columns, p.rows, &p.data)?;
     }
     Ok(())
+}
+
+/// One tracked estimate at `frame`: the belief's particles, the tracked pose, its error and
+/// confidence beside the single-image ones.
+pub fn record_tracked(
+    rec: &crate::viz::Recorder,
+    frame: usize,
+    e: &Estimate,
+    belief: &Belief,
+) -> Result<(), crate::viz::VizError> {
+    let pose = Pose2 {
+        x: e.x,
+        y: e.y,
+        heading: e.heading.unwrap_or(0.0),
+    };
+    rec.set_frame(frame);
+    rec.log_belief("world/belief", &belief.points)?;
+    rec.log_pose("world/tracked", &pose, &e.zone)?;
+    if let Some(t) = &e.truth {
+        rec.log_segment("world/tracked_error", t, &pose)?;
+    }
+    if let Some(err) = e.error_cm {
+        rec.log_scalar("plots/error_cm/tracked", err)?;
+    }
+    rec.log_scalar("plots/confidence/tracked", e.confidence)?;
+    rec.log_line(
+        "estimate/tracked",
+        &format!(
+            "tracked ({}): zone {} (belief within 1 m {:.2}), error {} cm",
+            e.track.map_or("?", |t| t.name()),
+            e.zone,
+            e.confidence,
+            e.error_cm.map_or("?".into(), |v| format!("{v:.0}")),
+        ),
+    )
 }

@@ -28,6 +28,7 @@ use crate::fine::regression::{ZoneRegressionReport, ZoneRegressor, ZoneRows};
 use crate::fine::retrieval::retrieve;
 use crate::fine::{FineError, FineEstimate, FineKind};
 use crate::image::augment::AugmentParams;
+use crate::odometry::OdometryNoise;
 use crate::rough::{
     fit_rough, load_model, FittedRough, RoughData, RoughError, RoughKind, RoughReport, Standardiser,
 };
@@ -113,6 +114,10 @@ pub struct MapDocument {
     pub bandwidth: Option<f64>,
     pub rough: RoughReport,
     pub fine_zones: Vec<ZoneRegressionReport>,
+    /// The training logs' odometry noise, for tracking (`localize --track`); absent when they had
+    /// no odometry.
+    #[serde(default)]
+    pub odometry_noise: Option<OdometryNoise>,
 }
 
 pub struct Map {
@@ -283,6 +288,7 @@ pub fn fit_map(
         bandwidth: zones.bandwidth,
         rough: rough.report.clone(),
         fine_zones: regressors.iter().map(|r| r.report.clone()).collect(),
+        odometry_noise: ts.odometry_noise.clone(),
     };
     let signatures = ts.edges.as_ref().map(|e| {
         e.chunks_exact(compass::EDGE_LEN)
@@ -567,6 +573,10 @@ impl Map {
                 src.name, src.kind, src.lab, src.condition, src.kept, src.frames, src.sha256
             );
         }
+        s += &match &d.odometry_noise {
+            Some(n) => format!("odometry noise per step: {}\n", n.describe()),
+            None => "odometry noise: none (the training logs had no odometry; tracking falls back to a wide model)\n".into(),
+        };
         s += &format!("zones: {} by {}", d.zone_names.len(), c.zones);
         if let Some(b) = d.bandwidth {
             s += &format!(" (affinity bandwidth {b:.4})");

@@ -7,6 +7,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 
 use crate::localize::{Estimate, Method, StepTimes};
+use crate::track::TrackMode;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ZoneStats {
@@ -29,6 +30,9 @@ pub struct CoveragePoint {
 pub struct Report {
     pub source_log: String,
     pub method: Method,
+    /// The tracker's mode for tracked estimates; absent for single-image ones.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub track: Option<TrackMode>,
     pub images: usize,
     pub rejected: usize,
     pub ground_truth: bool,
@@ -63,11 +67,12 @@ fn hit(e: &Estimate) -> Option<bool> {
     e.room.as_ref().map(|r| *r == e.landed_room)
 }
 
-/// One report per (source log, method), in first-seen order.
+/// One report per (source log, method, tracked or not), in first-seen order.
 pub fn reports(estimates: &[Estimate]) -> Vec<Report> {
-    let mut groups: Vec<((String, Method), Vec<&Estimate>)> = Vec::new();
+    type Key = (String, Method, Option<TrackMode>);
+    let mut groups: Vec<(Key, Vec<&Estimate>)> = Vec::new();
     for e in estimates {
-        let key = (e.source_log.clone(), e.method);
+        let key = (e.source_log.clone(), e.method, e.track);
         match groups.iter_mut().find(|g| g.0 == key) {
             Some(g) => g.1.push(e),
             None => groups.push((key, vec![e])),
@@ -75,11 +80,16 @@ pub fn reports(estimates: &[Estimate]) -> Vec<Report> {
     }
     groups
         .into_iter()
-        .map(|((log, method), es)| report(log, method, &es))
+        .map(|((log, method, track), es)| report(log, method, track, &es))
         .collect()
 }
 
-fn report(source_log: String, method: Method, es: &[&Estimate]) -> Report {
+fn report(
+    source_log: String,
+    method: Method,
+    track: Option<TrackMode>,
+    es: &[&Estimate],
+) -> Report {
     let answered: Vec<&Estimate> = es.iter().copied().filter(|e| !e.rejected).collect();
     let ground_truth = es.iter().all(|e| e.truth.is_some());
     let pct = |xs: Vec<bool>| {
@@ -142,6 +152,7 @@ fn report(source_log: String, method: Method, es: &[&Estimate]) -> Report {
     Report {
         source_log,
         method,
+        track,
         images: es.len(),
         rejected: es.len() - answered.len(),
         ground_truth,
@@ -170,6 +181,59 @@ fn report(source_log: String, method: Method, es: &[&Estimate]) -> Report {
     }
 }
 
+impl Report {
+    /// The method, and the tracker's mode for tracked estimates: "hierarchical, tracked causal".
+    pub fn label(&self) -> String {
+        match self.track {
+            Some(t) => format!("{}, tracked {t}", self.method),
+            None => self.method.to_string(),
+        }
+    }
+}
+
+/// Side by side, one row per report of the logs that have more than one (single-image and
+/// tracked estimates of one log, or several methods).
+pub fn render_side_by_side(reports: &[Report]) -> String {
+    let mut logs: Vec<&str> = Vec::new();
+    for r in reports {
+        if !logs.contains(&r.source_log.as_str()) {
+            logs.push(&r.source_log);
+        }
+    }
+    let several: Vec<&str> = logs
+        .into_iter()
+        .filter(|l| reports.iter().filter(|r| r.source_log == *l).count() > 1)
+        .collect();
+    if several.is_empty() {
+        return String::new();
+    }
+    let mut s = format!(
+        "side by side:\n  {:<28} {:<30} {:>7} {:>8} {:>9} {:>9} {:>9} {:>9}\n",
+        "log", "estimates", "hit %", "rough %", "mean cm", "median", "p90", "ms/image"
+    );
+    for log in several {
+        let short = std::path::Path::new(log)
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or(log);
+        for r in reports.iter().filter(|r| r.source_log == log) {
+            let f = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1}"));
+            s += &format!(
+                "  {:<28} {:<30} {:>7} {:>8} {:>9} {:>9} {:>9} {:>9.2}\n",
+                short,
+                r.label(),
+                f(r.hit_ratio),
+                f(r.rough_hit_ratio),
+                f(r.mean_error_cm),
+                f(r.median_error_cm),
+                f(r.p90_error_cm),
+                r.ms_per_image.total
+            );
+        }
+    }
+    s
+}
+
 fn opt(v: Option<f64>, unit: &str) -> String {
     v.map_or("-".to_string(), |v| format!("{v:.1}{unit}"))
 }
@@ -180,7 +244,10 @@ pub fn render(reports: &[Report]) -> String {
     for r in reports {
         s += &format!(
             "{} ({}): {} images, {} rejected\n",
-            r.source_log, r.method, r.images, r.rejected
+            r.source_log,
+            r.label(),
+            r.images,
+            r.rejected
         );
         if !r.ground_truth {
             s += "  no ground truth in these estimates: hit ratios and errors cannot be computed\n";
@@ -216,5 +283,6 @@ pub fn render(reports: &[Report]) -> String {
         }
         s += "\n";
     }
+    s += &render_side_by_side(reports);
     s
 }

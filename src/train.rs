@@ -19,6 +19,7 @@ use crate::descriptor::{DescribeError, Describer, DescriptorConfig};
 use crate::image::augment::{augment, AugmentParams};
 use crate::image::Panorama;
 use crate::log::{Log, LogError};
+use crate::odometry::{step_pairs, OdometryNoise, OdometryTrack};
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
@@ -68,6 +69,9 @@ pub struct Source {
     pub lab: String,
     pub condition: String,
     pub calibration: Option<Calibration>,
+    /// Steps of odometry against ground truth this log gave the noise estimate.
+    #[serde(default)]
+    pub odometry_steps: usize,
 }
 
 pub struct TrainingSet {
@@ -86,6 +90,8 @@ pub struct TrainingSet {
     pub augmented: Array2<f32>,
     pub augmented_of: Vec<usize>,
     pub sources: Vec<Source>,
+    /// The training logs' odometry noise against their ground truth (none without odometry).
+    pub odometry_noise: Option<OdometryNoise>,
 }
 
 impl TrainingSet {
@@ -188,6 +194,7 @@ pub fn load_training(
     let mut kept: Vec<Kept> = Vec::new();
     let mut source_of: Vec<u32> = Vec::new();
     let mut sources = Vec::new();
+    let mut odometry_pairs = Vec::new();
     for (si, log) in opened.iter().enumerate() {
         let path = log.path().to_path_buf();
         if !log.has_topic(crate::log::IMAGE_TOPIC) && !log.has_topic(crate::log::DESCRIPTOR_TOPIC) {
@@ -199,14 +206,17 @@ pub fn load_training(
         let info = log.info().ok().cloned();
         let mut last: Option<Pose2> = None;
         let mut frames = 0usize;
+        let mut truths: Vec<(u64, Pose2)> = Vec::new();
         let before = kept.len();
-        let mut keep = |values: Vec<f32>,
+        let mut keep = |time_ns: u64,
+                        values: Vec<f32>,
                         pose: Pose2,
                         room: String,
                         name: String,
                         pano: Option<Panorama>,
                         index: usize| {
             frames += 1;
+            truths.push((time_ns, pose));
             if let Some(first) = kept.first().filter(|k| k.values.len() != values.len()) {
                 return Err(TrainError::Input {
                     path: path.clone(),
@@ -244,7 +254,15 @@ pub fn load_training(
         let kind = if log.descriptor_config().is_ok() {
             for (index, r) in log.descriptors()?.enumerate() {
                 let r = r?;
-                keep(r.values, r.pose, r.room, r.image_name, None, index)?;
+                keep(
+                    r.timestamp.nanos(),
+                    r.values,
+                    r.pose,
+                    r.room,
+                    r.image_name,
+                    None,
+                    index,
+                )?;
             }
             "descriptors"
         } else {
@@ -256,6 +274,7 @@ pub fn load_training(
             describer.for_each(log, &progress, |frame, pano, values| {
                 if err.is_none() {
                     if let Err(e) = keep(
+                        frame.time.nanos(),
                         values,
                         frame.pose,
                         frame.room,
@@ -275,6 +294,17 @@ pub fn load_training(
             "images"
         };
         let count = kept.len() - before;
+        let odometry_steps = if log.has_topic(crate::log::ODOMETRY_TOPIC) {
+            let samples: Vec<_> = log.odometry()?.collect::<Result<_, _>>()?;
+            let pairs = OdometryTrack::new(samples)
+                .map(|t| step_pairs(&t, &truths))
+                .unwrap_or_default();
+            let n = pairs.len();
+            odometry_pairs.extend(pairs);
+            n
+        } else {
+            0
+        };
         if count == 0 {
             return Err(TrainError::Input {
                 path: log.path().into(),
@@ -296,6 +326,7 @@ pub fn load_training(
                 .map(|i| i.facts.condition.clone())
                 .unwrap_or_default(),
             calibration: info.map(|i| i.calibration).filter(|_| kind == "images"),
+            odometry_steps,
         });
     }
     let n = kept.len();
@@ -366,5 +397,6 @@ pub fn load_training(
         augmented,
         augmented_of,
         sources,
+        odometry_noise: OdometryNoise::fit(&odometry_pairs),
     })
 }

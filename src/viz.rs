@@ -12,6 +12,7 @@
 //! | `map/silhouette` | mean silhouette against the number of zones (timeline `zones`) |
 //! | `world/map` | a map's training positions by zone, under a localization run (static) |
 //! | `world/truth`, `world/estimate`, `world/error` | ground truth and estimate (arrows along the heading), the error between them |
+//! | `world/belief`, `world/tracked`, `world/tracked_error` | a tracker's particles, its estimate and error (`localize --track`) |
 //! | `plots/error_cm`, `plots/confidence` | error and confidence over the `frame` timeline |
 //! | `estimate/zone` | the chosen zone, its probability and the true room, as text per frame |
 //! | `map/confusion` | the rough classifier's out-of-fold confusion matrix (image and `map/confusion_table`) |
@@ -271,6 +272,19 @@ impl Recorder {
             .log_static(
                 entity,
                 &rerun::Image::from_rgb24(rgb, [side as u32, side as u32]),
+            )
+            .map_err(|e| self.err(e))
+    }
+
+    /// A tracker's belief at the current frame: its particles as small points.
+    pub fn log_belief(&self, entity: &str, points: &[[f32; 2]]) -> Result<(), VizError> {
+        let pts: Vec<[f32; 3]> = points.iter().map(|p| [p[0], p[1], 0.01]).collect();
+        self.rec
+            .log(
+                entity,
+                &rerun::Points3D::new(pts)
+                    .with_colors([rerun::Color::from_unmultiplied_rgba(120, 60, 200, 140)])
+                    .with_radii([0.03f32]),
             )
             .map_err(|e| self.err(e))
     }

@@ -3,6 +3,7 @@
 pub mod path;
 pub mod render;
 pub mod rng;
+pub mod splice;
 pub mod world;
 
 use std::path::{Path, PathBuf};
@@ -54,6 +55,9 @@ pub struct SimParams {
     pub width: u32,
     pub height: u32,
     pub jpeg_quality: u8,
+    /// Multiplies the wheel odometry's errors (scale, heading bias per metre, noise): 1 is the
+    /// twin's robot, 2 a robot whose odometry drifts twice as fast.
+    pub odometry_drift: f64,
     /// Replace an existing output folder.
     pub force: bool,
 }
@@ -69,6 +73,7 @@ impl Default for SimParams {
             width: 640,
             height: 480,
             jpeg_quality: 85,
+            odometry_drift: 1.0,
             force: false,
         }
     }
@@ -91,6 +96,12 @@ impl SimParams {
         if self.frames == Some(0) {
             return Err(SimError::Params("--frames 0 renders nothing".into()));
         }
+        if !(0.0..=20.0).contains(&self.odometry_drift) {
+            return Err(SimError::Params(format!(
+                "odometry drift {} must be 0..20 (1 is the twin's robot)",
+                self.odometry_drift
+            )));
+        }
         if let Lab::Trajectories(t) = &self.lab {
             if t.is_empty() {
                 return Err(SimError::Params("no trajectory given".into()));
@@ -109,10 +120,13 @@ impl SimParams {
                 .collect::<Vec<_>>()
                 .join(" "),
         };
-        let frames = self
+        let mut frames = self
             .frames
             .map(|n| format!(" --frames {n}"))
             .unwrap_or_default();
+        if self.odometry_drift != 1.0 {
+            frames += &format!(" --odometry-drift {}", self.odometry_drift);
+        }
         format!(
             "omniloc simulate {lab} --condition {} --seed {} --path-seed {}{frames} --size {}x{}",
             self.condition.name(),
@@ -385,8 +399,9 @@ impl<'a> Renderer<'a> {
 }
 
 /// Wheel odometry along the ground truth: each step's motion in the robot frame, with a 2 % scale
-/// error, a heading bias per metre, and noise, integrated from the origin. Drifts as wheels do.
-pub fn drift_odometry(shots: &[Shot], seed: u64) -> Vec<OdometrySample> {
+/// error, a heading bias per metre, and noise, integrated from the origin. Drifts as wheels do;
+/// `drift` multiplies every error term.
+pub fn drift_odometry(shots: &[Shot], seed: u64, drift: f64) -> Vec<OdometrySample> {
     let mut rng = Rng::keyed(&[seed, 0x0D0]);
     let mut odo = Pose2 {
         x: 0.0,
@@ -405,8 +420,8 @@ pub fn drift_odometry(shots: &[Shot], seed: u64) -> Vec<OdometrySample> {
             let side = -dxw * c + dyw * sn;
             let dth = heading_change(q.heading, p.heading);
             let dist = fwd.hypot(side);
-            let fwd = fwd * 1.02 + 0.003 * rng.normal() * dist.sqrt();
-            let dth = dth * 1.01 + 0.01 * dist + 0.002 * rng.normal();
+            let fwd = fwd * (1.0 + 0.02 * drift) + drift * 0.003 * rng.normal() * dist.sqrt();
+            let dth = dth * (1.0 + 0.01 * drift) + drift * (0.01 * dist + 0.002 * rng.normal());
             let (os, oc) = odo.heading.sin_cos();
             odo.x += fwd * oc - side * os;
             odo.y += fwd * os + side * oc;
@@ -494,7 +509,11 @@ pub fn simulate(
     )?;
     write(
         root.join("odom_scans").join("odom.tdf"),
-        cold::format_odometry(&drift_odometry(&scene.shots, params.seed)),
+        cold::format_odometry(&drift_odometry(
+            &scene.shots,
+            params.seed,
+            params.odometry_drift,
+        )),
     )?;
     write(
         images.join(Calibration::FILE_NAME),

@@ -19,6 +19,7 @@ pub fn small_sim(frames: usize, condition: Condition, seed: u64, path_seed: u64)
         width: 320,
         height: 240,
         jpeg_quality: 85,
+        odometry_drift: 1.0,
         force: true,
     }
 }
