@@ -9,8 +9,9 @@ use omniloc::fine::FineKind;
 use omniloc::fsio::write_atomic;
 use omniloc::image::PanoramaSize;
 use omniloc::localize::{
-    localize_log, record_estimate, record_map, Estimate, LocalizeParams, Method,
+    localize_log, record_estimate, record_map, record_tracked, Estimate, LocalizeParams, Method,
 };
+use omniloc::track::TrackParams;
 use omniloc::report::reports;
 use omniloc::rough::RoughKind;
 use omniloc::viz::Recorder;
@@ -105,9 +106,10 @@ pub fn run(a: Args) -> Result<()> {
         min_confidence: None,
         limit: None,
         allow_other_camera: false,
-        track: None,
+        track: Some(TrackParams::default()),
     };
     let mut all: Vec<Estimate> = Vec::new();
+    let mut offset = 0usize;
     let mut conditions = Vec::new();
     for t in &tests {
         let condition = Log::open(t)?
@@ -116,17 +118,25 @@ pub fn run(a: Args) -> Result<()> {
             .unwrap_or_default();
         conditions.push(condition);
         let bar = crate::progress::bar("localize");
+        bar.set_message("then tracking");
+        let mut frames = 0usize;
         localize_log(&map, &map_path, t, &hierarchical, &bar, &mut |s| {
-            record_estimate(&rec, all.len(), &s.estimate, s.panorama)?;
+            frames = frames.max(s.frame + 1);
+            match s.belief {
+                Some(b) => record_tracked(&rec, offset + s.frame, &s.estimate, b)?,
+                None => record_estimate(&rec, offset + s.frame, &s.estimate, s.panorama)?,
+            }
             all.push(s.estimate);
             Ok(())
         })?;
+        offset += frames;
         bar.finish_and_clear();
     }
     rec.finish()?;
     let compass = LocalizeParams {
         method: Method::VisualCompass,
         limit: Some(a.compass_frames),
+        track: None,
         ..hierarchical.clone()
     };
     let mut compass_ms = Vec::new();
@@ -145,9 +155,12 @@ pub fn run(a: Args) -> Result<()> {
         )?;
         compass_ms.push(total.iter().sum::<f64>() / total.len().max(1) as f64);
     }
-    let reps = reports(&all);
+    let single: Vec<Estimate> = all.iter().filter(|e| e.track.is_none()).cloned().collect();
+    let tracked: Vec<Estimate> = all.iter().filter(|e| e.track.is_some()).cloned().collect();
+    let reps = reports(&single);
+    let tracked_reps = reports(&tracked);
     println!(
-        "\n{:<10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>9} {:>11} | {:>9} {:>11}",
+        "\n{:<10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>9} {:>11} | {:>9} {:>11} | {:>10} {:>10}",
         "test",
         "rough %",
         "hit %",
@@ -157,13 +170,20 @@ pub fn run(a: Args) -> Result<()> {
         "ms/image",
         "x compass",
         "paper %",
-        "paper cm"
+        "paper cm",
+        "tracked %",
+        "tracked cm"
     );
     let o = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1}"));
-    for ((r, cond), cms) in reps.iter().zip(&conditions).zip(&compass_ms) {
+    for (((r, cond), cms), tr) in reps
+        .iter()
+        .zip(&conditions)
+        .zip(&compass_ms)
+        .zip(&tracked_reps)
+    {
         let p = published(cond);
         println!(
-            "{:<10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>9.2} {:>10.0}x | {:>9} {:>11}",
+            "{:<10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>9.2} {:>10.0}x | {:>9} {:>11} | {:>10} {:>10}",
             cond,
             o(r.rough_hit_ratio),
             o(r.hit_ratio),
@@ -173,14 +193,16 @@ pub fn run(a: Args) -> Result<()> {
             r.ms_per_image.total,
             cms / r.ms_per_image.total.max(1e-9),
             o(p.map(|p| p.0)),
-            o(p.map(|p| p.1))
+            o(p.map(|p| p.1)),
+            o(tr.hit_ratio),
+            o(tr.median_error_cm)
         );
     }
     println!(
-        "(ms/image: decode to pose on one thread per frame; x compass: the visual compass's time per image on {} frames per log over the hierarchy's; paper: the method on real COLD Freiburg, SVM + gist rough hit and full-pipeline mean error)",
+        "(ms/image: decode to pose on one thread per frame; x compass: the visual compass's time per image on {} frames per log over the hierarchy's; paper: the method on real COLD Freiburg, SVM + gist rough hit and full-pipeline mean error; tracked: `localize --track`, the same images with the log's odometry, hit and median error)",
         a.compass_frames
     );
-    let pairs: Vec<(Pose2, Pose2)> = all
+    let pairs: Vec<(Pose2, Pose2)> = single
         .iter()
         .filter_map(|e| {
             e.truth.map(|t| {

@@ -737,9 +737,9 @@ pub fn record_estimate(
     }
     rec.log_pose("world/estimate", &pose, &e.zone)?;
     if let Some(err) = e.error_cm {
-        rec.log_scalar("plots/error_cm", err)?;
+        rec.log_scalar("plots/error_cm/single_image", err)?;
     }
-    rec.log_scalar("plots/confidence", e.confidence)?;
+    rec.log_scalar("plots/confidence/single_image", e.confidence)?;
     rec.log_line(
         "estimate/zone",
         &format!(

@@ -224,11 +224,11 @@ impl OdometryNoise {
         // The mean absolute error of a normal error is sigma * sqrt(2 / pi): fit the absolute
         // errors (what is left after the systematic correction), then scale.
         let scale = (std::f64::consts::PI / 2.0).sqrt();
-        let fit = |error: &dyn Fn(&Motion, &Motion) -> f64, floor: f64| {
+        let fit = |error: &dyn Fn(&Motion, &Motion) -> f64| {
             let y: Vec<f64> = steps.iter().map(|(o, t)| error(o, t).abs()).collect();
             let c = nonnegative_least_squares(&rows, &y);
             NoiseTerms {
-                base: (c[0] * scale).max(floor),
+                base: c[0] * scale,
                 per_metre: c[1] * scale,
                 per_radian: c[2] * scale,
             }
@@ -242,9 +242,9 @@ impl OdometryNoise {
         let turn = |o: &Motion, t: &Motion| wrap_angle(t.turn - o.turn);
         Some(OdometryNoise {
             systematic,
-            forward: fit(&forward, FLOOR_METRES),
-            side: fit(&side, FLOOR_METRES),
-            turn: fit(&turn, FLOOR_RADIANS),
+            forward: fit(&forward),
+            side: fit(&side),
+            turn: fit(&turn),
             steps: steps.len(),
             rms: Motion {
                 forward: rms(&forward),
@@ -257,9 +257,9 @@ impl OdometryNoise {
     /// The sigmas of (forward, side, turn) for one odometry step.
     pub fn sigmas(&self, m: &Motion) -> Motion {
         Motion {
-            forward: self.forward.sigma(m),
-            side: self.side.sigma(m),
-            turn: self.turn.sigma(m),
+            forward: self.forward.sigma(m).max(FLOOR_METRES),
+            side: self.side.sigma(m).max(FLOOR_METRES),
+            turn: self.turn.sigma(m).max(FLOOR_RADIANS),
         }
     }
 
@@ -421,10 +421,17 @@ mod tests {
         let mut rng = Rng::new(5);
         let steps: Vec<(Motion, Motion)> = (0..4000)
             .map(|i| {
+                // Driving, turning on the spot, both, and standing, as a robot's log has them.
+                let (forward, turn) = match i % 4 {
+                    0 => (0.06, 0.0),
+                    1 => (0.0, 0.12),
+                    2 => (0.06, 0.12),
+                    _ => (0.0, 0.0),
+                };
                 let truth = Motion {
-                    forward: if i % 3 == 0 { 0.0 } else { 0.06 },
+                    forward,
                     side: 0.0,
-                    turn: if i % 3 == 0 { 0.12 } else { 0.0 },
+                    turn,
                 };
                 let odo = Motion {
                     forward: truth.forward + 0.05 * truth.distance() * rng.normal(),

@@ -449,6 +449,7 @@ struct Filter<'a> {
     weights: Vec<f64>,
     w_slow: f64,
     w_fast: f64,
+    updates: usize,
     likelihood: Vec<f32>,
     heading: Vec<f32>,
     scratch: Vec<u32>,
@@ -471,6 +472,7 @@ impl<'a> Filter<'a> {
             weights: vec![1.0 / n as f64; n],
             w_slow: 0.0,
             w_fast: 0.0,
+            updates: 0,
             likelihood: vec![0.0; map.poses.len()],
             heading: vec![f32::NAN; map.poses.len()],
             scratch: Vec::new(),
@@ -638,12 +640,16 @@ impl<'a> Filter<'a> {
         } else {
             self.weights = vec![1.0 / n as f64; n];
         }
-        if first || self.w_slow == 0.0 {
+        // Running means until the averages have seen 1 / alpha frames, so that neither starts
+        // biased towards the first frame (from no prior its likelihood is low).
+        self.updates = if first { 1 } else { self.updates + 1 };
+        let rate = |alpha: f64| alpha.max(1.0 / self.updates as f64);
+        if first {
             self.w_slow = marginal;
             self.w_fast = marginal;
         } else {
-            self.w_slow += ALPHA_SLOW * (marginal - self.w_slow);
-            self.w_fast += ALPHA_FAST * (marginal - self.w_fast);
+            self.w_slow += rate(ALPHA_SLOW) * (marginal - self.w_slow);
+            self.w_fast += rate(ALPHA_FAST) * (marginal - self.w_fast);
         }
         let inject_share = if self.w_slow > 0.0 {
             ((RECOVERY_RATIO - self.w_fast / self.w_slow) / RECOVERY_RATIO).clamp(0.0, MAX_INJECTED)

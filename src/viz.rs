@@ -13,7 +13,7 @@
 //! | `world/map` | a map's training positions by zone, under a localization run (static) |
 //! | `world/truth`, `world/estimate`, `world/error` | ground truth and estimate (arrows along the heading), the error between them |
 //! | `world/belief`, `world/tracked`, `world/tracked_error` | a tracker's particles, its estimate and error (`localize --track`) |
-//! | `plots/error_cm`, `plots/confidence` | error and confidence over the `frame` timeline |
+//! | `plots/error_cm/{single_image,tracked}`, `plots/confidence/{single_image,tracked}` | error and confidence over the `frame` timeline |
 //! | `estimate/zone` | the chosen zone, its probability and the true room, as text per frame |
 //! | `map/confusion` | the rough classifier's out-of-fold confusion matrix (image and `map/confusion_table`) |
 //!
@@ -283,8 +283,8 @@ impl Recorder {
             .log(
                 entity,
                 &rerun::Points3D::new(pts)
-                    .with_colors([rerun::Color::from_unmultiplied_rgba(120, 60, 200, 140)])
-                    .with_radii([0.03f32]),
+                    .with_colors([rerun::Color::from_unmultiplied_rgba(140, 40, 220, 170)])
+                    .with_radii([0.05f32]),
             )
             .map_err(|e| self.err(e))
     }

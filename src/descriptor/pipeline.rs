@@ -207,6 +207,13 @@ pub fn describe_log(
             ("length".to_string(), length.to_string()),
         ]);
         w.write_metadata(DESCRIPTOR_METADATA, meta)?;
+        // The odometry travels with the descriptors, so a descriptor log can be tracked
+        // (`localize --track`) and build a map that knows its robot's odometry error.
+        if log.has_topic(crate::log::ODOMETRY_TOPIC) {
+            for sample in log.odometry()? {
+                w.write_odometry(&sample?)?;
+            }
+        }
         w.finish(&LogInfo {
             frames: count,
             ..info.clone()
