@@ -11,9 +11,9 @@ use omniloc::image::PanoramaSize;
 use omniloc::localize::{
     localize_log, record_estimate, record_map, record_tracked, Estimate, LocalizeParams, Method,
 };
-use omniloc::track::TrackParams;
 use omniloc::report::reports;
 use omniloc::rough::RoughKind;
+use omniloc::track::TrackParams;
 use omniloc::viz::Recorder;
 use omniloc::zones::ZoneMethod;
 use omniloc::{build_map, Log, MapParams};

@@ -22,7 +22,8 @@ pub struct Args {
     #[arg(long, value_name = "OUT.rrd")]
     rrd: Option<PathBuf>,
     /// Mirror calibration file (JSON: width, height, center_x, center_y, inner_radius, outer_radius,
-    /// first_column_angle). Default: omni_calib.json beside the images.
+    /// first_column_angle). Default: omni_calib.json beside the images; without one (and without
+    /// --center/--radii) the ring is estimated from the images, as `omniloc calibrate` does.
     #[arg(long, conflicts_with_all = ["center", "radii"])]
     calibration: Option<PathBuf>,
     /// Mirror centre in pixels, "CX,CY" (with --radii, instead of a calibration file).
@@ -91,6 +92,13 @@ pub fn run(a: Args) -> Result<()> {
     bar.finish_and_clear();
     for (path, why) in &report.skipped {
         eprintln!("warning: skipped {}: {why}", path.display());
+    }
+    if let Some(ring) = &report.estimated_ring {
+        println!(
+            "calibration: no {} and no --center/--radii, so estimated from the images: {} (recorded in the log; `omniloc calibrate` writes the file)",
+            Calibration::FILE_NAME,
+            ring.describe()
+        );
     }
     println!(
         "ingested {} frames and {} odometry samples into {} ({:.1} MB of images in {:.2} s, {:.0} MB/s){}",

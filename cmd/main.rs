@@ -3,6 +3,7 @@
 mod bench;
 mod bench_localize;
 mod bench_track;
+mod calibrate;
 mod demo;
 mod describe;
 mod eval;
@@ -28,6 +29,9 @@ struct Cli {
 enum Command {
     /// Read COLD sequence folders (images, places.lst, odom.tdf) into one MCAP log.
     Ingest(ingest::Args),
+    /// Estimate the mirror ring (centre, inner and outer radius) from a sequence's images and write
+    /// the calibration file `ingest` reads.
+    Calibrate(calibrate::Args),
     /// Render a COLD-layout sequence of the synthetic twin of the labs.
     Simulate(simulate::Args),
     /// Compute one global descriptor (HOG, gist or a CNN layer) per image of a log.
@@ -52,6 +56,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Ingest(a) => ingest::run(a),
+        Command::Calibrate(a) => calibrate::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Describe(a) => describe::run(a),
         Command::Bench(a) => bench::run(a),

@@ -36,6 +36,13 @@ pub struct Args {
     /// how tracking copes with odometry worse than the map's noise estimate.
     #[arg(long, default_value_t = 1.0, value_name = "FACTOR")]
     odometry_drift: f64,
+    /// The mirror ring's centre in the image (default: the image centre).
+    #[arg(long, value_name = "CX,CY", requires = "radii")]
+    center: Option<String>,
+    /// The mirror ring's inner (camera mount) and outer radius in pixels (default: 24 % and 96 % of
+    /// half the shorter side).
+    #[arg(long, value_name = "INNER,OUTER", requires = "center")]
+    radii: Option<String>,
     /// Replace the output folder if it exists.
     #[arg(long)]
     force: bool,
@@ -69,6 +76,21 @@ pub fn run(a: Args) -> Result<()> {
         height,
         jpeg_quality: a.quality,
         odometry_drift: a.odometry_drift,
+        ring: match (&a.center, &a.radii) {
+            (Some(c), Some(r)) => {
+                let pair = |s: &str, what: &str| -> Result<(f64, f64)> {
+                    s.split_once(',')
+                        .and_then(|(a, b)| Some((a.trim().parse().ok()?, b.trim().parse().ok()?)))
+                        .ok_or_else(|| {
+                            anyhow::anyhow!("--{what} {s:?}: expected two numbers, e.g. 320,240")
+                        })
+                };
+                let (cx, cy) = pair(c, "center")?;
+                let (inner, outer) = pair(r, "radii")?;
+                Some([cx, cy, inner, outer])
+            }
+            _ => None,
+        },
         force: a.force,
     }
     .check()?;

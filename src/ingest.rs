@@ -10,7 +10,8 @@ use crate::cold::{
     self, Calibration, ColdError, ImageName, OdometrySample, SequenceFacts, SequenceFolder,
 };
 use crate::image::check_jpeg;
-use crate::log::{LogError, LogInfo, LogWriter, FORMAT_VERSION};
+use crate::image::ring::{estimate_jpegs, spread, RingEstimate, RING_FRAMES};
+use crate::log::{Log, LogError, LogInfo, LogWriter, FORMAT_VERSION};
 
 #[derive(Debug, thiserror::Error)]
 pub enum IngestError {
@@ -78,6 +79,8 @@ impl IngestParams {
 /// What an ingest did.
 #[derive(Debug, Clone, Default)]
 pub struct IngestReport {
+    /// Set when no calibration was given or found: the ring estimated from the images.
+    pub estimated_ring: Option<RingEstimate>,
     pub frames: usize,
     pub odometry: usize,
     pub image_bytes: u64,
@@ -240,13 +243,24 @@ pub fn ingest(
             let found = match &folder.calibration {
                 Some(path) => Calibration::read(path)?,
                 None => {
-                    return Err(IngestError::Folder {
-                        path: folder.image_dir.clone(),
-                        why: format!(
-                            "no {} here: give the mirror ring with --calibration FILE or --center CX,CY --radii INNER,OUTER",
-                            Calibration::FILE_NAME
-                        ),
-                    })
+                    let ring = estimate_ring(root)?;
+                    let c = ring.calibration(ring.width, ring.height);
+                    if let Some(first) = &report.estimated_ring {
+                        let apart =
+                            (first.center_x - ring.center_x).hypot(first.center_y - ring.center_y);
+                        if apart > 2.0 {
+                            return Err(IngestError::Folder {
+                                path: root.clone(),
+                                why: format!("its mirror ring (estimated: {}) is {apart:.1} px from the first folder's; ingest such sequences into separate logs", ring.describe()),
+                            });
+                        }
+                    } else {
+                        report.estimated_ring = Some(ring);
+                    }
+                    match calibration {
+                        Some(first) => first,
+                        None => c,
+                    }
                 }
             };
             match calibration {
@@ -348,8 +362,130 @@ pub fn ingest(
         calibration,
         frames: report.frames,
         source_folders: folders.iter().map(|p| p.display().to_string()).collect(),
+        calibration_estimated: report
+            .estimated_ring
+            .as_ref()
+            .map(|r| format!("estimated from the images: {}", r.describe())),
     };
     writer.finish(&info)?;
     report.seconds = start.elapsed().as_secs_f64();
     Ok(report)
+}
+
+/// The mirror ring of a sequence folder (its JPEGs, in `omni_cam/` or the folder itself; no
+/// `places.lst` needed) or of an image log, from at most [`RING_FRAMES`] frames evenly spread. The
+/// error names the source and says which flags to give instead.
+pub fn estimate_ring(source: &Path) -> Result<RingEstimate, IngestError> {
+    let flags = "give the ring with --center CX,CY --radii INNER,OUTER (or a calibration file)";
+    let failed = |why: String| IngestError::Folder {
+        path: source.into(),
+        why: format!("{why}; {flags}"),
+    };
+    let ring = if source.is_dir() {
+        let omni = source.join("omni_cam");
+        let dir = if omni.is_dir() {
+            omni
+        } else {
+            source.to_path_buf()
+        };
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .map_err(|e| failed(format!("cannot read the folder: {e}")))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                    e.eq_ignore_ascii_case("jpeg") || e.eq_ignore_ascii_case("jpg")
+                })
+            })
+            .collect();
+        files.sort();
+        if files.is_empty() {
+            return Err(failed("no JPEG images here".into()));
+        }
+        let picked = spread(files.len(), RING_FRAMES);
+        let jpegs = picked
+            .into_iter()
+            .filter_map(|i| std::fs::read(&files[i]).ok());
+        estimate_jpegs(jpegs)
+    } else {
+        let log = Log::open(source)?;
+        let frames = log.info()?.frames;
+        let picked: std::collections::BTreeSet<usize> =
+            spread(frames, RING_FRAMES).into_iter().collect();
+        let mut jpegs = Vec::with_capacity(picked.len());
+        for f in log.frames()? {
+            let f = f?;
+            if picked.contains(&f.index) {
+                jpegs.push(f.jpeg);
+            }
+        }
+        estimate_jpegs(jpegs.into_iter())
+    };
+    ring.map_err(failed)
+}
+
+/// Up to 60 pairs of consecutive frames (at most 1 s apart: farther, the robot has also moved
+/// too far for the images to compare) of a sequence folder or image log with their true heading
+/// change (from the COLD names, or the log's poses), for [`check_turning`]; empty without
+/// ground-truth headings.
+pub fn turning_pairs(source: &Path) -> Result<Vec<(Vec<u8>, Vec<u8>, f64)>, IngestError> {
+    const PAIRS: usize = 60;
+    let turn = |a: f64, b: f64| crate::cold::wrap_angle(b - a);
+    let mut out = Vec::new();
+    if source.is_dir() {
+        let omni = source.join("omni_cam");
+        let dir = if omni.is_dir() {
+            omni
+        } else {
+            source.to_path_buf()
+        };
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .map_err(|e| IngestError::Folder {
+                path: dir.clone(),
+                why: format!("cannot read the folder: {e}"),
+            })?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| ImageName::parse(n).is_ok())
+            })
+            .collect();
+        files.sort();
+        let name = |p: &Path| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .and_then(|n| ImageName::parse(n).ok())
+        };
+        for i in spread(files.len().saturating_sub(1), PAIRS) {
+            let (a, b) = (&files[i], &files[i + 1]);
+            let (Some(na), Some(nb)) = (name(a), name(b)) else {
+                continue;
+            };
+            if (nb.time.seconds() - na.time.seconds()).abs() > 1.0 {
+                continue;
+            }
+            if let (Ok(ja), Ok(jb)) = (std::fs::read(a), std::fs::read(b)) {
+                out.push((ja, jb, turn(na.pose.heading, nb.pose.heading)));
+            }
+        }
+    } else {
+        let log = Log::open(source)?;
+        let frames = log.info()?.frames;
+        let picked: std::collections::BTreeSet<usize> = spread(frames.saturating_sub(1), PAIRS)
+            .into_iter()
+            .collect();
+        let mut previous: Option<crate::Frame> = None;
+        for f in log.frames()? {
+            let f = f?;
+            if let Some(p) = previous.take() {
+                if (f.time.seconds() - p.time.seconds()).abs() <= 1.0 {
+                    out.push((p.jpeg, f.jpeg.clone(), turn(p.pose.heading, f.pose.heading)));
+                }
+            }
+            if picked.contains(&f.index) {
+                previous = Some(f);
+            }
+        }
+    }
+    Ok(out)
 }

@@ -79,6 +79,9 @@ pub struct LogInfo {
     pub frames: usize,
     #[serde(default)]
     pub source_folders: Vec<String>,
+    /// How the calibration was estimated from the images, when no file or flags gave it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration_estimated: Option<String>,
 }
 
 /// One omnidirectional image with its ground truth, as later stages see it.
@@ -409,13 +412,17 @@ fn info_metadata(info: &LogInfo) -> BTreeMap<String, String> {
     fn j<T: Serialize>(v: &T) -> String {
         serde_json::to_string(v).unwrap_or_default()
     }
-    BTreeMap::from([
+    let mut m = BTreeMap::from([
         ("format_version".into(), info.format_version.to_string()),
         ("facts".into(), j(&info.facts)),
         ("calibration".into(), j(&info.calibration)),
         ("frames".into(), info.frames.to_string()),
         ("source_folders".into(), j(&info.source_folders)),
-    ])
+    ]);
+    if let Some(how) = &info.calibration_estimated {
+        m.insert("calibration_estimated".into(), how.clone());
+    }
+    m
 }
 
 fn info_from_metadata(m: &BTreeMap<String, String>) -> Result<LogInfo, String> {
@@ -432,6 +439,7 @@ fn info_from_metadata(m: &BTreeMap<String, String>) -> Result<LogInfo, String> {
         "calibration": parse("calibration")?,
         "frames": parse("frames")?,
         "source_folders": m.get("source_folders").map(|_| parse("source_folders")).transpose()?.unwrap_or(serde_json::json!([])),
+        "calibration_estimated": m.get("calibration_estimated"),
     });
     serde_json::from_value(value).map_err(|e| format!("metadata {INFO_METADATA}: {e}"))
 }

@@ -276,6 +276,43 @@ impl Recorder {
             .map_err(|e| self.err(e))
     }
 
+    /// Circles around one centre over a 2D image (pixel coordinates), static: a fitted ring.
+    pub fn log_circles(
+        &self,
+        entity: &str,
+        cx: f64,
+        cy: f64,
+        radii: &[f64],
+    ) -> Result<(), VizError> {
+        let strips: Vec<Vec<[f32; 2]>> = radii
+            .iter()
+            .map(|r| {
+                (0..=180)
+                    .map(|k| {
+                        let a = k as f64 * 2.0 * std::f64::consts::PI / 180.0;
+                        [(cx + r * a.cos()) as f32, (cy + r * a.sin()) as f32]
+                    })
+                    .collect()
+            })
+            .collect();
+        self.rec
+            .log_static(
+                entity,
+                &rerun::LineStrips2D::new(strips)
+                    .with_colors([rerun::Color::from_rgb(230, 60, 40)])
+                    .with_radii([1.0f32]),
+            )
+            .map_err(|e| self.err(e))?;
+        self.rec
+            .log_static(
+                format!("{entity}/centre"),
+                &rerun::Points2D::new([[cx as f32, cy as f32]])
+                    .with_colors([rerun::Color::from_rgb(230, 60, 40)])
+                    .with_radii([3.0f32]),
+            )
+            .map_err(|e| self.err(e))
+    }
+
     /// A tracker's belief at the current frame: its particles as small points.
     pub fn log_belief(&self, entity: &str, points: &[[f32; 2]]) -> Result<(), VizError> {
         let pts: Vec<[f32; 3]> = points.iter().map(|p| [p[0], p[1], 0.01]).collect();

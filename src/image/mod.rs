@@ -3,6 +3,7 @@
 pub mod augment;
 pub mod decode;
 pub mod filter;
+pub mod ring;
 pub mod unwarp;
 
 pub use decode::{check_jpeg, decode_rgb, JpegInfo};

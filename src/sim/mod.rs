@@ -58,6 +58,9 @@ pub struct SimParams {
     /// Multiplies the wheel odometry's errors (scale, heading bias per metre, noise): 1 is the
     /// twin's robot, 2 a robot whose odometry drifts twice as fast.
     pub odometry_drift: f64,
+    /// The mirror ring (centre x, centre y, inner and outer radius, px); `None` centres it in the
+    /// image ([`Calibration::centred`]). Another ring makes test sequences for ring estimation.
+    pub ring: Option<[f64; 4]>,
     /// Replace an existing output folder.
     pub force: bool,
 }
@@ -74,6 +77,7 @@ impl Default for SimParams {
             height: 480,
             jpeg_quality: 85,
             odometry_drift: 1.0,
+            ring: None,
             force: false,
         }
     }
@@ -96,6 +100,9 @@ impl SimParams {
         if self.frames == Some(0) {
             return Err(SimError::Params("--frames 0 renders nothing".into()));
         }
+        self.calibration()
+            .validate()
+            .map_err(|why| SimError::Params(format!("--center/--radii: {why}")))?;
         if !(0.0..=20.0).contains(&self.odometry_drift) {
             return Err(SimError::Params(format!(
                 "odometry drift {} must be 0..20 (1 is the twin's robot)",
@@ -108,6 +115,18 @@ impl SimParams {
             }
         }
         Ok(self)
+    }
+
+    /// The camera the sequence is rendered with.
+    pub fn calibration(&self) -> Calibration {
+        let mut c = Calibration::centred(self.width, self.height);
+        if let Some([cx, cy, inner, outer]) = self.ring {
+            c.center_x = cx;
+            c.center_y = cy;
+            c.inner_radius = inner;
+            c.outer_radius = outer;
+        }
+        c
     }
 
     /// The command line that reproduces this sequence, recorded in `sequence.json`.
@@ -126,6 +145,9 @@ impl SimParams {
             .unwrap_or_default();
         if self.odometry_drift != 1.0 {
             frames += &format!(" --odometry-drift {}", self.odometry_drift);
+        }
+        if let Some([cx, cy, inner, outer]) = self.ring {
+            frames += &format!(" --center {cx},{cy} --radii {inner},{outer}");
         }
         format!(
             "omniloc simulate {lab} --condition {} --seed {} --path-seed {}{frames} --size {}x{}",
@@ -462,7 +484,7 @@ pub fn simulate(
         )));
     }
     let scene = build_scene(params)?;
-    let calibration = Calibration::centred(params.width, params.height);
+    let calibration = params.calibration();
     let parent = output
         .parent()
         .filter(|p| !p.as_os_str().is_empty())

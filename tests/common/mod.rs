@@ -20,6 +20,7 @@ pub fn small_sim(frames: usize, condition: Condition, seed: u64, path_seed: u64)
         height: 240,
         jpeg_quality: 85,
         odometry_drift: 1.0,
+        ring: None,
         force: true,
     }
 }
