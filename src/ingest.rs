@@ -404,7 +404,8 @@ pub fn estimate_ring(source: &Path) -> Result<RingEstimate, IngestError> {
         let picked = spread(files.len(), RING_FRAMES);
         let jpegs = picked
             .into_iter()
-            .filter_map(|i| std::fs::read(&files[i]).ok());
+            .filter_map(|i| std::fs::read(&files[i]).ok())
+            .collect();
         estimate_jpegs(jpegs)
     } else {
         let log = Log::open(source)?;
@@ -418,16 +419,19 @@ pub fn estimate_ring(source: &Path) -> Result<RingEstimate, IngestError> {
                 jpegs.push(f.jpeg);
             }
         }
-        estimate_jpegs(jpegs.into_iter())
+        estimate_jpegs(jpegs)
     };
     ring.map_err(failed)
 }
+
+/// Two consecutive frames' JPEGs and the true heading change between them (rad).
+pub type TurningPair = (Vec<u8>, Vec<u8>, f64);
 
 /// Up to 60 pairs of consecutive frames (at most 1 s apart: farther, the robot has also moved
 /// too far for the images to compare) of a sequence folder or image log with their true heading
 /// change (from the COLD names, or the log's poses), for [`check_turning`]; empty without
 /// ground-truth headings.
-pub fn turning_pairs(source: &Path) -> Result<Vec<(Vec<u8>, Vec<u8>, f64)>, IngestError> {
+pub fn turning_pairs(source: &Path) -> Result<Vec<TurningPair>, IngestError> {
     const PAIRS: usize = 60;
     let turn = |a: f64, b: f64| crate::cold::wrap_angle(b - a);
     let mut out = Vec::new();

@@ -80,10 +80,12 @@ fn ingest_without_a_calibration_estimates_it_and_localizes_as_well() {
         let log = Log::open(&found).unwrap();
         let info = log.info().unwrap();
         let note = info.calibration_estimated.as_deref().unwrap_or("");
-        assert!(
-            note.contains("of 60 images") || note.contains("of 200 images"),
-            "{note}"
-        );
+        let used = if *name == "train" {
+            "of 100 images"
+        } else {
+            "of 60 images"
+        };
+        assert!(note.contains(used), "{note}");
         let truth = params.calibration();
         assert!((info.calibration.center_x - truth.center_x).abs() <= 2.0);
         assert!((info.calibration.outer_radius - truth.outer_radius).abs() <= 3.0);

@@ -376,11 +376,17 @@ fn calibration_from_flags_when_the_folder_has_none() {
     fs::remove_file(folder.join("omni_cam/omni_calib.json")).unwrap();
     fs::remove_file(folder.join("sequence.json")).unwrap();
     let out = dir.path().join("seq.mcap");
-    let err = try_ingest(&folder, &out, false).unwrap_err().to_string();
-    assert!(
-        err.contains("--center") && err.contains("omni_calib.json"),
-        "{err}"
-    );
+    // Without a file or flags the ring is estimated from the images (tests/calibrate.rs) ...
+    let report = try_ingest(&folder, &out, false).unwrap();
+    let ring = report.estimated_ring.expect("estimated");
+    assert!((ring.outer_radius - 115.0).abs() <= 3.0, "{ring:?}");
+    assert!(Log::open(&out)
+        .unwrap()
+        .info()
+        .unwrap()
+        .calibration_estimated
+        .is_some());
+    // ... but flags win.
     let o = run_omniloc([
         "ingest",
         folder.to_str().unwrap(),
@@ -406,6 +412,7 @@ fn calibration_from_flags_when_the_folder_has_none() {
         ),
         (320, 240, 115.0)
     );
+    assert!(info.calibration_estimated.is_none());
     assert_eq!(
         (info.facts.lab.as_str(), info.facts.condition.as_str()),
         ("freiburg", "cloudy")

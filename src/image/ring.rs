@@ -48,8 +48,10 @@ pub struct RingEstimate {
     pub deviation: Vec<f32>,
 }
 
-/// The most frames a ring estimate reads: more change the centre by less than a tenth of a pixel.
-pub const RING_FRAMES: usize = 200;
+/// The most frames a ring estimate reads, evenly spread: on the twin's 2,000-frame sequences 100
+/// and 200 give the same ring to 0.1 px (and 40 frames are within 0.5 px, tested), at half the
+/// decoding.
+pub const RING_FRAMES: usize = 100;
 
 /// At most `max` of `count` indices, evenly spread.
 pub fn spread(count: usize, max: usize) -> Vec<usize> {
@@ -61,17 +63,36 @@ pub fn spread(count: usize, max: usize) -> Vec<usize> {
 
 /// The ring of a sequence's JPEGs (at most [`RING_FRAMES`] of them, evenly spread, should be
 /// given). Images that do not decode are skipped and counted in the error if too few are left.
-pub fn estimate_jpegs(jpegs: impl Iterator<Item = Vec<u8>>) -> Result<RingEstimate, String> {
-    let mut stats: Option<RingStats> = None;
-    let mut bad = 0usize;
-    for j in jpegs {
-        let Ok(img) = super::decode_rgb(&j) else {
-            bad += 1;
-            continue;
-        };
-        let s = stats.get_or_insert_with(|| RingStats::new(img.width(), img.height()));
-        s.add(&img)?;
-    }
+pub fn estimate_jpegs(jpegs: Vec<Vec<u8>>) -> Result<RingEstimate, String> {
+    use rayon::prelude::*;
+    type Partial = Result<(Option<RingStats>, usize), String>;
+    let add = |acc: Partial, j: &Vec<u8>| -> Partial {
+        let (mut stats, mut bad) = acc?;
+        match super::decode_rgb(j) {
+            Ok(img) => {
+                stats
+                    .get_or_insert_with(|| RingStats::new(img.width(), img.height()))
+                    .add(&img)?;
+            }
+            Err(_) => bad += 1,
+        }
+        Ok((stats, bad))
+    };
+    // Decoding is most of the cost: frames are decoded in parallel, each thread summing its own.
+    let (stats, bad) = jpegs.par_iter().fold(|| Ok((None, 0)), add).reduce(
+        || Ok((None, 0)),
+        |a, b| {
+            let ((sa, ba), (sb, bb)) = (a?, b?);
+            let stats = match (sa, sb) {
+                (Some(mut x), Some(y)) => {
+                    x.merge(&y)?;
+                    Some(x)
+                }
+                (x, y) => x.or(y),
+            };
+            Ok((stats, ba + bb))
+        },
+    )?;
     let stats = stats.ok_or(format!("no image decodes ({bad} tried)"))?;
     if stats.frames < 2 {
         return Err(format!(
@@ -143,6 +164,24 @@ impl RingStats {
             self.sum_sq[k] += y * y;
         }
         self.frames += 1;
+        Ok(())
+    }
+
+    /// Adds another's sums (of images of the same size).
+    pub fn merge(&mut self, other: &RingStats) -> Result<(), String> {
+        if (other.width, other.height) != (self.width, self.height) {
+            return Err(format!(
+                "images of {}x{} and {}x{}",
+                self.width, self.height, other.width, other.height
+            ));
+        }
+        for (a, b) in self.sum.iter_mut().zip(&other.sum) {
+            *a += b;
+        }
+        for (a, b) in self.sum_sq.iter_mut().zip(&other.sum_sq) {
+            *a += b;
+        }
+        self.frames += other.frames;
         Ok(())
     }
 
@@ -272,11 +311,12 @@ fn fit_circle(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
         if a[c][c].abs() < 1e-12 {
             return None;
         }
-        for r in 0..3 {
+        let pivot = a[c];
+        for (r, row) in a.iter_mut().enumerate() {
             if r != c {
-                let f = a[r][c] / a[c][c];
-                for k in c..4 {
-                    a[r][k] -= f * a[c][k];
+                let f = row[c] / pivot[c];
+                for (x, p) in row[c..].iter_mut().zip(&pivot[c..]) {
+                    *x -= f * p;
                 }
             }
         }
@@ -288,7 +328,10 @@ fn fit_circle(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
 }
 
 /// Fits, then refits without points further than 3 MADs (at least 0.5 px) from the circle.
-fn robust_circle(points: &[(f64, f64)]) -> Option<((f64, f64, f64), Vec<(f64, f64)>)> {
+/// A circle (centre x, centre y, radius) and the points it was fitted to.
+type FittedCircle = ((f64, f64, f64), Vec<(f64, f64)>);
+
+fn robust_circle(points: &[(f64, f64)]) -> Option<FittedCircle> {
     let mut kept = points.to_vec();
     let mut circle = fit_circle(&kept)?;
     for _ in 0..4 {
