@@ -376,6 +376,28 @@ fn speed(train: &Path, images: usize, configs: &[DescriptorConfig]) -> Result<()
         let _ = decode_rgb(j);
     });
     row("decode JPEG (baseline)".into(), decode_1, decode_all);
+    // What verifying a log costs: the reader checks a CRC-32 over every decompressed chunk (the
+    // frames' bytes) as it streams; here the same checksum over the same bytes, beside streaming
+    // the whole log (decompression, CRCs, decoding the messages) per frame.
+    let crc_1 = time_per_image(&jpegs, false, |j| {
+        let _ = crc32fast::hash(j);
+    });
+    let crc_all = time_per_image(&jpegs, true, |j| {
+        let _ = crc32fast::hash(j);
+    });
+    row("CRC-32 of the frame (check)".into(), crc_1, crc_all);
+    let t = Instant::now();
+    let streamed = Log::open(train)?.frames()?.try_fold(0usize, |n, f| f.map(|_| n + 1))?;
+    let stream_ms = t.elapsed().as_secs_f64() * 1000.0 / streamed.max(1) as f64;
+    println!(
+        "{:<28} {:>14.3} {:>14} {:>10} {:>11.2}x   (the CRC is {:.1} % of it)",
+        "stream the log, verified",
+        stream_ms,
+        "-",
+        "-",
+        stream_ms / decode_1,
+        100.0 * crc_1 / stream_ms
+    );
     let u1 = time_per_image(&decoded, false, |d| {
         let _ = unwarper.unwarp(d);
     });

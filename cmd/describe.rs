@@ -177,6 +177,9 @@ pub fn run(a: Args) -> Result<()> {
     };
     let report = describe_log(&a.log, &config, &outputs, &bar)?;
     bar.finish_and_clear();
+    if let Some(w) = &report.warning {
+        eprintln!("warning: {w}");
+    }
     println!(
         "described {} images with {} ({} values each) in {:.2} s ({:.1} ms/image on {} threads)",
         report.frames,

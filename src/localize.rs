@@ -365,7 +365,7 @@ pub fn localize_log(
         why,
     };
     let config: &DescriptorConfig = &map.document.config.descriptor;
-    let mut warnings = Vec::new();
+    let mut warnings: Vec<String> = log.unverified_warning().into_iter().collect();
     let limit = params.limit.unwrap_or(usize::MAX);
     if params.method == Method::VisualCompass && map.edges.is_none() {
         return Err(LocalizeError::Map {

@@ -451,6 +451,7 @@ pub struct Log {
     topics: BTreeMap<String, String>,
     descriptor_config: Option<String>,
     message_count: u64,
+    without_crcs: bool,
 }
 
 impl Log {
@@ -508,12 +509,22 @@ impl Log {
             }
         }
         let message_count = summary.stats.as_ref().map(|s| s.message_count).unwrap_or(0);
+        // The footer's summary CRC (the 4 bytes before the closing magic) is 0 when the writer
+        // computed none: such a writer (other tools can be told to skip them) leaves every chunk
+        // CRC 0 too, and the reader has nothing to verify.
+        let footer_crc = map
+            .len()
+            .checked_sub(12)
+            .and_then(|at| map.get(at..at + 4))
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        let without_crcs = footer_crc == Some(0) && summary.chunk_indexes.iter().any(|_| true);
         Ok(Self {
             path: path.into(),
             info,
             topics,
             descriptor_config,
             message_count,
+            without_crcs,
         })
     }
 
@@ -536,6 +547,17 @@ impl Log {
         self.info.as_ref().ok_or_else(|| LogError::Layout {
             path: self.path.clone(),
             why: format!("no {INFO_METADATA} metadata record: not a log written by omniloc ingest"),
+        })
+    }
+
+    /// A warning for a log written without CRCs (MCAP's CRC 0: "not computed"): it is read, but
+    /// damage in it cannot be detected.
+    pub fn unverified_warning(&self) -> Option<String> {
+        self.without_crcs.then(|| {
+            format!(
+                "{}: written without CRCs (a CRC of 0 means not computed, as some MCAP writers are set up): read as is, damage in it cannot be detected",
+                self.path.display()
+            )
         })
     }
 

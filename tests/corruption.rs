@@ -61,3 +61,180 @@ fn bit_flipped_and_truncated_logs_are_refused_or_harmless() {
         "only {refused_count} of 40 refused ({same} harmless)"
     );
 }
+
+/// Top-level record boundaries of an MCAP file (after the magic: opcode u8, length u64 LE, body).
+fn record_boundaries(bytes: &[u8]) -> Vec<(usize, u8)> {
+    let mut at = 8;
+    let mut out = Vec::new();
+    while at + 9 <= bytes.len() - 8 {
+        let op = bytes[at];
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+        out.push((at, op));
+        at += 9 + len;
+    }
+    out
+}
+
+/// Every frame of a log as (name, pose, jpeg), or the error's text.
+fn read_all(path: &std::path::Path) -> Result<Vec<(String, omniloc::Pose2, Vec<u8>)>, String> {
+    let log = omniloc::Log::open(path).map_err(|e| e.to_string())?;
+    log.info().map_err(|e| e.to_string())?;
+    log.frames()
+        .map_err(|e| e.to_string())?
+        .map(|f| {
+            f.map(|f| (f.image_name, f.pose, f.jpeg))
+                .map_err(|e| e.to_string())
+        })
+        .collect()
+}
+
+#[test]
+fn truncation_at_every_record_and_flips_in_every_part_of_a_log_are_caught() {
+    let dir = tempfile::tempdir().unwrap();
+    let clean_path = sample("test-sunny.mcap");
+    let bytes = fs::read(&clean_path).unwrap();
+    let clean = read_all(&clean_path).unwrap();
+    let records = record_boundaries(&bytes);
+    // Header (0x01), data (chunks 0x06 and their message indexes 0x07), data end (0x0F), then the
+    // summary (from the first record after data end) and the footer (0x02).
+    let data_end = records.iter().position(|r| r.1 == 0x0F).unwrap();
+    let footer = records.iter().position(|r| r.1 == 0x02).unwrap();
+    assert!(records.len() > 20 && data_end < footer, "{records:?}");
+    let damaged = dir.path().join("damaged.mcap");
+    let check = |b: &[u8], what: &str| {
+        fs::write(&damaged, b).unwrap();
+        match read_all(&damaged) {
+            Ok(frames) => assert!(frames == clean, "{what}: damaged log read as good data"),
+            Err(e) => assert!(e.contains("damaged.mcap"), "{what}: {e}"),
+        }
+    };
+    let mut refused = 0;
+    for &(at, op) in &records {
+        fs::write(&damaged, &bytes[..at]).unwrap();
+        let e = read_all(&damaged).expect_err("a truncated log must be refused");
+        assert!(e.contains("damaged.mcap"), "cut at {at} (record 0x{op:02x}): {e}");
+        refused += 1;
+    }
+    let mut rng = Rng::new(33);
+    let parts = [
+        ("header", 0usize, records[1].0),
+        ("chunks", records[1].0, records[data_end].0),
+        ("summary", records[data_end + 1].0, records[footer].0),
+        ("footer", records[footer].0, bytes.len()),
+    ];
+    for (part, from, to) in parts {
+        for case in 0..12 {
+            let mut b = bytes.clone();
+            let at = from + (rng.next_u64() as usize) % (to - from);
+            b[at] ^= 1 << (rng.next_u64() % 8);
+            check(&b, &format!("{part} flip {case} at byte {at}"));
+        }
+    }
+    assert_eq!(refused, records.len());
+}
+
+#[test]
+fn a_map_truncated_or_flipped_anywhere_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = dir.path().join("map.omap");
+    ok(&run_omniloc([
+        "map",
+        "build",
+        s(&sample("train-cloudy.mcap")),
+        "-o",
+        s(&map),
+    ]));
+    let bytes = fs::read(&map).unwrap();
+    let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let damaged = dir.path().join("damaged.omap");
+    let mut rng = Rng::new(44);
+    let mut cases = Vec::new();
+    for _ in 0..30 {
+        cases.push(("truncated", (rng.next_u64() as usize) % bytes.len()));
+    }
+    for _ in 0..15 {
+        cases.push(("header flip", 8 + (rng.next_u64() as usize) % header_len));
+        cases.push((
+            "data flip",
+            8 + header_len + (rng.next_u64() as usize) % (bytes.len() - 8 - header_len),
+        ));
+    }
+    for (what, at) in cases {
+        let mut b = bytes.clone();
+        if what == "truncated" {
+            b.truncate(at);
+        } else {
+            b[at] ^= 1 << (rng.next_u64() % 8);
+        }
+        fs::write(&damaged, &b).unwrap();
+        match omniloc::Map::load(&damaged) {
+            // A flip in JSON whitespace or a name's case can leave the same map: then it must be
+            // the same bytes once written again.
+            Ok(m) => assert_eq!(m.to_bytes(), bytes, "{what} at {at}: damaged map loaded"),
+            Err(e) => assert!(e.to_string().contains("damaged.omap"), "{what} at {at}: {e}"),
+        }
+    }
+}
+
+#[test]
+fn declared_lengths_beyond_the_file_are_refused_before_allocating() {
+    let dir = tempfile::tempdir().unwrap();
+    // An MCAP header, then a chunk record claiming 4 GB, in a 1 kB file.
+    let log = dir.path().join("huge.mcap");
+    let mut b = b"\x89MCAP0\r\n".to_vec();
+    b.push(0x01);
+    b.extend_from_slice(&8u64.to_le_bytes());
+    b.extend_from_slice(&[0u8; 8]);
+    b.push(0x06);
+    b.extend_from_slice(&(4u64 << 30).to_le_bytes());
+    b.resize(1024, 0);
+    fs::write(&log, &b).unwrap();
+    let e = read_all(&log).expect_err("refused");
+    assert!(e.contains("huge.mcap"), "{e}");
+    // A map whose header claims 4 GB.
+    let map = dir.path().join("huge.omap");
+    let mut b = (4u64 << 30).to_le_bytes().to_vec();
+    b.resize(1024, b' ');
+    fs::write(&map, &b).unwrap();
+    let e = omniloc::Map::load(&map).err().expect("refused").to_string();
+    assert!(e.contains("huge.omap"), "{e}");
+    let o = run_omniloc(["describe", s(&log), "--npy", s(&dir.path().join("x"))]);
+    refused(&o, &["huge.mcap"]);
+}
+
+#[test]
+fn a_log_written_without_crcs_is_read_with_one_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let clean_log = sample("test-night.mcap");
+    let mut b = fs::read(&clean_log).unwrap();
+    // As a writer set up without CRCs leaves it: every chunk's, the data section's and the
+    // summary's CRC 0.
+    for (at, op) in record_boundaries(&b.clone()) {
+        let body = at + 9;
+        let zero = match op {
+            0x06 => Some(body + 24),
+            0x0F => Some(body),
+            0x02 => Some(body + 16),
+            _ => None,
+        };
+        if let Some(z) = zero {
+            b[z..z + 4].copy_from_slice(&[0; 4]);
+        }
+    }
+    let plain = dir.path().join("plain.mcap");
+    fs::write(&plain, &b).unwrap();
+    let (clean, out) = (dir.path().join("clean"), dir.path().join("out"));
+    ok(&run_omniloc(["describe", s(&clean_log), "--npy", s(&clean)]));
+    let o = run_omniloc(["describe", s(&plain), "--npy", s(&out)]);
+    ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.matches("written without CRCs").count(), 1, "{err}");
+    assert!(err.contains("plain.mcap"), "{err}");
+    assert_eq!(
+        fs::read(dir.path().join("out.npy")).unwrap(),
+        fs::read(dir.path().join("clean.npy")).unwrap()
+    );
+    // The clean log says nothing.
+    let o = run_omniloc(["describe", s(&clean_log), "--npy", s(&out)]);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("without CRCs"));
+}

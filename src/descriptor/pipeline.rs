@@ -131,6 +131,8 @@ pub struct DescribeReport {
     pub frames: usize,
     pub length: usize,
     pub seconds: f64,
+    /// Set for a log written without CRCs ([`Log::unverified_warning`]).
+    pub warning: Option<String>,
 }
 
 /// Where `describe_log` writes.
@@ -231,6 +233,7 @@ pub fn describe_log(
         frames: count,
         length,
         seconds: start.elapsed().as_secs_f64(),
+        warning: log.unverified_warning(),
     })
 }
 
