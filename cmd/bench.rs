@@ -387,7 +387,9 @@ fn speed(train: &Path, images: usize, configs: &[DescriptorConfig]) -> Result<()
     });
     row("CRC-32 of the frame (check)".into(), crc_1, crc_all);
     let t = Instant::now();
-    let streamed = Log::open(train)?.frames()?.try_fold(0usize, |n, f| f.map(|_| n + 1))?;
+    let streamed = Log::open(train)?
+        .frames()?
+        .try_fold(0usize, |n, f| f.map(|_| n + 1))?;
     let stream_ms = t.elapsed().as_secs_f64() * 1000.0 / streamed.max(1) as f64;
     println!(
         "{:<28} {:>14.3} {:>14} {:>10} {:>11.2}x   (the CRC is {:.1} % of it)",

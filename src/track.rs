@@ -450,6 +450,8 @@ struct Filter<'a> {
     w_slow: f64,
     w_fast: f64,
     updates: usize,
+    /// Running backwards in time (the smoother's second pass): each step's motion is inverted.
+    backwards: bool,
     likelihood: Vec<f32>,
     heading: Vec<f32>,
     scratch: Vec<u32>,
@@ -473,6 +475,7 @@ impl<'a> Filter<'a> {
             w_slow: 0.0,
             w_fast: 0.0,
             updates: 0,
+            backwards: false,
             likelihood: vec![0.0; map.poses.len()],
             heading: vec![f32::NAN; map.poses.len()],
             scratch: Vec::new(),
@@ -531,7 +534,7 @@ impl<'a> Filter<'a> {
         let dt = step.seconds.max(0.05);
         for k in 0..self.particles.len() {
             let p = self.particles[k];
-            let moved = match (step.odometry, self.noise) {
+            let forward_motion = match (step.odometry, self.noise) {
                 (Some(m), Some(noise)) => {
                     let m = noise.systematic.correct(&m);
                     let s = noise.sigmas(&m);
@@ -554,6 +557,16 @@ impl<'a> Filter<'a> {
                         turn: (WIDE_TURN_RATE * dt).max(0.2) * self.rng.normal(),
                     }
                 }
+            };
+            let moved = if self.backwards {
+                let origin = Pose2 {
+                    x: 0.0,
+                    y: 0.0,
+                    heading: 0.0,
+                };
+                Motion::between(&forward_motion.apply(&origin), &origin)
+            } else {
+                forward_motion
             };
             let q = moved.apply(&Pose2 {
                 x: p.x,
@@ -866,9 +879,11 @@ fn run_pass<'a>(
     observations: &[&Observation],
     steps: &[Step],
     salt: u64,
+    backwards: bool,
 ) -> Pass {
     let n = params.particles;
     let mut f = Filter::new(map, grid, noise, params.seed ^ salt, n);
+    f.backwards = backwards;
     let mut pass = Pass {
         answers: Vec::with_capacity(observations.len()),
         posterior: Vec::with_capacity(observations.len()),
@@ -912,7 +927,7 @@ pub fn track(
     }
     let grid = &appearance.grid;
     let forward: Vec<&Observation> = observations.iter().collect();
-    let fwd = run_pass(map, grid, noise, params, &forward, steps, 0);
+    let fwd = run_pass(map, grid, noise, params, &forward, steps, 0, false);
     match params.mode {
         TrackMode::Causal => (0..n)
             .map(|k| Tracked {
@@ -928,27 +943,9 @@ pub fn track(
         TrackMode::Smoothed => {
             let backward_obs: Vec<&Observation> = observations.iter().rev().collect();
             // Backwards, the step from frame k + 1 to k is the odometry's inverse.
-            let backward_steps: Vec<Step> = steps
-                .iter()
-                .rev()
-                .map(|s| Step {
-                    odometry: s.odometry.map(|m| {
-                        Motion::between(
-                            &m.apply(&Pose2 {
-                                x: 0.0,
-                                y: 0.0,
-                                heading: 0.0,
-                            }),
-                            &Pose2 {
-                                x: 0.0,
-                                y: 0.0,
-                                heading: 0.0,
-                            },
-                        )
-                    }),
-                    seconds: s.seconds,
-                })
-                .collect();
+            // Backwards the same steps in reverse order; each particle inverts its (corrected,
+            // noisy) motion, so the systematic correction keeps its sign.
+            let backward_steps: Vec<Step> = steps.iter().rev().copied().collect();
             let bwd = run_pass(
                 map,
                 grid,
@@ -957,6 +954,7 @@ pub fn track(
                 &backward_obs,
                 &backward_steps,
                 0xBAC,
+                true,
             );
             (0..n)
                 .map(|k| {
@@ -1008,9 +1006,11 @@ pub fn track(
 }
 
 /// The smoother's pairing kernel (m, rad) and floor: where the two filters disagree entirely
-/// (the frames around a kidnap) the forward belief stands alone.
-const SMOOTH_SIGMA: f64 = 0.3;
-const SMOOTH_HEADING: f64 = 0.5;
+/// (the frames around a kidnap) the forward belief stands alone. The kernel is about the filters'
+/// own spread (measured on the twin: 0.12 m / 0.2 rad gives the smoothed median 6-9 cm, 0.3 m /
+/// 0.5 rad 7-11 cm, about the causal filter's own).
+const SMOOTH_SIGMA: f64 = 0.12;
+const SMOOTH_HEADING: f64 = 0.2;
 const SMOOTH_FLOOR: f64 = 1e-3;
 
 #[cfg(test)]

@@ -112,7 +112,10 @@ fn truncation_at_every_record_and_flips_in_every_part_of_a_log_are_caught() {
     for &(at, op) in &records {
         fs::write(&damaged, &bytes[..at]).unwrap();
         let e = read_all(&damaged).expect_err("a truncated log must be refused");
-        assert!(e.contains("damaged.mcap"), "cut at {at} (record 0x{op:02x}): {e}");
+        assert!(
+            e.contains("damaged.mcap"),
+            "cut at {at} (record 0x{op:02x}): {e}"
+        );
         refused += 1;
     }
     let mut rng = Rng::new(33);
@@ -171,7 +174,10 @@ fn a_map_truncated_or_flipped_anywhere_is_refused() {
             // A flip in JSON whitespace or a name's case can leave the same map: then it must be
             // the same bytes once written again.
             Ok(m) => assert_eq!(m.to_bytes(), bytes, "{what} at {at}: damaged map loaded"),
-            Err(e) => assert!(e.to_string().contains("damaged.omap"), "{what} at {at}: {e}"),
+            Err(e) => assert!(
+                e.to_string().contains("damaged.omap"),
+                "{what} at {at}: {e}"
+            ),
         }
     }
 }
@@ -224,7 +230,12 @@ fn a_log_written_without_crcs_is_read_with_one_warning() {
     let plain = dir.path().join("plain.mcap");
     fs::write(&plain, &b).unwrap();
     let (clean, out) = (dir.path().join("clean"), dir.path().join("out"));
-    ok(&run_omniloc(["describe", s(&clean_log), "--npy", s(&clean)]));
+    ok(&run_omniloc([
+        "describe",
+        s(&clean_log),
+        "--npy",
+        s(&clean),
+    ]));
     let o = run_omniloc(["describe", s(&plain), "--npy", s(&out)]);
     ok(&o);
     let err = String::from_utf8_lossy(&o.stderr);
