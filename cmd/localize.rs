@@ -63,7 +63,7 @@ pub struct Args {
     #[arg(long, default_value_t = omniloc::track::DEFAULT_PARTICLES, value_name = "N")]
     particles: usize,
     /// --track: the appearance likelihood's temperature, a factor of the map's median distance
-    /// between neighbouring map images' descriptors (printed). Lower trusts each image more.
+    /// between neighbouring map images' descriptors. Lower trusts each image more.
     #[arg(long, default_value_t = omniloc::track::DEFAULT_TEMPERATURE, value_name = "K")]
     temperature: f64,
     /// --track: seeds the particle filter (the same seed gives the same estimates).
