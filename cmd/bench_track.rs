@@ -129,6 +129,7 @@ fn table(map: &Map, map_path: &Path, logs: &[PathBuf], track: &TrackParams) -> R
         let (_, s) = run_log(map, map_path, log, &smoothed)?;
         let single_report = pooled(&single);
         let top = ceiling(map, &single);
+        let starts = convergence(map, map_path, log, track)?;
         for (name, es) in [("single-image", &single), ("causal", &c), ("smoothed", &s)] {
             let r = pooled(es);
             let lock = if es[0].track.is_some() {
@@ -150,8 +151,42 @@ fn table(map: &Map, map_path: &Path, logs: &[PathBuf], track: &TrackParams) -> R
                 top
             );
         }
+        println!(
+            "{:<22} from no prior at {} points along the tour: locked within 1 m after {} frames (causal)",
+            label(log),
+            starts.len(),
+            starts
+                .iter()
+                .map(|s| s.map_or("never".to_string(), |k| k.to_string()))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
     }
     Ok(())
+}
+
+/// Global localization from arbitrary points: the tour from 1/5, 2/5, 3/5 and 4/5 of its length on,
+/// tracked (causal) from no prior; frames until locked within 1 m for each.
+fn convergence(
+    map: &Map,
+    map_path: &Path,
+    log: &Path,
+    track: &TrackParams,
+) -> Result<Vec<Option<usize>>> {
+    let frames = Log::open(log)?.info()?.frames;
+    let temp = tempfile::tempdir()?;
+    let causal = TrackParams {
+        mode: TrackMode::Causal,
+        ..track.clone()
+    };
+    (1..5)
+        .map(|k| {
+            let part = temp.path().join(format!("from-{k}.mcap"));
+            omniloc::sim::splice::excerpt(log, k * frames / 5, &part)?;
+            let (_, tracked) = run_log(map, map_path, &part, &causal)?;
+            Ok(frames_to_lock(&tracked, 0))
+        })
+        .collect()
 }
 
 /// The first frame whose ground truth is more than 1.5 m from the previous one's: where the robot

@@ -314,3 +314,49 @@ fn impossible_tracking_parameters_are_refused() {
         assert!(!out.exists());
     }
 }
+
+#[test]
+fn from_no_prior_mid_tour_the_tracker_locks_on_within_a_few_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let m = map(d);
+    let tour = rendered_log(
+        d,
+        "tour",
+        &small_sim(300, omniloc::sim::Condition::Night, 3, 2),
+    );
+    let mut locks = Vec::new();
+    for from in [75, 150, 225] {
+        let part = d.join(format!("from-{from}.mcap"));
+        let frames = omniloc::sim::splice::excerpt(&tour, from, &part).unwrap();
+        assert_eq!(frames, 300 - from);
+        let out = d.join(format!("est-{from}.mcap"));
+        ok(&run_omniloc([
+            "localize",
+            s(&m),
+            s(&part),
+            "-o",
+            s(&out),
+            "--track",
+        ]));
+        let tracked: Vec<Estimate> = estimates(&out)
+            .into_iter()
+            .filter(|e| e.track.is_some())
+            .collect();
+        let lost = |es: &[Estimate]| es.iter().filter(|e| e.error_cm.unwrap() >= 100.0).count();
+        let locked = (0..tracked.len())
+            .find(|&i| lost(&tracked[i..]) <= 3)
+            .unwrap();
+        locks.push(locked);
+    }
+    // At night a start in one of the look-alike offices can take a few metres of driving to
+    // tell which it is; most starts lock on at once.
+    assert!(
+        locks.iter().all(|&k| k <= 25),
+        "frames to lock per start: {locks:?}"
+    );
+    assert!(
+        locks.iter().filter(|&&k| k <= 5).count() >= 2,
+        "frames to lock per start: {locks:?}"
+    );
+}

@@ -94,3 +94,41 @@ pub fn kidnap(first: &Path, second: &Path, out: &Path) -> Result<Kidnap, LogErro
         at: head.len(),
     })
 }
+
+/// Writes `out`: the frames of `log` from frame `from` on, with their odometry: a recording that
+/// starts somewhere along a tour, for measuring how a tracker localizes from no prior.
+pub fn excerpt(log: &Path, from: usize, out: &Path) -> Result<usize, LogError> {
+    let source = Log::open(log)?;
+    let odometry = if source.has_topic(ODOMETRY_TOPIC) {
+        OdometryTrack::new(source.odometry()?.collect::<Result<_, _>>()?)
+    } else {
+        None
+    };
+    let mut w = LogWriter::create(out)?;
+    let mut frames = 0usize;
+    for f in source.frames()? {
+        let f = f?;
+        if f.index < from {
+            continue;
+        }
+        w.write_frame(f.time, &f.image_name, &f.jpeg, &f.pose, &f.room)?;
+        if let Some(p) = odometry.as_ref().and_then(|o| o.at(f.time.nanos())) {
+            w.write_odometry(&OdometrySample {
+                time: f.time,
+                pose: p,
+            })?;
+        }
+        frames += 1;
+    }
+    if frames == 0 {
+        return Err(LogError::Layout {
+            path: log.into(),
+            why: format!("no frames from frame {from} on"),
+        });
+    }
+    let mut info = source.info()?.clone();
+    info.frames = frames;
+    info.facts.sequence = format!("{}+from{from}", info.facts.sequence);
+    w.finish(&info)?;
+    Ok(frames)
+}
