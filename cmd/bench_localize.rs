@@ -13,7 +13,31 @@ use omniloc::report::reports;
 use omniloc::zones::ZoneMethod;
 use omniloc::{build_map, Log, Map, MapParams};
 
-fn label(p: &Path) -> String {
+/// The default map (room zones, LDA, retrieval, HOG) of `train`, saved as `dir/bench.omap`.
+pub fn default_map(train: &Path, thin: f64, dir: &Path) -> Result<(Map, PathBuf)> {
+    let map_path = dir.join("bench.omap");
+    let params = MapParams {
+        descriptor: DescriptorConfig::new(
+            PanoramaSize::default(),
+            DescriptorKind::Hog(HogParams::default()),
+        ),
+        zones: ZoneMethod::Rooms,
+        rough: omniloc::rough::RoughKind::Lda,
+        fine: omniloc::fine::FineKind::Retrieval,
+        augment: None,
+        augment_classifier: false,
+        thin_metres: thin,
+        seed: 1,
+        keep_panoramas: true,
+    };
+    let map = build_map(&[train.to_path_buf()], &params, &|_: &str| {
+        ProgressBar::hidden()
+    })?;
+    map.save(&map_path)?;
+    Ok((map, map_path))
+}
+
+pub fn label(p: &Path) -> String {
     p.file_stem()
         .and_then(|s| s.to_str())
         .unwrap_or("?")
@@ -61,25 +85,7 @@ pub fn run(
     long_log: Option<usize>,
 ) -> Result<()> {
     let temp = tempfile::tempdir()?;
-    let map_path = temp.path().join("bench.omap");
-    let params = MapParams {
-        descriptor: DescriptorConfig::new(
-            PanoramaSize::default(),
-            DescriptorKind::Hog(HogParams::default()),
-        ),
-        zones: ZoneMethod::Rooms,
-        rough: omniloc::rough::RoughKind::Lda,
-        fine: omniloc::fine::FineKind::Retrieval,
-        augment: None,
-        augment_classifier: false,
-        thin_metres: thin,
-        seed: 1,
-        keep_panoramas: true,
-    };
-    let map = build_map(&[train.to_path_buf()], &params, &|_: &str| {
-        ProgressBar::hidden()
-    })?;
-    map.save(&map_path)?;
+    let (map, map_path) = default_map(train, thin, temp.path())?;
     println!(
         "localize: map from {} ({} images, lda + retrieval, HOG), test {}; compass on the first {compass_frames} frames of each",
         label(train),
@@ -229,7 +235,7 @@ pub fn run(
             &[log.clone()],
             &MapParams {
                 thin_metres: 1.0,
-                ..params.clone()
+                ..map.document.config.clone()
             },
             &|_: &str| ProgressBar::hidden(),
         )?;

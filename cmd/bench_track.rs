@@ -6,13 +6,12 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use indicatif::ProgressBar;
-use omniloc::descriptor::{DescriptorConfig, DescriptorKind, HogParams};
-use omniloc::image::PanoramaSize;
 use omniloc::localize::{localize_log, Estimate, LocalizeParams, Method};
 use omniloc::report::{reports, Report};
 use omniloc::track::{TrackMode, TrackParams};
-use omniloc::zones::ZoneMethod;
-use omniloc::{build_map, Log, Map, MapParams};
+use omniloc::{Log, Map};
+
+use crate::bench_localize::{default_map, label};
 
 /// The test logs of one run: under each light, and what the tracker is tried on besides.
 pub struct TrackSets {
@@ -21,13 +20,6 @@ pub struct TrackSets {
     pub drift_doubled: Vec<PathBuf>,
     /// A recording spliced from two tours ([`omniloc::sim::splice::kidnap`]).
     pub kidnap: Option<PathBuf>,
-}
-
-fn label(p: &Path) -> String {
-    p.file_stem()
-        .and_then(|s| s.to_str())
-        .unwrap_or("?")
-        .to_string()
 }
 
 /// Localizes `log` single-image and tracked (`mode`): (single, tracked) estimates.
@@ -205,25 +197,7 @@ fn kidnap_point(log: &Path) -> Result<usize> {
 
 pub fn run(train: &Path, sets: &TrackSets, thin: f64, track: &TrackParams) -> Result<()> {
     let temp = tempfile::tempdir()?;
-    let map_path = temp.path().join("bench.omap");
-    let params = MapParams {
-        descriptor: DescriptorConfig::new(
-            PanoramaSize::default(),
-            DescriptorKind::Hog(HogParams::default()),
-        ),
-        zones: ZoneMethod::Rooms,
-        rough: omniloc::rough::RoughKind::Lda,
-        fine: omniloc::fine::FineKind::Retrieval,
-        augment: None,
-        augment_classifier: false,
-        thin_metres: thin,
-        seed: 1,
-        keep_panoramas: true,
-    };
-    let map = build_map(&[train.to_path_buf()], &params, &|_: &str| {
-        ProgressBar::hidden()
-    })?;
-    map.save(&map_path)?;
+    let (map, map_path) = default_map(train, thin, temp.path())?;
     let frames = |p: &Path| {
         Log::open(p)
             .ok()

@@ -204,18 +204,7 @@ pub fn run(a: Args) -> Result<()> {
     );
     let pairs: Vec<(Pose2, Pose2)> = single
         .iter()
-        .filter_map(|e| {
-            e.truth.map(|t| {
-                (
-                    t,
-                    Pose2 {
-                        x: e.x,
-                        y: e.y,
-                        heading: e.heading.unwrap_or(0.0),
-                    },
-                )
-            })
-        })
+        .filter_map(|e| e.truth.map(|t| (t, e.pose())))
         .collect();
     write_atomic(
         &a.svg,

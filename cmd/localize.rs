@@ -216,11 +216,7 @@ pub fn run(a: Args) -> Result<()> {
             let e = s.estimate;
             frames_here = frames_here.max(s.frame + 1);
             let json = serde_json::to_vec(&e).unwrap_or_default();
-            let pose = Pose2 {
-                x: e.x,
-                y: e.y,
-                heading: e.heading.unwrap_or(0.0),
-            };
+            let pose = e.pose();
             writer.write_estimate(e.timestamp, &json, &pose, e.truth.as_ref())?;
             if a.csv.is_some() {
                 csv.push_str(&csv_row(&e));

@@ -455,12 +455,7 @@ impl SequenceFolder {
                 why: "not a folder".into(),
             });
         }
-        let omni = root.join("omni_cam");
-        let image_dir = if omni.is_dir() {
-            omni
-        } else {
-            root.to_path_buf()
-        };
+        let image_dir = image_dir_of(root);
         let places = root.join("localization").join("places.lst");
         if !places.is_file() {
             return Err(ColdError::BadFile {
@@ -482,21 +477,36 @@ impl SequenceFolder {
 
     /// The JPEG files in the image folder, sorted by name (COLD names sort by time within a sequence).
     pub fn image_files(&self) -> Result<Vec<PathBuf>, ColdError> {
-        let mut files = Vec::new();
-        for entry in std::fs::read_dir(&self.image_dir).map_err(io_err(&self.image_dir))? {
-            let entry = entry.map_err(io_err(&self.image_dir))?;
-            let path = entry.path();
-            let is_jpeg = path
-                .extension()
-                .and_then(|e| e.to_str())
-                .is_some_and(|e| e.eq_ignore_ascii_case("jpeg") || e.eq_ignore_ascii_case("jpg"));
-            if is_jpeg && path.is_file() {
-                files.push(path);
-            }
-        }
-        files.sort();
-        Ok(files)
+        jpeg_files(&self.image_dir)
     }
+}
+
+/// Where a sequence folder keeps its images: `omni_cam/` when present, else the folder itself.
+pub fn image_dir_of(root: &Path) -> PathBuf {
+    let omni = root.join("omni_cam");
+    if omni.is_dir() {
+        omni
+    } else {
+        root.to_path_buf()
+    }
+}
+
+/// The JPEG files in `dir`, sorted by name (COLD names sort by time within a sequence).
+pub fn jpeg_files(dir: &Path) -> Result<Vec<PathBuf>, ColdError> {
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir(dir).map_err(io_err(dir))? {
+        let entry = entry.map_err(io_err(dir))?;
+        let path = entry.path();
+        let is_jpeg = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| e.eq_ignore_ascii_case("jpeg") || e.eq_ignore_ascii_case("jpg"));
+        if is_jpeg && path.is_file() {
+            files.push(path);
+        }
+    }
+    files.sort();
+    Ok(files)
 }
 
 #[cfg(test)]

@@ -382,22 +382,8 @@ pub fn estimate_ring(source: &Path) -> Result<RingEstimate, IngestError> {
         why: format!("{why}; {flags}"),
     };
     let ring = if source.is_dir() {
-        let omni = source.join("omni_cam");
-        let dir = if omni.is_dir() {
-            omni
-        } else {
-            source.to_path_buf()
-        };
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-            .map_err(|e| failed(format!("cannot read the folder: {e}")))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| {
-                p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
-                    e.eq_ignore_ascii_case("jpeg") || e.eq_ignore_ascii_case("jpg")
-                })
-            })
-            .collect();
-        files.sort();
+        let files =
+            cold::jpeg_files(&cold::image_dir_of(source)).map_err(|e| failed(e.to_string()))?;
         if files.is_empty() {
             return Err(failed("no JPEG images here".into()));
         }
@@ -436,25 +422,7 @@ pub fn turning_pairs(source: &Path) -> Result<Vec<TurningPair>, IngestError> {
     let turn = |a: f64, b: f64| crate::cold::wrap_angle(b - a);
     let mut out = Vec::new();
     if source.is_dir() {
-        let omni = source.join("omni_cam");
-        let dir = if omni.is_dir() {
-            omni
-        } else {
-            source.to_path_buf()
-        };
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
-            .map_err(|e| IngestError::Folder {
-                path: dir.clone(),
-                why: format!("cannot read the folder: {e}"),
-            })?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| {
-                p.file_name()
-                    .and_then(|n| n.to_str())
-                    .is_some_and(|n| ImageName::parse(n).is_ok())
-            })
-            .collect();
-        files.sort();
+        let files = cold::jpeg_files(&cold::image_dir_of(source))?;
         let name = |p: &Path| {
             p.file_name()
                 .and_then(|n| n.to_str())

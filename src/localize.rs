@@ -143,6 +143,17 @@ pub struct Estimate {
     pub track: Option<TrackMode>,
 }
 
+impl Estimate {
+    /// The estimate as a pose (heading 0 where there is none).
+    pub fn pose(&self) -> Pose2 {
+        Pose2 {
+            x: self.x,
+            y: self.y,
+            heading: self.heading.unwrap_or(0.0),
+        }
+    }
+}
+
 /// What a [`localize_log`] sink receives per estimate.
 pub struct Sighting<'a> {
     /// The frame's position among the frames localized in this log (0-based).
@@ -725,11 +736,7 @@ pub fn record_estimate(
     e: &Estimate,
     panorama: Option<&Panorama>,
 ) -> Result<(), crate::viz::VizError> {
-    let pose = Pose2 {
-        x: e.x,
-        y: e.y,
-        heading: e.heading.unwrap_or(0.0),
-    };
+    let pose = e.pose();
     rec.set_frame(frame);
     if let Some(t) = &e.truth {
         rec.log_pose("world/truth", t, e.room.as_deref().unwrap_or(""))?;
@@ -766,11 +773,7 @@ pub fn record_tracked(
     e: &Estimate,
     belief: &Belief,
 ) -> Result<(), crate::viz::VizError> {
-    let pose = Pose2 {
-        x: e.x,
-        y: e.y,
-        heading: e.heading.unwrap_or(0.0),
-    };
+    let pose = e.pose();
     rec.set_frame(frame);
     rec.log_belief("world/belief", &belief.points)?;
     rec.log_pose("world/tracked", &pose, &e.zone)?;

@@ -28,6 +28,19 @@ fn estimates(path: &Path) -> Vec<Estimate> {
         .unwrap()
 }
 
+/// The tracker's estimates in an estimates log (the single-image ones left out).
+fn tracked_estimates(path: &Path) -> Vec<Estimate> {
+    estimates(path)
+        .into_iter()
+        .filter(|e| e.track.is_some())
+        .collect()
+}
+
+/// Estimates 1 m or more off.
+fn lost(es: &[Estimate]) -> usize {
+    es.iter().filter(|e| e.error_cm.unwrap() >= 100.0).count()
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -173,12 +186,10 @@ fn the_same_seed_gives_the_same_tracks_and_another_seed_close_ones() {
             "--csv",
             s(&csv),
         ]));
-        let tracked: Vec<(f64, f64)> = estimates(&out)
+        tracked_estimates(&out)
             .into_iter()
-            .filter(|e| e.track.is_some())
             .map(|e| (e.x, e.y))
-            .collect();
-        tracked
+            .collect::<Vec<(f64, f64)>>()
     };
     let a = run("a", "1");
     let b = run("b", "1");
@@ -221,10 +232,7 @@ fn a_kidnapped_robot_is_found_again() {
         s(&out),
         "--track",
     ]));
-    let tracked: Vec<Estimate> = estimates(&out)
-        .into_iter()
-        .filter(|e| e.track.is_some())
-        .collect();
+    let tracked = tracked_estimates(&out);
     assert_eq!(tracked.len(), k.frames);
     let jump = tracked[k.at]
         .truth
@@ -232,7 +240,6 @@ fn a_kidnapped_robot_is_found_again() {
         .distance(&tracked[k.at - 1].truth.unwrap());
     assert!(jump > 3.0, "the splice carries the robot {jump} m");
     let within = |e: &Estimate| e.error_cm.unwrap() < 100.0;
-    let lost = |es: &[Estimate]| es.iter().filter(|e| !within(e)).count();
     assert!(lost(&tracked[10..k.at]) <= 3, "tracked before the kidnap");
     // Odometry says the robot stood still: right after the kidnap the belief is wrong ...
     assert!(!within(&tracked[k.at]));
@@ -271,10 +278,7 @@ fn a_log_without_odometry_is_tracked_with_a_warning_or_refused_when_strict() {
     let err = String::from_utf8_lossy(&run.stderr).to_string();
     assert_eq!(err.matches("no odometry").count(), 1, "{err}");
     assert!(err.contains("constant-position motion model"), "{err}");
-    assert_eq!(
-        estimates(&out).iter().filter(|e| e.track.is_some()).count(),
-        30
-    );
+    assert_eq!(tracked_estimates(&out).len(), 30);
     let strict = d.join("strict.mcap");
     let run = run_omniloc([
         "localize",
@@ -339,11 +343,7 @@ fn from_no_prior_mid_tour_the_tracker_locks_on_within_a_few_frames() {
             s(&out),
             "--track",
         ]));
-        let tracked: Vec<Estimate> = estimates(&out)
-            .into_iter()
-            .filter(|e| e.track.is_some())
-            .collect();
-        let lost = |es: &[Estimate]| es.iter().filter(|e| e.error_cm.unwrap() >= 100.0).count();
+        let tracked = tracked_estimates(&out);
         let locked = (0..tracked.len())
             .find(|&i| lost(&tracked[i..]) <= 3)
             .unwrap();
