@@ -507,6 +507,7 @@ fn maps(
             mcap: Some(train_desc.clone()),
             ..Default::default()
         },
+        Default::default(),
         &ProgressBar::hidden(),
     )?;
     let test_records: Vec<Vec<DescriptorRecord>> = tests

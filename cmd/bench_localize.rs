@@ -57,6 +57,7 @@ fn localize_all(
         limit,
         allow_other_camera: false,
         track: None,
+        read: Default::default(),
     };
     let mut all = Vec::new();
     let start = Instant::now();
@@ -253,6 +254,7 @@ pub fn run(
                 limit: None,
                 allow_other_camera: false,
                 track: None,
+                read: Default::default(),
             },
             &ProgressBar::hidden(),
             &mut |_| {

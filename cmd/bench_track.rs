@@ -35,6 +35,7 @@ fn run_log(
         limit: None,
         allow_other_camera: false,
         track: Some(track.clone()),
+        read: Default::default(),
     };
     let (mut single, mut tracked) = (Vec::new(), Vec::new());
     localize_log(

@@ -107,6 +107,7 @@ pub fn run(a: Args) -> Result<()> {
         limit: None,
         allow_other_camera: false,
         track: Some(TrackParams::default()),
+        read: Default::default(),
     };
     let mut all: Vec<Estimate> = Vec::new();
     let mut offset = 0usize;
@@ -137,6 +138,7 @@ pub fn run(a: Args) -> Result<()> {
         method: Method::VisualCompass,
         limit: Some(a.compass_frames),
         track: None,
+        read: Default::default(),
         ..hierarchical.clone()
     };
     let mut compass_ms = Vec::new();

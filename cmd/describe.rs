@@ -71,6 +71,10 @@ pub struct DescriptorArgs {
     /// CNN: per-channel standard deviation, comma-separated.
     #[arg(long, default_value = "0.229,0.224,0.225")]
     pub std: String,
+    /// CNN: cut the panorama into N strips of columns stacked top to bottom before resizing to
+    /// the input (2: a 128x512 panorama becomes 256x256, squashed neither way).
+    #[arg(long, default_value_t = 1)]
+    pub tiles: usize,
 }
 
 fn floats(s: &str, what: &str) -> Result<Vec<f32>> {
@@ -136,10 +140,30 @@ impl DescriptorArgs {
                     channels: mean.len(),
                     mean,
                     std,
+                    tiles: self.tiles,
                 })
             }
         };
         Ok(DescriptorConfig::new(self.panorama(), kind))
+    }
+}
+
+/// How the logs are read; shared by the commands that read image or descriptor logs.
+#[derive(clap::Args)]
+pub struct ReadArgs {
+    /// Read a damaged log chunk by chunk and pass over each chunk that fails its CRC or does
+    /// not decompress, with a warning naming it and a count in the summary, instead of refusing
+    /// the log. Frames cut by a skipped chunk are dropped, never passed on in part. Needs the
+    /// log's summary (its chunk index) intact.
+    #[arg(long)]
+    pub skip_bad: bool,
+}
+
+impl ReadArgs {
+    pub fn options(&self) -> omniloc::ReadOptions {
+        omniloc::ReadOptions {
+            skip_bad: self.skip_bad,
+        }
     }
 }
 
@@ -162,6 +186,8 @@ pub struct Args {
     /// Also write a rerun recording of panoramas and descriptors on the `frame` timeline.
     #[arg(long, value_name = "OUT.rrd")]
     rrd: Option<PathBuf>,
+    #[command(flatten)]
+    read: ReadArgs,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -175,13 +201,21 @@ pub fn run(a: Args) -> Result<()> {
         npy_prefix: a.npy.clone(),
         rrd: a.rrd.clone(),
     };
-    let report = describe_log(&a.log, &config, &outputs, &bar)?;
+    let report = describe_log(&a.log, &config, &outputs, a.read.options(), &bar)?;
     bar.finish_and_clear();
-    if let Some(w) = &report.warning {
+    for w in &report.warnings {
         eprintln!("warning: {w}");
     }
+    let skipped = if report.skipped_chunks > 0 {
+        format!(
+            "; skipped {} damaged chunk(s), {} frame(s) lost",
+            report.skipped_chunks, report.lost_frames
+        )
+    } else {
+        String::new()
+    };
     println!(
-        "described {} images with {} ({} values each) in {:.2} s ({:.1} ms/image on {} threads)",
+        "described {} images with {} ({} values each) in {:.2} s ({:.1} ms/image on {} threads){skipped}",
         report.frames,
         config.name(),
         report.length,

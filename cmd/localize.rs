@@ -49,6 +49,8 @@ pub struct Args {
     /// Go on with a warning when a log's camera (image size, mirror ring) differs from the map's.
     #[arg(long)]
     allow_other_camera: bool,
+    #[command(flatten)]
+    read: crate::describe::ReadArgs,
     /// Also track each log as a sequence: a particle filter (Monte Carlo localization) over
     /// (x, y, heading) moved by the log's odometry with the map's odometry noise and weighed by
     /// the images' descriptor distances to the map. causal (the default): each estimate from the
@@ -188,6 +190,7 @@ pub fn run(a: Args) -> Result<()> {
         limit: a.limit,
         allow_other_camera: a.allow_other_camera,
         track: track.clone(),
+        read: a.read.options(),
     };
     let mut writer = LogWriter::create(&a.output)?;
     let recorder = a
@@ -205,6 +208,7 @@ pub fn run(a: Args) -> Result<()> {
     let mut first_info: Option<LogInfo> = None;
     let start = std::time::Instant::now();
     let mut offset = 0usize;
+    let mut skipped_chunks = 0usize;
     for log in &a.logs {
         let bar = crate::progress::bar("localize");
         if let Ok(l) = omniloc::Log::open(log) {
@@ -242,6 +246,7 @@ pub fn run(a: Args) -> Result<()> {
         if first_info.is_none() {
             first_info = summary.info;
         }
+        skipped_chunks += summary.skipped_chunks;
     }
     let seconds = start.elapsed().as_secs_f64();
     let Some(info) = first_info else {
@@ -297,7 +302,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     print!("{}", render(&reports(&all)));
     println!(
-        "localized {} images with {}{} in {:.2} s ({:.2} ms/image wall, {} threads) -> {}",
+        "localized {} images with {}{} in {:.2} s ({:.2} ms/image wall, {} threads){} -> {}",
         offset,
         a.method,
         track
@@ -306,6 +311,11 @@ pub fn run(a: Args) -> Result<()> {
         seconds,
         seconds * 1000.0 / offset.max(1) as f64,
         rayon::current_num_threads(),
+        if skipped_chunks > 0 {
+            format!("; skipped {skipped_chunks} damaged chunk(s)")
+        } else {
+            String::new()
+        },
         a.output.display()
     );
     Ok(())

@@ -256,6 +256,7 @@ pub fn run_grid(
                         mcap: Some(p.clone()),
                         ..Default::default()
                     },
+                    Default::default(),
                     &ProgressBar::hidden(),
                 )?;
                 cached.push(p);
@@ -345,6 +346,7 @@ pub fn run_grid(
                     limit: Some(grid.compass_frames),
                     allow_other_camera: true,
                     track: None,
+                    read: Default::default(),
                 };
                 let mut scores = Vec::new();
                 for (t, c) in grid.test.iter().zip(&conditions) {

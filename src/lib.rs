@@ -30,7 +30,7 @@ pub mod viz;
 pub mod zones;
 
 pub use cold::{Calibration, ColdTime, Pose2};
-pub use log::{Frame, Log, LogInfo};
+pub use log::{Frame, Log, LogInfo, ReadOptions};
 pub use map::{build_map, Map, MapParams};
 
 /// Every error omniloc's library returns, by stage.

@@ -27,7 +27,7 @@ use crate::compass;
 use crate::descriptor::{DescribeError, Describer, DescriptorConfig};
 use crate::fine::retrieval::retrieve;
 use crate::image::{decode_rgb, Panorama};
-use crate::log::{JsonTime, Log, LogError, LogInfo};
+use crate::log::{JsonTime, Log, LogError, LogInfo, ReadOptions};
 use crate::map::Map;
 use crate::odometry::{Motion, OdometryTrack};
 use crate::rough::argmax;
@@ -323,6 +323,8 @@ pub struct LocalizeParams {
     /// Also track the recording as a sequence (checked parameters): after the single-image
     /// estimates of a log, its tracked estimates.
     pub track: Option<TrackParams>,
+    /// How the log is read (`--skip-bad`).
+    pub read: ReadOptions,
 }
 
 /// What [`localize_log`] saw.
@@ -331,6 +333,8 @@ pub struct LocalizeSummary {
     pub frames: usize,
     pub info: Option<LogInfo>,
     pub warnings: Vec<String>,
+    /// Damaged chunks skipped under `--skip-bad` (each also a warning).
+    pub skipped_chunks: usize,
 }
 
 fn same_camera(a: &Calibration, b: &Calibration) -> bool {
@@ -370,13 +374,13 @@ pub fn localize_log(
     progress: &ProgressBar,
     sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
 ) -> Result<LocalizeSummary, LocalizeError> {
-    let log = Log::open(log_path)?;
+    let log = Log::open_with(log_path, params.read)?;
     let input = |why: String| LocalizeError::Input {
         log: log_path.into(),
         why,
     };
     let config: &DescriptorConfig = &map.document.config.descriptor;
-    let mut warnings: Vec<String> = log.unverified_warning().into_iter().collect();
+    let mut warnings: Vec<String> = Vec::new();
     let limit = params.limit.unwrap_or(usize::MAX);
     if params.method == Method::VisualCompass && map.edges.is_none() {
         return Err(LocalizeError::Map {
@@ -481,10 +485,12 @@ pub fn localize_log(
         if params.track.is_some() {
             track_log(map, map_path, &log, params, kept, sink, &mut warnings)?;
         }
+        warnings.splice(0..0, log.read_warnings());
         return Ok(LocalizeSummary {
             frames,
             info: log.info().ok().cloned(),
             warnings,
+            skipped_chunks: log.skipped_chunks().len(),
         });
     }
     if !log.has_topic(crate::log::IMAGE_TOPIC) {
@@ -536,7 +542,7 @@ pub fn localize_log(
                 let rgb = decode_rgb(&f.jpeg).map_err(bad)?;
                 let decode = t.elapsed().as_secs_f64() * 1e6;
                 let t = Instant::now();
-                let pano = describer.unwarper.unwarp(&rgb).map_err(bad)?;
+                let pano = describer.unwarp(&rgb).map_err(bad)?;
                 let unwarp = t.elapsed().as_secs_f64() * 1e6;
                 let t = Instant::now();
                 let raw = describer
@@ -588,10 +594,12 @@ pub fn localize_log(
     if params.track.is_some() {
         track_log(map, map_path, &log, params, kept, sink, &mut warnings)?;
     }
+    warnings.splice(0..0, log.read_warnings());
     Ok(LocalizeSummary {
         frames,
         info: Some(info),
         warnings,
+        skipped_chunks: log.skipped_chunks().len(),
     })
 }
 

@@ -11,11 +11,11 @@
 //!
 //! Log time is the image's timestamp. [`Log::open`] reads the summary only; [`Log::frames`] streams.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::fs::File;
 use std::io::{BufReader, BufWriter};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use foxglove::schemas::{CompressedImage, Pose, PoseInFrame, Quaternion, Vector3};
 use foxglove::{Decode, Encode};
@@ -202,7 +202,9 @@ impl LogWriter {
             .compression(Some(mcap::Compression::Zstd))
             .profile("")
             .library(concat!("omniloc ", env!("CARGO_PKG_VERSION")))
-            .chunk_size(Some(4 << 20))
+            // About mcap's default (768 KiB): a damaged chunk skipped under `--skip-bad` costs ~20 frames
+            // of a 640x480 tour, and chunks stay big enough for zstd and for the chunk index.
+            .chunk_size(Some(1 << 20))
             // JPEG payloads do not compress; level 1 keeps the zstd chunks (other readers expect
             // them) at a fraction of level 3's cost, and descriptor JSON still shrinks ~3x.
             .compression_level(1)
@@ -444,6 +446,49 @@ fn info_from_metadata(m: &BTreeMap<String, String>) -> Result<LogInfo, String> {
     serde_json::from_value(value).map_err(|e| format!("metadata {INFO_METADATA}: {e}"))
 }
 
+/// How a log is read.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReadOptions {
+    /// Read chunk by chunk through the summary's chunk index and pass over a chunk that fails
+    /// its CRC or does not decompress (warned and counted, see [`Log::skipped_chunks`]) instead
+    /// of refusing the log. The summary must be intact: it is what says where the chunks are.
+    pub skip_bad: bool,
+}
+
+/// A damaged chunk passed over under [`ReadOptions::skip_bad`]; nothing of it was read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SkippedChunk {
+    /// Position among the log's chunks, from 1.
+    pub number: usize,
+    /// Byte offset of the chunk record in the file.
+    pub offset: u64,
+    /// Log times of its first and last message (from the chunk index), in nanoseconds.
+    pub start_time: u64,
+    pub end_time: u64,
+    /// Messages in it, where its message indexes could be read.
+    pub messages: Option<usize>,
+    pub why: String,
+}
+
+impl SkippedChunk {
+    /// One warning line naming the file, the chunk and what was lost.
+    pub fn warning(&self, path: &Path) -> String {
+        let what = match self.messages {
+            Some(n) => format!("{n} messages"),
+            None => "its messages".to_string(),
+        };
+        format!(
+            "{}: chunk {} at byte {} (log time {:.3} to {:.3} s): {}; skipped with {what} (--skip-bad)",
+            path.display(),
+            self.number,
+            self.offset,
+            self.start_time as f64 * 1e-9,
+            self.end_time as f64 * 1e-9,
+            self.why
+        )
+    }
+}
+
 /// An omniloc log opened for reading. Opening reads the summary section only.
 pub struct Log {
     path: PathBuf,
@@ -452,10 +497,19 @@ pub struct Log {
     descriptor_config: Option<String>,
     message_count: u64,
     without_crcs: bool,
+    /// The mapped file and its summary: for reading chunk by chunk, and for finding the chunk
+    /// a streaming read failed in.
+    indexed: Indexed,
+    skip_bad: bool,
+    skipped: Arc<Mutex<BTreeMap<u64, SkippedChunk>>>,
 }
 
 impl Log {
     pub fn open(path: &Path) -> Result<Self, LogError> {
+        Self::open_with(path, ReadOptions::default())
+    }
+
+    pub fn open_with(path: &Path, options: ReadOptions) -> Result<Self, LogError> {
         let io = |source| LogError::Io {
             path: path.into(),
             source,
@@ -518,6 +572,12 @@ impl Log {
             .and_then(|at| map.get(at..at + 4))
             .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
         let without_crcs = footer_crc == Some(0) && summary.chunk_indexes.iter().any(|_| true);
+        // Chunk by chunk needs a chunk index to trust; without one the log is streamed, and
+        // damage is refused as usual.
+        let skip_bad = options.skip_bad && !summary.chunk_indexes.is_empty();
+        if skip_bad {
+            verify_summary_crc(&map).map_err(bad)?;
+        }
         Ok(Self {
             path: path.into(),
             info,
@@ -525,7 +585,30 @@ impl Log {
             descriptor_config,
             message_count,
             without_crcs,
+            indexed: Indexed {
+                map: Arc::new(map),
+                summary: Arc::new(summary),
+            },
+            skip_bad,
+            skipped: Arc::default(),
         })
+    }
+
+    /// The damaged chunks passed over so far by this log's readers (under
+    /// [`ReadOptions::skip_bad`]), each once however many passes read the log, in file order.
+    pub fn skipped_chunks(&self) -> Vec<SkippedChunk> {
+        self.skipped
+            .lock()
+            .map(|m| m.values().cloned().collect())
+            .unwrap_or_default()
+    }
+
+    /// The warnings to print after reading: no CRCs, and each skipped chunk.
+    pub fn read_warnings(&self) -> Vec<String> {
+        self.unverified_warning()
+            .into_iter()
+            .chain(self.skipped_chunks().iter().map(|c| c.warning(&self.path)))
+            .collect()
     }
 
     pub fn path(&self) -> &Path {
@@ -579,6 +662,20 @@ impl Log {
     }
 
     fn messages(&self) -> Result<RecordReader, LogError> {
+        if self.skip_bad {
+            return Ok(RecordReader {
+                path: self.path.clone(),
+                source: Source::Chunks(ChunkSource {
+                    order: self.indexed.chunk_order(),
+                    indexed: self.indexed.clone(),
+                    next: 0,
+                    ready: VecDeque::new(),
+                    skipped: self.skipped.clone(),
+                }),
+                record: 0,
+                gap: false,
+            });
+        }
         let file = File::open(&self.path).map_err(|source| LogError::Io {
             path: self.path.clone(),
             source,
@@ -594,11 +691,15 @@ impl Log {
             .with_record_length_limit(usize::try_from(size).unwrap_or(usize::MAX));
         Ok(RecordReader {
             path: self.path.clone(),
-            inner: mcap::io::MessageReader::new_with_options(
-                BufReader::with_capacity(1 << 20, file),
-                options,
+            source: Source::Stream(
+                mcap::io::MessageReader::new_with_options(
+                    BufReader::with_capacity(1 << 20, file),
+                    options,
+                ),
+                self.indexed.clone(),
             ),
             record: 0,
+            gap: false,
         })
     }
 
@@ -612,6 +713,7 @@ impl Log {
             reader: self.messages()?,
             pending: None,
             index: 0,
+            dropped: 0,
         })
     }
 
@@ -701,33 +803,200 @@ impl RawRecord {
     }
 }
 
+/// The footer's summary CRC covers the summary section and the footer up to the CRC itself;
+/// 0 means not computed. Checked before trusting the chunk index for `skip_bad`.
+fn verify_summary_crc(map: &[u8]) -> Result<(), String> {
+    // footer record: opcode 1, length 8, summary_start 8, summary_offset_start 8, crc 4; then magic 8
+    let Some(footer) = map.len().checked_sub(8 + 29).map(|at| &map[at..map.len() - 8]) else {
+        return Err("too short for an MCAP footer".into());
+    };
+    let u64_at = |b: &[u8]| u64::from_le_bytes(b.try_into().unwrap_or([0; 8]));
+    let summary_start = u64_at(&footer[9..17]);
+    let saved = u32::from_le_bytes(footer[25..29].try_into().unwrap_or([0; 4]));
+    let crc_end = map.len() - 8 - 4;
+    if saved == 0 || summary_start == 0 {
+        return Ok(());
+    }
+    let start = usize::try_from(summary_start)
+        .ok()
+        .filter(|&s| s <= crc_end)
+        .ok_or_else(|| format!("footer: summary start {summary_start} is past the end of the file"))?;
+    let computed = crc32fast::hash(&map[start..crc_end]);
+    if computed != saved {
+        return Err(format!(
+            "summary section at byte {start}: CRC mismatch (saved {saved:#010x}, computed {computed:#010x}); the chunk index is damaged, so --skip-bad cannot find the good chunks"
+        ));
+    }
+    Ok(())
+}
+
+/// The mapped file and its summary's chunk index.
+#[derive(Clone)]
+struct Indexed {
+    map: Arc<memmap2::Mmap>,
+    summary: Arc<mcap::read::Summary>,
+}
+
+type Message = (Arc<str>, u64, Vec<u8>);
+
+impl Indexed {
+    /// Chunk indexes in file order.
+    fn chunk_order(&self) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..self.summary.chunk_indexes.len()).collect();
+        order.sort_by_key(|&i| self.summary.chunk_indexes[i].chunk_start_offset);
+        order
+    }
+
+    /// A chunk's messages, verified whole (CRC, decompression, records) before any is returned.
+    fn read_chunk(&self, index: &mcap::records::ChunkIndex) -> Result<Vec<Message>, String> {
+        // stream_chunk indexes the file with these unchecked; a damaged index must not panic.
+        let in_file = index
+            .chunk_start_offset
+            .checked_add(index.chunk_length)
+            .is_some_and(|end| end <= self.map.len() as u64 && index.chunk_length >= 9);
+        if !in_file {
+            return Err("the chunk index points outside the file".into());
+        }
+        let mut topics: BTreeMap<u16, Arc<str>> = BTreeMap::new();
+        self.summary
+            .stream_chunk(&self.map, index)
+            .and_then(|messages| {
+                messages
+                    .map(|m| {
+                        m.map(|m| {
+                            let topic = topics
+                                .entry(m.channel.id)
+                                .or_insert_with(|| Arc::from(m.channel.topic.as_str()))
+                                .clone();
+                            (topic, m.log_time, m.data.into_owned())
+                        })
+                    })
+                    .collect()
+            })
+            .map_err(|e| e.to_string())
+    }
+
+    fn message_count(&self, index: &mcap::records::ChunkIndex) -> Option<usize> {
+        let in_file = index
+            .message_index_offsets
+            .values()
+            .all(|&o| o.checked_add(15).is_some_and(|end| end <= self.map.len() as u64));
+        if !in_file {
+            return None;
+        }
+        let indexes = self.summary.read_message_indexes(&self.map, index).ok()?;
+        Some(indexes.values().map(Vec::len).sum())
+    }
+
+    /// Where a streaming read failed: the first chunk that does not verify, as "chunk N at
+    /// byte B", if the damage is in a chunk the index knows.
+    fn locate_damage(&self) -> Option<String> {
+        self.chunk_order().into_iter().enumerate().find_map(|(n, i)| {
+            let index = &self.summary.chunk_indexes[i];
+            self.read_chunk(index)
+                .is_err()
+                .then(|| format!("chunk {} at byte {}", n + 1, index.chunk_start_offset))
+        })
+    }
+}
+
+enum Source {
+    Stream(mcap::io::MessageReader<BufReader<File>>, Indexed),
+    Chunks(ChunkSource),
+}
+
+/// Reads the chunks the summary indexes, in file order, passing over those that do not verify.
+struct ChunkSource {
+    indexed: Indexed,
+    order: Vec<usize>,
+    next: usize,
+    ready: VecDeque<Message>,
+    skipped: Arc<Mutex<BTreeMap<u64, SkippedChunk>>>,
+}
+
+impl ChunkSource {
+    /// Reads the next chunk into `ready`; `Err` for a chunk that was skipped.
+    fn read_next(&mut self) -> Option<Result<(), ()>> {
+        let at = *self.order.get(self.next)?;
+        self.next += 1;
+        let index = &self.indexed.summary.chunk_indexes[at];
+        match self.indexed.read_chunk(index) {
+            Ok(messages) => {
+                self.ready.extend(messages);
+                Some(Ok(()))
+            }
+            Err(why) => {
+                let messages = self.indexed.message_count(index);
+                if let Ok(mut skipped) = self.skipped.lock() {
+                    skipped.entry(index.chunk_start_offset).or_insert(SkippedChunk {
+                        number: self.next,
+                        offset: index.chunk_start_offset,
+                        start_time: index.message_start_time,
+                        end_time: index.message_end_time,
+                        messages,
+                        why,
+                    });
+                }
+                Some(Err(()))
+            }
+        }
+    }
+}
+
 struct RecordReader {
     path: PathBuf,
-    inner: mcap::io::MessageReader<BufReader<File>>,
+    source: Source,
     record: usize,
+    /// Set when a damaged chunk was passed over since the last call of `take_gap`.
+    gap: bool,
+}
+
+impl RecordReader {
+    fn take_gap(&mut self) -> bool {
+        std::mem::take(&mut self.gap)
+    }
 }
 
 impl Iterator for RecordReader {
     type Item = Result<RawRecord, LogError>;
     fn next(&mut self) -> Option<Self::Item> {
-        let m = self.inner.next()?;
-        self.record += 1;
-        Some(match m {
-            Ok(m) => Ok(RawRecord {
-                path: Arc::new(self.path.clone()),
-                record: self.record,
-                topic: Arc::from(m.channel.topic.as_str()),
-                log_time: m.log_time,
-                data: m.data.into_owned(),
-            }),
-            Err(e) => Err(LogError::Mcap {
-                path: self.path.clone(),
-                why: format!(
-                    "after record {}: {e} (truncated or corrupt log?)",
-                    self.record - 1
+        let (topic, log_time, data) = match &mut self.source {
+            Source::Stream(inner, indexed) => match inner.next()? {
+                Ok(m) => (
+                    Arc::from(m.channel.topic.as_str()),
+                    m.log_time,
+                    m.data.into_owned(),
                 ),
-            }),
-        })
+                Err(e) => {
+                    let place = indexed
+                        .locate_damage()
+                        .map_or(String::new(), |c| format!("{c}, "));
+                    return Some(Err(LogError::Mcap {
+                        path: self.path.clone(),
+                        why: format!(
+                            "{place}after record {}: {e} (truncated or corrupt log? --skip-bad reads the good chunks)",
+                            self.record
+                        ),
+                    }));
+                }
+            },
+            Source::Chunks(chunks) => loop {
+                if let Some(m) = chunks.ready.pop_front() {
+                    break m;
+                }
+                if chunks.read_next()?.is_err() {
+                    self.gap = true;
+                }
+            },
+        };
+        self.record += 1;
+        Some(Ok(RawRecord {
+            path: Arc::new(self.path.clone()),
+            record: self.record,
+            topic,
+            log_time,
+            data,
+        }))
     }
 }
 
@@ -738,6 +1007,8 @@ struct PartialFrame {
     label: Option<PlaceLabel>,
     pose: Option<Pose2>,
     jpeg: Option<Vec<u8>>,
+    /// Began right after a skipped chunk, which may have held its other messages.
+    after_gap: bool,
 }
 
 /// Iterator over a log's frames; see [`Log::frames`].
@@ -745,9 +1016,15 @@ pub struct Frames {
     reader: RecordReader,
     pending: Option<PartialFrame>,
     index: usize,
+    dropped: usize,
 }
 
 impl Frames {
+    /// Frames left incomplete by a skipped chunk (under [`ReadOptions::skip_bad`]) and dropped.
+    pub fn dropped(&self) -> usize {
+        self.dropped
+    }
+
     fn complete(&mut self) -> Option<Frame> {
         let p = self.pending.as_mut()?;
         if p.label.is_some() && p.pose.is_some() && p.jpeg.is_some() {
@@ -790,15 +1067,28 @@ impl Frames {
 impl Iterator for Frames {
     type Item = Result<Frame, LogError>;
     fn next(&mut self) -> Option<Self::Item> {
+        let mut after_gap = false;
         loop {
             let Some(r) = self.reader.next() else {
                 let p = self.pending.take()?;
+                if p.after_gap || self.reader.take_gap() {
+                    self.dropped += 1;
+                    return None;
+                }
                 return Some(Err(self.incomplete_error(&p)));
             };
             let m = match r {
                 Ok(m) => m,
                 Err(e) => return Some(Err(e)),
             };
+            if self.reader.take_gap() {
+                // A frame cut by a skipped chunk is dropped on both sides of it, never passed
+                // on without its image, pose or label.
+                if self.pending.take().is_some() {
+                    self.dropped += 1;
+                }
+                after_gap = true;
+            }
             let topic: &str = &m.topic;
             if topic != LABEL_TOPIC && topic != POSE_TOPIC && topic != IMAGE_TOPIC {
                 continue;
@@ -809,11 +1099,15 @@ impl Iterator for Frames {
                 .is_some_and(|p| p.log_time != m.log_time)
             {
                 let p = self.pending.take()?;
-                return Some(Err(self.incomplete_error(&p)));
+                if !p.after_gap {
+                    return Some(Err(self.incomplete_error(&p)));
+                }
+                self.dropped += 1;
             }
             let p = self.pending.get_or_insert_with(|| PartialFrame {
                 log_time: m.log_time,
                 record: m.record,
+                after_gap: std::mem::take(&mut after_gap),
                 ..Default::default()
             });
             match topic {

@@ -249,3 +249,129 @@ fn a_log_written_without_crcs_is_read_with_one_warning() {
     let o = run_omniloc(["describe", s(&clean_log), "--npy", s(&out)]);
     assert!(!String::from_utf8_lossy(&o.stderr).contains("without CRCs"));
 }
+
+type Frames = Vec<(String, omniloc::Pose2, Vec<u8>)>;
+
+/// Every frame of a log read with `--skip-bad`, and the chunks it skipped; or the error's text.
+fn read_skipping(path: &std::path::Path) -> Result<(Frames, Vec<omniloc::log::SkippedChunk>), String> {
+    let options = omniloc::ReadOptions { skip_bad: true };
+    let log = omniloc::Log::open_with(path, options).map_err(|e| e.to_string())?;
+    let frames = log
+        .frames()
+        .map_err(|e| e.to_string())?
+        .map(|f| {
+            f.map(|f| (f.image_name, f.pose, f.jpeg))
+                .map_err(|e| e.to_string())
+        })
+        .collect::<Result<Frames, _>>()?;
+    Ok((frames, log.skipped_chunks()))
+}
+
+/// The frames read are clean frames, in order, with one run of them missing at most per
+/// skipped chunk: nothing read from a damaged chunk, nothing altered.
+fn assert_clean_subset(read: &Frames, clean: &Frames, skipped: usize, what: &str) {
+    let mut runs = 0;
+    let mut at = 0;
+    for f in read {
+        let Some(found) = clean[at..].iter().position(|c| c.0 == f.0) else {
+            panic!("{what}: frame {} is not a clean frame in order", f.0);
+        };
+        assert!(clean[at + found] == *f, "{what}: frame {} differs from the clean log's", f.0);
+        runs += usize::from(found > 0);
+        at += found + 1;
+    }
+    runs += usize::from(at < clean.len());
+    assert!(runs <= skipped, "{what}: {runs} gaps for {skipped} skipped chunks");
+    assert_eq!(read.len() == clean.len(), skipped == 0, "{what}");
+}
+
+#[test]
+fn skip_bad_passes_over_damaged_chunks_and_reads_the_rest_unaltered() {
+    let dir = tempfile::tempdir().unwrap();
+    let params = small_sim(240, omniloc::sim::Condition::Cloudy, 8, 8);
+    let log = rendered_log(dir.path(), "tour", &params);
+    let bytes = fs::read(&log).unwrap();
+    let records = record_boundaries(&bytes);
+    let chunks: Vec<usize> = records.iter().filter(|r| r.1 == 0x06).map(|r| r.0).collect();
+    assert!(chunks.len() >= 3, "{} chunks", chunks.len());
+    let clean = read_all(&log).unwrap();
+    // A clean log reads the same either way, with nothing skipped.
+    assert!(read_skipping(&log).unwrap() == (clean.clone(), vec![]));
+
+    // One flip in the compressed data of the second chunk.
+    let chunk_len = |at: usize| u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+    let mut b = bytes.clone();
+    let at = chunks[1] + 9 + chunk_len(chunks[1]) / 2;
+    b[at] ^= 0x10;
+    let damaged = dir.path().join("damaged.mcap");
+    fs::write(&damaged, &b).unwrap();
+    assert!(read_all(&damaged).unwrap_err().contains("damaged.mcap"));
+    let (frames, skipped) = read_skipping(&damaged).unwrap();
+    assert_eq!(skipped.len(), 1, "{skipped:?}");
+    assert_eq!((skipped[0].number, skipped[0].offset), (2, chunks[1] as u64));
+    assert!(skipped[0].messages.is_some_and(|n| n > 0), "{skipped:?}");
+    assert_clean_subset(&frames, &clean, 1, "middle chunk");
+    let lost = clean.len() - frames.len();
+
+    // The command: refused without the flag, leaving nothing; with it, a warning naming the
+    // chunk and its offset, the count in the summary line, and only the good frames described.
+    let out = dir.path().join("out");
+    let o = run_omniloc(["describe", s(&damaged), "--npy", s(&out)]);
+    refused(&o, &["damaged.mcap"]);
+    assert!(!dir.path().join("out.npy").exists());
+    let o = run_omniloc(["describe", s(&damaged), "--npy", s(&out), "--skip-bad"]);
+    let stdout = ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains(&format!("damaged.mcap: chunk 2 at byte {}", chunks[1])),
+        "{err}"
+    );
+    assert!(
+        stdout.contains(&format!("skipped 1 damaged chunk(s), {lost} frame(s) lost")),
+        "{stdout}"
+    );
+    let csv = fs::read_to_string(dir.path().join("out.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + frames.len());
+
+    // Localize reads the same way: the estimates of the good frames, the chunk warned.
+    let map = dir.path().join("map.omap");
+    ok(&run_omniloc(["map", "build", s(&log), "-o", s(&map)]));
+    let estimates = dir.path().join("est.mcap");
+    let o = run_omniloc(["localize", s(&map), s(&damaged), "-o", s(&estimates)]);
+    refused(&o, &["damaged.mcap"]);
+    let o = run_omniloc(["localize", s(&map), s(&damaged), "-o", s(&estimates), "--skip-bad"]);
+    let stdout = ok(&o);
+    assert!(stdout.contains("skipped 1 damaged chunk(s)"), "{stdout}");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("chunk 2 at byte"));
+    let n = omniloc::Log::open(&estimates)
+        .unwrap()
+        .estimates::<omniloc::localize::Estimate>()
+        .unwrap()
+        .count();
+    assert_eq!(n, frames.len());
+
+    // The summary says where the chunks are: damage there is refused, flag or not.
+    let data_end = records.iter().position(|r| r.1 == 0x0F).unwrap();
+    let mut b = bytes.clone();
+    let at = records[data_end + 1].0 + 20;
+    b[at] ^= 0x01;
+    fs::write(&damaged, &b).unwrap();
+    let e = read_skipping(&damaged).unwrap_err();
+    assert!(e.contains("damaged.mcap") && e.contains("summary"), "{e}");
+
+    // Random flips anywhere in the data section: refused, or good frames only.
+    let mut rng = Rng::new(55);
+    let (from, to) = (chunks[0], records[data_end].0);
+    for case in 0..30 {
+        let mut b = bytes.clone();
+        let at = from + (rng.next_u64() as usize) % (to - from);
+        b[at] ^= 1 << (rng.next_u64() % 8);
+        fs::write(&damaged, &b).unwrap();
+        match read_skipping(&damaged) {
+            Ok((frames, skipped)) => {
+                assert_clean_subset(&frames, &clean, skipped.len(), &format!("flip {case} at {at}"))
+            }
+            Err(e) => assert!(e.contains("damaged.mcap"), "flip {case} at {at}: {e}"),
+        }
+    }
+}

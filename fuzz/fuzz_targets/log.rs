@@ -1,5 +1,6 @@
 #![no_main]
-// Opening an MCAP log and streaming everything in it: frames, odometry, descriptors, estimates.
+// Opening an MCAP log and streaming everything in it: frames, odometry, descriptors, estimates;
+// streamed, and chunk by chunk as under --skip-bad.
 use libfuzzer_sys::fuzz_target;
 
 #[path = "common.rs"]
@@ -7,7 +8,13 @@ mod common;
 
 fuzz_target!(|data: &[u8]| {
     let path = common::as_file("log", "mcap", data);
-    let Ok(log) = omniloc::Log::open(&path) else {
+    for skip_bad in [false, true] {
+        read(&path, omniloc::ReadOptions { skip_bad });
+    }
+});
+
+fn read(path: &std::path::Path, options: omniloc::ReadOptions) {
+    let Ok(log) = omniloc::Log::open_with(path, options) else {
         return;
     };
     let _ = log.info();
@@ -39,4 +46,5 @@ fuzz_target!(|data: &[u8]| {
             }
         }
     }
-});
+    let _ = log.skipped_chunks();
+}

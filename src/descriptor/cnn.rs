@@ -2,8 +2,11 @@
 //! run in pure Rust by tract; the output of the named layer (e.g. `fc7` of a Places network,
 //! 4096 values) is flattened and L2-normalised.
 //!
-//! The grey panorama is resized (bilinear) to the network's input, replicated to its channels and
-//! normalised per channel as `(v - mean) / std` with `v` in [0, 1]; all of it is in the params.
+//! The panorama (in colour for a three-channel network, which was trained on colour photographs;
+//! grey replicated otherwise) is cut into `tiles` strips stacked top to bottom (1: as is), resized
+//! (bilinear) to the network's input and normalised per channel as `(v - mean) / std` with `v` in
+//! [0, 1]; all of it is in the params. Photographs go through the same code
+//! ([`Panorama::from_rgb_image`], [`Cnn::layer_output`]), which is how a converted network is checked.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -27,6 +30,14 @@ pub struct CnnParams {
     /// Per-channel normalisation; ImageNet/Places defaults.
     pub mean: Vec<f32>,
     pub std: Vec<f32>,
+    /// The panorama is cut into this many strips of columns, stacked top to bottom, before the
+    /// resize: 2 turns a 128 x 512 panorama into a square 256 x 256 without squashing it.
+    #[serde(default = "one")]
+    pub tiles: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl CnnParams {
@@ -39,6 +50,7 @@ impl CnnParams {
             channels: 3,
             mean: vec![0.485, 0.456, 0.406],
             std: vec![0.229, 0.224, 0.225],
+            tiles: 1,
         }
     }
 
@@ -68,6 +80,12 @@ impl CnnParams {
                 self.channels,
                 self.mean.len(),
                 self.std.len()
+            )));
+        }
+        if !(1..=16).contains(&self.tiles) || panorama.columns % self.tiles != 0 {
+            return Err(DescriptorError::Params(format!(
+                "CNN tiles {} must be 1..16 and divide the panorama's {} columns",
+                self.tiles, panorama.columns
             )));
         }
         if self.std.iter().any(|s| !(*s > 0.0)) {
@@ -105,7 +123,7 @@ impl CnnParams {
             len: 0,
         };
         let probe = cnn
-            .run(&Panorama::new(panorama.rows, panorama.columns))
+            .layer_output(&Panorama::new(panorama.rows, panorama.columns))
             .map_err(|e| match e {
                 DescriptorError::Model { why, .. } => {
                     model_err(format!("refuses input shape {shape:?}: {why}"))
@@ -145,28 +163,44 @@ impl std::fmt::Debug for Cnn {
 }
 
 impl Cnn {
+    /// The network's input for a panorama (or a photograph): strips stacked, resized bilinearly
+    /// (columns wrap: the panorama is a full circle), normalised.
     fn input(&self, p: &Panorama) -> Tensor {
         let (w, h, ch) = (
             self.params.input_width,
             self.params.input_height,
             self.params.channels,
         );
+        let tiles = self.params.tiles.max(1);
+        let strip = p.columns as f32 / tiles as f32;
+        let band = h as f32 / tiles as f32;
+        let color = ch == 3 && p.color.is_some();
         let mut data = vec![0.0f32; ch * w * h];
         for y in 0..h {
-            let sy =
-                ((y as f32 + 0.5) * p.rows as f32 / h as f32 - 0.5).clamp(0.0, (p.rows - 1) as f32);
+            let t = (((y as f32 + 0.5) / band) as usize).min(tiles - 1);
+            let sy = (((y as f32 + 0.5) - t as f32 * band) * p.rows as f32 / band - 0.5)
+                .clamp(0.0, (p.rows - 1) as f32);
             let (y0, fy) = (sy.floor() as usize, sy.fract());
             let y1 = (y0 + 1).min(p.rows - 1);
             for x in 0..w {
-                let sx = (x as f32 + 0.5) * p.columns as f32 / w as f32 - 0.5;
+                let sx = (x as f32 + 0.5) * strip / w as f32 - 0.5 + t as f32 * strip;
                 let x0f = sx.floor();
                 let fx = sx - x0f;
                 let x0 = (x0f as isize).rem_euclid(p.columns as isize) as usize;
                 let x1 = (x0 + 1) % p.columns;
-                let top = p.at(y0, x0) * (1.0 - fx) + p.at(y0, x1) * fx;
-                let bottom = p.at(y1, x0) * (1.0 - fx) + p.at(y1, x1) * fx;
-                let v = top * (1.0 - fy) + bottom * fy;
+                // Channel c of the colour, or the grey (c = None) replicated to every channel.
+                let bilinear = |c: Option<usize>| {
+                    let at = |r: usize, col: usize| match c {
+                        Some(c) => p.channel_at(c, r, col),
+                        None => p.at(r, col),
+                    };
+                    let top = at(y0, x0) * (1.0 - fx) + at(y0, x1) * fx;
+                    let bottom = at(y1, x0) * (1.0 - fx) + at(y1, x1) * fx;
+                    top * (1.0 - fy) + bottom * fy
+                };
+                let grey = (!color).then(|| bilinear(None));
                 for c in 0..ch {
+                    let v = grey.unwrap_or_else(|| bilinear(Some(c)));
                     data[(c * h + y) * w + x] = (v - self.params.mean[c]) / self.params.std[c];
                 }
             }
@@ -176,11 +210,21 @@ impl Cnn {
             .unwrap_or_else(|_| Tensor::zero::<f32>(&[1, ch, h, w]).unwrap_or_default())
     }
 
-    fn run(&self, p: &Panorama) -> Result<Vec<f32>, DescriptorError> {
+    /// The named layer's raw output (not normalised) for a panorama or a photograph of any
+    /// size: it is resized to the network's input like every panorama.
+    pub fn layer_output(&self, p: &Panorama) -> Result<Vec<f32>, DescriptorError> {
         let model_err = |why: String| DescriptorError::Model {
             path: self.params.model.clone(),
             why,
         };
+        if p.rows == 0 || p.columns == 0 || p.data.len() != p.rows * p.columns {
+            return Err(DescriptorError::Params(format!(
+                "an image of {}x{} pixels with {} values",
+                p.columns,
+                p.rows,
+                p.data.len()
+            )));
+        }
         let out = self
             .plan
             .run(tvec!(self.input(p).into()))
@@ -200,7 +244,7 @@ impl Descriptor for Cnn {
 
     fn describe(&self, p: &Panorama) -> Result<Vec<f32>, DescriptorError> {
         check_size(self.panorama, p)?;
-        let mut v = self.run(p)?;
+        let mut v = self.layer_output(p)?;
         l2_normalise(&mut v);
         Ok(v)
     }

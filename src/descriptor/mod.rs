@@ -78,6 +78,12 @@ impl DescriptorConfig {
         }
     }
 
+    /// Whether the descriptor reads the panorama's colour (a CNN with three channels: trained on
+    /// colour photographs); the others read grey.
+    pub fn reads_color(&self) -> bool {
+        matches!(&self.descriptor, DescriptorKind::Cnn(p) if p.channels == 3)
+    }
+
     /// Validates the parameters and builds the descriptor (a CNN loads its model here).
     pub fn build(&self) -> Result<Box<dyn Descriptor>, DescriptorError> {
         if self.normalisation != "l2" {

@@ -11,7 +11,9 @@ use rayon::prelude::*;
 use super::{Descriptor, DescriptorConfig, DescriptorError};
 use crate::fsio::{write_atomic, AtomicOutput, OutputError};
 use crate::image::{decode_rgb, Panorama, Unwarper};
-use crate::log::{DescriptorRecord, Frame, Log, LogError, LogInfo, LogWriter, DESCRIPTOR_METADATA};
+use crate::log::{
+    DescriptorRecord, Frame, Log, LogError, LogInfo, LogWriter, ReadOptions, DESCRIPTOR_METADATA,
+};
 use crate::viz::{Recorder, VizError};
 
 #[derive(Debug, thiserror::Error)]
@@ -64,10 +66,19 @@ impl Describer {
         })
     }
 
+    /// Unwarps a decoded image, keeping its colour when the descriptor reads colour.
+    pub fn unwarp(&self, rgb: &image::RgbImage) -> Result<Panorama, String> {
+        if self.config.reads_color() {
+            self.unwarper.unwarp_with_color(rgb)
+        } else {
+            self.unwarper.unwarp(rgb)
+        }
+    }
+
     /// One image: decode, unwarp, describe.
     pub fn describe_jpeg(&self, jpeg: &[u8]) -> Result<(Panorama, Vec<f32>), String> {
         let rgb = decode_rgb(jpeg)?;
-        let pano = self.unwarper.unwarp(&rgb)?;
+        let pano = self.unwarp(&rgb)?;
         let values = self.descriptor.describe(&pano).map_err(|e| e.to_string())?;
         Ok((pano, values))
     }
@@ -131,8 +142,11 @@ pub struct DescribeReport {
     pub frames: usize,
     pub length: usize,
     pub seconds: f64,
-    /// Set for a log written without CRCs ([`Log::unverified_warning`]).
-    pub warning: Option<String>,
+    /// For a log written without CRCs, and for each damaged chunk skipped ([`Log::read_warnings`]).
+    pub warnings: Vec<String>,
+    /// Damaged chunks skipped under `--skip-bad`, and the frames of the log's count lost with them.
+    pub skipped_chunks: usize,
+    pub lost_frames: usize,
 }
 
 /// Where `describe_log` writes.
@@ -149,10 +163,11 @@ pub fn describe_log(
     log_path: &Path,
     config: &DescriptorConfig,
     outputs: &DescribeOutputs,
+    read: ReadOptions,
     progress: &ProgressBar,
 ) -> Result<DescribeReport, DescribeError> {
     let start = Instant::now();
-    let log = Log::open(log_path)?;
+    let log = Log::open_with(log_path, read)?;
     let info = log.info()?.clone();
     let describer = Describer::new(config, &info, log_path)?;
     progress.set_length(info.frames as u64);
@@ -233,7 +248,9 @@ pub fn describe_log(
         frames: count,
         length,
         seconds: start.elapsed().as_secs_f64(),
-        warning: log.unverified_warning(),
+        warnings: log.read_warnings(),
+        skipped_chunks: log.skipped_chunks().len(),
+        lost_frames: info.frames.saturating_sub(count),
     })
 }
 

@@ -124,8 +124,19 @@ pub fn augment(p: &Panorama, params: &AugmentParams, seed: u64, image: u64, copy
         chosen.retain(|e| *e != drop);
     }
     let mut out = p.clone();
+    let mut planes = p.color_planes();
     for e in chosen {
+        // The colour planes take the very draws the grey one takes: one occluder, one noise
+        // field, one gamma for all three.
+        if let Some(planes) = planes.as_mut() {
+            for plane in planes.iter_mut() {
+                apply(plane, e, &mut rng.clone());
+            }
+        }
         apply(&mut out, e, &mut rng);
+    }
+    if let Some(planes) = &planes {
+        out.set_color_planes(planes);
     }
     out
 }

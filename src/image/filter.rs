@@ -20,16 +20,13 @@ pub fn local_contrast(p: &Panorama, radius: usize) -> Panorama {
             (v - m) / (var.sqrt() + 0.02)
         })
         .collect();
-    Panorama {
-        rows,
-        columns: cols,
-        data,
-    }
+    Panorama::grey(rows, cols, data)
 }
 
 /// Box smoothing of `(2 radius + 1)^2` pixels (columns wrap, rows clamp).
 pub fn box_mean(p: &Panorama, radius: usize) -> Panorama {
     Panorama {
+        color: None,
         rows: p.rows,
         columns: p.columns,
         data: box_blur(&p.data, p.rows, p.columns, radius),

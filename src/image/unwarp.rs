@@ -32,7 +32,11 @@ impl Default for PanoramaSize {
 pub struct Panorama {
     pub rows: usize,
     pub columns: usize,
+    /// Grey (luma) in [0, 1], row-major: what HOG, gist and the compass read.
     pub data: Vec<f32>,
+    /// Colour, planar R, G, B in [0, 1] (3 x rows x columns), kept only for descriptors trained
+    /// on colour photographs (a CNN); `None` elsewhere.
+    pub color: Option<Vec<f32>>,
 }
 
 impl Panorama {
@@ -41,13 +45,59 @@ impl Panorama {
             rows,
             columns,
             data: vec![0.0; rows * columns],
+            color: None,
+        }
+    }
+    /// A grey panorama from its pixels.
+    pub fn grey(rows: usize, columns: usize, data: Vec<f32>) -> Self {
+        Self {
+            rows,
+            columns,
+            data,
+            color: None,
+        }
+    }
+    /// A photograph as is, grey and colour (for checking a network on the images it was trained on).
+    pub fn from_rgb_image(image: &RgbImage) -> Self {
+        let (columns, rows) = (image.width() as usize, image.height() as usize);
+        let mut color = vec![0.0f32; 3 * rows * columns];
+        let plane = rows * columns;
+        for (i, p) in image.pixels().enumerate() {
+            for c in 0..3 {
+                color[c * plane + i] = f32::from(p[c]) / 255.0;
+            }
+        }
+        Self {
+            rows,
+            columns,
+            data: image.pixels().map(luma).collect(),
+            color: Some(color),
         }
     }
     #[inline]
     pub fn at(&self, row: usize, column: usize) -> f32 {
         self.data[row * self.columns + column]
     }
-    /// The same view with the robot turned by `columns` columns (positive: content moves right).
+    /// Channel `c` (0..3) of the colour at a pixel, or the grey value when no colour is kept.
+    #[inline]
+    pub fn channel_at(&self, c: usize, row: usize, column: usize) -> f32 {
+        let i = row * self.columns + column;
+        match &self.color {
+            Some(color) => color[c * self.rows * self.columns + i],
+            None => self.data[i],
+        }
+    }
+    /// The colour planes as grey panoramas (for applying one pixel operation to each).
+    pub fn color_planes(&self) -> Option<[Panorama; 3]> {
+        let color = self.color.as_ref()?;
+        let n = self.rows * self.columns;
+        let plane = |c: usize| Panorama::grey(self.rows, self.columns, color[c * n..(c + 1) * n].to_vec());
+        Some([plane(0), plane(1), plane(2)])
+    }
+    /// Puts colour planes (from [`Panorama::color_planes`]) back.
+    pub fn set_color_planes(&mut self, planes: &[Panorama; 3]) {
+        self.color = Some(planes.iter().flat_map(|p| p.data.iter().copied()).collect());
+    }
     pub fn shifted(&self, columns: isize) -> Self {
         let w = self.columns as isize;
         let mut out = Self::new(self.rows, self.columns);
@@ -56,6 +106,9 @@ impl Panorama {
                 let src = (c as isize - columns).rem_euclid(w) as usize;
                 out.data[r * self.columns + c] = self.at(r, src);
             }
+        }
+        if let Some(planes) = self.color_planes() {
+            out.set_color_planes(&planes.map(|p| p.shifted(columns)));
         }
         out
     }
@@ -153,8 +206,18 @@ impl Unwarper {
         self.size
     }
 
-    /// Unwarps a decoded colour image (grey = Rec. 601 luma), checking its size against the calibration.
+    /// Unwarps a decoded colour image to grey (Rec. 601 luma), checking its size against the
+    /// calibration.
     pub fn unwarp(&self, image: &RgbImage) -> Result<Panorama, String> {
+        self.unwarp_keeping(image, false)
+    }
+
+    /// Unwarps to grey and keeps the colour planes too (for a CNN trained on colour).
+    pub fn unwarp_with_color(&self, image: &RgbImage) -> Result<Panorama, String> {
+        self.unwarp_keeping(image, true)
+    }
+
+    fn unwarp_keeping(&self, image: &RgbImage, keep_color: bool) -> Result<Panorama, String> {
         if image.width() != self.width || image.height() != self.height {
             return Err(format!(
                 "image is {}x{}, the calibration is for {}x{}",
@@ -164,29 +227,39 @@ impl Unwarper {
                 self.height
             ));
         }
-        let grey: Vec<f32> = image
-            .pixels()
-            .map(|p| {
-                (0.299 * f32::from(p[0]) + 0.587 * f32::from(p[1]) + 0.114 * f32::from(p[2]))
-                    / 255.0
-            })
-            .collect();
-        let data = self
-            .taps
-            .iter()
-            .map(|(i, w)| {
-                w[0] * grey[i[0] as usize]
-                    + w[1] * grey[i[1] as usize]
-                    + w[2] * grey[i[2] as usize]
-                    + w[3] * grey[i[3] as usize]
-            })
-            .collect();
+        let sample = |values: &[f32]| -> Vec<f32> {
+            self.taps
+                .iter()
+                .map(|(i, w)| {
+                    w[0] * values[i[0] as usize]
+                        + w[1] * values[i[1] as usize]
+                        + w[2] * values[i[2] as usize]
+                        + w[3] * values[i[3] as usize]
+                })
+                .collect()
+        };
+        let grey: Vec<f32> = image.pixels().map(luma).collect();
+        let color = keep_color.then(|| {
+            (0..3)
+                .flat_map(|c| {
+                    let plane: Vec<f32> =
+                        image.pixels().map(|p| f32::from(p[c]) / 255.0).collect();
+                    sample(&plane)
+                })
+                .collect()
+        });
         Ok(Panorama {
             rows: self.size.rows,
             columns: self.size.columns,
-            data,
+            data: sample(&grey),
+            color,
         })
     }
+}
+
+/// Rec. 601 luma in [0, 1].
+fn luma(p: &image::Rgb<u8>) -> f32 {
+    (0.299 * f32::from(p[0]) + 0.587 * f32::from(p[1]) + 0.114 * f32::from(p[2])) / 255.0
 }
 
 #[cfg(test)]
