@@ -31,6 +31,16 @@ pub struct Args {
     /// Skip the speed table.
     #[arg(long)]
     quality_only: bool,
+    /// CNN: the layers to compare, comma-separated [default: with the trained EfficientNet-Lite0,
+    /// block7_pool,block10_pool,block15_pool,pool; with --layer, that one].
+    #[arg(long, value_delimiter = ',')]
+    cnn_layers: Vec<String>,
+    /// CNN: the input layouts to compare, WIDTHxHEIGHT[:TILES] each, e.g.
+    /// 224x224,224x224:2,512x128 for the panorama squashed to the square input, cut into 2 strips
+    /// stacked to a square, and at its own size and aspect (the network is convolutional up to
+    /// the pool) [default: the model's].
+    #[arg(long, value_delimiter = ',', value_name = "WxH[:TILES]")]
+    cnn_inputs: Vec<String>,
     /// Also rank a grid of HOG and gist parameters by quality (how the defaults were chosen).
     #[arg(long)]
     sweep: bool,
@@ -215,27 +225,13 @@ pub fn run(mut a: Args) -> Result<()> {
             DescriptorConfig::new(a.params.panorama(), DescriptorKind::Hog(a.params.hog()));
         return maps(&a.train, &a.test, &config, a.thin, &a.augment);
     }
-    // Without a user model, time and rank the tiny built-in network: the same tract path, small weights.
-    let temp = tempfile::tempdir()?;
-    let (model, layer) = match (&a.params.model, &a.params.layer) {
-        (Some(m), Some(l)) => (m.clone(), l.clone()),
-        _ => {
-            let path = temp.path().join("tiny.onnx");
-            std::fs::write(&path, tiny_network(224, 224))?;
-            (path, "fc7".to_string())
-        }
-    };
-    let cnn = DescriptorKind::Cnn(CnnParams {
-        model: model.display().to_string(),
-        layer,
-        ..CnnParams::new("", "")
-    });
     let panorama = a.params.panorama();
-    let defaults = vec![
+    let temp = tempfile::tempdir()?;
+    let mut defaults = vec![
         DescriptorConfig::new(panorama, DescriptorKind::Hog(a.params.hog())),
         DescriptorConfig::new(panorama, DescriptorKind::Gist(a.params.gist())),
-        DescriptorConfig::new(panorama, cnn),
     ];
+    defaults.extend(cnn_configs(&a, panorama, temp.path())?);
     if !a.quality_only {
         speed(&a.train, a.images, &defaults)?;
     }
@@ -284,6 +280,69 @@ pub fn run(mut a: Args) -> Result<()> {
     Ok(())
 }
 
+/// The CNN rows: the trained network (a `--model`, else models/efficientnet-lite0.onnx) at each
+/// layer asked for, and in each input layout with `--cnn-layouts`; without a trained network, the
+/// tiny untrained one, said as such (its rows time the tract path and mean nothing else).
+fn cnn_configs(a: &Args, panorama: omniloc::image::PanoramaSize, temp: &Path) -> Result<Vec<DescriptorConfig>> {
+    let trained = a.params.model.is_some() || Path::new(omniloc::descriptor::cnn::DEFAULT_MODEL).is_file();
+    if !trained {
+        println!(
+            "no trained CNN: no --model and nothing at {} (the README's two commands write it); the CNN row is the tiny untrained network, for timing the tract path only",
+            omniloc::descriptor::cnn::DEFAULT_MODEL
+        );
+        let path = temp.join("tiny.onnx");
+        std::fs::write(&path, tiny_network(224, 224))?;
+        let p = CnnParams {
+            model: path.display().to_string(),
+            layer: "fc7".into(),
+            ..CnnParams::new("", "")
+        };
+        return Ok(vec![DescriptorConfig::new(panorama, DescriptorKind::Cnn(p))]);
+    }
+    let base = a.params.cnn()?;
+    let layers: Vec<String> = match (&a.params.layer, a.cnn_layers.is_empty()) {
+        (_, false) => a.cnn_layers.clone(),
+        (Some(l), true) => vec![l.clone()],
+        (None, true) => ["block7_pool", "block10_pool", "block15_pool", "pool"]
+            .map(String::from)
+            .to_vec(),
+    };
+    let layouts: Vec<(usize, usize, usize)> = if a.cnn_inputs.is_empty() {
+        vec![(base.input_width, base.input_height, base.tiles)]
+    } else {
+        a.cnn_inputs
+            .iter()
+            .map(|spec| {
+                let (size, tiles) = spec.split_once(':').unwrap_or((spec, "1"));
+                let (w, h) = omniloc::descriptor::cnn::parse_size(size)
+                    .with_context(|| format!("--cnn-inputs {spec:?}: expected WIDTHxHEIGHT[:TILES]"))?;
+                let tiles = tiles
+                    .parse()
+                    .with_context(|| format!("--cnn-inputs {spec:?}: TILES is a count"))?;
+                Ok((w, h, tiles))
+            })
+            .collect::<Result<_>>()?
+    };
+    Ok(layers
+        .iter()
+        .flat_map(|layer| {
+            let base = &base;
+            layouts.iter().map(move |&(w, h, tiles)| {
+                DescriptorConfig::new(
+                    panorama,
+                    DescriptorKind::Cnn(CnnParams {
+                        layer: layer.clone(),
+                        input_width: w,
+                        input_height: h,
+                        tiles,
+                        ..base.clone()
+                    }),
+                )
+            })
+        })
+        .collect())
+}
+
 fn params_text(c: &DescriptorConfig) -> String {
     match &c.descriptor {
         DescriptorKind::Hog(p) => format!(
@@ -299,12 +358,19 @@ fn params_text(c: &DescriptorConfig) -> String {
             p.orientations, p.scales, p.blocks, p.prefilter_radius
         ),
         DescriptorKind::Cnn(p) => format!(
-            "{} @ {}",
+            "{} @ {} {}x{}{}",
             Path::new(&p.model)
-                .file_name()
+                .file_stem()
                 .and_then(|n| n.to_str())
                 .unwrap_or(""),
-            p.layer
+            p.layer,
+            p.input_width,
+            p.input_height,
+            if p.tiles > 1 {
+                format!(" tiles {}", p.tiles)
+            } else {
+                String::new()
+            } + if p.standardise { " stretched" } else { "" }
         ),
     }
 }
@@ -342,6 +408,12 @@ fn speed(train: &Path, images: usize, configs: &[DescriptorConfig]) -> Result<()
     let panoramas: Vec<_> = decoded
         .iter()
         .map(|d| unwarper.unwarp(d))
+        .collect::<Result<_, _>>()
+        .map_err(anyhow::Error::msg)?;
+    // A CNN trained on colour reads the colour panorama (the unwarp keeps it for it).
+    let colour_panoramas: Vec<_> = decoded
+        .iter()
+        .map(|d| unwarper.unwarp_with_color(d))
         .collect::<Result<_, _>>()
         .map_err(anyhow::Error::msg)?;
     let threads = rayon::current_num_threads();
@@ -407,14 +479,26 @@ fn speed(train: &Path, images: usize, configs: &[DescriptorConfig]) -> Result<()
         let _ = unwarper.unwarp(d);
     });
     row("unwarp".into(), u1, ua);
+    let u1 = time_per_image(&decoded, false, |d| {
+        let _ = unwarper.unwarp_with_color(d);
+    });
+    let ua = time_per_image(&decoded, true, |d| {
+        let _ = unwarper.unwarp_with_color(d);
+    });
+    row("unwarp keeping colour".into(), u1, ua);
     for c in configs {
+        let panoramas = if c.reads_color() {
+            &colour_panoramas
+        } else {
+            &panoramas
+        };
         let d = c
             .build()
             .with_context(|| format!("building {}", c.name()))?;
-        let one = time_per_image(&panoramas, false, |p| {
+        let one = time_per_image(panoramas, false, |p| {
             let _ = d.describe(p);
         });
-        let all = time_per_image(&panoramas, true, |p| {
+        let all = time_per_image(panoramas, true, |p| {
             let _ = d.describe(p);
         });
         row(

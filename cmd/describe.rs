@@ -56,25 +56,36 @@ pub struct DescriptorArgs {
     /// gist filter centre frequency, cycles per pixel.
     #[arg(long, default_value_t = GistParams::default().frequency)]
     pub gist_frequency: f32,
-    /// CNN: ONNX model file (e.g. a Places network exported from PyTorch; see README).
+    /// CNN: ONNX model file (default: models/efficientnet-lite0.onnx, which the README's two
+    /// commands write; or e.g. a Places network exported from PyTorch). The input settings below
+    /// default to what the model's metadata says it was trained with, else ImageNet's.
     #[arg(long)]
     pub model: Option<PathBuf>,
-    /// CNN: the layer (node or tensor name) to read, e.g. fc7.
+    /// CNN: the layer (node or tensor name) to read, e.g. pool (EfficientNet-Lite0's 1280-d
+    /// global pool, its metadata's default) or fc7 of a Places network.
     #[arg(long)]
     pub layer: Option<String>,
-    /// CNN: network input size WIDTHxHEIGHT.
-    #[arg(long, default_value = "224x224")]
-    pub input_size: String,
-    /// CNN: per-channel mean, comma-separated (values in [0,1] scale).
-    #[arg(long, default_value = "0.485,0.456,0.406")]
-    pub mean: String,
-    /// CNN: per-channel standard deviation, comma-separated.
-    #[arg(long, default_value = "0.229,0.224,0.225")]
-    pub std: String,
+    /// CNN: network input size WIDTHxHEIGHT [default: the model's, else 224x224].
+    #[arg(long)]
+    pub input_size: Option<String>,
+    /// CNN: per-channel mean, comma-separated, values in [0,1] [default: the model's, else
+    /// ImageNet's 0.485,0.456,0.406]. Three values feed the panorama in colour.
+    #[arg(long)]
+    pub mean: Option<String>,
+    /// CNN: per-channel standard deviation, comma-separated [default: the model's, else
+    /// 0.229,0.224,0.225].
+    #[arg(long)]
+    pub std: Option<String>,
     /// CNN: cut the panorama into N strips of columns stacked top to bottom before resizing to
-    /// the input (2: a 128x512 panorama becomes 256x256, squashed neither way).
-    #[arg(long, default_value_t = 1)]
-    pub tiles: usize,
+    /// the input (2: a 128x512 panorama becomes 256x256, squashed neither way) [default: the
+    /// model's, else 1].
+    #[arg(long)]
+    pub tiles: Option<usize>,
+    /// CNN: stretch each image to mean 0.5, standard deviation 0.25 before the network (one gain
+    /// and offset for all channels: the exposure of the photographs it was trained on, under any
+    /// light) [default: the model's, else false].
+    #[arg(long)]
+    pub standardise: Option<bool>,
 }
 
 fn floats(s: &str, what: &str) -> Result<Vec<f32>> {
@@ -115,34 +126,53 @@ impl DescriptorArgs {
         }
     }
 
+    /// The CNN's parameters: the model's own defaults (its metadata), then the flags given.
+    pub fn cnn(&self) -> Result<CnnParams> {
+        let model = self
+            .model
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(omniloc::descriptor::cnn::DEFAULT_MODEL));
+        if self.model.is_none() && !model.is_file() {
+            bail!(
+                "--descriptor cnn: no --model given and no trained network at {} (the README's two commands write it)",
+                model.display()
+            );
+        }
+        let mut p = CnnParams::for_model(&model)?;
+        if let Some(layer) = &self.layer {
+            p.layer = layer.clone();
+        }
+        if p.layer.is_empty() {
+            bail!(
+                "{}: the model names no default layer: give --layer NAME",
+                model.display()
+            );
+        }
+        if let Some(size) = &self.input_size {
+            (p.input_width, p.input_height) = omniloc::descriptor::cnn::parse_size(size)
+                .ok_or_else(|| anyhow::anyhow!("--input-size {size:?}: expected WIDTHxHEIGHT"))?;
+        }
+        if let Some(mean) = &self.mean {
+            p.mean = floats(mean, "mean")?;
+        }
+        if let Some(std) = &self.std {
+            p.std = floats(std, "std")?;
+        }
+        if let Some(tiles) = self.tiles {
+            p.tiles = tiles;
+        }
+        if let Some(standardise) = self.standardise {
+            p.standardise = standardise;
+        }
+        p.channels = p.mean.len();
+        Ok(p)
+    }
+
     pub fn config(&self, which: Which) -> Result<DescriptorConfig> {
         let kind = match which {
             Which::Hog => DescriptorKind::Hog(self.hog()),
             Which::Gist => DescriptorKind::Gist(self.gist()),
-            Which::Cnn => {
-                let (Some(model), Some(layer)) = (&self.model, &self.layer) else {
-                    bail!("--descriptor cnn needs --model FILE.onnx and --layer NAME");
-                };
-                let (w, h) = self
-                    .input_size
-                    .split_once('x')
-                    .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
-                    .ok_or_else(|| {
-                        anyhow::anyhow!("--input-size {:?}: expected WIDTHxHEIGHT", self.input_size)
-                    })?;
-                let mean = floats(&self.mean, "mean")?;
-                let std = floats(&self.std, "std")?;
-                DescriptorKind::Cnn(CnnParams {
-                    model: model.display().to_string(),
-                    layer: layer.clone(),
-                    input_width: w,
-                    input_height: h,
-                    channels: mean.len(),
-                    mean,
-                    std,
-                    tiles: self.tiles,
-                })
-            }
+            Which::Cnn => DescriptorKind::Cnn(self.cnn()?),
         };
         Ok(DescriptorConfig::new(self.panorama(), kind))
     }

@@ -1,4 +1,4 @@
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
 use omniloc::descriptor::DescriptorConfig;
@@ -17,8 +17,9 @@ pub struct Args {
     /// Test logs, e.g. other tours under cloudy, night and sunny light; one column each.
     #[arg(long, required = true, num_args = 1..)]
     test: Vec<PathBuf>,
-    /// Descriptors to compare (hog, gist, cnn; cnn needs --model and --layer).
-    #[arg(long, value_delimiter = ',', default_value = "hog,gist")]
+    /// Descriptors to compare (hog, gist, cnn) [default: hog,gist, and cnn when the trained
+    /// network is at models/efficientnet-lite0.onnx; cnn reads --model and --layer if given].
+    #[arg(long, value_delimiter = ',')]
     descriptors: Vec<Which>,
     /// Rough classifiers to compare.
     #[arg(
@@ -55,8 +56,22 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<()> {
     let zones = parse_zonings(&a.zones).map_err(anyhow::Error::msg)?;
-    let descriptors: Vec<DescriptorConfig> = a
-        .descriptors
+    let which = if a.descriptors.is_empty() {
+        let trained = Path::new(omniloc::descriptor::cnn::DEFAULT_MODEL).is_file();
+        if trained {
+            println!("with the trained CNN at {}", omniloc::descriptor::cnn::DEFAULT_MODEL);
+            vec![Which::Hog, Which::Gist, Which::Cnn]
+        } else {
+            println!(
+                "no trained CNN at {} (the README's two commands write it): comparing hog and gist only",
+                omniloc::descriptor::cnn::DEFAULT_MODEL
+            );
+            vec![Which::Hog, Which::Gist]
+        }
+    } else {
+        a.descriptors.clone()
+    };
+    let descriptors: Vec<DescriptorConfig> = which
         .iter()
         .map(|w| a.params.config(*w))
         .collect::<Result<_>>()?;

@@ -34,6 +34,11 @@ pub struct CnnParams {
     /// resize: 2 turns a 128 x 512 panorama into a square 256 x 256 without squashing it.
     #[serde(default = "one")]
     pub tiles: usize,
+    /// Stretch each image to mean 0.5 and standard deviation 0.25 (one gain and offset for all
+    /// channels) before the normalisation: the exposure the network saw in its photographs,
+    /// whatever the light (the role local contrast normalisation plays for HOG and gist).
+    #[serde(default)]
+    pub standardise: bool,
 }
 
 fn one() -> usize {
@@ -51,7 +56,58 @@ impl CnnParams {
             mean: vec![0.485, 0.456, 0.406],
             std: vec![0.229, 0.224, 0.225],
             tiles: 1,
+            standardise: false,
         }
+    }
+
+    /// Parameters for the model at `path`: the input it was trained with and the layer to read
+    /// where the model says so in its metadata (`omniloc.input_size` WxH, `omniloc.mean`,
+    /// `omniloc.std`, `omniloc.tiles`, `omniloc.layer`, as scripts/efficientnet_lite0_onnx.py
+    /// writes them), else ImageNet's 224x224 and mean/std and no layer (the caller names one).
+    pub fn for_model(path: &Path) -> Result<Self, DescriptorError> {
+        let model_err = |why: String| DescriptorError::Model {
+            path: path.display().to_string(),
+            why,
+        };
+        if !path.is_file() {
+            return Err(model_err("no such file".into()));
+        }
+        let proto = tract_onnx::onnx()
+            .proto_model_for_path(path)
+            .map_err(|e| model_err(format!("not a readable ONNX model: {}", root_cause(&e))))?;
+        let mut p = Self::new(path.display().to_string(), "");
+        for entry in &proto.metadata_props {
+            let bad = |what: &str| {
+                model_err(format!(
+                    "metadata {}={:?}: {what}",
+                    entry.key, entry.value
+                ))
+            };
+            let floats = || -> Result<Vec<f32>, DescriptorError> {
+                entry
+                    .value
+                    .split(',')
+                    .map(|v| v.trim().parse::<f32>().map_err(|_| bad("not numbers")))
+                    .collect()
+            };
+            match entry.key.as_str() {
+                "omniloc.mean" => p.mean = floats()?,
+                "omniloc.std" => p.std = floats()?,
+                "omniloc.tiles" => p.tiles = entry.value.parse().map_err(|_| bad("not a count"))?,
+                "omniloc.standardise" => {
+                    p.standardise = entry.value.parse().map_err(|_| bad("not true or false"))?
+                }
+                "omniloc.layer" => p.layer = entry.value.clone(),
+                "omniloc.input_size" => {
+                    let (w, h) = parse_size(&entry.value).ok_or_else(|| bad("not WxH"))?;
+                    p.input_width = w;
+                    p.input_height = h;
+                }
+                _ => {}
+            }
+        }
+        p.channels = p.mean.len();
+        Ok(p)
     }
 
     /// Loads the model, cuts it at `layer` and checks one run on the input shape.
@@ -141,6 +197,16 @@ impl CnnParams {
     }
 }
 
+/// `WIDTHxHEIGHT`, e.g. `224x224`.
+pub fn parse_size(s: &str) -> Option<(usize, usize)> {
+    let (w, h) = s.split_once('x')?;
+    Some((w.trim().parse().ok()?, h.trim().parse().ok()?))
+}
+
+/// Where `bench` and `eval` look for the trained network when no `--model` is given (the
+/// README's two commands write it there).
+pub const DEFAULT_MODEL: &str = "models/efficientnet-lite0.onnx";
+
 /// tract's errors chain context; the first line says what went wrong.
 fn root_cause(e: &TractError) -> String {
     format!("{e:#}").lines().next().unwrap_or("").to_string()
@@ -200,9 +266,24 @@ impl Cnn {
                 };
                 let grey = (!color).then(|| bilinear(None));
                 for c in 0..ch {
-                    let v = grey.unwrap_or_else(|| bilinear(Some(c)));
-                    data[(c * h + y) * w + x] = (v - self.params.mean[c]) / self.params.std[c];
+                    data[(c * h + y) * w + x] = grey.unwrap_or_else(|| bilinear(Some(c)));
                 }
+            }
+        }
+        let (gain, offset) = if self.params.standardise {
+            let n = data.len() as f64;
+            let mean = data.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+            let var = data.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / n;
+            let gain = 0.25 / var.sqrt().max(1e-3);
+            (gain as f32, (0.5 - mean * gain) as f32)
+        } else {
+            (1.0, 0.0)
+        };
+        let plane = w * h;
+        for (c, values) in data.chunks_mut(plane).enumerate() {
+            let (mean, std) = (self.params.mean[c], self.params.std[c]);
+            for v in values {
+                *v = (*v * gain + offset - mean) / std;
             }
         }
         // The shape and the data length agree by construction.

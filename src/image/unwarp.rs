@@ -238,21 +238,30 @@ impl Unwarper {
                 })
                 .collect()
         };
-        let grey: Vec<f32> = image.pixels().map(luma).collect();
-        let color = keep_color.then(|| {
-            (0..3)
-                .flat_map(|c| {
-                    let plane: Vec<f32> =
-                        image.pixels().map(|p| f32::from(p[c]) / 255.0).collect();
-                    sample(&plane)
-                })
-                .collect()
-        });
+        if !keep_color {
+            let grey: Vec<f32> = image.pixels().map(luma).collect();
+            return Ok(Panorama::grey(self.size.rows, self.size.columns, sample(&grey)));
+        }
+        // One pass over the taps for the three channels; the grey is the luma of the sampled
+        // colour (sampling is linear, so it is the sampled luma up to rounding).
+        let raw = image.as_raw();
+        let n = self.taps.len();
+        let mut color = vec![0.0f32; 3 * n];
+        let mut data = Vec::with_capacity(n);
+        for (k, (i, w)) in self.taps.iter().enumerate() {
+            let mut rgb = [0.0f32; 3];
+            for (c, v) in rgb.iter_mut().enumerate() {
+                let at = |t: usize| f32::from(raw[3 * i[t] as usize + c]);
+                *v = (w[0] * at(0) + w[1] * at(1) + w[2] * at(2) + w[3] * at(3)) / 255.0;
+                color[c * n + k] = *v;
+            }
+            data.push(0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]);
+        }
         Ok(Panorama {
             rows: self.size.rows,
             columns: self.size.columns,
-            data: sample(&grey),
-            color,
+            data,
+            color: Some(color),
         })
     }
 }
@@ -283,6 +292,43 @@ mod tests {
                 "{az} vs {expect}"
             );
         }
+    }
+
+    #[test]
+    fn colour_unwarp_keeps_the_grey_and_the_channels() {
+        let calib = Calibration::centred(64, 48);
+        let size = PanoramaSize {
+            rows: 8,
+            columns: 32,
+        };
+        let u = Unwarper::new(&calib, size).unwrap();
+        let img = RgbImage::from_fn(64, 48, |x, y| {
+            image::Rgb([(x * 4) as u8, (y * 5) as u8, ((x * y) % 256) as u8])
+        });
+        let grey = u.unwarp(&img).unwrap();
+        let colour = u.unwarp_with_color(&img).unwrap();
+        assert!(grey.color.is_none());
+        for (a, b) in grey.data.iter().zip(&colour.data) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+        // Channel by channel: each plane is the unwarp of that channel alone.
+        for c in 0..3 {
+            let only = RgbImage::from_fn(64, 48, |x, y| {
+                let v = img.get_pixel(x, y)[c];
+                image::Rgb([v, v, v])
+            });
+            let plane = u.unwarp(&only).unwrap();
+            for r in 0..size.rows {
+                for col in 0..size.columns {
+                    let (a, b) = (plane.at(r, col), colour.channel_at(c, r, col));
+                    assert!((a - b).abs() < 1e-5, "channel {c} at {r},{col}: {a} vs {b}");
+                }
+            }
+            assert!(colour.channel_at(c, 3, 5) != colour.channel_at((c + 1) % 3, 3, 5));
+        }
+        // A turn shifts the colour with the grey.
+        let turned = colour.shifted(3);
+        assert_eq!(turned.channel_at(1, 2, 7), colour.channel_at(1, 2, 4));
     }
 
     #[test]
