@@ -848,8 +848,12 @@ impl Indexed {
     }
 
     /// A chunk's messages, verified whole (CRC, decompression, records) before any is returned.
+    ///
+    /// Read with mcap's streaming reader over the chunk's bytes rather than `Summary::stream_chunk`,
+    /// whose chunk reader takes lengths from the chunk as they are: a damaged length in a small
+    /// file made it allocate exabytes (found by fuzzing). Here every record, the chunk's and those
+    /// inside it, is bounded by what the chunk can hold (no real compressor gets near 256:1).
     fn read_chunk(&self, index: &mcap::records::ChunkIndex) -> Result<Vec<Message>, String> {
-        // stream_chunk indexes the file with these unchecked; a damaged index must not panic.
         let in_file = index
             .chunk_start_offset
             .checked_add(index.chunk_length)
@@ -857,23 +861,58 @@ impl Indexed {
         if !in_file {
             return Err("the chunk index points outside the file".into());
         }
+        let start = index.chunk_start_offset as usize;
+        let mut bytes = &self.map[start..start + index.chunk_length as usize];
+        if bytes[0] != mcap::records::op::CHUNK {
+            return Err("the chunk index points at another record".into());
+        }
+        let limit = index.chunk_length.saturating_mul(256).saturating_add(1 << 20);
+        let mut reader = mcap::sans_io::LinearReader::new_with_options(
+            mcap::sans_io::LinearReaderOptions::default()
+                .with_skip_start_magic(true)
+                .with_skip_end_magic(true)
+                .with_validate_chunk_crcs(true)
+                .with_record_length_limit(usize::try_from(limit).unwrap_or(usize::MAX)),
+        );
+        let mut messages = Vec::new();
         let mut topics: BTreeMap<u16, Arc<str>> = BTreeMap::new();
-        self.summary
-            .stream_chunk(&self.map, index)
-            .and_then(|messages| {
-                messages
-                    .map(|m| {
-                        m.map(|m| {
-                            let topic = topics
-                                .entry(m.channel.id)
-                                .or_insert_with(|| Arc::from(m.channel.topic.as_str()))
-                                .clone();
-                            (topic, m.log_time, m.data.into_owned())
-                        })
-                    })
-                    .collect()
-            })
-            .map_err(|e| e.to_string())
+        while let Some(event) = reader.next_event() {
+            match event.map_err(|e| e.to_string())? {
+                mcap::sans_io::LinearReadEvent::ReadRequest(n) => {
+                    let n = n.min(bytes.len());
+                    reader.insert(n).copy_from_slice(&bytes[..n]);
+                    reader.notify_read(n);
+                    bytes = &bytes[n..];
+                }
+                mcap::sans_io::LinearReadEvent::Record { data, opcode } => {
+                    if opcode != mcap::records::op::MESSAGE {
+                        continue;
+                    }
+                    // channel id u16, sequence u32, log time u64, publish time u64, then the data
+                    if data.len() < 22 {
+                        return Err("a message record shorter than its header".into());
+                    }
+                    let channel_id = u16::from_le_bytes([data[0], data[1]]);
+                    let log_time = u64::from_le_bytes(data[6..14].try_into().unwrap_or([0; 8]));
+                    let topic = match topics.get(&channel_id) {
+                        Some(t) => t.clone(),
+                        None => {
+                            let channel = self.summary.channels.get(&channel_id).ok_or_else(|| {
+                                format!("a message on channel {channel_id}, which the summary does not have")
+                            })?;
+                            let t: Arc<str> = Arc::from(channel.topic.as_str());
+                            topics.insert(channel_id, t.clone());
+                            t
+                        }
+                    };
+                    messages.push((topic, log_time, data[22..].to_vec()));
+                }
+            }
+        }
+        if !bytes.is_empty() {
+            return Err(format!("{} bytes after the chunk's records", bytes.len()));
+        }
+        Ok(messages)
     }
 
     fn message_count(&self, index: &mcap::records::ChunkIndex) -> Option<usize> {

@@ -375,3 +375,19 @@ fn skip_bad_passes_over_damaged_chunks_and_reads_the_rest_unaltered() {
         }
     }
 }
+
+/// Inputs the fuzzers found, kept: each must be refused naming its file, however it is read.
+#[test]
+fn fuzz_findings_are_refused() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/fuzz");
+    // A record inside a chunk declaring 7.8 EB: the chunk reader behind `locate_damage` and
+    // `--skip-bad` allocated it (an abort, not a panic) before chunks were read with bounded
+    // record lengths.
+    let log = dir.join("log-huge-inner-record.mcap");
+    let streamed = read_all(&log).expect_err("refused");
+    assert!(streamed.contains("log-huge-inner-record.mcap"), "{streamed}");
+    match read_skipping(&log) {
+        Ok((frames, skipped)) => assert!(frames.is_empty() && !skipped.is_empty()),
+        Err(e) => assert!(e.contains("log-huge-inner-record.mcap"), "{e}"),
+    }
+}
