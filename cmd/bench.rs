@@ -78,6 +78,15 @@ pub struct Args {
     /// drifting twice as fast.
     #[arg(long)]
     track: bool,
+    /// Instead of the descriptor tables, measure how hard the twin's images are: render the world
+    /// grown around the real Freiburg trajectories (seq2 + seq1 cloudy for training, seq1 + seq2
+    /// under each light for testing) and score gist (m1=8 m2=2 k2=16) with the parameter-free
+    /// nearest representative, beside the method's figure on real COLD Freiburg.
+    #[arg(long)]
+    twin_difficulty: bool,
+    /// --twin-difficulty: the folder of real COLD places.lst files.
+    #[arg(long, default_value = "../shared/cold")]
+    cold: PathBuf,
     /// --track: particles.
     #[arg(long, default_value_t = omniloc::track::DEFAULT_PARTICLES)]
     particles: usize,
@@ -191,6 +200,9 @@ pub fn run(mut a: Args) -> Result<()> {
         None => temp_sets.path().to_path_buf(),
     };
     let sets = &sets_dir;
+    if a.twin_difficulty {
+        return crate::bench_twin::run(&a.cold, sets, a.thin);
+    }
     if a.track {
         let track = omniloc::track::TrackParams {
             particles: a.particles,

@@ -3,6 +3,7 @@
 mod bench;
 mod bench_localize;
 mod bench_track;
+mod bench_twin;
 mod calibrate;
 mod demo;
 mod describe;

@@ -24,7 +24,7 @@ pads), so the network runs at any input size. Named outputs:
 
 The model's metadata carries the input it was trained with (RGB, (x - 0.5) / 0.5) and what omniloc
 measured best for 128 x 512 panoramas (README, "Descriptors"): the panorama at its own aspect,
-scaled to 384 x 96, each image stretched to the photographs' exposure, the last block's pool;
+scaled to 320 x 80, each image stretched to the photographs' exposure, the last block's pool;
 `omniloc describe --descriptor cnn` takes them as its defaults for this model.
 """
 
@@ -50,7 +50,7 @@ LEGACY_MAGIC = 0x1950A86A20F9469CFC6C
 DEFAULTS = {
     "omniloc.mean": "0.5,0.5,0.5",
     "omniloc.std": "0.5,0.5,0.5",
-    "omniloc.input_size": "384x96",
+    "omniloc.input_size": "320x80",
     "omniloc.tiles": "1",
     "omniloc.standardise": "true",
     "omniloc.layer": "block15_pool",

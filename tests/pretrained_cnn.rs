@@ -126,7 +126,7 @@ fn describe_reads_the_trained_network_in_colour_with_its_own_defaults() {
     assert_eq!(p, &defaults);
     assert_eq!(
         (p.layer.as_str(), p.channels, p.mean[0], p.input_width, p.input_height),
-        ("block15_pool", 3, 0.5, 384, 96)
+        ("block15_pool", 3, 0.5, 320, 80)
     );
     assert!(p.standardise);
     assert!(config.reads_color());

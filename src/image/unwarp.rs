@@ -227,33 +227,23 @@ impl Unwarper {
                 self.height
             ));
         }
-        let sample = |values: &[f32]| -> Vec<f32> {
-            self.taps
-                .iter()
-                .map(|(i, w)| {
-                    w[0] * values[i[0] as usize]
-                        + w[1] * values[i[1] as usize]
-                        + w[2] * values[i[2] as usize]
-                        + w[3] * values[i[3] as usize]
-                })
-                .collect()
-        };
-        if !keep_color {
-            let grey: Vec<f32> = image.pixels().map(luma).collect();
-            return Ok(Panorama::grey(self.size.rows, self.size.columns, sample(&grey)));
-        }
-        // One pass over the taps for the three channels; the grey is the luma of the sampled
-        // colour (sampling is linear, so it is the sampled luma up to rounding).
+        // One pass over the taps, sampling the three channels where the panorama looks; the grey
+        // is the luma of the sampled colour (sampling is linear: the sampled luma up to rounding,
+        // without converting the whole image first).
         let raw = image.as_raw();
         let n = self.taps.len();
-        let mut color = vec![0.0f32; 3 * n];
+        let mut color = if keep_color { vec![0.0f32; 3 * n] } else { Vec::new() };
         let mut data = Vec::with_capacity(n);
         for (k, (i, w)) in self.taps.iter().enumerate() {
             let mut rgb = [0.0f32; 3];
             for (c, v) in rgb.iter_mut().enumerate() {
                 let at = |t: usize| f32::from(raw[3 * i[t] as usize + c]);
                 *v = (w[0] * at(0) + w[1] * at(1) + w[2] * at(2) + w[3] * at(3)) / 255.0;
-                color[c * n + k] = *v;
+            }
+            if keep_color {
+                for (c, v) in rgb.iter().enumerate() {
+                    color[c * n + k] = *v;
+                }
             }
             data.push(0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]);
         }
@@ -261,7 +251,7 @@ impl Unwarper {
             rows: self.size.rows,
             columns: self.size.columns,
             data,
-            color: Some(color),
+            color: keep_color.then_some(color),
         })
     }
 }
