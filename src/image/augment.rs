@@ -210,6 +210,27 @@ mod tests {
     }
 
     #[test]
+    fn colour_planes_take_the_grey_planes_draws() {
+        // Grey and the three planes equal: every effect must leave them equal.
+        let mut p = ramp();
+        let grey = p.clone();
+        p.set_color_planes(&[grey.clone(), grey.clone(), grey.clone()]);
+        for e in Effect::ALL {
+            let one = AugmentParams {
+                effects: vec![e],
+                copies: 1,
+            };
+            let out = augment(&p, &one, 7, 2, 0);
+            let planes = out.color_planes().expect("colour kept");
+            assert_ne!(out.data, p.data, "{e:?} changed nothing");
+            for plane in &planes {
+                assert_eq!(plane.data, out.data, "{e:?}: a colour plane drew otherwise");
+            }
+        }
+        assert!(augment(&grey, &"noise:1".parse().unwrap(), 7, 2, 0).color.is_none());
+    }
+
+    #[test]
     fn parses_and_refuses() {
         let a: AugmentParams = "rotation,dark,blur:96".parse().unwrap();
         assert_eq!(
