@@ -173,8 +173,13 @@ fn rendered(
         frames: Some(frames.max(2)),
         force: true,
         ..SimParams::default()
-    }
-    .check()?;
+    };
+    render_and_ingest(dir, name, params)
+}
+
+/// Renders `params` into `dir/name` (with a progress bar) and ingests it as `dir/name.mcap`.
+pub fn render_and_ingest(dir: &Path, name: &str, params: SimParams) -> Result<PathBuf> {
+    let params = params.check()?;
     let folder = dir.join(name);
     let bar = crate::progress::bar(name);
     simulate(&params, &folder, &bar)?;

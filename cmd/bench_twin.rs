@@ -6,13 +6,11 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use indicatif::ProgressBar;
 use omniloc::descriptor::{describe_records, DescriptorConfig, DescriptorKind, GistParams};
 use omniloc::eval::nearest_neighbour_quality;
 use omniloc::image::PanoramaSize;
-use omniloc::ingest::{ingest, IngestParams};
 use omniloc::log::DescriptorRecord;
-use omniloc::sim::{simulate, Condition, Lab, SimParams};
+use omniloc::sim::{Condition, Lab, SimParams};
 
 /// The method's Table 1 on real COLD Freiburg, "Nearest Neigh" (nearest representative, gist
 /// m1 = 8, m2 = 2, k2 = 16): train cloudy, test cloudy / night / sunny, room hit %.
@@ -44,15 +42,8 @@ fn render(
         seed,
         force: true,
         ..SimParams::default()
-    }
-    .check()?;
-    let folder = dir.join(name);
-    let bar = crate::progress::bar(name);
-    simulate(&params, &folder, &bar)?;
-    bar.finish_and_clear();
-    let log = dir.join(format!("{name}.mcap"));
-    ingest(&[folder], &log, &IngestParams::default(), &ProgressBar::hidden())?;
-    Ok(log)
+    };
+    crate::bench::render_and_ingest(dir, name, params)
 }
 
 /// One training image every `metres` along the path, as a map's training set keeps them.

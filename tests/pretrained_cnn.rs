@@ -104,16 +104,12 @@ fn describe_reads_the_trained_network_in_colour_with_its_own_defaults() {
     };
     let log = sample("test-night.mcap");
     let out = dir.path().join("desc.mcap");
-    let stdout = ok(&run_omniloc([
-        "describe",
-        s(&log),
-        "--descriptor",
-        "cnn",
-        "--model",
-        s(&model),
-        "-o",
-        s(&out),
-    ]));
+    let describe = |more: &[&str]| {
+        let mut args = vec!["describe", s(&log), "--descriptor", "cnn", "--model", s(&model)];
+        args.extend_from_slice(more);
+        ok(&run_omniloc(args))
+    };
+    let stdout = describe(&["-o", s(&out)]);
     assert!(stdout.contains("(320 values each)"), "{stdout}");
     // The model's metadata chose the layer and the input; they travel with the descriptors.
     let desc = omniloc::Log::open(&out).unwrap();
@@ -143,17 +139,6 @@ fn describe_reads_the_trained_network_in_colour_with_its_own_defaults() {
     let cosine: f32 = values.iter().zip(&from_grey).map(|(a, b)| a * b).sum();
     assert!(cosine < 0.999, "colour made no difference: cosine {cosine}");
     // An explicit flag wins over the model's default.
-    let o = run_omniloc([
-        "describe",
-        s(&log),
-        "--descriptor",
-        "cnn",
-        "--model",
-        s(&model),
-        "--layer",
-        "pool",
-        "--npy",
-        s(&dir.path().join("pool")),
-    ]);
-    assert!(ok(&o).contains("(1280 values each)"));
+    let pool = dir.path().join("pool");
+    assert!(describe(&["--layer", "pool", "--npy", s(&pool)]).contains("(1280 values each)"));
 }
