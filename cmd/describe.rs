@@ -56,8 +56,8 @@ pub struct DescriptorArgs {
     /// gist filter centre frequency, cycles per pixel.
     #[arg(long, default_value_t = GistParams::default().frequency)]
     pub gist_frequency: f32,
-    /// CNN: ONNX model file (default: models/efficientnet-lite0.onnx, which the README's two
-    /// commands write; or e.g. a Places network exported from PyTorch). The input settings below
+    /// CNN: ONNX model file (default: models/efficientnet-lite0.onnx in the current folder, which
+    /// the README's two commands write; or e.g. a Places network exported from PyTorch). The input settings below
     /// default to what the model's metadata says it was trained with, else ImageNet's.
     #[arg(long)]
     pub model: Option<PathBuf>,
