@@ -298,11 +298,14 @@ pub fn run(mut a: Args) -> Result<()> {
 }
 
 /// The CNN rows: the trained network (a `--model`, else models/efficientnet-lite0.onnx) at each
-/// layer asked for, and in each input layout with `--cnn-layouts`; without a trained network, the
+/// layer asked for, and in each input layout of `--cnn-inputs`; without a trained network, the
 /// tiny untrained one, said as such (its rows time the tract path and mean nothing else).
-fn cnn_configs(a: &Args, panorama: omniloc::image::PanoramaSize, temp: &Path) -> Result<Vec<DescriptorConfig>> {
-    let trained = a.params.model.is_some() || Path::new(omniloc::descriptor::cnn::DEFAULT_MODEL).is_file();
-    if !trained {
+fn cnn_configs(
+    a: &Args,
+    panorama: omniloc::image::PanoramaSize,
+    temp: &Path,
+) -> Result<Vec<DescriptorConfig>> {
+    if a.params.model.is_none() && omniloc::descriptor::cnn::default_model().is_none() {
         println!(
             "no trained CNN: no --model and nothing at {} (the README's two commands write it); the CNN row is the tiny untrained network, for timing the tract path only",
             omniloc::descriptor::cnn::DEFAULT_MODEL
@@ -314,7 +317,10 @@ fn cnn_configs(a: &Args, panorama: omniloc::image::PanoramaSize, temp: &Path) ->
             layer: "fc7".into(),
             ..CnnParams::new("", "")
         };
-        return Ok(vec![DescriptorConfig::new(panorama, DescriptorKind::Cnn(p))]);
+        return Ok(vec![DescriptorConfig::new(
+            panorama,
+            DescriptorKind::Cnn(p),
+        )]);
     }
     let base = a.params.cnn()?;
     let layers: Vec<String> = match (&a.params.layer, a.cnn_layers.is_empty()) {
@@ -331,8 +337,9 @@ fn cnn_configs(a: &Args, panorama: omniloc::image::PanoramaSize, temp: &Path) ->
             .iter()
             .map(|spec| {
                 let (size, tiles) = spec.split_once(':').unwrap_or((spec, "1"));
-                let (w, h) = omniloc::descriptor::cnn::parse_size(size)
-                    .with_context(|| format!("--cnn-inputs {spec:?}: expected WIDTHxHEIGHT[:TILES]"))?;
+                let (w, h) = omniloc::descriptor::cnn::parse_size(size).with_context(|| {
+                    format!("--cnn-inputs {spec:?}: expected WIDTHxHEIGHT[:TILES]")
+                })?;
                 let tiles = tiles
                     .parse()
                     .with_context(|| format!("--cnn-inputs {spec:?}: TILES is a count"))?;

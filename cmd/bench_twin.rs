@@ -6,11 +6,18 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use indicatif::ProgressBar;
 use omniloc::descriptor::{describe_records, DescriptorConfig, DescriptorKind, GistParams};
-use omniloc::eval::nearest_neighbour_quality;
+use omniloc::eval::map_quality;
+use omniloc::fine::FineKind;
 use omniloc::image::PanoramaSize;
+use omniloc::localize::{locate, Method, Query};
 use omniloc::log::DescriptorRecord;
+use omniloc::rough::RoughKind;
 use omniloc::sim::{Condition, Lab, SimParams};
+use omniloc::zones::ZoneMethod;
+use omniloc::{build_map, Map, MapParams};
+use rayon::prelude::*;
 
 /// The method's Table 1 on real COLD Freiburg, "Nearest Neigh" (nearest representative, gist
 /// m1 = 8, m2 = 2, k2 = 16): train cloudy, test cloudy / night / sunny, room hit %.
@@ -19,7 +26,10 @@ const METHOD_NEAREST_REPRESENTATIVE: [f64; 3] = [80.9, 70.6, 70.1];
 const TOLERANCE: f64 = 4.0;
 
 fn places(cold: &Path, sequence: &str) -> Result<PathBuf> {
-    let p = cold.join("freiburg").join(sequence).join("localization/places.lst");
+    let p = cold
+        .join("freiburg")
+        .join(sequence)
+        .join("localization/places.lst");
     if !p.is_file() {
         bail!(
             "{}: no such file (the real COLD trajectories; give --cold DIR)",
@@ -46,50 +56,18 @@ fn render(
     crate::bench::render_and_ingest(dir, name, params)
 }
 
-/// One training image every `metres` along the path, as a map's training set keeps them.
-fn thinned(records: Vec<DescriptorRecord>, metres: f64) -> Vec<DescriptorRecord> {
-    let mut last: Option<omniloc::Pose2> = None;
-    records
-        .into_iter()
-        .filter(|r| {
-            let keep = last.is_none_or(|l| l.distance(&r.pose) >= metres);
-            if keep {
-                last = Some(r.pose);
-            }
-            keep
-        })
-        .collect()
-}
-
-/// Room hit of the nearest representative: one mean descriptor per room, the closest wins.
-fn nearest_representative(train: &[DescriptorRecord], test: &[DescriptorRecord]) -> f64 {
-    let mut rooms: Vec<(String, Vec<f64>, usize)> = Vec::new();
-    for r in train {
-        let at = match rooms.iter().position(|(room, ..)| *room == r.room) {
-            Some(i) => i,
-            None => {
-                rooms.push((r.room.clone(), vec![0.0; r.values.len()], 0));
-                rooms.len() - 1
-            }
-        };
-        let (_, sum, n) = &mut rooms[at];
-        sum.iter_mut().zip(&r.values).for_each(|(s, v)| *s += f64::from(*v));
-        *n += 1;
-    }
-    let means: Vec<(String, Vec<f64>)> = rooms
-        .into_iter()
-        .map(|(room, sum, n)| (room, sum.into_iter().map(|s| s / n as f64).collect()))
-        .collect();
+/// Room hit of global nearest neighbour over the map's images (the map's own `GlobalNn`).
+fn global_nearest_neighbour(map: &Map, test: &[DescriptorRecord]) -> f64 {
     let hits = test
-        .iter()
+        .par_iter()
         .filter(|q| {
-            let distance = |m: &[f64]| -> f64 {
-                m.iter().zip(&q.values).map(|(a, b)| (a - f64::from(*b)).powi(2)).sum()
+            let query = Query {
+                raw: q.values.clone(),
+                edges: None,
+                signature: None,
             };
-            means
-                .iter()
-                .min_by(|a, b| distance(&a.1).total_cmp(&distance(&b.1)))
-                .is_some_and(|(room, _)| *room == q.room)
+            locate(map, Method::GlobalNn, &query)
+                .is_ok_and(|l| map.document.image_rooms[l.map_image] == q.room)
         })
         .count();
     100.0 * hits as f64 / test.len().max(1) as f64
@@ -102,7 +80,13 @@ pub fn run(cold: &Path, sets: &Path, thin: f64) -> Result<()> {
          train: --trajectory seq2 --trajectory seq1 --seed 1, cloudy, one image per {thin} m;\n\
          test: --trajectory seq1 --trajectory seq2 --seed 2 under each light; gist m1=8 m2=2 k2=16"
     );
-    let train_log = render(sets, "train-cloudy", vec![seq2.clone(), seq1.clone()], Condition::Cloudy, 1)?;
+    let train_log = render(
+        sets,
+        "train-cloudy",
+        vec![seq2.clone(), seq1.clone()],
+        Condition::Cloudy,
+        1,
+    )?;
     let config = DescriptorConfig::new(
         PanoramaSize::default(),
         DescriptorKind::Gist(GistParams {
@@ -112,20 +96,34 @@ pub fn run(cold: &Path, sets: &Path, thin: f64) -> Result<()> {
             ..GistParams::default()
         }),
     );
-    let train = thinned(
-        describe_records(&train_log, &config).context("describing the training tour")?,
-        thin,
-    );
+    // The nearest representative is the map's rough step `nearest` on room zones: one mean
+    // descriptor per room, the closest wins; its rough hit is the room hit.
+    let params = MapParams {
+        descriptor: config.clone(),
+        zones: ZoneMethod::Rooms,
+        rough: RoughKind::Nearest,
+        fine: FineKind::Retrieval,
+        augment: None,
+        augment_classifier: false,
+        thin_metres: thin,
+        seed: 1,
+        keep_panoramas: false,
+    };
+    let map = build_map(&[train_log], &params, &|_: &str| ProgressBar::hidden())
+        .context("building the map of the training tour")?;
     let mut representative = Vec::new();
     let mut global = Vec::new();
     for condition in [Condition::Cloudy, Condition::Night, Condition::Sunny] {
         let name = format!("test-{}", condition.name());
         let log = render(sets, &name, vec![seq1.clone(), seq2.clone()], condition, 2)?;
         let test = describe_records(&log, &config).with_context(|| format!("describing {name}"))?;
-        representative.push(nearest_representative(&train, &test));
-        global.push(100.0 * nearest_neighbour_quality(&train, &test).room_hit_ratio);
+        representative.push(100.0 * map_quality(&map, &test).rough_hit_ratio);
+        global.push(global_nearest_neighbour(&map, &test));
     }
-    println!("\n| room hit %, train cloudy ({} images) | cloudy | night | sunny |", train.len());
+    println!(
+        "\n| room hit %, train cloudy ({} images) | cloudy | night | sunny |",
+        map.poses.len()
+    );
     println!("|---|---|---|---|");
     let row = |name: &str, v: &[f64]| {
         println!("| {name} | {:.1} | {:.1} | {:.1} |", v[0], v[1], v[2]);

@@ -138,7 +138,6 @@ pub fn run(a: Args) -> Result<()> {
         method: Method::VisualCompass,
         limit: Some(a.compass_frames),
         track: None,
-        read: Default::default(),
         ..hierarchical.clone()
     };
     let mut compass_ms = Vec::new();

@@ -89,13 +89,7 @@ pub struct DescriptorArgs {
 }
 
 fn floats(s: &str, what: &str) -> Result<Vec<f32>> {
-    s.split(',')
-        .map(|v| {
-            v.trim()
-                .parse::<f32>()
-                .map_err(|_| anyhow::anyhow!("--{what}: {v:?} is not a number"))
-        })
-        .collect()
+    omniloc::descriptor::cnn::parse_floats(s).map_err(|why| anyhow::anyhow!("--{what}: {why}"))
 }
 
 impl DescriptorArgs {
@@ -128,16 +122,16 @@ impl DescriptorArgs {
 
     /// The CNN's parameters: the model's own defaults (its metadata), then the flags given.
     pub fn cnn(&self) -> Result<CnnParams> {
-        let model = self
+        let Some(model) = self
             .model
             .clone()
-            .unwrap_or_else(|| PathBuf::from(omniloc::descriptor::cnn::DEFAULT_MODEL));
-        if self.model.is_none() && !model.is_file() {
+            .or_else(|| omniloc::descriptor::cnn::default_model().map(PathBuf::from))
+        else {
             bail!(
                 "--descriptor cnn: no --model given and no trained network at {} (the README's two commands write it)",
-                model.display()
+                omniloc::descriptor::cnn::DEFAULT_MODEL
             );
-        }
+        };
         let mut p = CnnParams::for_model(&model)?;
         if let Some(layer) = &self.layer {
             p.layer = layer.clone();

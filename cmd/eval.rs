@@ -1,4 +1,4 @@
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 use omniloc::descriptor::DescriptorConfig;
@@ -57,9 +57,11 @@ pub struct Args {
 pub fn run(a: Args) -> Result<()> {
     let zones = parse_zonings(&a.zones).map_err(anyhow::Error::msg)?;
     let which = if a.descriptors.is_empty() {
-        let trained = Path::new(omniloc::descriptor::cnn::DEFAULT_MODEL).is_file();
-        if trained {
-            println!("with the trained CNN at {}", omniloc::descriptor::cnn::DEFAULT_MODEL);
+        if omniloc::descriptor::cnn::default_model().is_some() {
+            println!(
+                "with the trained CNN at {}",
+                omniloc::descriptor::cnn::DEFAULT_MODEL
+            );
             vec![Which::Hog, Which::Gist, Which::Cnn]
         } else {
             println!(

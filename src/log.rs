@@ -563,20 +563,16 @@ impl Log {
             }
         }
         let message_count = summary.stats.as_ref().map(|s| s.message_count).unwrap_or(0);
-        // The footer's summary CRC (the 4 bytes before the closing magic) is 0 when the writer
-        // computed none: such a writer (other tools can be told to skip them) leaves every chunk
-        // CRC 0 too, and the reader has nothing to verify.
-        let footer_crc = map
-            .len()
-            .checked_sub(12)
-            .and_then(|at| map.get(at..at + 4))
-            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
-        let without_crcs = footer_crc == Some(0) && summary.chunk_indexes.iter().any(|_| true);
+        // The footer's summary CRC is 0 when the writer computed none: such a writer (other tools
+        // can be told to skip them) leaves every chunk CRC 0 too, and the reader has nothing to
+        // verify.
+        let footer = mcap::read::footer(&map).map_err(|e| bad(format!("MCAP footer: {e}")))?;
+        let without_crcs = footer.summary_crc == 0 && !summary.chunk_indexes.is_empty();
         // Chunk by chunk needs a chunk index to trust; without one the log is streamed, and
         // damage is refused as usual.
         let skip_bad = options.skip_bad && !summary.chunk_indexes.is_empty();
         if skip_bad {
-            verify_summary_crc(&map).map_err(bad)?;
+            verify_summary_crc(&map, &footer).map_err(bad)?;
         }
         Ok(Self {
             path: path.into(),
@@ -713,7 +709,6 @@ impl Log {
             reader: self.messages()?,
             pending: None,
             index: 0,
-            dropped: 0,
         })
     }
 
@@ -805,23 +800,22 @@ impl RawRecord {
 
 /// The footer's summary CRC covers the summary section and the footer up to the CRC itself;
 /// 0 means not computed. Checked before trusting the chunk index for `skip_bad`.
-fn verify_summary_crc(map: &[u8]) -> Result<(), String> {
-    // footer record: opcode 1, length 8, summary_start 8, summary_offset_start 8, crc 4; then magic 8
-    let Some(footer) = map.len().checked_sub(8 + 29).map(|at| &map[at..map.len() - 8]) else {
-        return Err("too short for an MCAP footer".into());
-    };
-    let u64_at = |b: &[u8]| u64::from_le_bytes(b.try_into().unwrap_or([0; 8]));
-    let summary_start = u64_at(&footer[9..17]);
-    let saved = u32::from_le_bytes(footer[25..29].try_into().unwrap_or([0; 4]));
-    let crc_end = map.len() - 8 - 4;
-    if saved == 0 || summary_start == 0 {
+fn verify_summary_crc(map: &[u8], footer: &mcap::records::Footer) -> Result<(), String> {
+    if footer.summary_crc == 0 || footer.summary_start == 0 {
         return Ok(());
     }
-    let start = usize::try_from(summary_start)
+    // mcap::read::footer has checked the file holds a footer record and the closing magic.
+    let crc_end = map.len() - mcap::MAGIC.len() - 4;
+    let start = usize::try_from(footer.summary_start)
         .ok()
         .filter(|&s| s <= crc_end)
-        .ok_or_else(|| format!("footer: summary start {summary_start} is past the end of the file"))?;
-    let computed = crc32fast::hash(&map[start..crc_end]);
+        .ok_or_else(|| {
+            format!(
+                "footer: summary start {} is past the end of the file",
+                footer.summary_start
+            )
+        })?;
+    let (saved, computed) = (footer.summary_crc, crc32fast::hash(&map[start..crc_end]));
     if computed != saved {
         return Err(format!(
             "summary section at byte {start}: CRC mismatch (saved {saved:#010x}, computed {computed:#010x}); the chunk index is damaged, so --skip-bad cannot find the good chunks"
@@ -866,7 +860,10 @@ impl Indexed {
         if bytes[0] != mcap::records::op::CHUNK {
             return Err("the chunk index points at another record".into());
         }
-        let limit = index.chunk_length.saturating_mul(256).saturating_add(1 << 20);
+        let limit = index
+            .chunk_length
+            .saturating_mul(256)
+            .saturating_add(1 << 20);
         let mut reader = mcap::sans_io::LinearReader::new_with_options(
             mcap::sans_io::LinearReaderOptions::default()
                 .with_skip_start_magic(true)
@@ -916,10 +913,10 @@ impl Indexed {
     }
 
     fn message_count(&self, index: &mcap::records::ChunkIndex) -> Option<usize> {
-        let in_file = index
-            .message_index_offsets
-            .values()
-            .all(|&o| o.checked_add(15).is_some_and(|end| end <= self.map.len() as u64));
+        let in_file = index.message_index_offsets.values().all(|&o| {
+            o.checked_add(15)
+                .is_some_and(|end| end <= self.map.len() as u64)
+        });
         if !in_file {
             return None;
         }
@@ -930,12 +927,15 @@ impl Indexed {
     /// Where a streaming read failed: the first chunk that does not verify, as "chunk N at
     /// byte B", if the damage is in a chunk the index knows.
     fn locate_damage(&self) -> Option<String> {
-        self.chunk_order().into_iter().enumerate().find_map(|(n, i)| {
-            let index = &self.summary.chunk_indexes[i];
-            self.read_chunk(index)
-                .is_err()
-                .then(|| format!("chunk {} at byte {}", n + 1, index.chunk_start_offset))
-        })
+        self.chunk_order()
+            .into_iter()
+            .enumerate()
+            .find_map(|(n, i)| {
+                let index = &self.summary.chunk_indexes[i];
+                self.read_chunk(index)
+                    .is_err()
+                    .then(|| format!("chunk {} at byte {}", n + 1, index.chunk_start_offset))
+            })
     }
 }
 
@@ -967,14 +967,16 @@ impl ChunkSource {
             Err(why) => {
                 let messages = self.indexed.message_count(index);
                 if let Ok(mut skipped) = self.skipped.lock() {
-                    skipped.entry(index.chunk_start_offset).or_insert(SkippedChunk {
-                        number: self.next,
-                        offset: index.chunk_start_offset,
-                        start_time: index.message_start_time,
-                        end_time: index.message_end_time,
-                        messages,
-                        why,
-                    });
+                    skipped
+                        .entry(index.chunk_start_offset)
+                        .or_insert(SkippedChunk {
+                            number: self.next,
+                            offset: index.chunk_start_offset,
+                            start_time: index.message_start_time,
+                            end_time: index.message_end_time,
+                            messages,
+                            why,
+                        });
                 }
                 Some(Err(()))
             }
@@ -1055,15 +1057,9 @@ pub struct Frames {
     reader: RecordReader,
     pending: Option<PartialFrame>,
     index: usize,
-    dropped: usize,
 }
 
 impl Frames {
-    /// Frames left incomplete by a skipped chunk (under [`ReadOptions::skip_bad`]) and dropped.
-    pub fn dropped(&self) -> usize {
-        self.dropped
-    }
-
     fn complete(&mut self) -> Option<Frame> {
         let p = self.pending.as_mut()?;
         if p.label.is_some() && p.pose.is_some() && p.jpeg.is_some() {
@@ -1111,7 +1107,6 @@ impl Iterator for Frames {
             let Some(r) = self.reader.next() else {
                 let p = self.pending.take()?;
                 if p.after_gap || self.reader.take_gap() {
-                    self.dropped += 1;
                     return None;
                 }
                 return Some(Err(self.incomplete_error(&p)));
@@ -1123,9 +1118,7 @@ impl Iterator for Frames {
             if self.reader.take_gap() {
                 // A frame cut by a skipped chunk is dropped on both sides of it, never passed
                 // on without its image, pose or label.
-                if self.pending.take().is_some() {
-                    self.dropped += 1;
-                }
+                self.pending = None;
                 after_gap = true;
             }
             let topic: &str = &m.topic;
@@ -1141,7 +1134,6 @@ impl Iterator for Frames {
                 if !p.after_gap {
                     return Some(Err(self.incomplete_error(&p)));
                 }
-                self.dropped += 1;
             }
             let p = self.pending.get_or_insert_with(|| PartialFrame {
                 log_time: m.log_time,

@@ -75,17 +75,37 @@ fn record_boundaries(bytes: &[u8]) -> Vec<(usize, u8)> {
     out
 }
 
-/// Every frame of a log as (name, pose, jpeg), or the error's text.
-fn read_all(path: &std::path::Path) -> Result<Vec<(String, omniloc::Pose2, Vec<u8>)>, String> {
-    let log = omniloc::Log::open(path).map_err(|e| e.to_string())?;
+type Frames = Vec<(String, omniloc::Pose2, Vec<u8>)>;
+
+/// Every frame of a log as (name, pose, jpeg) read with `options`, and the chunks skipped; or
+/// the error's text.
+fn read_with(
+    path: &std::path::Path,
+    options: omniloc::ReadOptions,
+) -> Result<(Frames, Vec<omniloc::log::SkippedChunk>), String> {
+    let log = omniloc::Log::open_with(path, options).map_err(|e| e.to_string())?;
     log.info().map_err(|e| e.to_string())?;
-    log.frames()
+    let frames = log
+        .frames()
         .map_err(|e| e.to_string())?
         .map(|f| {
             f.map(|f| (f.image_name, f.pose, f.jpeg))
                 .map_err(|e| e.to_string())
         })
-        .collect()
+        .collect::<Result<Frames, _>>()?;
+    Ok((frames, log.skipped_chunks()))
+}
+
+/// Every frame of a log, streamed as every command reads it, or the error's text.
+fn read_all(path: &std::path::Path) -> Result<Frames, String> {
+    read_with(path, omniloc::ReadOptions::default()).map(|(frames, _)| frames)
+}
+
+/// Every frame of a log read with `--skip-bad`, and the chunks it skipped.
+fn read_skipping(
+    path: &std::path::Path,
+) -> Result<(Frames, Vec<omniloc::log::SkippedChunk>), String> {
+    read_with(path, omniloc::ReadOptions { skip_bad: true })
 }
 
 #[test]
@@ -250,23 +270,6 @@ fn a_log_written_without_crcs_is_read_with_one_warning() {
     assert!(!String::from_utf8_lossy(&o.stderr).contains("without CRCs"));
 }
 
-type Frames = Vec<(String, omniloc::Pose2, Vec<u8>)>;
-
-/// Every frame of a log read with `--skip-bad`, and the chunks it skipped; or the error's text.
-fn read_skipping(path: &std::path::Path) -> Result<(Frames, Vec<omniloc::log::SkippedChunk>), String> {
-    let options = omniloc::ReadOptions { skip_bad: true };
-    let log = omniloc::Log::open_with(path, options).map_err(|e| e.to_string())?;
-    let frames = log
-        .frames()
-        .map_err(|e| e.to_string())?
-        .map(|f| {
-            f.map(|f| (f.image_name, f.pose, f.jpeg))
-                .map_err(|e| e.to_string())
-        })
-        .collect::<Result<Frames, _>>()?;
-    Ok((frames, log.skipped_chunks()))
-}
-
 /// The frames read are clean frames, in order, with one run of them missing at most per
 /// skipped chunk: nothing read from a damaged chunk, nothing altered.
 fn assert_clean_subset(read: &Frames, clean: &Frames, skipped: usize, what: &str) {
@@ -276,12 +279,19 @@ fn assert_clean_subset(read: &Frames, clean: &Frames, skipped: usize, what: &str
         let Some(found) = clean[at..].iter().position(|c| c.0 == f.0) else {
             panic!("{what}: frame {} is not a clean frame in order", f.0);
         };
-        assert!(clean[at + found] == *f, "{what}: frame {} differs from the clean log's", f.0);
+        assert!(
+            clean[at + found] == *f,
+            "{what}: frame {} differs from the clean log's",
+            f.0
+        );
         runs += usize::from(found > 0);
         at += found + 1;
     }
     runs += usize::from(at < clean.len());
-    assert!(runs <= skipped, "{what}: {runs} gaps for {skipped} skipped chunks");
+    assert!(
+        runs <= skipped,
+        "{what}: {runs} gaps for {skipped} skipped chunks"
+    );
     assert_eq!(read.len() == clean.len(), skipped == 0, "{what}");
 }
 
@@ -292,14 +302,19 @@ fn skip_bad_passes_over_damaged_chunks_and_reads_the_rest_unaltered() {
     let log = rendered_log(dir.path(), "tour", &params);
     let bytes = fs::read(&log).unwrap();
     let records = record_boundaries(&bytes);
-    let chunks: Vec<usize> = records.iter().filter(|r| r.1 == 0x06).map(|r| r.0).collect();
+    let chunks: Vec<usize> = records
+        .iter()
+        .filter(|r| r.1 == 0x06)
+        .map(|r| r.0)
+        .collect();
     assert!(chunks.len() >= 3, "{} chunks", chunks.len());
     let clean = read_all(&log).unwrap();
     // A clean log reads the same either way, with nothing skipped.
     assert!(read_skipping(&log).unwrap() == (clean.clone(), vec![]));
 
     // One flip in the compressed data of the second chunk.
-    let chunk_len = |at: usize| u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+    let chunk_len =
+        |at: usize| u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
     let mut b = bytes.clone();
     let at = chunks[1] + 9 + chunk_len(chunks[1]) / 2;
     b[at] ^= 0x10;
@@ -308,7 +323,10 @@ fn skip_bad_passes_over_damaged_chunks_and_reads_the_rest_unaltered() {
     assert!(read_all(&damaged).unwrap_err().contains("damaged.mcap"));
     let (frames, skipped) = read_skipping(&damaged).unwrap();
     assert_eq!(skipped.len(), 1, "{skipped:?}");
-    assert_eq!((skipped[0].number, skipped[0].offset), (2, chunks[1] as u64));
+    assert_eq!(
+        (skipped[0].number, skipped[0].offset),
+        (2, chunks[1] as u64)
+    );
     assert!(skipped[0].messages.is_some_and(|n| n > 0), "{skipped:?}");
     assert_clean_subset(&frames, &clean, 1, "middle chunk");
     let lost = clean.len() - frames.len();
@@ -339,7 +357,14 @@ fn skip_bad_passes_over_damaged_chunks_and_reads_the_rest_unaltered() {
     let estimates = dir.path().join("est.mcap");
     let o = run_omniloc(["localize", s(&map), s(&damaged), "-o", s(&estimates)]);
     refused(&o, &["damaged.mcap"]);
-    let o = run_omniloc(["localize", s(&map), s(&damaged), "-o", s(&estimates), "--skip-bad"]);
+    let o = run_omniloc([
+        "localize",
+        s(&map),
+        s(&damaged),
+        "-o",
+        s(&estimates),
+        "--skip-bad",
+    ]);
     let stdout = ok(&o);
     assert!(stdout.contains("skipped 1 damaged chunk(s)"), "{stdout}");
     assert!(String::from_utf8_lossy(&o.stderr).contains("chunk 2 at byte"));
@@ -368,9 +393,12 @@ fn skip_bad_passes_over_damaged_chunks_and_reads_the_rest_unaltered() {
         b[at] ^= 1 << (rng.next_u64() % 8);
         fs::write(&damaged, &b).unwrap();
         match read_skipping(&damaged) {
-            Ok((frames, skipped)) => {
-                assert_clean_subset(&frames, &clean, skipped.len(), &format!("flip {case} at {at}"))
-            }
+            Ok((frames, skipped)) => assert_clean_subset(
+                &frames,
+                &clean,
+                skipped.len(),
+                &format!("flip {case} at {at}"),
+            ),
             Err(e) => assert!(e.contains("damaged.mcap"), "flip {case} at {at}: {e}"),
         }
     }
@@ -385,7 +413,10 @@ fn fuzz_findings_are_refused() {
     // record lengths.
     let log = dir.join("log-huge-inner-record.mcap");
     let streamed = read_all(&log).expect_err("refused");
-    assert!(streamed.contains("log-huge-inner-record.mcap"), "{streamed}");
+    assert!(
+        streamed.contains("log-huge-inner-record.mcap"),
+        "{streamed}"
+    );
     match read_skipping(&log) {
         Ok((frames, skipped)) => assert!(frames.is_empty() && !skipped.is_empty()),
         Err(e) => assert!(e.contains("log-huge-inner-record.mcap"), "{e}"),

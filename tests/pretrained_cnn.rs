@@ -58,17 +58,22 @@ fn converted_network_classifies_photographs_and_matches_torch() {
     let pool = layer(&model, "pool");
     let block15 = layer(&model, "block15_pool");
     for (file, name, classes) in [
-        ("chelsea.png", "chelsea", &[281usize, 282, 283, 284, 285][..]),
+        (
+            "chelsea.png",
+            "chelsea",
+            &[281usize, 282, 283, 284, 285][..],
+        ),
         ("coffee.png", "coffee", &[967, 968, 504][..]),
     ] {
         let p = photo(&data, file);
         assert!(p.color.is_some());
         let probs = prob.layer_output(&p).unwrap();
         assert_eq!(probs.len(), 1000);
-        let (top, best) = probs
-            .iter()
-            .enumerate()
-            .fold((0, 0.0f32), |a, (i, &v)| if v > a.1 { (i, v) } else { a });
+        let (top, best) =
+            probs
+                .iter()
+                .enumerate()
+                .fold((0, 0.0f32), |a, (i, &v)| if v > a.1 { (i, v) } else { a });
         assert!(classes.contains(&top), "{name}: class {top} at {best}");
         assert!(best > 0.5, "{name}: class {top} at only {best}");
         let theirs = &reference["photos"][name];
@@ -105,7 +110,14 @@ fn describe_reads_the_trained_network_in_colour_with_its_own_defaults() {
     let log = sample("test-night.mcap");
     let out = dir.path().join("desc.mcap");
     let describe = |more: &[&str]| {
-        let mut args = vec!["describe", s(&log), "--descriptor", "cnn", "--model", s(&model)];
+        let mut args = vec![
+            "describe",
+            s(&log),
+            "--descriptor",
+            "cnn",
+            "--model",
+            s(&model),
+        ];
         args.extend_from_slice(more);
         ok(&run_omniloc(args))
     };
@@ -121,7 +133,13 @@ fn describe_reads_the_trained_network_in_colour_with_its_own_defaults() {
     let defaults = CnnParams::for_model(&model).unwrap();
     assert_eq!(p, &defaults);
     assert_eq!(
-        (p.layer.as_str(), p.channels, p.mean[0], p.input_width, p.input_height),
+        (
+            p.layer.as_str(),
+            p.channels,
+            p.mean[0],
+            p.input_width,
+            p.input_height
+        ),
         ("block15_pool", 3, 0.5, 320, 80)
     );
     assert!(p.standardise);

@@ -77,19 +77,9 @@ impl CnnParams {
             .map_err(|e| model_err(format!("not a readable ONNX model: {}", root_cause(&e))))?;
         let mut p = Self::new(path.display().to_string(), "");
         for entry in &proto.metadata_props {
-            let bad = |what: &str| {
-                model_err(format!(
-                    "metadata {}={:?}: {what}",
-                    entry.key, entry.value
-                ))
-            };
-            let floats = || -> Result<Vec<f32>, DescriptorError> {
-                entry
-                    .value
-                    .split(',')
-                    .map(|v| v.trim().parse::<f32>().map_err(|_| bad("not numbers")))
-                    .collect()
-            };
+            let bad =
+                |what: &str| model_err(format!("metadata {}={:?}: {what}", entry.key, entry.value));
+            let floats = || parse_floats(&entry.value).map_err(|why| bad(&why));
             match entry.key.as_str() {
                 "omniloc.mean" => p.mean = floats()?,
                 "omniloc.std" => p.std = floats()?,
@@ -203,9 +193,25 @@ pub fn parse_size(s: &str) -> Option<(usize, usize)> {
     Some((w.trim().parse().ok()?, h.trim().parse().ok()?))
 }
 
-/// Where `bench` and `eval` look for the trained network when no `--model` is given (the
-/// README's two commands write it there).
+/// Comma-separated numbers, e.g. a per-channel mean `0.5,0.5,0.5`.
+pub fn parse_floats(s: &str) -> Result<Vec<f32>, String> {
+    s.split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f32>()
+                .map_err(|_| format!("{v:?} is not a number"))
+        })
+        .collect()
+}
+
+/// Where `describe`, `bench` and `eval` look for the trained network when no `--model` is given
+/// (the README's two commands write it there), relative to the current folder.
 pub const DEFAULT_MODEL: &str = "models/efficientnet-lite0.onnx";
+
+/// [`DEFAULT_MODEL`], where it is present.
+pub fn default_model() -> Option<&'static Path> {
+    Some(Path::new(DEFAULT_MODEL)).filter(|p| p.is_file())
+}
 
 /// tract's errors chain context; the first line says what went wrong.
 fn root_cause(e: &TractError) -> String {
@@ -273,7 +279,11 @@ impl Cnn {
         let (gain, offset) = if self.params.standardise {
             let n = data.len() as f64;
             let mean = data.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
-            let var = data.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / n;
+            let var = data
+                .iter()
+                .map(|&v| (f64::from(v) - mean).powi(2))
+                .sum::<f64>()
+                / n;
             let gain = 0.25 / var.sqrt().max(1e-3);
             (gain as f32, (0.5 - mean * gain) as f32)
         } else {

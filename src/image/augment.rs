@@ -123,7 +123,9 @@ pub fn augment(p: &Panorama, params: &AugmentParams, seed: u64, image: u64, copy
         };
         chosen.retain(|e| *e != drop);
     }
-    let mut out = p.clone();
+    // The grey is augmented alone and the colour planes beside it (not carried in `out`, where a
+    // rotation would shift them for nothing).
+    let mut out = Panorama::grey(p.rows, p.columns, p.data.clone());
     let mut planes = p.color_planes();
     for e in chosen {
         // The colour planes take the very draws the grey one takes: one occluder, one noise
@@ -227,7 +229,9 @@ mod tests {
                 assert_eq!(plane.data, out.data, "{e:?}: a colour plane drew otherwise");
             }
         }
-        assert!(augment(&grey, &"noise:1".parse().unwrap(), 7, 2, 0).color.is_none());
+        assert!(augment(&grey, &"noise:1".parse().unwrap(), 7, 2, 0)
+            .color
+            .is_none());
     }
 
     #[test]

@@ -25,12 +25,11 @@ pub fn local_contrast(p: &Panorama, radius: usize) -> Panorama {
 
 /// Box smoothing of `(2 radius + 1)^2` pixels (columns wrap, rows clamp).
 pub fn box_mean(p: &Panorama, radius: usize) -> Panorama {
-    Panorama {
-        color: None,
-        rows: p.rows,
-        columns: p.columns,
-        data: box_blur(&p.data, p.rows, p.columns, radius),
-    }
+    Panorama::grey(
+        p.rows,
+        p.columns,
+        box_blur(&p.data, p.rows, p.columns, radius),
+    )
 }
 
 /// Separable box mean; columns wrap, rows clamp.

@@ -70,7 +70,10 @@ impl Panorama {
         Self {
             rows,
             columns,
-            data: image.pixels().map(luma).collect(),
+            data: image
+                .pixels()
+                .map(|p| luma(p.0.map(|v| f32::from(v) / 255.0)))
+                .collect(),
             color: Some(color),
         }
     }
@@ -91,7 +94,8 @@ impl Panorama {
     pub fn color_planes(&self) -> Option<[Panorama; 3]> {
         let color = self.color.as_ref()?;
         let n = self.rows * self.columns;
-        let plane = |c: usize| Panorama::grey(self.rows, self.columns, color[c * n..(c + 1) * n].to_vec());
+        let plane =
+            |c: usize| Panorama::grey(self.rows, self.columns, color[c * n..(c + 1) * n].to_vec());
         Some([plane(0), plane(1), plane(2)])
     }
     /// Puts colour planes (from [`Panorama::color_planes`]) back.
@@ -232,7 +236,11 @@ impl Unwarper {
         // without converting the whole image first).
         let raw = image.as_raw();
         let n = self.taps.len();
-        let mut color = if keep_color { vec![0.0f32; 3 * n] } else { Vec::new() };
+        let mut color = if keep_color {
+            vec![0.0f32; 3 * n]
+        } else {
+            Vec::new()
+        };
         let mut data = Vec::with_capacity(n);
         for (k, (i, w)) in self.taps.iter().enumerate() {
             let mut rgb = [0.0f32; 3];
@@ -245,7 +253,7 @@ impl Unwarper {
                     color[c * n + k] = *v;
                 }
             }
-            data.push(0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]);
+            data.push(luma(rgb));
         }
         Ok(Panorama {
             rows: self.size.rows,
@@ -256,9 +264,9 @@ impl Unwarper {
     }
 }
 
-/// Rec. 601 luma in [0, 1].
-fn luma(p: &image::Rgb<u8>) -> f32 {
-    (0.299 * f32::from(p[0]) + 0.587 * f32::from(p[1]) + 0.114 * f32::from(p[2])) / 255.0
+/// Rec. 601 luma of an RGB value.
+fn luma(rgb: [f32; 3]) -> f32 {
+    0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]
 }
 
 #[cfg(test)]
