@@ -32,7 +32,8 @@ pub struct Args {
     #[arg(long)]
     quality_only: bool,
     /// CNN: the layers to compare, comma-separated [default: with the trained EfficientNet-Lite0,
-    /// block7_pool,block10_pool,block15_pool,pool; with --layer, that one].
+    /// every exported layer, block4_pool,block7_pool,block10_pool,block15_pool,pool; with --layer,
+    /// that one].
     #[arg(long, value_delimiter = ',')]
     cnn_layers: Vec<String>,
     /// CNN: the input layouts to compare, WIDTHxHEIGHT[:TILES] each, e.g.
@@ -326,9 +327,15 @@ fn cnn_configs(
     let layers: Vec<String> = match (&a.params.layer, a.cnn_layers.is_empty()) {
         (_, false) => a.cnn_layers.clone(),
         (Some(l), true) => vec![l.clone()],
-        (None, true) => ["block7_pool", "block10_pool", "block15_pool", "pool"]
-            .map(String::from)
-            .to_vec(),
+        (None, true) => [
+            "block4_pool",
+            "block7_pool",
+            "block10_pool",
+            "block15_pool",
+            "pool",
+        ]
+        .map(String::from)
+        .to_vec(),
     };
     let layouts: Vec<(usize, usize, usize)> = if a.cnn_inputs.is_empty() {
         vec![(base.input_width, base.input_height, base.tiles)]
