@@ -11,7 +11,7 @@ use omniloc::eval::nearest_neighbour_quality;
 use omniloc::image::{decode_rgb, Unwarper};
 use omniloc::ingest::{ingest, IngestParams};
 use omniloc::log::DescriptorRecord;
-use omniloc::sim::{simulate, Condition, SimParams};
+use omniloc::sim::{simulate, Condition, ProfileName, SimParams};
 use omniloc::Log;
 use rayon::prelude::*;
 
@@ -85,6 +85,10 @@ pub struct Args {
     /// nearest representative, beside the method's figure on real COLD Freiburg.
     #[arg(long)]
     twin_difficulty: bool,
+    /// The renderer's profile for --render, --track --render and --twin-difficulty: "cold" (the
+    /// calibrated twin) or "clean" (the first, easier renderer).
+    #[arg(long, value_enum, default_value = "cold")]
+    profile: ProfileName,
     /// --twin-difficulty: the folder of real COLD places.lst files.
     #[arg(long, default_value = "../shared/cold")]
     cold: PathBuf,
@@ -109,7 +113,7 @@ pub struct Args {
 /// the odometry's drift doubled (only the odometry file rewritten and ingested again), and a
 /// kidnap: the cloudy test tour's first half, then another cloudy tour's second half.
 fn track_sets(dir: &Path, n: usize, a: &mut Args) -> Result<crate::bench_track::TrackSets> {
-    a.train = rendered(dir, "train-cloudy", Condition::Cloudy, 1, 0, n)?;
+    a.train = rendered(dir, "train-cloudy", a.profile, Condition::Cloudy, 1, 0, n)?;
     let tests = [
         ("test-cloudy", Condition::Cloudy, 2, 1),
         ("test-night", Condition::Night, 3, 2),
@@ -121,10 +125,18 @@ fn track_sets(dir: &Path, n: usize, a: &mut Args) -> Result<crate::bench_track::
         kidnap: None,
     };
     for (name, condition, seed, path_seed) in tests {
-        out.tests
-            .push(rendered(dir, name, condition, seed, path_seed, n / 4)?);
+        out.tests.push(rendered(
+            dir,
+            name,
+            a.profile,
+            condition,
+            seed,
+            path_seed,
+            n / 4,
+        )?);
         let params = SimParams {
             condition,
+            profile: a.profile,
             seed,
             path_seed,
             frames: Some((n / 4).max(2)),
@@ -151,7 +163,15 @@ fn track_sets(dir: &Path, n: usize, a: &mut Args) -> Result<crate::bench_track::
         )?;
         out.drift_doubled.push(log);
     }
-    let other = rendered(dir, "other-cloudy", Condition::Cloudy, 5, 4, n / 4)?;
+    let other = rendered(
+        dir,
+        "other-cloudy",
+        a.profile,
+        Condition::Cloudy,
+        5,
+        4,
+        n / 4,
+    )?;
     let kidnap = dir.join("kidnap-cloudy.mcap");
     omniloc::sim::splice::kidnap(&out.tests[0], &other, &kidnap)?;
     out.kidnap = Some(kidnap);
@@ -162,6 +182,7 @@ fn track_sets(dir: &Path, n: usize, a: &mut Args) -> Result<crate::bench_track::
 fn rendered(
     dir: &Path,
     name: &str,
+    profile: ProfileName,
     condition: Condition,
     seed: u64,
     path_seed: u64,
@@ -169,6 +190,7 @@ fn rendered(
 ) -> Result<PathBuf> {
     let params = SimParams {
         condition,
+        profile,
         seed,
         path_seed,
         frames: Some(frames.max(2)),
@@ -207,7 +229,7 @@ pub fn run(mut a: Args) -> Result<()> {
     };
     let sets = &sets_dir;
     if a.twin_difficulty {
-        return crate::bench_twin::run(&a.cold, sets, a.thin);
+        return crate::bench_twin::run(&a.cold, sets, a.thin, a.profile);
     }
     if a.track {
         let track = omniloc::track::TrackParams {
@@ -228,11 +250,19 @@ pub fn run(mut a: Args) -> Result<()> {
         return crate::bench_track::run(&a.train, &track_sets, a.thin, &track);
     }
     if let Some(n) = a.render {
-        a.train = rendered(sets, "train-cloudy", Condition::Cloudy, 1, 0, n)?;
+        a.train = rendered(sets, "train-cloudy", a.profile, Condition::Cloudy, 1, 0, n)?;
         a.test = vec![
-            rendered(sets, "test-cloudy", Condition::Cloudy, 2, 1, n / 4)?,
-            rendered(sets, "test-night", Condition::Night, 3, 2, n / 4)?,
-            rendered(sets, "test-sunny", Condition::Sunny, 4, 3, n / 4)?,
+            rendered(
+                sets,
+                "test-cloudy",
+                a.profile,
+                Condition::Cloudy,
+                2,
+                1,
+                n / 4,
+            )?,
+            rendered(sets, "test-night", a.profile, Condition::Night, 3, 2, n / 4)?,
+            rendered(sets, "test-sunny", a.profile, Condition::Sunny, 4, 3, n / 4)?,
         ];
     }
     if a.localize {

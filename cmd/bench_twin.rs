@@ -14,7 +14,7 @@ use omniloc::image::PanoramaSize;
 use omniloc::localize::{locate, Method, Query};
 use omniloc::log::DescriptorRecord;
 use omniloc::rough::RoughKind;
-use omniloc::sim::{Condition, Lab, SimParams};
+use omniloc::sim::{Condition, Lab, ProfileName, SimParams};
 use omniloc::zones::ZoneMethod;
 use omniloc::{build_map, Map, MapParams};
 use rayon::prelude::*;
@@ -44,11 +44,13 @@ fn render(
     name: &str,
     trajectories: Vec<PathBuf>,
     condition: Condition,
+    profile: ProfileName,
     seed: u64,
 ) -> Result<PathBuf> {
     let params = SimParams {
         lab: Lab::Trajectories(trajectories),
         condition,
+        profile,
         seed,
         force: true,
         ..SimParams::default()
@@ -73,7 +75,7 @@ fn global_nearest_neighbour(map: &Map, test: &[DescriptorRecord]) -> f64 {
     100.0 * hits as f64 / test.len().max(1) as f64
 }
 
-pub fn run(cold: &Path, sets: &Path, thin: f64) -> Result<()> {
+pub fn run(cold: &Path, sets: &Path, thin: f64, profile: ProfileName) -> Result<()> {
     let (seq1, seq2) = (places(cold, "seq1_cloudy1")?, places(cold, "seq2_cloudy1")?);
     println!(
         "twin difficulty: the world grown around Freiburg seq1 + seq2 (../shared/cold), 640x480;\n\
@@ -85,6 +87,7 @@ pub fn run(cold: &Path, sets: &Path, thin: f64) -> Result<()> {
         "train-cloudy",
         vec![seq2.clone(), seq1.clone()],
         Condition::Cloudy,
+        profile,
         1,
     )?;
     let config = DescriptorConfig::new(
@@ -113,11 +116,21 @@ pub fn run(cold: &Path, sets: &Path, thin: f64) -> Result<()> {
         .context("building the map of the training tour")?;
     let mut representative = Vec::new();
     let mut global = Vec::new();
+    let mut by_room = Vec::new();
     for condition in [Condition::Cloudy, Condition::Night, Condition::Sunny] {
         let name = format!("test-{}", condition.name());
-        let log = render(sets, &name, vec![seq1.clone(), seq2.clone()], condition, 2)?;
+        let log = render(
+            sets,
+            &name,
+            vec![seq1.clone(), seq2.clone()],
+            condition,
+            profile,
+            2,
+        )?;
         let test = describe_records(&log, &config).with_context(|| format!("describing {name}"))?;
-        representative.push(100.0 * map_quality(&map, &test).rough_hit_ratio);
+        let quality = map_quality(&map, &test);
+        representative.push(100.0 * quality.rough_hit_ratio);
+        by_room.push(quality.zone_hit_ratio);
         global.push(global_nearest_neighbour(&map, &test));
     }
     println!(
@@ -134,6 +147,17 @@ pub fn run(cold: &Path, sets: &Path, thin: f64) -> Result<()> {
     );
     row("the twin, nearest representative", &representative);
     row("the twin, global nearest neighbour", &global);
+    println!("\nnearest representative by true room (cloudy / night / sunny):");
+    for room in by_room[0].keys() {
+        let v: Vec<String> = by_room
+            .iter()
+            .map(|m| {
+                m.get(room)
+                    .map_or("-".into(), |h| format!("{:.1}", 100.0 * h))
+            })
+            .collect();
+        println!("  {room:8} {}", v.join(" / "));
+    }
     let off: Vec<String> = representative
         .iter()
         .zip(METHOD_NEAREST_REPRESENTATIVE)

@@ -1,7 +1,7 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use omniloc::sim::{simulate, Condition, Lab, SimParams};
+use omniloc::sim::{simulate, Condition, Lab, ProfileName, SimParams};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -17,6 +17,12 @@ pub struct Args {
     /// Illumination: cloudy (soft daylight), night (lamps only) or sunny (saturated windows, sun patches).
     #[arg(long, value_enum, default_value = "cloudy")]
     condition: Condition,
+    /// What else differs between recordings: "cold" (calibrated against real COLD Freiburg with
+    /// `bench --twin-difficulty`: furniture and doors moved per --seed, the sun where the time of
+    /// day puts it, auto-exposure, blooming, soft optics) or "clean" (the first renderer, easier:
+    /// the same furniture in every recording, a fixed sun, a fixed-gain sharp camera).
+    #[arg(long, value_enum, default_value = "cold")]
+    profile: ProfileName,
     /// Draws what changes between recordings: people, chairs and boxes, sensor noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -69,6 +75,7 @@ pub fn run(a: Args) -> Result<()> {
     let params = SimParams {
         lab,
         condition: a.condition,
+        profile: a.profile,
         seed: a.seed,
         path_seed: a.path_seed,
         frames: a.frames,

@@ -2,7 +2,7 @@
 """scikit-learn on the same descriptors as an omniloc map: the reference for omniloc's classifiers
 and spectral clustering.
 
-    python3 scripts/sklearn_reference.py MAP.omap TEST_PREFIX [TEST_PREFIX ...] [--spectral SPECTRAL.omap]
+    python3 scripts/sklearn_reference.py MAP.omap TEST_PREFIX [TEST_PREFIX ...] [--spectral SPECTRAL.omap] [--seeds N]
 
 MAP.omap is any map built with room zones (its training descriptors, zones and cross-validation
 blocks are read from it); each TEST_PREFIX is what `omniloc describe TEST.mcap --npy TEST_PREFIX`
@@ -11,7 +11,9 @@ the hyperparameters omniloc searches, by the same folds (blocks of the path deal
 prints the share of test images put in their room. With --spectral SPECTRAL.omap (a map built with
 `--zones spectral:K`) it also clusters that map's training descriptors with SpectralClustering on
 omniloc's affinity (Gaussian, median-distance bandwidth) into K clusters and prints the adjusted
-Rand index against omniloc's zones.
+Rand index against omniloc's zones. With --seeds N the randomised classifiers (random forest, MLP)
+are fitted with the map's seed and the N-1 after it and their mean accuracy printed: one forest
+against another differs by a few points on a few hundred test images, whoever wrote it.
 Prints one JSON object. Needs numpy, scikit-learn and safetensors (pip install ...).
 """
 import csv
@@ -40,6 +42,11 @@ def main(argv):
     if "--spectral" in argv:
         i = argv.index("--spectral")
         spectral = argv[i + 1]
+        argv = argv[:i] + argv[i + 2:]
+    seeds = 1
+    if "--seeds" in argv:
+        i = argv.index("--seeds")
+        seeds = int(argv[i + 1])
         argv = argv[:i] + argv[i + 2:]
     map_path, tests = argv[0], argv[1:]
     t = load_file(map_path)
@@ -91,9 +98,14 @@ def main(argv):
     nc = NearestCentroid().fit(raw, zone)
     out["accuracy"]["nearest"] = float((nc.predict(test_raw) == test_zone).mean())
     for name, (model, grid, standardised) in grids.items():
-        search = GridSearchCV(model, grid, cv=split, n_jobs=1).fit(x if standardised else raw, zone)
-        pred = search.predict(test_x if standardised else test_raw)
-        out["accuracy"][name] = float((pred == test_zone).mean())
+        accuracies = []
+        for k in range(seeds if "random_state" in model.get_params() else 1):
+            if "random_state" in model.get_params():
+                model.set_params(random_state=seed + k)
+            search = GridSearchCV(model, grid, cv=split, n_jobs=1).fit(x if standardised else raw, zone)
+            pred = search.predict(test_x if standardised else test_raw)
+            accuracies.append(float((pred == test_zone).mean()))
+        out["accuracy"][name] = float(np.mean(accuracies))
         out["chosen"][name] = {k: (v if isinstance(v, (int, float, str)) else str(v)) for k, v in search.best_params_.items()}
     if spectral:
         from sklearn.cluster import SpectralClustering

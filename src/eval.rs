@@ -84,6 +84,8 @@ pub struct MapQuality {
     pub fine_ms: f64,
     /// Mean error by true zone.
     pub zone_error_cm: std::collections::BTreeMap<String, f64>,
+    /// Rough hit ratio by true zone: where the test images are easy and where they are confused.
+    pub zone_hit_ratio: std::collections::BTreeMap<String, f64>,
 }
 
 /// The hierarchical method ([`crate::localize::locate`]) on every test descriptor.
@@ -123,12 +125,13 @@ pub fn map_quality(map: &crate::map::Map, test: &[DescriptorRecord]) -> MapQuali
     let per = |v: f64| v / n.max(1) as f64;
     let mut errors: Vec<f64> = results.iter().map(|r| r.error_cm).collect();
     errors.sort_by(f64::total_cmp);
-    let mut zones: std::collections::BTreeMap<String, (f64, usize)> = Default::default();
+    let mut zones: std::collections::BTreeMap<String, (f64, usize, usize)> = Default::default();
     for r in &results {
         if let Some(t) = r.true_zone {
             let z = zones.entry(map.zones.names[t].clone()).or_default();
             z.0 += r.error_cm;
             z.1 += 1;
+            z.2 += usize::from(r.rough_hit);
         }
     }
     MapQuality {
@@ -141,8 +144,12 @@ pub fn map_quality(map: &crate::map::Map, test: &[DescriptorRecord]) -> MapQuali
         rough_ms: per(results.iter().map(|r| r.rough_us).sum::<f64>()) / 1000.0,
         fine_ms: per(results.iter().map(|r| r.fine_us).sum::<f64>()) / 1000.0,
         zone_error_cm: zones
+            .iter()
+            .map(|(z, &(s, c, _))| (z.clone(), s / c.max(1) as f64))
+            .collect(),
+        zone_hit_ratio: zones
             .into_iter()
-            .map(|(z, (s, c))| (z, s / c.max(1) as f64))
+            .map(|(z, (_, c, h))| (z, h as f64 / c.max(1) as f64))
             .collect(),
     }
 }

@@ -117,8 +117,10 @@ fn ingest_without_a_calibration_estimates_it_and_localizes_as_well() {
     };
     let known = hit(&logs[0].0, &logs[1].0, "known");
     let found = hit(&logs[0].1, &logs[1].1, "found");
+    // Within two of the 60 images: on the calibrated twin a ring a pixel off flips an image or
+    // two that sit on a room's edge, either way.
     assert!(
-        (known - found).abs() <= 1.0 + 1e-9,
+        (known - found).abs() <= 100.0 * 2.0 / 60.0 + 1e-9,
         "night hit {found} % with the estimated ring, {known} % with the true one"
     );
 }

@@ -33,10 +33,11 @@ fn the_demo_runs_the_whole_method_and_writes_its_recording() {
     ] {
         assert!(out.contains(want), "demo output lacks {want:?}:\n{out}");
     }
-    // The cloudy row: rough hit in the nineties.
+    // The cloudy row: the calibrated twin's sample tours are about as hard as real COLD (the
+    // method's parameter-free baseline finds 80.9 % there); LDA finds about 80 %.
     let cloudy = out.lines().find(|l| l.starts_with("cloudy")).unwrap();
     let hit: f64 = cloudy.split_whitespace().nth(1).unwrap().parse().unwrap();
-    assert!(hit >= 90.0, "{cloudy}");
+    assert!(hit >= 70.0, "{cloudy}");
     assert!(fs::read_to_string(&svg).unwrap().starts_with("<svg"));
     assert!(fs::metadata(&rrd).unwrap().len() > 100_000);
     if let Some(rerun) = rerun_cli() {

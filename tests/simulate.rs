@@ -7,7 +7,7 @@ use std::fs;
 use common::*;
 use omniloc::cold::{read_places, Calibration, Pose2};
 use omniloc::sim::world::Kind;
-use omniloc::sim::{build_scene, Condition, Lab, Renderer, Scene, SimParams};
+use omniloc::sim::{build_scene, Condition, Lab, ProfileName, Renderer, Scene, SimParams};
 
 fn luminance(rgb: &[[f32; 3]]) -> Vec<f32> {
     rgb.iter()
@@ -15,8 +15,14 @@ fn luminance(rgb: &[[f32; 3]]) -> Vec<f32> {
         .collect()
 }
 
+/// The built-in lab under the clean profile: the renderer's physics without what the calibrated
+/// profile changes between recordings.
 fn builtin_scene() -> Scene {
-    build_scene(&small_sim(20, Condition::Cloudy, 0, 0)).unwrap()
+    build_scene(&SimParams {
+        profile: ProfileName::Clean,
+        ..small_sim(20, Condition::Cloudy, 0, 0)
+    })
+    .unwrap()
 }
 
 /// The ring pixels of a clean frame at `pose`.
@@ -304,4 +310,66 @@ fn another_path_seed_does_not_retrace_the_training_tour() {
             places.len()
         );
     }
+}
+
+/// The calibrated profile: furniture moved between recordings (another seed changes pixels no
+/// person or chair covers, the same seed none), the walls and windows where they were, and the
+/// camera's auto-exposure lifting the night towards the day's brightness.
+#[test]
+fn the_cold_profile_moves_furniture_between_recordings_and_exposes_the_night() {
+    let cold = |seed: u64| {
+        build_scene(&SimParams {
+            profile: ProfileName::Cold,
+            ..small_sim(20, Condition::Cloudy, seed, 0)
+        })
+        .unwrap()
+    };
+    let (a, b) = (cold(11), cold(12));
+    let furniture = |s: &Scene| {
+        s.world
+            .cells
+            .iter()
+            .map(|c| (c.kind, c.furniture, c.height.to_bits()))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(furniture(&a), furniture(&cold(11)), "one seed, one layout");
+    let moved = furniture(&a)
+        .iter()
+        .zip(furniture(&b))
+        .filter(|(x, y)| **x != *y)
+        .count();
+    assert!(
+        moved > 200,
+        "only {moved} cells changed between seeds 11 and 12"
+    );
+    let structure = |s: &Scene| {
+        s.world
+            .cells
+            .iter()
+            .map(|c| matches!(c.kind, Kind::Wall | Kind::Window | Kind::Outside))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(structure(&a), structure(&b), "walls and windows stay");
+
+    // Auto-exposure: the JPEG of a night frame is far brighter than the clean renderer's.
+    let mean_of = |profile: ProfileName, condition: Condition| {
+        let scene = build_scene(&SimParams {
+            profile,
+            ..small_sim(20, condition, 3, 0)
+        })
+        .unwrap();
+        let r = Renderer::new(&scene, Calibration::centred(320, 240), condition, 3);
+        let jpeg = r.render_jpeg(5, 90);
+        let img = image::load_from_memory(&jpeg).unwrap().to_luma8();
+        img.pixels().map(|p| f64::from(p.0[0])).sum::<f64>() / img.len() as f64
+    };
+    let (clean_night, cold_night) = (
+        mean_of(ProfileName::Clean, Condition::Night),
+        mean_of(ProfileName::Cold, Condition::Night),
+    );
+    let cold_day = mean_of(ProfileName::Cold, Condition::Cloudy);
+    assert!(
+        cold_night > 1.5 * clean_night && cold_night > 0.6 * cold_day,
+        "night mean grey: clean {clean_night:.1}, cold {cold_night:.1}; cold cloudy {cold_day:.1}"
+    );
 }

@@ -1,6 +1,7 @@
 //! The rendered twin of the COLD labs: `simulate` writes a COLD sequence folder.
 
 pub mod path;
+pub mod profile;
 pub mod render;
 pub mod rng;
 pub mod splice;
@@ -11,10 +12,14 @@ use std::path::{Path, PathBuf};
 use indicatif::ProgressBar;
 use rayon::prelude::*;
 
+pub use profile::{Profile, ProfileName};
 pub use render::Condition;
-use render::{dynamic_objects, expose, render_panorama, rotation_blur, to_omni, OmniLookup};
+use render::{
+    bloom, box_blur, dark_rooms, dynamic_objects, expose, render_panorama, ring_mean,
+    rotation_blur, sun_direction, tilt, to_omni, Day, OmniLookup,
+};
 use rng::Rng;
-use world::{builtin_lab, grown_world, PathPoint, World};
+use world::{builtin_lab_laid_out, grown_world, Layout, PathPoint, World};
 
 use crate::cold::{self, Calibration, ColdTime, ImageName, OdometrySample, Pose2, SequenceFacts};
 
@@ -46,7 +51,10 @@ pub enum Lab {
 pub struct SimParams {
     pub lab: Lab,
     pub condition: Condition,
-    /// Draws everything that changes between recordings: people, chair and box positions, noise.
+    /// What else changes between recordings (furniture, doors, the sun's place, the camera).
+    pub profile: ProfileName,
+    /// Draws everything that changes between recordings: people, chair and box positions, noise,
+    /// and what the profile moves.
     pub seed: u64,
     /// Draws the tour through the built-in lab.
     pub path_seed: u64,
@@ -70,6 +78,7 @@ impl Default for SimParams {
         Self {
             lab: Lab::Builtin,
             condition: Condition::Cloudy,
+            profile: ProfileName::default(),
             seed: 0,
             path_seed: 0,
             frames: None,
@@ -150,8 +159,9 @@ impl SimParams {
             frames += &format!(" --center {cx},{cy} --radii {inner},{outer}");
         }
         format!(
-            "omniloc simulate {lab} --condition {} --seed {} --path-seed {}{frames} --size {}x{}",
+            "omniloc simulate {lab} --condition {} --profile {} --seed {} --path-seed {}{frames} --size {}x{}",
             self.condition.name(),
+            self.profile.name(),
             self.seed,
             self.path_seed,
             self.width,
@@ -173,7 +183,9 @@ pub struct Shot {
 
 /// A world with the shots to render in it.
 pub struct Scene {
+    /// The world as this recording finds it (the profile's furniture moves applied).
     pub world: World,
+    pub profile: Profile,
     pub shots: Vec<Shot>,
     pub facts: SequenceFacts,
 }
@@ -182,9 +194,14 @@ pub struct Scene {
 const START_SECONDS: u64 = 1_152_900_000;
 
 pub fn build_scene(params: &SimParams) -> Result<Scene, SimError> {
+    let profile = params.profile.profile();
+    let layout = (profile.rearranged > 0.0).then_some(Layout {
+        seed: params.seed,
+        share: profile.rearranged,
+    });
     match &params.lab {
         Lab::Builtin => {
-            let world = builtin_lab();
+            let world = builtin_lab_laid_out(layout, profile.shared_furniture, profile.open_plan);
             let tour = path::builtin_tour(&world, params.path_seed);
             let picked = path::spread(tour.len(), params.frames);
             let mut shots = Vec::with_capacity(picked.len());
@@ -222,6 +239,7 @@ pub fn build_scene(params: &SimParams) -> Result<Scene, SimError> {
             };
             Ok(Scene {
                 world,
+                profile,
                 shots,
                 facts,
             })
@@ -265,7 +283,13 @@ pub fn build_scene(params: &SimParams) -> Result<Scene, SimError> {
                     hi[1] - lo[1]
                 )));
             }
-            let world = grown_world(&labels, &paths);
+            let world = grown_world(
+                &labels,
+                &paths,
+                layout,
+                profile.open_plan,
+                profile.shared_furniture,
+            );
             let first = &lists[0];
             let picked = path::spread(first.len(), params.frames);
             let shots = picked
@@ -300,6 +324,7 @@ pub fn build_scene(params: &SimParams) -> Result<Scene, SimError> {
             };
             Ok(Scene {
                 world,
+                profile,
                 shots,
                 facts,
             })
@@ -330,6 +355,10 @@ pub struct Renderer<'a> {
     rows: usize,
     columns: usize,
     noise: Vec<f32>,
+    /// Where the sun's beam passes each cell, when the profile moves it or lets it light walls.
+    sun_bands: Option<Vec<[f32; 2]>>,
+    /// Rooms whose lamps are off in this recording.
+    dark_rooms: Vec<bool>,
 }
 
 /// What one frame looks like before noise and compression, with where dynamic objects show.
@@ -348,7 +377,16 @@ impl<'a> Renderer<'a> {
         let (rows, columns) = pano_size(&calibration);
         let mut rng = Rng::keyed(&[0x5EED, 1]);
         let noise = (0..4096).map(|_| rng.normal() as f32).collect();
+        let profile = &scene.profile;
+        let sun_bands = (condition == Condition::Sunny
+            && (profile.sun_moves || profile.sun_on_walls))
+            .then(|| {
+                let (azimuth, elevation) = sun_direction(profile, seed);
+                scene.world.sun_bands(azimuth, elevation)
+            });
         Self {
+            sun_bands,
+            dark_rooms: dark_rooms(&scene.world, condition, profile.lights_off, seed),
             lut: OmniLookup::new(&calibration, rows, columns),
             scene,
             calibration,
@@ -374,11 +412,20 @@ impl<'a> Renderer<'a> {
     /// The frame at `pose` without sensor noise or JPEG: what tests compare.
     pub fn render_clean(&self, pose: &Pose2, t: f64, turn: f64) -> CleanFrame {
         let dynamic = dynamic_objects(&self.scene.world, self.seed, t);
+        let day = Day {
+            profile: &self.scene.profile,
+            seed: self.seed,
+            sun_bands: self.sun_bands.as_deref(),
+            dark_rooms: &self.dark_rooms,
+            window: render::window_seen_through_doors(self.condition),
+        };
         let mut pano = render_panorama(
             &self.scene.world,
             &self.calibration,
             pose,
             self.condition,
+            &day,
+            tilt(self.scene.profile.tilt_degrees, self.seed, t),
             &dynamic,
             self.rows,
             self.columns,
@@ -394,12 +441,39 @@ impl<'a> Renderer<'a> {
     /// The final JPEG of shot `index`.
     pub fn render_jpeg(&self, index: usize, quality: u8) -> Vec<u8> {
         let shot = &self.scene.shots[index];
-        let clean = self.render_clean(&shot.name.pose, self.clock(shot), shot.turn);
+        let mut clean = self.render_clean(&shot.name.pose, self.clock(shot), shot.turn);
         let mut rng = Rng::keyed(&[self.seed, 0x0153, shot.name.time.nanos()]);
-        let sigma = match self.condition {
+        let profile = &self.scene.profile;
+        let mut sigma = match self.condition {
             Condition::Night => 0.03, // higher gain in the dark
             _ => 0.015,
-        };
+        } * profile.noise;
+        let (w, h) = (
+            self.calibration.width as usize,
+            self.calibration.height as usize,
+        );
+        // Pixel radii are given for a 640 x 480 image.
+        let scale = w as f32 / 640.0;
+        if profile.auto_exposure > 0.0 {
+            let mean = ring_mean(&clean.rgb, &self.lut).max(1e-3);
+            let gain = (profile.exposure_target / mean)
+                .powf(profile.auto_exposure)
+                .clamp(0.2, 6.0);
+            for v in &mut clean.rgb {
+                *v = v.map(|c| c * gain);
+            }
+            // Noise grows with the amplifier's gain (as the square root: shot noise dominates
+            // once amplified); the fixed-gain camera's night noise is one setting of this.
+            sigma = 0.015 * profile.noise * gain.max(0.5).sqrt();
+        }
+        if profile.bloom > 0.0 {
+            let radius = (profile.bloom_radius * scale).round().max(1.0) as usize;
+            bloom(&mut clean.rgb, w, h, profile.bloom, radius);
+        }
+        if profile.optics_blur > 0.0 {
+            let radius = (profile.optics_blur * scale).round() as usize;
+            box_blur(&mut clean.rgb, w, h, radius, 1);
+        }
         let img = expose(
             &clean.rgb,
             self.calibration.width,

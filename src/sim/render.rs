@@ -4,7 +4,8 @@
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
-use super::rng::{fast_floor, lattice, value_noise, wrap01, Rng};
+use super::profile::Profile;
+use super::rng::{fast_floor, hash64, lattice, value_noise, wrap01, Rng};
 use super::world::{lamp_sum, Cell, Furniture, Kind, Style, World, CEILING, CELL};
 use crate::cold::{Calibration, Pose2};
 use crate::image::unwarp::image_to_direction;
@@ -73,6 +74,72 @@ impl Light {
             },
         }
     }
+}
+
+/// What one recording's day adds to the world: the profile's changes drawn by the recording seed.
+pub struct Day<'a> {
+    pub profile: &'a Profile,
+    /// The recording seed: which doors stand open, which posters changed.
+    pub seed: u64,
+    /// Where the sun's beam passes each cell ([`World::sun_bands`]) when the profile moves the sun
+    /// or lets it light walls; `None`: the world's fixed floor mask.
+    pub sun_bands: Option<&'a [[f32; 2]]>,
+    /// Rooms whose lamps are switched off in this recording (by room index; empty: all on).
+    pub dark_rooms: &'a [bool],
+    /// What a window shows from across a room, before the corridor's light (open doors).
+    pub window: [f32; 3],
+}
+
+impl Day<'_> {
+    fn lamps_on(&self, room: u8) -> bool {
+        !self.dark_rooms.get(room as usize).copied().unwrap_or(false)
+    }
+}
+
+/// The rooms whose lamps are off in a daylight recording: each with chance `share`, by `seed`.
+pub fn dark_rooms(world: &World, condition: Condition, share: f32, seed: u64) -> Vec<bool> {
+    if share <= 0.0 || condition == Condition::Night {
+        return Vec::new();
+    }
+    (0..world.rooms.len())
+        .map(|r| lattice(r as i64, 0, hash64(seed ^ 0x11A7)) < share)
+        .collect()
+}
+
+/// The robot's rocking for the frame at `t` seconds: the mirror's axis tilted by up to `degrees`
+/// in a direction drawn per frame, as (cos, sin) components in radians.
+pub fn tilt(degrees: f32, seed: u64, t: f64) -> [f64; 2] {
+    if degrees <= 0.0 {
+        return [0.0; 2];
+    }
+    let mut rng = Rng::keyed(&[seed, 0x7117, t.to_bits()]);
+    let amount = f64::from(degrees).to_radians() * rng.uniform().sqrt();
+    let direction = rng.range(0.0, 2.0 * std::f64::consts::PI);
+    [amount * direction.cos(), amount * direction.sin()]
+}
+
+impl Day<'_> {
+    /// The clean renderer's day: nothing changes between recordings.
+    pub const CLEAN: Day<'static> = Day {
+        profile: &Profile::CLEAN,
+        seed: 0,
+        sun_bands: None,
+        dark_rooms: &[],
+        window: [0.0; 3],
+    };
+}
+
+/// The sun's azimuth and elevation (radians) for a recording: fixed in the south-south-west at 35
+/// degrees for the clean renderer; with `sun_moves`, from a time of day between 9 and 17 h drawn by
+/// the seed (the sun swings 15 degrees an hour and stands lower away from noon).
+pub fn sun_direction(profile: &Profile, seed: u64) -> (f64, f64) {
+    if !profile.sun_moves {
+        return ((-100f64).to_radians(), 35f64.to_radians());
+    }
+    let hour = Rng::keyed(&[seed, 0x50_1A]).range(9.0, 17.0);
+    let azimuth = -100.0 + 15.0 * (hour - 13.0);
+    let elevation = 42.0 - 5.0 * (hour - 13.0f64).abs();
+    (azimuth.to_radians(), elevation.to_radians())
 }
 
 /// Height of the omnidirectional camera's mirror above the floor (m).
@@ -313,7 +380,7 @@ fn tinted(a: [f32; 3], t: [f32; 3]) -> [f32; 3] {
     [a[0] * t[0], a[1] * t[1], a[2] * t[2]]
 }
 
-fn wall_albedo(style: Style, room: u8, u: f64, z: f32) -> [f32; 3] {
+fn wall_albedo(day: &Day, style: Style, room: u8, u: f64, z: f32) -> [f32; 3] {
     let (uf, zf) = (u as f32, z);
     let base = match style {
         Style::Corridor => [0.80, 0.78, 0.72],
@@ -345,6 +412,21 @@ fn wall_albedo(style: Style, room: u8, u: f64, z: f32) -> [f32; 3] {
             if !(0.31..0.58).contains(&f) || z > 2.0 {
                 return [0.35, 0.33, 0.30];
             }
+            let door = fast_floor(uf / 3.2) as i64;
+            if day.profile.doors_open > 0.0
+                && lattice(door, i64::from(room), hash64(day.seed ^ 0xD00B))
+                    < day.profile.doors_open
+            {
+                // Open: the office beyond, its desk dark and its window bright (by day) at the
+                // back, a blur at this distance.
+                let depth = 0.55 + 0.45 * value_noise(uf * 5.0, zf * 1.5, door as u64);
+                let window = (1.0..1.9).contains(&zf) && (0.36..0.53).contains(&f);
+                return if window {
+                    mul(day.window, 0.7 + 0.3 * lattice(door, 7, day.seed))
+                } else {
+                    mul([0.30, 0.28, 0.26], depth)
+                };
+            }
             if (0.54..0.56).contains(&f) && (0.95..1.1).contains(&z) {
                 return [0.75, 0.75, 0.78];
             }
@@ -354,14 +436,21 @@ fn wall_albedo(style: Style, room: u8, u: f64, z: f32) -> [f32; 3] {
     }
     // Posters and boards, placed by a hash of room and wall slot.
     let slot = fast_floor(uf / 1.5) as i64;
-    let p = lattice(slot, i64::from(room), 77);
+    let changed = day.profile.posters_changed > 0.0
+        && lattice(slot, i64::from(room), hash64(day.seed ^ 0x9057)) < day.profile.posters_changed;
+    let salt = if changed {
+        hash64(day.seed ^ 0x9058)
+    } else {
+        0
+    };
+    let p = lattice(slot, i64::from(room), 77 ^ salt);
     let f = wrap01(uf / 1.5);
     let density = if style == Style::Corridor { 0.35 } else { 0.5 };
     if p < density && (0.25..0.75).contains(&f) && (1.15..1.85).contains(&z) {
         let c = [
-            lattice(slot, 1, 78),
-            lattice(slot, 2, 79),
-            lattice(slot, 3, 80),
+            lattice(slot, 1, 78 ^ salt),
+            lattice(slot, 2, 79 ^ salt),
+            lattice(slot, 3, 80 ^ salt),
         ];
         let pattern = 0.7 + 0.3 * value_noise(uf * 8.0, zf * 8.0, slot as u64);
         return [
@@ -370,7 +459,24 @@ fn wall_albedo(style: Style, room: u8, u: f64, z: f32) -> [f32; 3] {
             0.2 + 0.8 * c[2] * pattern,
         ];
     }
-    mul(base, grain)
+    let k = day.profile.style_contrast;
+    if k == 1.0 {
+        mul(base, grain)
+    } else {
+        mul(blend(BUILDING_WALL, base, k), grain)
+    }
+}
+
+/// The paint and floor most rooms of one building share, which `style_contrast` blends toward.
+const BUILDING_WALL: [f32; 3] = [0.80, 0.79, 0.76];
+const BUILDING_FLOOR: [f32; 3] = [0.50, 0.49, 0.47];
+
+fn blend(a: [f32; 3], b: [f32; 3], k: f32) -> [f32; 3] {
+    [
+        a[0] + (b[0] - a[0]) * k,
+        a[1] + (b[1] - a[1]) * k,
+        a[2] + (b[2] - a[2]) * k,
+    ]
 }
 
 fn floor_albedo(style: Style, x: f64, y: f64) -> [f32; 3] {
@@ -499,6 +605,7 @@ fn dynamic_albedo(d: &Dynamic, z: f32, top: bool) -> [f32; 3] {
 fn illumination(
     world: &World,
     light: &Light,
+    day: &Day,
     room: u8,
     x: f64,
     y: f64,
@@ -509,12 +616,31 @@ fn illumination(
     match world.index(x, y) {
         Some(i) if matches!(world.cells[i].kind, Kind::Free | Kind::Furniture) => {
             e += light.daylight * world.daylight[i];
-            if floor && light.sun > 0.0 && world.sunlit[i] {
-                e += light.sun;
+            if light.sun > 0.0 {
+                match day.sun_bands {
+                    None => {
+                        if floor && world.sunlit[i] {
+                            e += light.sun;
+                        }
+                    }
+                    Some(bands) => {
+                        let [lo, hi] = bands[i];
+                        let z = z as f32;
+                        if (floor || day.profile.sun_on_walls) && lo <= z && z <= hi {
+                            e += light.sun * day.profile.sun_gain;
+                        }
+                    }
+                }
             }
             let [a, b, c] = world.lamp_light[i];
             let t = (z / f64::from(CEILING)).clamp(0.0, 1.0) as f32 * 2.0;
-            e += light.lamps
+            let on = if day.lamps_on(world.cells[i].room) {
+                1.0
+            } else {
+                0.0
+            };
+            e += on
+                * light.lamps
                 * if t < 1.0 {
                     a + (b - a) * t
                 } else {
@@ -526,7 +652,9 @@ fn illumination(
                 e += light.daylight * world.daylight[i];
             }
             if let Some(r) = world.rooms.get(room as usize) {
-                e += light.lamps * lamp_sum(&r.lamps, x, y, z);
+                if day.lamps_on(room) {
+                    e += light.lamps * lamp_sum(&r.lamps, x, y, z);
+                }
             }
         }
     }
@@ -539,27 +667,43 @@ pub fn render_panorama(
     calib: &Calibration,
     pose: &Pose2,
     condition: Condition,
+    day: &Day,
+    tilt: [f64; 2],
     dynamic: &[Dynamic],
     rows: usize,
     columns: usize,
 ) -> RenderedPanorama {
-    let light = Light::of(condition);
+    let mut light = Light::of(condition);
+    if condition == Condition::Night {
+        light.ambient = day.profile.night_ambient;
+    }
     let mut rgb = vec![[0.0f32; 3]; rows * columns];
     let mut dyn_mask = vec![false; rows * columns];
-    let tans: Vec<f64> = (0..rows)
+    let elevations: Vec<f64> = (0..rows)
         .map(|j| {
             let t = (j as f64 + 0.5) / rows as f64;
             let elev = calib.elevation_outer_deg
                 + t * (calib.elevation_inner_deg - calib.elevation_outer_deg);
-            elev.to_radians().tan()
+            elev.to_radians()
         })
         .collect();
+    let level: Vec<f64> = elevations.iter().map(|e| e.tan()).collect();
+    let tilted = tilt != [0.0; 2];
+    let mut tans = level;
     let hc = CAMERA_HEIGHT;
     let mut hits = Vec::with_capacity(16);
     let mut all: Vec<Hit> = Vec::with_capacity(32);
     for c in 0..columns {
         let az = pose.heading + 2.0 * std::f64::consts::PI * c as f64 / columns as f64;
         let (dy, dx) = az.sin_cos();
+        if tilted {
+            // A tilted mirror looks higher on one side and lower on the other.
+            let (sin, cos) = (2.0 * std::f64::consts::PI * c as f64 / columns as f64).sin_cos();
+            let offset = tilt[0] * cos + tilt[1] * sin;
+            for (t, e) in tans.iter_mut().zip(&elevations) {
+                *t = (e + offset).tan();
+            }
+        }
         cast(world, pose.x, pose.y, dx, dy, &mut hits);
         all.clear();
         all.extend_from_slice(&hits);
@@ -633,13 +777,21 @@ pub fn render_panorama(
                 );
                 let room = world.rooms.get(h.room as usize);
                 let style = room.map_or(Style::Generic, |r| r.style);
-                let tint = room.map_or([1.0; 3], |r| r.tint);
+                let keep = day.profile.room_tint;
+                let tint = room.map_or([1.0; 3], |r| {
+                    if keep == 1.0 {
+                        r.tint
+                    } else {
+                        r.tint.map(|t| 1.0 + (t - 1.0) * keep)
+                    }
+                });
                 let shade = if front && h.x_face { 0.88 } else { 1.0 };
                 // Light a face from the floor cell just in front of it (whose room and lamps apply).
                 let back = if front { 0.03 } else { 0.0 };
                 let e = illumination(
                     world,
                     &light,
+                    day,
                     h.room,
                     px - dx * back,
                     py - dy * back,
@@ -662,7 +814,7 @@ pub fn render_panorama(
                             mul(light.window, outside)
                         } else {
                             mul(
-                                tinted(wall_albedo(style, h.room, u, pz as f32), tint),
+                                tinted(wall_albedo(day, style, h.room, u, pz as f32), tint),
                                 e * shade,
                             )
                         }
@@ -695,15 +847,25 @@ pub fn render_panorama(
                     let room = world.rooms.get(room_id as usize);
                     let style = room.map_or(Style::Generic, |r| r.style);
                     if t < 0.0 {
-                        let e = illumination(world, &light, room_id, px, py, 0.0, true);
-                        mul(floor_albedo(style, px, py), e)
+                        let e = illumination(world, &light, day, room_id, px, py, 0.0, true);
+                        let k = day.profile.style_contrast;
+                        let floor = if k == 1.0 {
+                            floor_albedo(style, px, py)
+                        } else {
+                            let common = mul(
+                                BUILDING_FLOOR,
+                                0.9 + 0.1 * value_noise(px as f32 * 5.0, py as f32 * 5.0, 3),
+                            );
+                            blend(common, floor_albedo(style, px, py), k)
+                        };
+                        mul(floor, e)
                     } else {
                         let lamp = room.is_some_and(|r| {
                             r.lamps
                                 .iter()
                                 .any(|l| (px - l[0]).abs() < 0.6 && (py - l[1]).abs() < 0.17)
                         });
-                        if lamp {
+                        if lamp && day.lamps_on(room_id) {
                             [light.lamp_glow; 3]
                         } else {
                             let grid = wrap01((px / 0.6) as f32) < 0.03
@@ -711,6 +873,7 @@ pub fn render_panorama(
                             let e = illumination(
                                 world,
                                 &light,
+                                day,
                                 room_id,
                                 px,
                                 py,
@@ -902,4 +1065,89 @@ pub fn expose(
         }
     }
     img
+}
+
+/// Mean luma of the mirror ring, what an auto-exposing camera meters (saturated pixels count as
+/// white: the meter sees the sensor).
+pub fn ring_mean(rgb: &[[f32; 3]], lut: &OmniLookup) -> f32 {
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for (v, tap) in rgb.iter().zip(&lut.taps) {
+        if tap.is_some() {
+            let y = 0.299 * v[0] + 0.587 * v[1] + 0.114 * v[2];
+            sum += f64::from(y.clamp(0.0, 1.0));
+            n += 1;
+        }
+    }
+    (sum / n.max(1) as f64) as f32
+}
+
+/// Separable box blur of radius `radius` pixels (clamped at the borders), in place; twice gives a
+/// tent, close enough to a lens's point spread.
+pub fn box_blur(rgb: &mut [[f32; 3]], width: usize, height: usize, radius: usize, passes: usize) {
+    if radius == 0 || width == 0 || height == 0 {
+        return;
+    }
+    let norm = 1.0 / (2 * radius + 1) as f32;
+    let mut line = vec![[0.0f32; 3]; width.max(height)];
+    for _ in 0..passes {
+        for y in 0..height {
+            let row = &mut rgb[y * width..(y + 1) * width];
+            blur_line(row.iter().copied(), width, radius, norm, &mut line);
+            row.copy_from_slice(&line[..width]);
+        }
+        for x in 0..width {
+            let column = (0..height).map(|y| rgb[y * width + x]);
+            blur_line(column, height, radius, norm, &mut line);
+            for y in 0..height {
+                rgb[y * width + x] = line[y];
+            }
+        }
+    }
+}
+
+fn blur_line(
+    src: impl Iterator<Item = [f32; 3]>,
+    n: usize,
+    radius: usize,
+    norm: f32,
+    out: &mut [[f32; 3]],
+) {
+    let src: Vec<[f32; 3]> = src.collect();
+    let at = |i: isize| src[i.clamp(0, n as isize - 1) as usize];
+    let r = radius as isize;
+    let mut acc = [0.0f32; 3];
+    for i in -r..=r {
+        let v = at(i);
+        acc = [acc[0] + v[0], acc[1] + v[1], acc[2] + v[2]];
+    }
+    for (i, o) in out.iter_mut().enumerate().take(n) {
+        *o = mul(acc, norm);
+        let (add, sub) = (at(i as isize + r + 1), at(i as isize - r));
+        acc = [
+            acc[0] + add[0] - sub[0],
+            acc[1] + add[1] - sub[1],
+            acc[2] + add[2] - sub[2],
+        ];
+    }
+}
+
+/// Blooming: the light above saturation spills into the pixels around it, `share` of it spread
+/// over `radius` pixels (a lamp at night or a sunlit window floods its surroundings).
+pub fn bloom(rgb: &mut [[f32; 3]], width: usize, height: usize, share: f32, radius: usize) {
+    let mut excess: Vec<[f32; 3]> = rgb.iter().map(|v| v.map(|c| (c - 1.0).max(0.0))).collect();
+    if excess.iter().all(|v| v.iter().all(|&c| c == 0.0)) {
+        return;
+    }
+    box_blur(&mut excess, width, height, radius, 2);
+    for (v, e) in rgb.iter_mut().zip(&excess) {
+        // What spills is white: the excess of any channel bleeds into all of them.
+        let spill = share * (e[0] + e[1] + e[2]) / 3.0;
+        *v = v.map(|c| c + spill);
+    }
+}
+
+/// The window at the back of an office seen through its open door from the corridor: the
+/// condition's window, dimmed by the distance and the door frame.
+pub fn window_seen_through_doors(condition: Condition) -> [f32; 3] {
+    mul(Light::of(condition).window, 0.8)
 }

@@ -110,6 +110,10 @@ impl Style {
             _ => Style::Generic,
         }
     }
+    /// Areas that open onto the corridor without a wall in an open-plan building.
+    fn open_to_corridor(self) -> bool {
+        matches!(self, Style::Corridor | Style::Printer | Style::Stairs)
+    }
     fn has_windows(self) -> bool {
         !matches!(self, Style::Corridor | Style::Toilet)
     }
@@ -267,9 +271,9 @@ impl World {
 
     /// Windows, furniture, lamps, daylight and clearance, derived from rooms and walls alike for
     /// every world. `keep_free` marks cells (doors, the robot's path) that must stay walkable.
-    fn finish(&mut self, keep_free: &[bool]) {
+    fn finish(&mut self, keep_free: &[bool], layout: Option<Layout>, shared_furniture: f32) {
         self.place_windows();
-        self.furnish(keep_free);
+        self.furnish(keep_free, layout, shared_furniture);
         self.place_lamps();
         self.lamp_light = (0..self.cells.len())
             .map(|i| {
@@ -354,7 +358,7 @@ impl World {
     }
 
     /// Furniture along the walls by room style, in 1.6 m segments chosen by a hash of room and place.
-    fn furnish(&mut self, keep_free: &[bool]) {
+    fn furnish(&mut self, keep_free: &[bool], layout: Option<Layout>, shared_furniture: f32) {
         let cells = &self.cells;
         let keep_sources = (0..cells.len()).filter(|&i| keep_free[i]);
         let near_keep = self.bfs(keep_sources, |_| true, 0.9);
@@ -394,8 +398,24 @@ impl World {
             let (wx, wy) = self.center(from[i] as usize);
             let u = wx + wy;
             let segment = (u / 1.6).floor() as i64;
-            let pick = lattice(segment, c.room as i64, 0xF0F0 ^ (from[i] as u64 / 97));
+            let salt = 0xF0F0 ^ (from[i] as u64 / 97);
+            let mut pick = lattice(segment, c.room as i64, salt);
+            if let Some(l) = layout {
+                if lattice(segment, c.room as i64, hash64(salt ^ l.seed ^ 0x5EA7)) < l.share {
+                    pick = lattice(segment, c.room as i64, hash64(salt ^ l.seed));
+                }
+            }
+            let shared = shared_furniture > 0.0
+                && !matches!(room.style, Style::Toilet | Style::Stairs)
+                && lattice(segment, c.room as i64, salt ^ 0x5A4E) < shared_furniture;
             let choice = match room.style {
+                // What every room of an office building has along its walls.
+                _ if shared => match pick {
+                    p if p < 0.3 => Some(Furniture::Desk),
+                    p if p < 0.55 => Some(Furniture::Shelf),
+                    p if p < 0.75 => Some(Furniture::Cabinet),
+                    _ => None,
+                },
                 Style::Office | Style::LargeOffice => match pick {
                     p if p < 0.45 => Some(Furniture::Desk),
                     p if p < 0.7 => Some(Furniture::Shelf),
@@ -514,6 +534,37 @@ impl World {
             .collect()
     }
 
+    /// Where the sun's beam through the windows passes each cell, for the sun at `azimuth` and
+    /// `elevation` (radians): the band of heights (m) it lights there, `[lo, hi]`, or an empty band
+    /// (lo > hi). The floor is lit where the band reaches 0, a wall or piece of furniture where it
+    /// spans the face's height; the beam through the window band 0.9..2.3 m falls as it goes in.
+    pub fn sun_bands(&self, azimuth: f64, elevation: f64) -> Vec<[f32; 2]> {
+        const NONE: [f32; 2] = [1.0, 0.0];
+        let tan = elevation.tan().max(0.05);
+        let (dx, dy) = (azimuth.cos(), azimuth.sin());
+        let far = 2.3 / tan;
+        (0..self.cells.len())
+            .map(|i| {
+                if !matches!(self.cells[i].kind, Kind::Free | Kind::Furniture) {
+                    return NONE;
+                }
+                let (x, y) = self.center(i);
+                let mut s = CELL;
+                while s <= far {
+                    match self.cell_at(x + dx * s, y + dy * s).kind {
+                        Kind::Window => {
+                            return [(0.9 - s * tan) as f32, (2.3 - s * tan) as f32];
+                        }
+                        Kind::Wall | Kind::Outside => return NONE,
+                        _ => {}
+                    }
+                    s += CELL;
+                }
+                NONE
+            })
+            .collect()
+    }
+
     /// One chair in front of every desk segment, nominally 0.5 m out from the desk.
     fn place_chairs(&mut self) {
         let mut seen = std::collections::BTreeSet::new();
@@ -628,9 +679,37 @@ pub fn freiburg_rooms() -> Vec<LabRoom> {
     ]
 }
 
+/// Furniture drawn anew for one recording: each segment with chance `share`, by `seed`.
+#[derive(Debug, Clone, Copy)]
+pub struct Layout {
+    pub seed: u64,
+    pub share: f32,
+}
+
 /// Rasterises the built-in lab.
 pub fn builtin_lab() -> World {
-    let rooms = freiburg_rooms();
+    builtin_lab_laid_out(None, 0.0, false)
+}
+
+/// The built-in lab with furniture rearranged per `layout`, and with chance `shared_furniture`
+/// per wall segment the building's common furniture instead of the room style's; `open_plan`
+/// opens the printer and stairs areas onto the corridor along their whole width.
+pub fn builtin_lab_laid_out(
+    layout: Option<Layout>,
+    shared_furniture: f32,
+    open_plan: bool,
+) -> World {
+    let mut rooms = freiburg_rooms();
+    if open_plan {
+        for r in &mut rooms {
+            if let Some(door) = &mut r.door {
+                if Style::from_label(r.label).open_to_corridor() {
+                    door[0] = r.rect[0] + 0.15;
+                    door[2] = r.rect[2] - 0.15;
+                }
+            }
+        }
+    }
     let mut w = World::empty(-2.0, -7.0, 25.0, 7.0);
     w.rooms = rooms.iter().map(|r| new_room(r.label)).collect();
     let half = 0.06;
@@ -688,7 +767,7 @@ pub fn builtin_lab() -> World {
             *k = true;
         }
     }
-    w.finish(&keep);
+    w.finish(&keep, layout, shared_furniture);
     w
 }
 
@@ -703,7 +782,15 @@ pub struct PathPoint {
 /// Grows rooms around labelled trajectories: each cell within a room's reach of the path belongs to
 /// the room of the nearest path point; walls separate rooms and close them off, except in doorways
 /// where the path passes from one room to the next. `paths` are separate trajectories in one frame.
-pub fn grown_world(labels: &[String], paths: &[Vec<PathPoint>]) -> World {
+/// `open_plan`: the corridor, printer area and stairs area are one open space (no walls between
+/// them), as in COLD Freiburg; otherwise every room is walled.
+pub fn grown_world(
+    labels: &[String],
+    paths: &[Vec<PathPoint>],
+    layout: Option<Layout>,
+    open_plan: bool,
+    shared_furniture: f32,
+) -> World {
     let all = paths.iter().flatten();
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for p in all.clone() {
@@ -789,10 +876,12 @@ pub fn grown_world(labels: &[String], paths: &[Vec<PathPoint>]) -> World {
             continue;
         }
         let room = w.cells[i].room;
-        let boundary = w
-            .neighbours(i)
-            .any(|nb| w.cells[nb].kind == Kind::Outside || w.cells[nb].room != room)
-            || w.neighbours(i).count() < 4;
+        let style = |r: u8| w.rooms.get(r as usize).map(|r| r.style);
+        let open = |r: u8| open_plan && style(r).is_some_and(Style::open_to_corridor);
+        let boundary = w.neighbours(i).any(|nb| {
+            let other = w.cells[nb].room;
+            w.cells[nb].kind == Kind::Outside || (other != room && !(open(room) && open(other)))
+        }) || w.neighbours(i).count() < 4;
         if boundary {
             walls.push(i);
         }
@@ -803,7 +892,7 @@ pub fn grown_world(labels: &[String], paths: &[Vec<PathPoint>]) -> World {
     let keep: Vec<bool> = (0..n)
         .map(|i| near_path[i] <= 0.35 || near_door[i] <= 0.6)
         .collect();
-    w.finish(&keep);
+    w.finish(&keep, layout, shared_furniture);
     w
 }
 

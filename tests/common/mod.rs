@@ -7,12 +7,13 @@ use std::process::Command;
 
 use indicatif::ProgressBar;
 use omniloc::ingest::{ingest, IngestParams};
-use omniloc::sim::{simulate, Condition, Lab, SimParams};
+use omniloc::sim::{simulate, Condition, Lab, ProfileName, SimParams};
 
 pub fn small_sim(frames: usize, condition: Condition, seed: u64, path_seed: u64) -> SimParams {
     SimParams {
         lab: Lab::Builtin,
         condition,
+        profile: ProfileName::Cold,
         seed,
         path_seed,
         frames: Some(frames),
