@@ -41,13 +41,14 @@ pub struct BuildArgs {
     /// Rough step, descriptor -> zone: nearest (representative), nb (Gaussian naive Bayes),
     /// svm (one-vs-all, RBF or linear kernel), rf (random forest), lda (shrinkage LDA), mlp (one
     /// hidden layer). Hyperparameters are chosen by cross-validation over blocks of the path.
-    /// Default lda: the best rough hit in `omniloc bench --render 2000 --maps` (97.2 / 90.0 / 96.8 %
-    /// of cloudy / night / sunny test images, SVM 98.0 / 89.2 / 97.0 %) and 38x faster to build than SVM.
+    /// Default lda: level with the best, SVM, in `omniloc bench --render 2000 --maps` (83.4 / 81.4 /
+    /// 78.0 % of cloudy / night / sunny test images in their room, SVM 83.6 / 81.8 / 80.2 %) and
+    /// 23x faster to build.
     #[arg(long, default_value = "lda")]
     rough: RoughKind,
     /// Fine step inside the zone: retrieval (pose of the most similar zone image) or regression
     /// (a network per zone regressing x, y; slower to build, benefits from --augment). Default
-    /// retrieval: 59-68 cm mean error on cloudy test tours against 158 cm for regression with 96
+    /// retrieval: 202 cm mean error on the cloudy test tour against 303 cm for regression with 96
     /// augmented copies (`omniloc bench --render 2000 --maps`).
     #[arg(long, default_value = "retrieval")]
     fine: FineKind,

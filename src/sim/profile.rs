@@ -1,20 +1,20 @@
-//! What makes recordings days apart differ, beyond the light: the renderer's profile.
+//! How hard the twin is: the renderer's profile, what differs between recordings beyond light.
 //!
 //! The first renderer drew every recording of a world with the same furniture, closed doors, a sun
 //! fixed in the sky that only lit floors, and a camera with a fixed gain: its images were 11 to 24
 //! points easier than real COLD for the method's parameter-free baseline (issue 13). The `cold`
-//! profile adds what real omnidirectional recordings days apart show, each effect measured by
-//! `omniloc bench --twin-difficulty`; `clean` is the first renderer, byte for byte.
-
-use serde::{Deserialize, Serialize};
+//! profile adds what makes real recordings hard: rooms that look alike and run into each other,
+//! what changes between days, and the camera; each effect was measured by `omniloc bench
+//! --twin-difficulty` (the README's calibration table). `clean` is the first renderer, byte for
+//! byte.
 
 /// A named profile (`simulate --profile`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum ProfileName {
-    /// Calibrated against real COLD Freiburg (`bench --twin-difficulty`): furniture and doors
-    /// moved between recordings, the sun where the time of day puts it (walls and furniture too),
-    /// the camera's auto-exposure, blooming and soft optics.
+    /// Calibrated against real COLD Freiburg (`bench --twin-difficulty`): rooms furnished alike,
+    /// an open-plan corridor, furniture, doors and posters changed between recordings, lamps off
+    /// by day, bounce light at night, the sun where the time of day puts it (walls and furniture
+    /// too), the camera's auto-exposure, blooming, soft optics, and the robot's rocking.
     #[default]
     Cold,
     /// The first renderer: the same furniture in every recording, doors shut, a fixed sun on the
@@ -39,7 +39,7 @@ impl ProfileName {
 }
 
 /// The knobs of a profile. Every effect is off at zero (or `false`), which is the clean renderer.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Profile {
     /// Share of furniture segments drawn anew for each recording (from the room style's menu:
     /// moved, swapped for another piece or taken away), as people rearrange offices between days.

@@ -118,17 +118,6 @@ pub fn tilt(degrees: f32, seed: u64, t: f64) -> [f64; 2] {
     [amount * direction.cos(), amount * direction.sin()]
 }
 
-impl Day<'_> {
-    /// The clean renderer's day: nothing changes between recordings.
-    pub const CLEAN: Day<'static> = Day {
-        profile: &Profile::CLEAN,
-        seed: 0,
-        sun_bands: None,
-        dark_rooms: &[],
-        window: [0.0; 3],
-    };
-}
-
 /// The sun's azimuth and elevation (radians) for a recording: fixed in the south-south-west at 35
 /// degrees for the clean renderer; with `sun_moves`, from a time of day between 9 and 17 h drawn by
 /// the seed (the sun swings 15 degrees an hour and stands lower away from noon).
