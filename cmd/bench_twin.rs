@@ -145,8 +145,9 @@ pub fn run(cold: &Path, sets: &Path, thin: f64, profile: ProfileName) -> Result<
         "the method on real COLD Freiburg, nearest representative (its Table 1)",
         &METHOD_NEAREST_REPRESENTATIVE,
     );
-    row("the twin, nearest representative", &representative);
-    row("the twin, global nearest neighbour", &global);
+    let twin = format!("the twin (--profile {})", profile.name());
+    row(&format!("{twin}, nearest representative"), &representative);
+    row(&format!("{twin}, global nearest neighbour"), &global);
     println!("\nnearest representative by true room (cloudy / night / sunny):");
     for room in by_room[0].keys() {
         let v: Vec<String> = by_room
