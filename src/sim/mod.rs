@@ -417,7 +417,6 @@ impl<'a> Renderer<'a> {
             seed: self.seed,
             sun_bands: self.sun_bands.as_deref(),
             dark_rooms: &self.dark_rooms,
-            window: render::window_seen_through_doors(self.condition),
         };
         let mut pano = render_panorama(
             &self.scene.world,

@@ -6,9 +6,9 @@ use serde::{Deserialize, Serialize};
 
 use super::profile::Profile;
 use super::rng::{fast_floor, hash64, lattice, value_noise, wrap01, Rng};
-use super::world::{lamp_sum, Cell, Furniture, Kind, Style, World, CEILING, CELL};
+use super::world::{lamp_sum, Cell, Furniture, Kind, Style, World, CEILING, CELL, FIXED_SUN};
 use crate::cold::{Calibration, Pose2};
-use crate::image::unwarp::image_to_direction;
+use crate::image::unwarp::{image_to_direction, luma};
 
 /// Illumination, as in COLD's three recording conditions.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -86,8 +86,6 @@ pub struct Day<'a> {
     pub sun_bands: Option<&'a [[f32; 2]]>,
     /// Rooms whose lamps are switched off in this recording (by room index; empty: all on).
     pub dark_rooms: &'a [bool],
-    /// What a window shows from across a room, before the corridor's light (open doors).
-    pub window: [f32; 3],
 }
 
 impl Day<'_> {
@@ -118,15 +116,16 @@ pub fn tilt(degrees: f32, seed: u64, t: f64) -> [f64; 2] {
     [amount * direction.cos(), amount * direction.sin()]
 }
 
-/// The sun's azimuth and elevation (radians) for a recording: fixed in the south-south-west at 35
-/// degrees for the clean renderer; with `sun_moves`, from a time of day between 9 and 17 h drawn by
-/// the seed (the sun swings 15 degrees an hour and stands lower away from noon).
+/// The sun's azimuth and elevation (radians) for a recording: [`FIXED_SUN`] for the clean
+/// renderer; with `sun_moves`, from a time of day between 9 and 17 h drawn by the seed (the sun
+/// swings 15 degrees an hour and stands lower away from noon).
 pub fn sun_direction(profile: &Profile, seed: u64) -> (f64, f64) {
+    let (fixed_azimuth, fixed_elevation) = FIXED_SUN;
     if !profile.sun_moves {
-        return ((-100f64).to_radians(), 35f64.to_radians());
+        return (fixed_azimuth.to_radians(), fixed_elevation.to_radians());
     }
     let hour = Rng::keyed(&[seed, 0x50_1A]).range(9.0, 17.0);
-    let azimuth = -100.0 + 15.0 * (hour - 13.0);
+    let azimuth = fixed_azimuth + 15.0 * (hour - 13.0);
     let elevation = 42.0 - 5.0 * (hour - 13.0f64).abs();
     (azimuth.to_radians(), elevation.to_radians())
 }
@@ -369,7 +368,7 @@ fn tinted(a: [f32; 3], t: [f32; 3]) -> [f32; 3] {
     [a[0] * t[0], a[1] * t[1], a[2] * t[2]]
 }
 
-fn wall_albedo(day: &Day, style: Style, room: u8, u: f64, z: f32) -> [f32; 3] {
+fn wall_albedo(day: &Day, light: &Light, style: Style, room: u8, u: f64, z: f32) -> [f32; 3] {
     let (uf, zf) = (u as f32, z);
     let base = match style {
         Style::Corridor => [0.80, 0.78, 0.72],
@@ -407,11 +406,14 @@ fn wall_albedo(day: &Day, style: Style, room: u8, u: f64, z: f32) -> [f32; 3] {
                     < day.profile.doors_open
             {
                 // Open: the office beyond, its desk dark and its window bright (by day) at the
-                // back, a blur at this distance.
+                // back, a blur at this distance, dimmed by the distance and the door frame.
                 let depth = 0.55 + 0.45 * value_noise(uf * 5.0, zf * 1.5, door as u64);
                 let window = (1.0..1.9).contains(&zf) && (0.36..0.53).contains(&f);
                 return if window {
-                    mul(day.window, 0.7 + 0.3 * lattice(door, 7, day.seed))
+                    mul(
+                        mul(light.window, 0.8),
+                        0.7 + 0.3 * lattice(door, 7, day.seed),
+                    )
                 } else {
                     mul([0.30, 0.28, 0.26], depth)
                 };
@@ -803,7 +805,7 @@ pub fn render_panorama(
                             mul(light.window, outside)
                         } else {
                             mul(
-                                tinted(wall_albedo(day, style, h.room, u, pz as f32), tint),
+                                tinted(wall_albedo(day, &light, style, h.room, u, pz as f32), tint),
                                 e * shade,
                             )
                         }
@@ -1062,8 +1064,7 @@ pub fn ring_mean(rgb: &[[f32; 3]], lut: &OmniLookup) -> f32 {
     let (mut sum, mut n) = (0.0f64, 0usize);
     for (v, tap) in rgb.iter().zip(&lut.taps) {
         if tap.is_some() {
-            let y = 0.299 * v[0] + 0.587 * v[1] + 0.114 * v[2];
-            sum += f64::from(y.clamp(0.0, 1.0));
+            sum += f64::from(luma(*v).clamp(0.0, 1.0));
             n += 1;
         }
     }
@@ -1077,31 +1078,30 @@ pub fn box_blur(rgb: &mut [[f32; 3]], width: usize, height: usize, radius: usize
         return;
     }
     let norm = 1.0 / (2 * radius + 1) as f32;
+    // One line in, one out, reused for every row and column.
     let mut line = vec![[0.0f32; 3]; width.max(height)];
+    let mut out = line.clone();
     for _ in 0..passes {
         for y in 0..height {
             let row = &mut rgb[y * width..(y + 1) * width];
-            blur_line(row.iter().copied(), width, radius, norm, &mut line);
-            row.copy_from_slice(&line[..width]);
+            line[..width].copy_from_slice(row);
+            blur_line(&line[..width], radius, norm, &mut out);
+            row.copy_from_slice(&out[..width]);
         }
         for x in 0..width {
-            let column = (0..height).map(|y| rgb[y * width + x]);
-            blur_line(column, height, radius, norm, &mut line);
             for y in 0..height {
-                rgb[y * width + x] = line[y];
+                line[y] = rgb[y * width + x];
+            }
+            blur_line(&line[..height], radius, norm, &mut out);
+            for y in 0..height {
+                rgb[y * width + x] = out[y];
             }
         }
     }
 }
 
-fn blur_line(
-    src: impl Iterator<Item = [f32; 3]>,
-    n: usize,
-    radius: usize,
-    norm: f32,
-    out: &mut [[f32; 3]],
-) {
-    let src: Vec<[f32; 3]> = src.collect();
+fn blur_line(src: &[[f32; 3]], radius: usize, norm: f32, out: &mut [[f32; 3]]) {
+    let n = src.len();
     let at = |i: isize| src[i.clamp(0, n as isize - 1) as usize];
     let r = radius as isize;
     let mut acc = [0.0f32; 3];
@@ -1133,10 +1133,4 @@ pub fn bloom(rgb: &mut [[f32; 3]], width: usize, height: usize, share: f32, radi
         let spill = share * (e[0] + e[1] + e[2]) / 3.0;
         *v = v.map(|c| c + spill);
     }
-}
-
-/// The window at the back of an office seen through its open door from the corridor: the
-/// condition's window, dimmed by the distance and the door frame.
-pub fn window_seen_through_doors(condition: Condition) -> [f32; 3] {
-    mul(Light::of(condition).window, 0.8)
 }

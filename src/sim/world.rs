@@ -507,30 +507,14 @@ impl World {
         }
     }
 
-    /// The sun stands 35 degrees high in the south-south-west; floor cells see it through a window
-    /// if the window band (0.9..2.3 m) lies along that direction before any wall.
+    /// Floor cells the fixed sun ([`FIXED_SUN`]) reaches through a window: where its beam's band
+    /// of lit heights reaches the floor.
     fn compute_sunlit(&self) -> Vec<bool> {
-        let elevation: f64 = 35f64.to_radians();
-        let azimuth: f64 = (-100f64).to_radians();
-        let (dx, dy) = (azimuth.cos(), azimuth.sin());
-        let (near, far) = (0.9 / elevation.tan(), 2.3 / elevation.tan());
-        (0..self.cells.len())
-            .map(|i| {
-                if self.cells[i].kind != Kind::Free {
-                    return false;
-                }
-                let (x, y) = self.center(i);
-                let mut s = CELL;
-                while s <= far {
-                    match self.cell_at(x + dx * s, y + dy * s).kind {
-                        Kind::Window => return s >= near,
-                        Kind::Wall | Kind::Outside => return false,
-                        _ => {}
-                    }
-                    s += CELL;
-                }
-                false
-            })
+        let (azimuth, elevation) = FIXED_SUN;
+        self.sun_bands(azimuth.to_radians(), elevation.to_radians())
+            .iter()
+            .zip(&self.cells)
+            .map(|(&[lo, hi], c)| c.kind == Kind::Free && lo <= 0.0 && 0.0 <= hi)
             .collect()
     }
 
@@ -678,6 +662,10 @@ pub fn freiburg_rooms() -> Vec<LabRoom> {
         },
     ]
 }
+
+/// The sun's azimuth and elevation (degrees) when it does not move with the time of day: 35 degrees
+/// high in the south-south-west.
+pub const FIXED_SUN: (f64, f64) = (-100.0, 35.0);
 
 /// Furniture drawn anew for one recording: each segment with chance `share`, by `seed`.
 #[derive(Debug, Clone, Copy)]
