@@ -744,6 +744,7 @@ fn maps(
                 image_name: map.document.image_names[i].clone(),
                 room: map.document.image_rooms[i].clone(),
                 pose: map.poses[i],
+                truth: true,
                 values: map.descriptors.row(i).to_vec(),
             })
             .collect();

@@ -3,15 +3,42 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use omniloc::cold::Calibration;
 use omniloc::ingest::{ingest, IngestParams};
+use omniloc::recording::ingest::{ingest_recording, RecordingParams};
 use omniloc::viz::Recorder;
 use omniloc::Log;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// COLD sequence folders (each with localization/places.lst and the images, in omni_cam/ or the
-    /// folder itself). Several folders go into one log, ordered by time.
-    #[arg(required = true)]
+    /// What to read: COLD sequence folders (each with localization/places.lst and the images, in
+    /// omni_cam/ or the folder itself; several go into one log, ordered by time), or one robot
+    /// recording: a rosbag2 folder (MCAP or SQLite storage), an .mcap file (ROS 2, ROS 1 or
+    /// Foxglove schemas) or a ROS 1 .bag. `omniloc inspect` shows what a recording holds.
+    #[arg(required = true, value_name = "RECORDING")]
     folders: Vec<PathBuf>,
+    /// The image topic of a recording (sensor_msgs CompressedImage or Image, foxglove
+    /// CompressedImage or RawImage). Needed only where several topics hold images.
+    #[arg(long)]
+    camera_topic: Option<String>,
+    /// The ground-truth pose topic (PoseStamped, PoseWithCovarianceStamped such as /amcl_pose,
+    /// Odometry, foxglove PoseInFrame or PosesInFrame). Needed only where several could be.
+    #[arg(long, conflicts_with = "pose_tf")]
+    pose_topic: Option<String>,
+    /// Ground truth from /tf and /tf_static: the pose of CHILD in PARENT, e.g. map:base_link (the
+    /// chain between them composed at each image's time).
+    #[arg(long, value_name = "PARENT:CHILD", value_parser = frame_pair)]
+    pose_tf: Option<(String, String)>,
+    /// The wheel-odometry topic (nav_msgs Odometry), for tracking. Needed only where several are.
+    #[arg(long)]
+    odom_topic: Option<String>,
+    /// Largest time (seconds) from an image to the poses either side for it to get ground truth;
+    /// images farther from a pose are kept for localization without truth, and left out of maps.
+    #[arg(long, default_value_t = omniloc::recording::ingest::DEFAULT_MAX_POSE_GAP_S, value_name = "SECONDS")]
+    max_pose_gap: f64,
+    /// Rooms from a floor plan: a GeoJSON FeatureCollection of polygons, each with a "room"
+    /// property, in the pose frame's metres (`omniloc rooms` writes and checks one). Without it a
+    /// recording's frames carry no room: maps use spectral zones.
+    #[arg(long, value_name = "plan.geojson")]
+    rooms: Option<PathBuf>,
     /// The MCAP log to write (appears only when ingest succeeds).
     #[arg(short, long)]
     output: PathBuf,
@@ -62,6 +89,14 @@ fn pair(s: &str) -> Result<(f64, f64), String> {
     Ok((num(a)?, num(b)?))
 }
 
+/// Parses "PARENT:CHILD" frame names.
+pub fn frame_pair(s: &str) -> Result<(String, String), String> {
+    match s.split_once(':') {
+        Some((p, c)) if !p.is_empty() && !c.is_empty() => Ok((p.to_string(), c.to_string())),
+        _ => Err("expected two frame names, \"PARENT:CHILD\" (e.g. map:base_link)".into()),
+    }
+}
+
 pub fn run(a: Args) -> Result<()> {
     let calibration = match (&a.calibration, a.center, a.radii) {
         (Some(path), _, _) => Some(Calibration::read(path)?),
@@ -77,6 +112,24 @@ pub fn run(a: Args) -> Result<()> {
         }),
         _ => None,
     };
+    let recording = match a.folders.as_slice() {
+        [one] if !omniloc::cold::SequenceFolder::open(one).is_ok() => true,
+        _ => false,
+    };
+    if recording {
+        return run_recording(&a, calibration);
+    }
+    for (given, flag) in [
+        (a.camera_topic.is_some(), "--camera-topic"),
+        (a.pose_topic.is_some(), "--pose-topic"),
+        (a.pose_tf.is_some(), "--pose-tf"),
+        (a.odom_topic.is_some(), "--odom-topic"),
+        (a.rooms.is_some(), "--rooms"),
+    ] {
+        if given {
+            bail!("{flag} is for recordings (bags, MCAP); COLD folders carry poses in their image names and rooms in places.lst");
+        }
+    }
     let params = IngestParams {
         calibration,
         lab: a.lab,
@@ -110,6 +163,60 @@ pub fn run(a: Args) -> Result<()> {
         report.megabytes_per_second(),
         if report.skipped.is_empty() { String::new() } else { format!("; skipped {}", report.skipped.len()) }
     );
+    if let Some(rrd) = &a.rrd {
+        write_rrd(&a.output, rrd).with_context(|| format!("writing {}", rrd.display()))?;
+        println!("wrote rerun recording {}", rrd.display());
+    }
+    Ok(())
+}
+
+fn run_recording(a: &Args, calibration: Option<Calibration>) -> Result<()> {
+    let path = &a.folders[0];
+    let params = RecordingParams {
+        camera_topic: a.camera_topic.clone(),
+        pose_topic: a.pose_topic.clone(),
+        pose_tf: a.pose_tf.clone(),
+        odom_topic: a.odom_topic.clone(),
+        calibration,
+        max_pose_gap_s: a.max_pose_gap,
+        rooms: a.rooms.clone(),
+        lab: a.lab.clone(),
+        part: a.part.clone(),
+        condition: a.condition.clone(),
+        skip_bad: a.skip_bad,
+    }
+    .check()
+    .map_err(|e| anyhow::anyhow!("{e} (--max-pose-gap, --pose-topic/--pose-tf, --calibration)"))?;
+    let bar = crate::progress::bar("ingest");
+    let report = ingest_recording(path, &a.output, &params, &bar)?;
+    bar.finish_and_clear();
+    for r in &report.reasons {
+        println!("{r}");
+    }
+    if let Some(ring) = &report.estimated_ring {
+        println!(
+            "calibration: none given, so estimated from the images: {} (recorded in the log)",
+            ring.describe()
+        );
+    }
+    let s = &report.source;
+    println!(
+        "ingested {} images of {} into {}: {} with ground truth, {} without (no pose within {} s; kept for localization, left out of maps){}{}; {} odometry samples ({:.1} MB of images in {:.2} s)",
+        s.images,
+        path.display(),
+        a.output.display(),
+        s.frames_with_truth,
+        s.frames_without_truth,
+        s.max_pose_gap_s,
+        if s.rooms.is_some() { format!(", {} outside every room of the plan", s.frames_outside_rooms) } else { ", no rooms (no --rooms plan)".into() },
+        if s.images_reencoded > 0 { format!(", {} re-encoded as JPEG", s.images_reencoded) } else { String::new() },
+        report.odometry,
+        report.image_bytes as f64 / 1e6,
+        report.seconds,
+    );
+    if !report.skipped.is_empty() {
+        println!("skipped {} images that do not decode", report.skipped.len());
+    }
     if let Some(rrd) = &a.rrd {
         write_rrd(&a.output, rrd).with_context(|| format!("writing {}", rrd.display()))?;
         println!("wrote rerun recording {}", rrd.display());

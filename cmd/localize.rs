@@ -9,6 +9,9 @@ use omniloc::localize::{
     Sighting,
 };
 use omniloc::log::{LogInfo, LogWriter, ESTIMATES_METADATA};
+use omniloc::recording::ros_out::{
+    covariance_from_confidence, covariance_of_points, Ros2PoseWriter, RosPose,
+};
 use omniloc::report::{render, reports, Report};
 use omniloc::track::{TrackParams, TrackSpec};
 use omniloc::train::sha256_file;
@@ -71,6 +74,27 @@ pub struct Args {
     /// --track: seeds the particle filter (the same seed gives the same estimates).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// What --output holds. omniloc: the estimates log above (`omniloc report` reads it). ros2: a
+    /// ROS 2 MCAP of geometry_msgs/msg/PoseWithCovarianceStamped on /omniloc/pose in the map's
+    /// frame (the tracked estimates with --track, their covariance from the particle cloud; else
+    /// the single-image ones, their covariance from the confidence), for ros2 bag, rosbags or rerun.
+    #[arg(long, value_enum, default_value = "omniloc")]
+    format: OutputFormat,
+    /// --format ros2: the frame_id of the poses (default: the pose frame the recording was
+    /// ingested with, else "map").
+    #[arg(long)]
+    frame_id: Option<String>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum OutputFormat {
+    Omniloc,
+    Ros2,
+}
+
+enum Output {
+    Omniloc(LogWriter),
+    Ros2(Ros2PoseWriter),
 }
 
 /// The report of all estimates pooled (its keys at the top) with one per input log; with
@@ -192,7 +216,19 @@ pub fn run(a: Args) -> Result<()> {
         track: track.clone(),
         read: a.read.options(),
     };
-    let mut writer = LogWriter::create(&a.output)?;
+    let mut writer = match a.format {
+        OutputFormat::Omniloc => Output::Omniloc(LogWriter::create(&a.output)?),
+        OutputFormat::Ros2 => {
+            let frame = match &a.frame_id {
+                Some(f) => f.clone(),
+                None => omniloc::Log::open(&a.logs[0])
+                    .ok()
+                    .and_then(|l| l.info().ok().and_then(|i| i.recording.clone()))
+                    .map_or_else(|| "map".to_string(), |r| r.pose_frame),
+            };
+            Output::Ros2(Ros2PoseWriter::create(&a.output, &frame)?)
+        }
+    };
     let recorder = a
         .rrd
         .as_deref()
@@ -203,6 +239,7 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(rec) = &recorder {
         record_map(rec, &map)?;
     }
+    let tracking = track.is_some();
     let mut csv = String::from("image_name,source_log,method,track,x,y,heading,zone,confidence,margin,rejected,map_image,landed_room,truth_x,truth_y,truth_heading,room,true_zone,error_cm,heading_error_deg,us_total\n");
     let mut all: Vec<Estimate> = Vec::new();
     let mut first_info: Option<LogInfo> = None;
@@ -219,9 +256,26 @@ pub fn run(a: Args) -> Result<()> {
         let mut sink = |s: Sighting<'_>| -> Result<(), omniloc::localize::LocalizeError> {
             let e = s.estimate;
             frames_here = frames_here.max(s.frame + 1);
-            let json = serde_json::to_vec(&e).unwrap_or_default();
-            let pose = e.pose();
-            writer.write_estimate(e.timestamp, &json, &pose, e.truth.as_ref())?;
+            match &mut writer {
+                Output::Omniloc(w) => {
+                    let json = serde_json::to_vec(&e).unwrap_or_default();
+                    w.write_estimate(e.timestamp, &json, &e.pose(), e.truth.as_ref())?;
+                }
+                // With tracking, ROS gets the tracked estimates only: one pose per image.
+                Output::Ros2(w) if tracking == e.track.is_some() => {
+                    let (single_cov, var_heading) = covariance_from_confidence(e.confidence);
+                    let cov_xy = s.belief.map_or(single_cov, |b| covariance_of_points(&b.points));
+                    w.write(&RosPose {
+                        stamp_ns: e.timestamp.nanos(),
+                        x: e.x,
+                        y: e.y,
+                        heading: e.heading.unwrap_or(0.0),
+                        cov_xy,
+                        var_heading,
+                    })?;
+                }
+                Output::Ros2(_) => {}
+            }
             if a.csv.is_some() {
                 csv.push_str(&csv_row(&e));
             }
@@ -286,11 +340,16 @@ pub fn run(a: Args) -> Result<()> {
             env!("CARGO_PKG_VERSION").to_string(),
         ),
     ]);
-    writer.write_metadata(ESTIMATES_METADATA, meta)?;
-    writer.finish(&LogInfo {
-        frames: all.len(),
-        ..info
-    })?;
+    match writer {
+        Output::Omniloc(mut w) => {
+            w.write_metadata(ESTIMATES_METADATA, meta)?;
+            w.finish(&LogInfo {
+                frames: all.len(),
+                ..info
+            })?;
+        }
+        Output::Ros2(w) => w.finish()?,
+    }
     if let Some(p) = &a.csv {
         write_atomic(p, csv.as_bytes())?;
     }

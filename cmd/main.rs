@@ -9,10 +9,12 @@ mod demo;
 mod describe;
 mod eval;
 mod ingest;
+mod inspect;
 mod localize;
 mod map;
 mod progress;
 mod report;
+mod rooms;
 mod simulate;
 
 use std::process::ExitCode;
@@ -28,11 +30,16 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Read COLD sequence folders (images, places.lst, odom.tdf) into one MCAP log.
+    /// What a recording holds: each topic's type, encoding, count, rate and span, and the camera,
+    /// pose and odometry topics ingest would take.
+    Inspect(inspect::Args),
+    /// Read a robot recording (rosbag2, MCAP, ROS 1 bag) or COLD sequence folders into one MCAP log.
     Ingest(ingest::Args),
     /// Estimate the mirror ring (centre, inner and outer radius) from a sequence's images and write
     /// the calibration file `ingest` reads.
     Calibrate(calibrate::Args),
+    /// Check a floor plan (GeoJSON rooms) against trajectories and show it, or write the twin's.
+    Rooms(rooms::Args),
     /// Render a COLD-layout sequence of the synthetic twin of the labs.
     Simulate(simulate::Args),
     /// Compute one global descriptor (HOG, gist or a CNN layer) per image of a log.
@@ -56,9 +63,11 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Inspect(a) => inspect::run(a),
         Command::Ingest(a) => ingest::run(a),
         Command::Calibrate(a) => calibrate::run(a),
         Command::Simulate(a) => simulate::run(a),
+        Command::Rooms(a) => rooms::run(a),
         Command::Describe(a) => describe::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Map(a) => map::run(a),

@@ -45,7 +45,7 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ColdError + '_ {
 }
 
 /// A planar pose in metres and radians, in the lab's map frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct Pose2 {
     pub x: f64,
     pub y: f64,

@@ -171,6 +171,7 @@ mod tests {
                 heading: 0.0,
             },
             values: v.to_vec(),
+            truth: true,
         }
     }
 

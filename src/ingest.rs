@@ -366,6 +366,7 @@ pub fn ingest(
             .estimated_ring
             .as_ref()
             .map(|r| format!("estimated from the images: {}", r.describe())),
+        recording: None,
     };
     writer.finish(&info)?;
     report.seconds = start.elapsed().as_secs_f64();

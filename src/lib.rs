@@ -20,6 +20,7 @@ pub mod map;
 pub mod net;
 pub mod odometry;
 pub mod plot;
+pub mod recording;
 pub mod report;
 pub mod rough;
 pub mod sim;
@@ -58,6 +59,8 @@ pub enum Error {
     Map(#[from] map::MapError),
     #[error(transparent)]
     Localize(#[from] localize::LocalizeError),
+    #[error(transparent)]
+    Recording(#[from] recording::RecordingError),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -358,7 +358,8 @@ struct Prepared {
     index: usize,
     time: JsonTime,
     image_name: String,
-    truth: Pose2,
+    /// None for a frame of a recording without ground truth at its time.
+    truth: Option<Pose2>,
     room: String,
     query: Query,
     micros: StepTimes,
@@ -397,11 +398,18 @@ pub fn localize_log(
             why,
         })?;
         let zone_name = map.zones.names[located.zone].clone();
-        let true_zone = map.zones.true_zone(&p.room, &p.truth, &map.poses);
-        let error_cm = (located.x - p.truth.x).hypot(located.y - p.truth.y) * 100.0;
-        let heading_error_deg = located
-            .heading
-            .map(|h| wrap_angle(h - p.truth.heading).abs().to_degrees());
+        let true_zone = p
+            .truth
+            .as_ref()
+            .and_then(|t| map.zones.true_zone(&p.room, t, &map.poses));
+        let error_cm = p
+            .truth
+            .map(|t| (located.x - t.x).hypot(located.y - t.y) * 100.0);
+        let heading_error_deg = p.truth.and_then(|t| {
+            located
+                .heading
+                .map(|h| wrap_angle(h - t.heading).abs().to_degrees())
+        });
         let mut micros = p.micros;
         micros.rough = located.rough_us;
         micros.fine = located.fine_us;
@@ -423,10 +431,11 @@ pub fn localize_log(
                 .is_some_and(|m| located.confidence < m),
             map_image: map.document.image_names[located.map_image].clone(),
             landed_room: map.document.image_rooms[located.map_image].clone(),
-            truth: Some(p.truth),
-            room: Some(p.room),
+            truth: p.truth,
+            // An empty room is no room (a recording without a floor plan): no room hit to score.
+            room: p.truth.filter(|_| !p.room.is_empty()).map(|_| p.room),
             true_zone: true_zone.map(|z| map.zones.names[z].clone()),
-            error_cm: Some(error_cm),
+            error_cm,
             heading_error_deg,
             micros,
             track: None,
@@ -457,7 +466,7 @@ pub fn localize_log(
                 index,
                 time: r.timestamp,
                 image_name: r.image_name,
-                truth: r.pose,
+                truth: r.truth.then_some(r.pose),
                 room: r.room,
                 query: Query {
                     raw: r.values,
@@ -556,7 +565,7 @@ pub fn localize_log(
                     index: f.index,
                     time: f.time.into(),
                     image_name: f.image_name,
-                    truth: f.pose,
+                    truth: f.truth.then_some(f.pose),
                     room: f.room,
                     query: Query {
                         raw,

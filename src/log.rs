@@ -82,7 +82,41 @@ pub struct LogInfo {
     /// How the calibration was estimated from the images, when no file or flags gave it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration_estimated: Option<String>,
+    /// Where a log ingested from a bag or MCAP recording came from (absent for COLD folders).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recording: Option<RecordingSource>,
 }
+
+/// Where ground truth comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TruthSource {
+    Topic { topic: String },
+    Tf { parent: String, child: String },
+    None,
+}
+
+/// Where a log made from a recording came from; in `omniloc.log_info`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordingSource {
+    pub recording: String,
+    pub container: String,
+    pub camera_topic: String,
+    pub truth: TruthSource,
+    /// The frame the poses are in (the map frame).
+    pub pose_frame: String,
+    pub odometry_topic: Option<String>,
+    pub max_pose_gap_s: f64,
+    pub rooms: Option<String>,
+    pub images: usize,
+    pub frames_with_truth: usize,
+    pub frames_without_truth: usize,
+    /// Frames with truth whose pose is in no room of the plan.
+    pub frames_outside_rooms: usize,
+    /// Images that were not JPEG (PNG or raw) and were encoded as JPEG at quality 95.
+    pub images_reencoded: usize,
+}
+
 
 /// One omnidirectional image with its ground truth, as later stages see it.
 #[derive(Debug, Clone, PartialEq)]
@@ -92,8 +126,13 @@ pub struct Frame {
     pub time: ColdTime,
     pub image_name: String,
     pub jpeg: Vec<u8>,
+    /// Ground truth; meaningless when `truth` is false.
     pub pose: Pose2,
+    /// Room label; empty where the recording has no rooms (or the pose is in none).
     pub room: String,
+    /// Whether `pose` is ground truth: false for images of a recording with no pose near their
+    /// time, which localize without truth and stay out of maps.
+    pub truth: bool,
 }
 
 /// One row of a descriptor log.
@@ -104,6 +143,9 @@ pub struct DescriptorRecord {
     pub room: String,
     pub pose: Pose2,
     pub values: Vec<f32>,
+    /// As [`Frame::truth`]; absent (true) in logs of images that all have ground truth.
+    #[serde(default = "yes", skip_serializing_if = "is_true")]
+    pub truth: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -132,6 +174,18 @@ struct PlaceLabel {
     timestamp: JsonTime,
     image_name: String,
     room: String,
+    /// False for an image of a recording that has no ground truth at its time (no pose message
+    /// then); absent, and so true, in every other log.
+    #[serde(default = "yes", skip_serializing_if = "is_true")]
+    truth: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 fn foxglove_time(t: ColdTime) -> foxglove::schemas::Timestamp {
@@ -304,9 +358,41 @@ impl LogWriter {
             timestamp: time.into(),
             image_name: image_name.to_string(),
             room: room.to_string(),
+            truth: true,
         };
         self.put(label_ch, t, &serde_json::to_vec(&label).unwrap_or_default())?;
         self.put(pose_ch, t, &encode(&pose_message(time, "map", pose)))?;
+        let image = CompressedImage {
+            timestamp: Some(foxglove_time(time)),
+            frame_id: "omni_cam".into(),
+            data: jpeg.to_vec().into(),
+            format: "jpeg".into(),
+        };
+        self.put(image_ch, t, &encode(&image))
+    }
+
+    /// Writes one image that has no ground truth: its label says so, and no pose is written.
+    pub fn write_frame_without_truth(
+        &mut self,
+        time: ColdTime,
+        image_name: &str,
+        jpeg: &[u8],
+    ) -> Result<(), LogError> {
+        let label_ch = self.channel(
+            LABEL_TOPIC,
+            ("omniloc.PlaceLabel", "jsonschema", PLACE_LABEL_SCHEMA),
+            "json",
+            &BTreeMap::new(),
+        )?;
+        let image_ch = self.foxglove_channel::<CompressedImage>(IMAGE_TOPIC)?;
+        let t = time.nanos();
+        let label = PlaceLabel {
+            timestamp: time.into(),
+            image_name: image_name.to_string(),
+            room: String::new(),
+            truth: false,
+        };
+        self.put(label_ch, t, &serde_json::to_vec(&label).unwrap_or_default())?;
         let image = CompressedImage {
             timestamp: Some(foxglove_time(time)),
             frame_id: "omni_cam".into(),
@@ -424,6 +510,9 @@ fn info_metadata(info: &LogInfo) -> BTreeMap<String, String> {
     if let Some(how) = &info.calibration_estimated {
         m.insert("calibration_estimated".into(), how.clone());
     }
+    if let Some(source) = &info.recording {
+        m.insert("recording".into(), j(source));
+    }
     m
 }
 
@@ -442,6 +531,7 @@ fn info_from_metadata(m: &BTreeMap<String, String>) -> Result<LogInfo, String> {
         "frames": parse("frames")?,
         "source_folders": m.get("source_folders").map(|_| parse("source_folders")).transpose()?.unwrap_or(serde_json::json!([])),
         "calibration_estimated": m.get("calibration_estimated"),
+        "recording": m.get("recording").map(|_| parse("recording")).transpose()?,
     });
     serde_json::from_value(value).map_err(|e| format!("metadata {INFO_METADATA}: {e}"))
 }
@@ -1062,7 +1152,8 @@ pub struct Frames {
 impl Frames {
     fn complete(&mut self) -> Option<Frame> {
         let p = self.pending.as_mut()?;
-        if p.label.is_some() && p.pose.is_some() && p.jpeg.is_some() {
+        let without_truth = p.label.as_ref().is_some_and(|l| !l.truth);
+        if p.label.is_some() && (p.pose.is_some() || without_truth) && p.jpeg.is_some() {
             let p = self.pending.take()?;
             let label = p.label?;
             let frame = Frame {
@@ -1070,8 +1161,9 @@ impl Frames {
                 time: ColdTime::from_nanos(p.log_time),
                 image_name: label.image_name,
                 jpeg: p.jpeg?,
-                pose: p.pose?,
+                pose: p.pose.unwrap_or_default(),
                 room: label.room,
+                truth: label.truth,
             };
             self.index += 1;
             Some(frame)
@@ -1083,7 +1175,7 @@ impl Frames {
     fn incomplete_error(&self, p: &PartialFrame) -> LogError {
         let missing: Vec<&str> = [
             (p.label.is_none(), LABEL_TOPIC),
-            (p.pose.is_none(), POSE_TOPIC),
+            (p.pose.is_none() && p.label.as_ref().is_none_or(|l| l.truth), POSE_TOPIC),
             (p.jpeg.is_none(), IMAGE_TOPIC),
         ]
         .into_iter()

@@ -254,6 +254,10 @@ pub fn load_training(
         let kind = if log.descriptor_config().is_ok() {
             for (index, r) in log.descriptors()?.enumerate() {
                 let r = r?;
+                // Images without ground truth localize, but have no place in a map.
+                if !r.truth {
+                    continue;
+                }
                 keep(
                     r.timestamp.nanos(),
                     r.values,
@@ -272,7 +276,7 @@ pub fn load_training(
             progress.set_length(info.frames as u64);
             let mut err = None;
             describer.for_each(log, &progress, |frame, pano, values| {
-                if err.is_none() {
+                if err.is_none() && frame.truth {
                     if let Err(e) = keep(
                         frame.time.nanos(),
                         values,
@@ -308,7 +312,7 @@ pub fn load_training(
         if count == 0 {
             return Err(TrainError::Input {
                 path: log.path().into(),
-                why: "no images: an empty training log".into(),
+                why: "no images with ground truth: an empty training log, or a recording without poses (ingest's --pose-topic, --pose-tf, --max-pose-gap)".into(),
             });
         }
         sources.push(Source {

@@ -190,6 +190,43 @@ impl Recorder {
             .map_err(|e| self.err(e))
     }
 
+    /// Static closed outlines (a floor plan's rooms), coloured and labelled by room.
+    pub fn log_outlines(
+        &self,
+        entity: &str,
+        outlines: &[(String, Vec<[f64; 2]>)],
+    ) -> Result<(), VizError> {
+        let strips: Vec<Vec<[f32; 3]>> = outlines
+            .iter()
+            .map(|(_, ring)| {
+                let mut s: Vec<[f32; 3]> =
+                    ring.iter().map(|p| [p[0] as f32, p[1] as f32, 0.0]).collect();
+                if let Some(&first) = s.first() {
+                    s.push(first);
+                }
+                s
+            })
+            .collect();
+        let colors: Vec<rerun::Color> = outlines
+            .iter()
+            .map(|(room, _)| {
+                let [r, g, b] = room_color(room);
+                rerun::Color::from_rgb(r, g, b)
+            })
+            .collect();
+        let labels: Vec<String> = outlines.iter().map(|(r, _)| r.clone()).collect();
+        self.rec
+            .log_static(
+                entity,
+                &rerun::LineStrips3D::new(strips)
+                    .with_colors(colors)
+                    .with_radii([0.03f32])
+                    .with_labels(labels)
+                    .with_show_labels(true),
+            )
+            .map_err(|e| self.err(e))
+    }
+
     /// One value of a plotted series at position `at` of `timeline` (e.g. silhouette per zone count).
     pub fn log_series_point(
         &self,

@@ -140,6 +140,13 @@ pub fn fit_zones(
     let n = descriptors.nrows();
     let (names, assignment, silhouettes, bandwidth) = match method {
         ZoneMethod::Rooms => {
+            let unlabelled = rooms.iter().filter(|r| r.is_empty()).count();
+            if unlabelled > 0 {
+                return Err(ZoneError::Params(format!(
+                    "by rooms: {unlabelled} of {} training images have no room (a recording ingested without a floor plan, or poses outside it); zone by spectral clustering instead",
+                    rooms.len()
+                )));
+            }
             let mut names: Vec<String> = rooms.to_vec();
             names.sort();
             names.dedup();

@@ -130,6 +130,7 @@ pub fn describe_records(
             room: f.room,
             pose: f.pose,
             values,
+            truth: f.truth,
         });
         Ok(())
     })?;
@@ -189,6 +190,7 @@ pub fn describe_log(
             room: frame.room.clone(),
             pose: frame.pose,
             values,
+            truth: frame.truth,
         };
         if let Some(w) = writer.as_mut() {
             w.write_descriptor(&record, &config_json)?;

@@ -1,0 +1,358 @@
+//! Robot recordings written by the tools robotics people use (rosbags, mcap-ros2-support, the
+//! Foxglove SDK, the mcap writer), from one rendered twin sequence: every container and encoding
+//! gives the frames, poses and rooms of the COLD folder; the estimates go back to ROS; damaged
+//! recordings are refused in one line naming file, topic and message.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use common::{ok, python_with, refused, render, run_omniloc, run_ok, s, small_sim};
+use omniloc::recording::plan::FloorPlan;
+use omniloc::sim::Condition;
+use omniloc::{Frame, Log};
+
+const WRITERS: &[&str] = &["rosbags", "mcap", "mcap_ros2", "foxglove", "numpy"];
+
+fn script() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/twin_to_bags.py")
+}
+
+fn frames(log: &Path) -> Vec<Frame> {
+    Log::open(log)
+        .unwrap()
+        .frames()
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap()
+}
+
+fn odometry_count(log: &Path) -> usize {
+    Log::open(log).unwrap().odometry().unwrap().count()
+}
+
+struct Twin {
+    _dir: tempfile::TempDir,
+    dir: PathBuf,
+    folder: PathBuf,
+    calibration: PathBuf,
+    plan: PathBuf,
+    cold_log: PathBuf,
+    bags: PathBuf,
+}
+
+/// A rendered sequence, its COLD ingest, the twin's floor plan, and the recordings made from it.
+fn twin(python: &Path, frames: usize, damage: &str) -> Twin {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_path_buf();
+    let folder = render(&dir, "seq", &small_sim(frames, Condition::Cloudy, 7, 3));
+    let calibration = folder.join("omni_cam").join(omniloc::Calibration::FILE_NAME);
+    assert!(calibration.is_file(), "{}", calibration.display());
+    let plan = dir.join("plan.geojson");
+    ok(&run_omniloc(["rooms", "--lab", "builtin", "-o", s(&plan)]));
+    let cold_log = dir.join("cold.mcap");
+    ok(&run_omniloc(["ingest", s(&folder), "-o", s(&cold_log)]));
+    let bags = dir.join("bags");
+    let mut cmd = Command::new(python);
+    cmd.arg(script()).arg(&folder).arg(&bags);
+    if !damage.is_empty() {
+        cmd.args(["--formats", "ros2-mcap,ros1", "--damage", damage]);
+    }
+    run_ok(&mut cmd);
+    Twin {
+        _dir: tmp,
+        dir,
+        folder,
+        calibration,
+        plan,
+        cold_log,
+        bags,
+    }
+}
+
+fn ingest(t: &Twin, recording: &Path, out: &str, extra: &[&str]) -> (PathBuf, std::process::Output) {
+    let log = t.dir.join(out);
+    let mut args = vec![
+        "ingest".to_string(),
+        s(recording).into(),
+        "-o".into(),
+        s(&log).into(),
+        "--calibration".into(),
+        s(&t.calibration).into(),
+        "--rooms".into(),
+        s(&t.plan).into(),
+    ];
+    args.extend(extra.iter().map(|e| e.to_string()));
+    let o = run_omniloc(&args);
+    (log, o)
+}
+
+#[test]
+fn every_recorder_gives_the_cold_folders_frames_poses_and_rooms() {
+    let Some(python) = python_with(WRITERS) else {
+        return;
+    };
+    let t = twin(&python, 30, "");
+    let cold = frames(&t.cold_log);
+    let plan = FloorPlan::read(&t.plan).unwrap();
+    let cold_odometry = odometry_count(&t.cold_log);
+    assert!(cold_odometry > 0);
+    let cases: Vec<(&str, PathBuf, Vec<&str>)> = vec![
+        ("rosbag2 MCAP", t.bags.join("ros2-mcap"), vec![]),
+        ("rosbag2 SQLite", t.bags.join("ros2-sqlite"), vec![]),
+        ("ROS 1 bag", t.bags.join("ros1.bag"), vec![]),
+        ("mcap-ros2-support", t.bags.join("ros2-direct.mcap"), vec![]),
+        ("Foxglove protobuf", t.bags.join("foxglove-protobuf.mcap"), vec![]),
+        ("Foxglove JSON", t.bags.join("foxglove-json.mcap"), vec![]),
+        ("rosbag2 MCAP, truth from /tf", t.bags.join("ros2-mcap"), vec!["--pose-tf", "map:base_link"]),
+        ("ROS 1, truth from /tf", t.bags.join("ros1.bag"), vec!["--pose-tf", "map:base_link"]),
+        ("Foxglove protobuf, truth from FrameTransforms", t.bags.join("foxglove-protobuf.mcap"), vec!["--pose-tf", "map:base_link"]),
+    ];
+    for (i, (what, rec, extra)) in cases.iter().enumerate() {
+        let (log, o) = ingest(&t, rec, &format!("rec{i}.mcap"), extra);
+        let out = ok(&o);
+        assert!(
+            out.contains(&format!("{} with ground truth, 0 without", cold.len())),
+            "{what}: {out}"
+        );
+        let got = frames(&log);
+        assert_eq!(got.len(), cold.len(), "{what}");
+        for (a, b) in cold.iter().zip(&got) {
+            assert_eq!(a.time, b.time, "{what}");
+            assert!(a.jpeg == b.jpeg, "{what}: frame {} image differs", a.index);
+            assert!(b.truth, "{what}");
+            let d = (a.pose.x - b.pose.x).hypot(a.pose.y - b.pose.y);
+            let dh = omniloc::cold::wrap_angle(a.pose.heading - b.pose.heading).abs();
+            assert!(d < 0.001 && dh < 0.01, "{what}: frame {} pose {:?} vs {:?}", a.index, b.pose, a.pose);
+            assert_eq!(
+                b.room,
+                plan.room_near(a.pose.x, a.pose.y, omniloc::recording::plan::NEAR_ROOM_M).unwrap_or(""),
+                "{what}: frame {}",
+                a.index
+            );
+        }
+        assert_eq!(odometry_count(&log), cold_odometry, "{what}: odometry samples");
+        let info = Log::open(&log).unwrap().info().unwrap().clone();
+        let source = info.recording.expect("omniloc.log_info records the recording");
+        assert_eq!(source.frames_with_truth, cold.len(), "{what}");
+        assert_eq!(source.pose_frame, "map", "{what}");
+        assert_eq!(info.calibration, omniloc::Calibration::read(&t.calibration).unwrap());
+    }
+    // The rooms the plan gives agree with the twin's own labels away from the doorways.
+    let agree = cold
+        .iter()
+        .filter(|f| plan.room_at(f.pose.x, f.pose.y) == Some(f.room.as_str()))
+        .count();
+    assert!(agree * 10 >= cold.len() * 9, "{agree} of {} rooms agree", cold.len());
+
+    // inspect: the topics and the choice ingest makes, in JSON.
+    let o = run_omniloc(["inspect", s(&t.bags.join("ros2-sqlite")), "--json"]);
+    let v: serde_json::Value = serde_json::from_str(&ok(&o)).unwrap();
+    assert_eq!(v["container"], "rosbag2_sqlite");
+    let topics = v["topics"].as_array().unwrap();
+    let camera = topics
+        .iter()
+        .find(|t| t["topic"] == "/camera/image/compressed")
+        .unwrap();
+    assert_eq!(camera["type"], "sensor_msgs/msg/CompressedImage");
+    assert_eq!(camera["count"], cold.len() as u64);
+    assert!((camera["rate_hz"].as_f64().unwrap() - 1.0 / (cold[1].time.seconds() - cold[0].time.seconds())).abs() < 2.0);
+    assert_eq!(v["ingest"]["camera_topic"], "/camera/image/compressed");
+    assert_eq!(v["ingest"]["odometry_topic"], "/odom");
+    let table = ok(&run_omniloc(["inspect", s(&t.bags.join("ros1.bag"))]));
+    assert!(table.contains("sensor_msgs/CompressedImage") && table.contains("ground truth: /ground_truth/pose"), "{table}");
+}
+
+#[test]
+fn a_map_from_one_recorder_localizes_another_recorders_tour_alike() {
+    let Some(python) = python_with(WRITERS) else {
+        return;
+    };
+    let t = twin(&python, 90, "");
+    let (train, o) = ingest(&t, &t.bags.join("ros2-mcap"), "train.mcap", &[]);
+    ok(&o);
+    let map = t.dir.join("map.omap");
+    ok(&run_omniloc(["map", "build", s(&train), "-o", s(&map)]));
+    // The same tour through two other recorders localizes with the same hit ratio.
+    let mut hits = Vec::new();
+    for (name, rec) in [("ros1", t.bags.join("ros1.bag")), ("fox", t.bags.join("foxglove-protobuf.mcap"))] {
+        let (log, o) = ingest(&t, &rec, &format!("{name}.mcap"), &[]);
+        ok(&o);
+        let report = t.dir.join(format!("{name}.json"));
+        ok(&run_omniloc(["localize", s(&map), s(&log), "-o", s(&t.dir.join(format!("{name}-est.mcap"))), "--json", s(&report)]));
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        hits.push(v["hit_ratio"].as_f64().unwrap());
+    }
+    assert!((hits[0] - hits[1]).abs() <= 0.01, "{hits:?}");
+    assert!(hits[0] > 0.5, "{hits:?}");
+}
+
+#[test]
+fn estimates_go_back_to_ros_and_rosbags_reads_them() {
+    let Some(python) = python_with(WRITERS) else {
+        return;
+    };
+    let t = twin(&python, 40, "");
+    let (log, o) = ingest(&t, &t.bags.join("ros2-mcap"), "tour.mcap", &[]);
+    ok(&o);
+    let map = t.dir.join("map.omap");
+    ok(&run_omniloc(["map", "build", s(&log), "-o", s(&map)]));
+    for tracked in [false, true] {
+        let est = t.dir.join(format!("est-{tracked}.mcap"));
+        let ros = t.dir.join(format!("est-{tracked}-ros2.mcap"));
+        let csv = t.dir.join(format!("est-{tracked}.csv"));
+        let track: &[&str] = if tracked { &["--track"] } else { &[] };
+        let mut a = vec!["localize", s(&map), s(&log), "-o", s(&est), "--csv", s(&csv)];
+        a.extend(track);
+        ok(&run_omniloc(&a));
+        let mut a = vec!["localize", s(&map), s(&log), "-o", s(&ros), "--format", "ros2"];
+        a.extend(track);
+        ok(&run_omniloc(&a));
+        // The expected poses: the CSV's rows of the kind ROS gets (tracked ones with --track).
+        let text = std::fs::read_to_string(&csv).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+        let want: Vec<(f64, f64)> = lines
+            .map(|l| l.split(',').collect::<Vec<_>>())
+            .filter(|r| (r[col("track")] != "") == tracked)
+            .map(|r| (r[col("x")].parse().unwrap(), r[col("y")].parse().unwrap()))
+            .collect();
+        assert_eq!(want.len(), 40);
+        let read = r#"
+import sys
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+from pathlib import Path
+with AnyReader([Path(sys.argv[1])], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as r:
+    for c, t, raw in r.messages():
+        m = r.deserialize(raw, c.msgtype)
+        q = m.pose.pose.orientation
+        cov = m.pose.covariance
+        print(c.topic, c.msgtype, m.header.frame_id, t, m.header.stamp.sec, m.pose.pose.position.x, m.pose.pose.position.y, q.z, q.w, cov[0], cov[7], cov[35])
+"#;
+        let out = run_ok(Command::new(&python).args(["-c", read]).arg(&ros));
+        let rows: Vec<Vec<&str>> = out.lines().map(|l| l.split(' ').collect()).collect();
+        assert_eq!(rows.len(), want.len(), "{out}");
+        for (r, (x, y)) in rows.iter().zip(&want) {
+            assert_eq!(r[0], "/omniloc/pose");
+            assert_eq!(r[1], "geometry_msgs/msg/PoseWithCovarianceStamped");
+            assert_eq!(r[2], "map");
+            let (gx, gy): (f64, f64) = (r[5].parse().unwrap(), r[6].parse().unwrap());
+            assert!((gx - x).abs() < 1e-6 && (gy - y).abs() < 1e-6, "{r:?} vs {x} {y}");
+            let (vx, vy): (f64, f64) = (r[9].parse().unwrap(), r[10].parse().unwrap());
+            assert!(vx > 0.0 && vy > 0.0 && vx < 100.0, "{r:?}");
+        }
+    }
+}
+
+#[test]
+fn damaged_recordings_are_refused_in_one_line_and_leave_nothing() {
+    let Some(python) = python_with(WRITERS) else {
+        return;
+    };
+    let cases: &[(&str, &[&str], &[&str])] = &[
+        ("no-camera", &[], &["no image topic", "/odom"]),
+        ("two-cameras", &[], &["2 topics could be the camera", "/camera/image/compressed", "/camera2/image/compressed", "--camera-topic"]),
+        ("webp", &[], &["topic /camera/image/compressed, message 0", "\"webp\""]),
+        ("bad-image=3", &[], &["topic /camera/image/compressed, message 3", "JPEG"]),
+        ("", &["--pose-tf", "map:laser"], &["TF chain map -> laser does not connect", "laser_mount"]),
+        ("", &["--pose-tf", "map:camera"], &["\"camera\""]),
+    ];
+    for (damage, extra, wants) in cases {
+        let t = twin(&python, 12, if damage.is_empty() { "none" } else { damage });
+        for rec in [t.bags.join("ros2-mcap"), t.bags.join("ros1.bag")] {
+            let (log, o) = ingest(&t, &rec, "out.mcap", extra);
+            let mut w: Vec<&str> = wants.to_vec();
+            let p = rec.display().to_string();
+            w.push(&p);
+            refused(&o, &w);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(err.trim().lines().count(), 1, "{damage}: {err}");
+            assert!(!log.exists(), "{damage}: output left behind");
+            assert_eq!(std::fs::read_dir(&t.dir).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains("partial")).count(), 0);
+        }
+        // With --camera-topic the two-camera recording is fine.
+        if *damage == "two-cameras" {
+            let (log, o) = ingest(&t, &t.bags.join("ros2-mcap"), "one.mcap", &["--camera-topic", "/camera2/image/compressed"]);
+            ok(&o);
+            assert_eq!(frames(&log).len(), 12);
+        }
+        if *damage == "bad-image=3" {
+            let (log, o) = ingest(&t, &t.bags.join("ros1.bag"), "skip.mcap", &["--skip-bad"]);
+            let out = ok(&o);
+            assert!(out.contains("skipped 1 images"), "{out}");
+            assert_eq!(frames(&log).len(), 11);
+        }
+    }
+}
+
+#[test]
+fn a_pose_topic_that_stops_leaves_later_images_without_truth_and_out_of_maps() {
+    let Some(python) = python_with(WRITERS) else {
+        return;
+    };
+    let t = twin(&python, 24, "pose-stops");
+    let (log, o) = ingest(&t, &t.bags.join("ros2-mcap"), "half.mcap", &[]);
+    let out = ok(&o);
+    let got = frames(&log);
+    let with = got.iter().filter(|f| f.truth).count();
+    assert!(out.contains(&format!("{with} with ground truth, {} without", 24 - with)), "{out}");
+    assert!((10..=13).contains(&with), "{with}");
+    assert!(got.iter().skip(with).all(|f| !f.truth), "the images after the poses stop");
+    let map = t.dir.join("map.omap");
+    ok(&run_omniloc(["map", "build", s(&log), "-o", s(&map), "--thin", "0"]));
+    let doc: serde_json::Value =
+        serde_json::from_str(&ok(&run_omniloc(["map", "info", s(&map), "--json"]))).unwrap();
+    let names: Vec<&str> = doc["image_names"].as_array().unwrap().iter().map(|n| n.as_str().unwrap()).collect();
+    assert_eq!(names.len(), with, "every image with truth, none without");
+    for f in &got {
+        assert_eq!(names.contains(&f.image_name.as_str()), f.truth, "{}", f.image_name);
+    }
+    // Localization covers every image; the report scores those with truth.
+    let json = t.dir.join("r.json");
+    ok(&run_omniloc(["localize", s(&map), s(&log), "-o", s(&t.dir.join("e.mcap")), "--json", s(&json)]));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(v["images"].as_u64(), Some(24), "{v}");
+}
+
+#[test]
+fn floor_plans_that_overlap_or_miss_the_trajectory_and_truncated_bags_are_refused() {
+    let Some(python) = python_with(WRITERS) else {
+        return;
+    };
+    let t = twin(&python, 12, "none");
+    let overlap = t.dir.join("overlap.geojson");
+    std::fs::write(
+        &overlap,
+        FloorPlan::rectangles_geojson(&[("A", [-1.0, -1.0, 5.0, 1.0]), ("B", [4.0, -2.0, 8.0, 2.0])]),
+    )
+    .unwrap();
+    let beside = t.dir.join("beside.geojson");
+    std::fs::write(&beside, FloorPlan::rectangles_geojson(&[("A", [100.0, 100.0, 105.0, 105.0])])).unwrap();
+    let rec = t.bags.join("ros2-mcap");
+    for (plan, wants) in [
+        (&overlap, vec!["rooms A and B overlap"]),
+        (&beside, vec!["23 of 23 poses lie outside every room", "is it in the pose frame"]),
+    ] {
+        let out = t.dir.join("p.mcap");
+        let o = run_omniloc(["ingest", s(&rec), "-o", s(&out), "--rooms", s(plan)]);
+        let mut w = wants.clone();
+        let p = plan.display().to_string();
+        w.push(&p);
+        refused(&o, &w);
+        assert!(!out.exists());
+    }
+    // A bag cut short: the error names the file and says so.
+    for (name, cut) in [("ros1.bag", t.bags.join("ros1.bag")), ("cut.mcap", t.bags.join("ros2-mcap").join("ros2-mcap.mcap"))] {
+        let bytes = std::fs::read(&cut).unwrap();
+        let short = t.dir.join(format!("short-{name}"));
+        std::fs::write(&short, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        let out = t.dir.join("short.mcap");
+        let o = run_omniloc(["ingest", s(&short), "-o", s(&out), "--calibration", s(&t.calibration)]);
+        refused(&o, &[s(&short)]);
+        assert!(!out.exists());
+    }
+    let _ = &t.folder;
+}
