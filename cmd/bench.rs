@@ -85,6 +85,17 @@ pub struct Args {
     /// nearest representative, beside the method's figure on real COLD Freiburg.
     #[arg(long)]
     twin_difficulty: bool,
+    /// Ingest of a ROS 2 bag (rosbag2, MCAP storage) of N rendered 640x480 frames, written by
+    /// rosbags, beside rosbags reading and deserialising every message of it (needs a python with
+    /// rosbags: --python).
+    #[arg(long, value_name = "N")]
+    recordings: Option<usize>,
+    /// The python for --recordings (rosbags installed).
+    #[arg(long, default_value = "python3")]
+    python: PathBuf,
+    /// --recordings: runs of each side; the best is reported.
+    #[arg(long, default_value_t = 3)]
+    repeats: usize,
     /// The renderer's profile for --render, --track --render and --twin-difficulty: "cold" (the
     /// calibrated twin) or "clean" (the first, easier renderer).
     #[arg(long, value_enum, default_value = "cold")]
@@ -230,6 +241,9 @@ pub fn run(mut a: Args) -> Result<()> {
     let sets = &sets_dir;
     if a.twin_difficulty {
         return crate::bench_twin::run(&a.cold, sets, a.thin, a.profile);
+    }
+    if let Some(frames) = a.recordings {
+        return crate::bench_recordings::run(sets, frames, &a.python, a.repeats.max(1));
     }
     if a.track {
         let track = omniloc::track::TrackParams {

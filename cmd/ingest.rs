@@ -74,6 +74,15 @@ pub struct Args {
     /// Images missing from places.lst take the label nearest in time within this many ms.
     #[arg(long, default_value_t = 50.0)]
     match_tolerance_ms: f64,
+    /// The camera: omni, a catadioptric mirror (its ring from --calibration, --center/--radii, a
+    /// calibration file beside the images, or estimated); or equirect, a 360-degree camera whose
+    /// equirectangular frames are the panorama (resampled to the descriptor's size).
+    #[arg(long, default_value = "omni", conflicts_with_all = ["center", "radii"])]
+    camera: omniloc::cold::CameraModel,
+    /// --camera equirect: where the robot's forward appears, in degrees to the right of the
+    /// image's centre column (0: forward is the centre).
+    #[arg(long, default_value_t = 0.0, value_name = "DEGREES", allow_negative_numbers = true)]
+    heading_offset: f64,
     /// Decode every JPEG fully (finds corrupt image data; about 3 ms per 640x480 image).
     #[arg(long)]
     decode_check: bool,
@@ -111,6 +120,16 @@ pub fn run(a: Args) -> Result<()> {
             ..Calibration::centred(1, 1)
         }),
         _ => None,
+    };
+    let calibration = match (a.camera, calibration) {
+        (omniloc::cold::CameraModel::Equirect, None) => {
+            // The frame size comes from the first image.
+            Some(Calibration::equirect(0, 0, a.heading_offset.to_radians()))
+        }
+        (omniloc::cold::CameraModel::Equirect, Some(c)) if c.camera.is_omni() => {
+            bail!("--camera equirect with a mirror calibration ({}); leave out --calibration", a.calibration.as_ref().map_or("--center/--radii".into(), |p| p.display().to_string()))
+        }
+        (_, c) => c,
     };
     let recording = match a.folders.as_slice() {
         [one] if !omniloc::cold::SequenceFolder::open(one).is_ok() => true,

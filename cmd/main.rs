@@ -2,6 +2,7 @@
 
 mod bench;
 mod bench_localize;
+mod bench_recordings;
 mod bench_track;
 mod bench_twin;
 mod calibrate;

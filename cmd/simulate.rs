@@ -49,6 +49,10 @@ pub struct Args {
     /// half the shorter side).
     #[arg(long, value_name = "INNER,OUTER", requires = "center")]
     radii: Option<String>,
+    /// The camera: omni, the catadioptric mirror of COLD; or equirect, a 360-degree camera's
+    /// equirectangular frames at the same poses (give a 2:1 --size such as 640x320).
+    #[arg(long, default_value = "omni", conflicts_with_all = ["center", "radii"])]
+    camera: omniloc::cold::CameraModel,
     /// Replace the output folder if it exists.
     #[arg(long)]
     force: bool,
@@ -99,6 +103,7 @@ pub fn run(a: Args) -> Result<()> {
             _ => None,
         },
         force: a.force,
+        camera: a.camera,
     }
     .check()?;
     let bar = crate::progress::bar("render");

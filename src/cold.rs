@@ -289,6 +289,10 @@ pub fn format_odometry(samples: &[OdometrySample]) -> String {
 /// which the mirror shows counterclockwise on screen as well (image angle decreasing).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Calibration {
+    /// The camera: a catadioptric mirror (the ring below) or a 360-degree camera's
+    /// equirectangular frames. Absent in files and logs of the mirror camera.
+    #[serde(default, skip_serializing_if = "CameraModel::is_omni")]
+    pub camera: CameraModel,
     pub width: u32,
     pub height: u32,
     pub center_x: f64,
@@ -303,6 +307,45 @@ pub struct Calibration {
     pub elevation_inner_deg: f64,
     #[serde(default = "default_elev_high")]
     pub elevation_outer_deg: f64,
+}
+
+/// What made the images.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CameraModel {
+    /// A camera looking at a mirror: the scene is a ring around the image centre.
+    #[default]
+    Omni,
+    /// A 360-degree camera's equirectangular frame: columns are azimuth (the robot's forward at
+    /// the centre column, shifted by `first_column_angle` radians to the right), rows elevation
+    /// from +90 (top) to -90 degrees. The centre and radii are unused.
+    Equirect,
+}
+
+impl CameraModel {
+    pub fn is_omni(&self) -> bool {
+        *self == CameraModel::Omni
+    }
+}
+
+impl std::str::FromStr for CameraModel {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "omni" => Ok(CameraModel::Omni),
+            "equirect" => Ok(CameraModel::Equirect),
+            other => Err(format!("camera {other:?}: omni (a mirror) or equirect (a 360-degree camera)")),
+        }
+    }
+}
+
+impl std::fmt::Display for CameraModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            CameraModel::Omni => "omni",
+            CameraModel::Equirect => "equirect",
+        })
+    }
 }
 
 fn default_elev_low() -> f64 {
@@ -320,6 +363,7 @@ impl Calibration {
     pub fn centred(width: u32, height: u32) -> Self {
         let r = f64::from(width.min(height)) / 2.0;
         Self {
+            camera: CameraModel::Omni,
             width,
             height,
             center_x: f64::from(width) / 2.0,
@@ -329,6 +373,55 @@ impl Calibration {
             first_column_angle: -std::f64::consts::FRAC_PI_2,
             elevation_inner_deg: default_elev_low(),
             elevation_outer_deg: default_elev_high(),
+        }
+    }
+
+    /// A 360-degree camera's `width` x `height` equirectangular frames, the robot's forward
+    /// `heading_offset` radians right of the centre column. The panorama descriptors see is the
+    /// mirror camera's elevation band (-50 to 25 degrees), so that both cameras describe alike.
+    pub fn equirect(width: u32, height: u32, heading_offset: f64) -> Self {
+        Self {
+            camera: CameraModel::Equirect,
+            first_column_angle: heading_offset,
+            ..Self::centred(width, height)
+        }
+    }
+
+    /// The calibration for images of `width` x `height` (ingest learns the size from the first
+    /// image): the ring as given, or the equirectangular frame of that size.
+    pub fn with_image_size(self, width: u32, height: u32) -> Self {
+        match self.camera {
+            CameraModel::Equirect => Self {
+                elevation_inner_deg: self.elevation_inner_deg,
+                elevation_outer_deg: self.elevation_outer_deg,
+                ..Self::equirect(width, height, self.first_column_angle)
+            },
+            CameraModel::Omni => Self {
+                width,
+                height,
+                ..self
+            },
+        }
+    }
+
+    /// One line for people: the camera, the image size and the ring or the forward column.
+    pub fn describe(&self) -> String {
+        match self.camera {
+            CameraModel::Equirect => format!(
+                "equirect {}x{}, forward {:.1} degrees right of the centre column",
+                self.width,
+                self.height,
+                self.first_column_angle.to_degrees()
+            ),
+            CameraModel::Omni => format!(
+                "omni {}x{} ring centre ({:.1}, {:.1}) radii {:.1}-{:.1}",
+                self.width,
+                self.height,
+                self.center_x,
+                self.center_y,
+                self.inner_radius,
+                self.outer_radius
+            ),
         }
     }
 
@@ -349,6 +442,16 @@ impl Calibration {
                 "image size {}x{} is empty",
                 self.width, self.height
             ));
+        }
+        if self.camera == CameraModel::Equirect {
+            let band = [self.elevation_inner_deg, self.elevation_outer_deg];
+            if !band.iter().all(|e| (-90.0..=90.0).contains(e)) || band[0] >= band[1] {
+                return Err(format!(
+                    "elevation band {} to {} degrees must lie within -90..90, lower first",
+                    band[0], band[1]
+                ));
+            }
+            return Ok(());
         }
         let (w, h) = (f64::from(self.width), f64::from(self.height));
         if !(0.0..w).contains(&self.center_x) || !(0.0..h).contains(&self.center_y) {

@@ -309,8 +309,7 @@ pub fn ingest(
                 let info = check_jpeg(&bytes)?;
                 if calibration.width == 0 {
                     // Calibration from flags: the image size comes from the first image.
-                    calibration.width = info.width;
-                    calibration.height = info.height;
+                    calibration = calibration.with_image_size(info.width, info.height);
                     calibration.validate()?;
                 }
                 if (info.width, info.height) != (calibration.width, calibration.height) {

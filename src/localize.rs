@@ -339,7 +339,8 @@ pub struct LocalizeSummary {
 
 fn same_camera(a: &Calibration, b: &Calibration) -> bool {
     let close = |x: f64, y: f64| (x - y).abs() < 1e-6;
-    a.width == b.width
+    a.camera == b.camera
+        && a.width == b.width
         && a.height == b.height
         && close(a.center_x, b.center_x)
         && close(a.center_y, b.center_y)
@@ -511,19 +512,9 @@ pub fn localize_log(
     if let Some(theirs) = map.document.sources.iter().find_map(|s| s.calibration) {
         if !same_camera(&info.calibration, &theirs) {
             let why = format!(
-                "another camera than the map's: {}x{} ring centre ({:.1}, {:.1}) radii {:.1}-{:.1}, the map's {}x{} ({:.1}, {:.1}) {:.1}-{:.1}",
-                info.calibration.width,
-                info.calibration.height,
-                info.calibration.center_x,
-                info.calibration.center_y,
-                info.calibration.inner_radius,
-                info.calibration.outer_radius,
-                theirs.width,
-                theirs.height,
-                theirs.center_x,
-                theirs.center_y,
-                theirs.inner_radius,
-                theirs.outer_radius
+                "another camera than the map's: {}, the map's {}",
+                info.calibration.describe(),
+                theirs.describe()
             );
             if !params.allow_other_camera {
                 return Err(input(format!("{why}; --allow-other-camera goes on anyway")));

@@ -356,3 +356,81 @@ fn floor_plans_that_overlap_or_miss_the_trajectory_and_truncated_bags_are_refuse
     }
     let _ = &t.folder;
 }
+
+/// Renders the same tour with the mirror and with a 360-degree camera.
+fn both_cameras(dir: &Path, name: &str, frames: usize, path_seed: u64) -> (PathBuf, PathBuf) {
+    let mut p = small_sim(frames, Condition::Cloudy, 5, path_seed);
+    let omni = render(dir, &format!("{name}-omni"), &p);
+    p.camera = omniloc::cold::CameraModel::Equirect;
+    p.width = 480;
+    p.height = 240;
+    let equirect = render(dir, &format!("{name}-equirect"), &p);
+    (omni, equirect)
+}
+
+#[test]
+fn a_360_camera_sees_the_panorama_the_mirror_sees() {
+    use omniloc::image::{decode_rgb, PanoramaSize, Unwarper};
+    let dir = tempfile::tempdir().unwrap();
+    let (omni, equirect) = both_cameras(dir.path(), "pose", 4, 1);
+    let size = PanoramaSize::default();
+    let pano = |folder: &Path| {
+        let calib = omniloc::Calibration::read(&folder.join("omni_cam").join(omniloc::Calibration::FILE_NAME)).unwrap();
+        let files = omniloc::cold::jpeg_files(&folder.join("omni_cam")).unwrap();
+        let u = Unwarper::new(&calib, size).unwrap();
+        (calib, u.unwarp(&decode_rgb(&std::fs::read(&files[0]).unwrap()).unwrap()).unwrap())
+    };
+    let (calib, e) = pano(&equirect);
+    assert_eq!(calib.camera, omniloc::cold::CameraModel::Equirect);
+    let (_, o) = pano(&omni);
+    let corr = |a: &[f32], b: &[f32]| {
+        let n = a.len() as f64;
+        let (ma, mb) = (a.iter().map(|&v| v as f64).sum::<f64>() / n, b.iter().map(|&v| v as f64).sum::<f64>() / n);
+        let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+        for (&x, &y) in a.iter().zip(b) {
+            let (x, y) = (x as f64 - ma, y as f64 - mb);
+            sab += x * y;
+            saa += x * x;
+            sbb += y * y;
+        }
+        sab / (saa * sbb).sqrt()
+    };
+    let same = corr(&e.data, &o.data);
+    // The same panorama turned half a revolution is another view: the cameras agree on heading.
+    let turned = corr(&e.shifted(size.columns as isize / 2).data, &o.data);
+    assert!(same > 0.8 && same > turned + 0.2, "same pose {same:.3}, turned {turned:.3}");
+}
+
+#[test]
+fn an_equirect_recording_maps_and_localizes() {
+    let Some(python) = python_with(WRITERS) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let (_, train) = both_cameras(d, "train", 90, 0);
+    let (_, test) = both_cameras(d, "test", 30, 1);
+    let train_log = d.join("train.mcap");
+    ok(&run_omniloc(["ingest", s(&train), "-o", s(&train_log)]));
+    // The test tour through a ROS 2 bag, its camera named on the command line.
+    run_ok(Command::new(&python).arg(script()).arg(&test).arg(d.join("bags")).args(["--formats", "ros2-mcap"]));
+    let plan = d.join("plan.geojson");
+    ok(&run_omniloc(["rooms", "--lab", "builtin", "-o", s(&plan)]));
+    let test_log = d.join("test.mcap");
+    ok(&run_omniloc(["ingest", s(&d.join("bags/ros2-mcap")), "-o", s(&test_log), "--camera", "equirect", "--rooms", s(&plan)]));
+    let info = Log::open(&test_log).unwrap().info().unwrap().clone();
+    assert_eq!(info.calibration.camera, omniloc::cold::CameraModel::Equirect);
+    assert_eq!((info.calibration.width, info.calibration.height), (480, 240));
+    let map = d.join("map.omap");
+    ok(&run_omniloc(["map", "build", s(&train_log), "-o", s(&map)]));
+    let json = d.join("r.json");
+    ok(&run_omniloc(["localize", s(&map), s(&test_log), "-o", s(&d.join("e.mcap")), "--json", s(&json), "--track"]));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let tracked = v["hit_ratio"].as_f64().unwrap();
+    let single = v["single_image"]["hit_ratio"].as_f64().unwrap();
+    assert!(single > 40.0 && tracked > 60.0, "single {single} tracked {tracked}");
+    // A mirror camera's log against the 360 camera's map is another camera.
+    let omni_log = d.join("omni.mcap");
+    ok(&run_omniloc(["ingest", s(&d.join("test-omni")), "-o", s(&omni_log)]));
+    refused(&run_omniloc(["localize", s(&map), s(&omni_log), "-o", s(&d.join("x.mcap"))]), &["camera"]);
+}

@@ -8,7 +8,7 @@
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
-use crate::cold::Calibration;
+use crate::cold::{Calibration, CameraModel};
 
 /// Panorama size in pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -125,6 +125,14 @@ pub fn panorama_to_image(
     row: f64,
     column: f64,
 ) -> (f64, f64) {
+    if calib.camera == CameraModel::Equirect {
+        // The mirror camera's rows: outer (top) elevation first.
+        let elev = calib.elevation_outer_deg
+            - (calib.elevation_outer_deg - calib.elevation_inner_deg) * (row + 0.5)
+                / size.rows as f64;
+        let azimuth = 2.0 * std::f64::consts::PI * column / size.columns as f64;
+        return equirect_pixel(calib, azimuth, elev);
+    }
     let radius = calib.outer_radius
         - (calib.outer_radius - calib.inner_radius) * (row + 0.5) / size.rows as f64;
     let azimuth = 2.0 * std::f64::consts::PI * column / size.columns as f64;
@@ -138,6 +146,12 @@ pub fn panorama_to_image(
 /// Robot-relative azimuth (rad, counterclockwise) and elevation (degrees) seen at image pixel (x, y),
 /// or None outside the mirror ring.
 pub fn image_to_direction(calib: &Calibration, x: f64, y: f64) -> Option<(f64, f64)> {
+    if calib.camera == CameraModel::Equirect {
+        let (w, h) = (f64::from(calib.width), f64::from(calib.height));
+        let tau = 2.0 * std::f64::consts::PI;
+        let azimuth = ((0.5 - x / w) * tau + calib.first_column_angle).rem_euclid(tau);
+        return Some((azimuth, 90.0 - 180.0 * y / h));
+    }
     let (dx, dy) = (x - calib.center_x, y - calib.center_y);
     let radius = dx.hypot(dy);
     if radius < calib.inner_radius || radius > calib.outer_radius {
@@ -149,6 +163,15 @@ pub fn image_to_direction(calib: &Calibration, x: f64, y: f64) -> Option<(f64, f
         azimuth,
         calib.elevation_inner_deg + t * (calib.elevation_outer_deg - calib.elevation_inner_deg),
     ))
+}
+
+/// Where an equirectangular frame shows azimuth (rad, counterclockwise from the robot's forward)
+/// and elevation (degrees): azimuth grows to the left of the forward column.
+fn equirect_pixel(calib: &Calibration, azimuth: f64, elevation_deg: f64) -> (f64, f64) {
+    let (w, h) = (f64::from(calib.width), f64::from(calib.height));
+    let tau = 2.0 * std::f64::consts::PI;
+    let x = (w * (0.5 - (azimuth - calib.first_column_angle) / tau)).rem_euclid(w);
+    (x, (90.0 - elevation_deg) / 180.0 * h)
 }
 
 /// A precomputed unwarp: for each panorama cell, four source pixels and bilinear weights.
@@ -180,8 +203,11 @@ impl Unwarper {
                 let (x0, y0) = (fx.floor(), fy.floor());
                 let (ax, ay) = ((fx - x0) as f32, (fy - y0) as f32);
                 let clamp = |v: i64, hi: i64| v.clamp(0, hi - 1) as u32;
+                // An equirectangular frame's columns wrap around; the mirror's edge does not.
+                let wrap = calib.camera == CameraModel::Equirect;
+                let column = |v: i64| if wrap { v.rem_euclid(w) as u32 } else { clamp(v, w) };
                 let (x0, y0) = (x0 as i64, y0 as i64);
-                let idx = |xx: i64, yy: i64| clamp(yy, h) * calib.width + clamp(xx, w);
+                let idx = |xx: i64, yy: i64| clamp(yy, h) * calib.width + column(xx);
                 taps.push((
                     [
                         idx(x0, y0),

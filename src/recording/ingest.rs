@@ -512,8 +512,7 @@ pub fn ingest_recording(
             Err(why) => return Err(bad(why)),
         };
         if calibration.width == 0 {
-            calibration.width = info.width;
-            calibration.height = info.height;
+            calibration = calibration.with_image_size(info.width, info.height);
             calibration
                 .validate()
                 .map_err(|why| bad(format!("calibration for this image size: {why}")))?;

@@ -71,6 +71,9 @@ pub struct SimParams {
     pub ring: Option<[f64; 4]>,
     /// Replace an existing output folder.
     pub force: bool,
+    /// The camera: the catadioptric mirror (the default) or a 360-degree camera's
+    /// equirectangular frames, rendered at the same poses.
+    pub camera: crate::cold::CameraModel,
 }
 
 impl Default for SimParams {
@@ -88,6 +91,7 @@ impl Default for SimParams {
             odometry_drift: 1.0,
             ring: None,
             force: false,
+            camera: crate::cold::CameraModel::Omni,
         }
     }
 }
@@ -126,8 +130,11 @@ impl SimParams {
         Ok(self)
     }
 
-    /// The camera the sequence is rendered with.
+    /// The camera the sequence is rendered with, as written beside its images.
     pub fn calibration(&self) -> Calibration {
+        if self.camera == crate::cold::CameraModel::Equirect {
+            return Calibration::equirect(self.width, self.height, 0.0);
+        }
         let mut c = Calibration::centred(self.width, self.height);
         if let Some([cx, cy, inner, outer]) = self.ring {
             c.center_x = cx;
@@ -157,6 +164,9 @@ impl SimParams {
         }
         if let Some([cx, cy, inner, outer]) = self.ring {
             frames += &format!(" --center {cx},{cy} --radii {inner},{outer}");
+        }
+        if self.camera == crate::cold::CameraModel::Equirect {
+            frames += " --camera equirect";
         }
         format!(
             "omniloc simulate {lab} --condition {} --profile {} --seed {} --path-seed {}{frames} --size {}x{}",
@@ -339,6 +349,13 @@ fn heading_change(a: f64, b: f64) -> f64 {
 
 /// Rendering resolution of the intermediate panorama: fine enough for a 640x480 ring.
 fn pano_size(calib: &Calibration) -> (usize, usize) {
+    if calib.camera == crate::cold::CameraModel::Equirect {
+        let band = (calib.elevation_outer_deg - calib.elevation_inner_deg) / 180.0;
+        return (
+            ((f64::from(calib.height) * band) as usize).clamp(32, 1024),
+            (calib.width as usize).clamp(256, 4096),
+        );
+    }
     let columns =
         ((2.0 * std::f64::consts::PI * calib.outer_radius * 0.75) as usize).clamp(256, 2048);
     let rows = ((calib.outer_radius - calib.inner_radius) as usize).clamp(32, 512);
@@ -578,7 +595,18 @@ pub fn simulate(
     std::fs::create_dir_all(root.join("localization")).map_err(io(root))?;
     std::fs::create_dir_all(root.join("odom_scans")).map_err(io(root))?;
 
-    let renderer = Renderer::new(&scene, calibration, params.condition, params.seed);
+    // A 360-degree camera sees from -90 to 90 degrees; the renderer draws -85 to 85 (straight
+    // up and down are the ceiling and the robot) and the calibration written beside the images
+    // keeps the band descriptors use.
+    let render_calibration = match calibration.camera {
+        crate::cold::CameraModel::Equirect => Calibration {
+            elevation_inner_deg: -85.0,
+            elevation_outer_deg: 85.0,
+            ..calibration
+        },
+        crate::cold::CameraModel::Omni => calibration,
+    };
+    let renderer = Renderer::new(&scene, render_calibration, params.condition, params.seed);
     progress.set_length(scene.shots.len() as u64);
     let bytes: Result<Vec<u64>, SimError> = (0..scene.shots.len())
         .into_par_iter()

@@ -945,9 +945,12 @@ impl OmniLookup {
             for x in 0..w {
                 let (px, py) = (x as f64 + 0.5, y as f64 + 0.5);
                 let r = (px - calib.center_x).hypot(py - calib.center_y);
-                radius_fraction.push(
-                    ((r - calib.inner_radius) / (calib.outer_radius - calib.inner_radius)) as f32,
-                );
+                // A 360-degree camera has no mirror to vignette.
+                radius_fraction.push(if calib.camera == crate::cold::CameraModel::Equirect {
+                    0.0
+                } else {
+                    ((r - calib.inner_radius) / (calib.outer_radius - calib.inner_radius)) as f32
+                });
                 taps.push(image_to_direction(calib, px, py).map(|(az, elev)| {
                     let col = az / (2.0 * std::f64::consts::PI) * columns as f64;
                     let row = (calib.elevation_outer_deg - elev)

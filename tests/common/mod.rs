@@ -23,6 +23,7 @@ pub fn small_sim(frames: usize, condition: Condition, seed: u64, path_seed: u64)
         odometry_drift: 1.0,
         ring: None,
         force: true,
+        camera: omniloc::cold::CameraModel::Omni,
     }
 }
 
