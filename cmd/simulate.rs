@@ -1,5 +1,6 @@
 use std::path::PathBuf;
 
+use omniloc::recording::bag_writer::{cold_folder_to_bag, BagFormat};
 use anyhow::{bail, Result};
 use omniloc::sim::{simulate, Condition, Lab, ProfileName, SimParams};
 
@@ -53,12 +54,27 @@ pub struct Args {
     /// equirectangular frames at the same poses (give a 2:1 --size such as 640x320).
     #[arg(long, default_value = "omni", conflicts_with_all = ["center", "radii"])]
     camera: omniloc::cold::CameraModel,
+    /// What -o becomes. cold: a COLD-layout folder (images named with their pose, places.lst,
+    /// odom.tdf, omni_calib.json). ros2: a rosbag2 folder (MCAP storage) and ros1: a .bag, as a
+    /// robot would record the tour: CompressedImage on /camera/image/compressed, Odometry on /odom,
+    /// PoseStamped ground truth on /ground_truth/pose and as /tf (map -> base_link). A bag has no
+    /// calibration or rooms: ingest estimates the ring, and `omniloc rooms --lab builtin` writes
+    /// the built-in lab's floor plan.
+    #[arg(long, value_enum, default_value = "cold")]
+    format: SimFormat,
     /// Replace the output folder if it exists.
     #[arg(long)]
     force: bool,
     /// The COLD sequence folder to write.
     #[arg(short, long)]
     output: PathBuf,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum SimFormat {
+    Cold,
+    Ros2,
+    Ros1,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -106,9 +122,41 @@ pub fn run(a: Args) -> Result<()> {
         camera: a.camera,
     }
     .check()?;
+    let bag = match a.format {
+        SimFormat::Cold => None,
+        SimFormat::Ros2 => Some(BagFormat::Ros2),
+        SimFormat::Ros1 => Some(BagFormat::Ros1),
+    };
+    if bag.is_some() && a.output.exists() && !a.force {
+        bail!("{} exists; --force replaces it", a.output.display());
+    }
+    let parent = a
+        .output
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    std::fs::create_dir_all(parent)?;
+    let staging = tempfile::Builder::new().prefix(".simulate.").tempdir_in(parent)?;
+    let folder = match bag {
+        Some(_) => staging.path().join("sequence"),
+        None => a.output.clone(),
+    };
     let bar = crate::progress::bar("render");
-    let report = simulate(&params, &a.output, &bar)?;
+    let report = simulate(&params, &folder, &bar)?;
     bar.finish_and_clear();
+    if let Some(format) = bag {
+        let written = cold_folder_to_bag(&folder, &a.output, format)?;
+        println!(
+            "rendered {} frames into {}: {} images, {} odometry samples ({:.1} MB) in {:.1} s",
+            report.frames,
+            a.output.display(),
+            written.images,
+            written.odometry,
+            written.bytes as f64 / 1e6,
+            report.seconds
+        );
+        return Ok(());
+    }
     println!(
         "rendered {} frames ({:.1} MB) into {} in {:.1} s ({:.0} frames/s)",
         report.frames,

@@ -434,3 +434,61 @@ fn an_equirect_recording_maps_and_localizes() {
     ok(&run_omniloc(["ingest", s(&d.join("test-omni")), "-o", s(&omni_log)]));
     refused(&run_omniloc(["localize", s(&map), s(&omni_log), "-o", s(&d.join("x.mcap"))]), &["camera"]);
 }
+
+#[test]
+fn the_twins_own_bags_are_read_by_rosbags_and_ingest_like_its_folder() {
+    let Some(python) = python_with(WRITERS) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let common = ["--lab", "builtin", "--frames", "16", "--size", "320x240", "--seed", "3"];
+    let folder = d.join("seq");
+    let ros2 = d.join("tour-ros2");
+    let ros1 = d.join("tour.bag");
+    for (out, format) in [(&folder, "cold"), (&ros2, "ros2"), (&ros1, "ros1")] {
+        let mut a: Vec<&str> = vec!["simulate", "-o", s(out), "--format", format];
+        a.extend(common);
+        ok(&run_omniloc(&a));
+    }
+    let cold_log = d.join("cold.mcap");
+    ok(&run_omniloc(["ingest", s(&folder), "-o", s(&cold_log)]));
+    let cold = frames(&cold_log);
+    // The reference reader deserialises every message; the ROS 1 MD5 sums are the ones ROS computes.
+    let check = r#"
+import sys
+from pathlib import Path
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag1 import Reader
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+for p in sys.argv[1:]:
+    n = {}
+    with AnyReader([Path(p)], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as r:
+        for c, t, raw in r.messages():
+            r.deserialize(raw, c.msgtype)
+            n[c.topic] = n.get(c.topic, 0) + 1
+    print(" ".join(f"{k}={v}" for k, v in sorted(n.items())))
+store = get_typestore(Stores.ROS1_NOETIC)
+store.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
+with Reader(Path(sys.argv[2])) as r:
+    for c in r.connections:
+        assert c.digest == store.generate_msgdef(c.msgtype)[1], (c.topic, c.digest)
+print("md5 ok")
+"#;
+    let out = run_ok(Command::new(&python).args(["-c", check]).arg(&ros2).arg(&ros1));
+    let counts = format!("/camera/image/compressed=16 /ground_truth/pose=16 /odom={} /tf=16 /tf_static=1", odometry_count(&cold_log));
+    assert_eq!(out.lines().filter(|l| *l == counts).count(), 2, "{out}");
+    assert!(out.contains("md5 ok"), "{out}");
+    let calibration = folder.join("omni_cam").join(omniloc::Calibration::FILE_NAME);
+    for bag in [&ros2, &ros1] {
+        let log = d.join(format!("{}.mcap", bag.file_name().unwrap().to_string_lossy()));
+        ok(&run_omniloc(["ingest", s(bag), "-o", s(&log), "--calibration", s(&calibration)]));
+        let got = frames(&log);
+        assert_eq!(got.len(), cold.len());
+        for (a, b) in cold.iter().zip(&got) {
+            assert!(a.jpeg == b.jpeg && a.time == b.time);
+            assert!((a.pose.x - b.pose.x).abs() < 1e-9 && (a.pose.y - b.pose.y).abs() < 1e-9);
+            assert!(omniloc::cold::wrap_angle(a.pose.heading - b.pose.heading).abs() < 1e-9);
+        }
+    }
+}

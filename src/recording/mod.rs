@@ -9,6 +9,7 @@
 //! database of `topics` and `messages`), `rosbag` (ROS 1 bags, chunked, with bz2 and lz4), and
 //! `serde_yaml_ng` for rosbag2's `metadata.yaml`.
 
+pub mod bag_writer;
 pub mod ingest;
 pub mod messages;
 pub mod plan;
@@ -53,6 +54,8 @@ pub enum RecordingError {
     Log(#[from] LogError),
     #[error(transparent)]
     Ingest(#[from] crate::ingest::IngestError),
+    #[error(transparent)]
+    Cold(#[from] crate::cold::ColdError),
 }
 
 /// What holds a recording's messages.
