@@ -8,6 +8,8 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use indicatif::ProgressBar;
 use omniloc::recording::ingest::{ingest_recording, RecordingParams};
+use omniloc::recording::messages::{decode, Kind};
+use omniloc::recording::Recording;
 use omniloc::sim::{simulate, Condition, Lab, ProfileName, SimParams};
 
 /// rosbags' reader over every message, deserialised, timed inside Python (its start-up not
@@ -66,6 +68,30 @@ pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<
         ..RecordingParams::default()
     }
     .check()?;
+    // The same work as rosbags: every message read and decoded.
+    let mut decode_best = f64::INFINITY;
+    let mut decoded = 0usize;
+    for _ in 0..repeats {
+        let t = Instant::now();
+        let rec = Recording::open(&bag)?;
+        let names: Vec<&str> = rec.topics.iter().map(|t| t.name.as_str()).collect();
+        decoded = 0;
+        rec.read(&names, |m| {
+            if let Some(kind) = Kind::of(&m.topic.message_type) {
+                decode(kind, &m.topic.encoding, m.data).map_err(|why| {
+                    omniloc::recording::RecordingError::Message {
+                        path: bag.clone(),
+                        topic: m.topic.name.clone(),
+                        index: m.index,
+                        why,
+                    }
+                })?;
+                decoded += 1;
+            }
+            Ok(())
+        })?;
+        decode_best = decode_best.min(t.elapsed().as_secs_f64());
+    }
     let mut omniloc_best = f64::INFINITY;
     let mut images = 0;
     for k in 0..repeats {
@@ -107,6 +133,13 @@ pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<
         rosbags_s,
         mb / rosbags_s,
         1.0
+    );
+    println!(
+        "{:<58} {:>9.3} {:>10.0} {:>8.1}",
+        format!("omniloc: read and decode every message ({decoded})"),
+        decode_best,
+        mb / decode_best,
+        rosbags_s / decode_best
     );
     println!(
         "{:<58} {:>9.3} {:>10.0} {:>8.1}",

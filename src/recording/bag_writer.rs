@@ -159,6 +159,7 @@ fn pose_msg(p: &Pose2) -> PoseMsg {
 struct CompressedImageOut<'a, H> {
     header: H,
     format: &'a str,
+    #[serde(with = "serde_bytes")]
     data: &'a [u8],
 }
 

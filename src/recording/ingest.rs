@@ -393,7 +393,7 @@ fn estimate_from_images(
     rec.read(&[&sel.camera.name], |msg| {
         if picked.contains(&msg.index) {
             if let Ok(Decoded::Image { image, .. }) = decode(sel.camera_kind, &msg.topic.encoding, msg.data) {
-                if let Ok((j, _)) = to_jpeg(&image) {
+                if let Ok((j, _)) = to_jpeg(image) {
                     jpegs.push(j);
                 }
             }
@@ -494,7 +494,7 @@ pub fn ingest_recording(
             Err(why) => Err(why),
         };
         let converted = image.and_then(|(t, image)| {
-            let (jpeg, reencoded) = to_jpeg(&image)?;
+            let (jpeg, reencoded) = to_jpeg(image)?;
             let info = check_jpeg(&jpeg)?;
             Ok((t, jpeg, reencoded, info))
         });

@@ -235,6 +235,7 @@ pub struct PoseWithCovarianceStamped2 {
 struct CompressedImage2 {
     header: Header2,
     format: String,
+    #[serde(with = "serde_bytes")]
     data: Vec<u8>,
 }
 
@@ -246,6 +247,7 @@ struct Image2 {
     encoding: String,
     is_bigendian: u8,
     step: u32,
+    #[serde(with = "serde_bytes")]
     data: Vec<u8>,
 }
 
@@ -843,16 +845,16 @@ fn decode_foxglove_json(kind: Kind, data: &[u8]) -> Result<Decoded, String> {
 /// Turns an image message into the JPEG omniloc's logs hold: JPEG passes through untouched, PNG and
 /// raw images (mono8, rgb8, bgr8, rgba8, bgra8, mono16) are encoded as JPEG at quality 95, so that
 /// everything downstream keeps one decode path.
-pub fn to_jpeg(image: &ImageData) -> Result<(Vec<u8>, bool), String> {
+pub fn to_jpeg(image: ImageData) -> Result<(Vec<u8>, bool), String> {
     let rgb = match image {
         ImageData::Compressed { format, data } => {
             let f = format.to_ascii_lowercase();
             if f.contains("jpeg") || f.contains("jpg") {
-                crate::image::check_jpeg(data).map_err(|why| format!("JPEG image: {why}"))?;
-                return Ok((data.clone(), false));
+                crate::image::check_jpeg(&data).map_err(|why| format!("JPEG image: {why}"))?;
+                return Ok((data, false));
             }
             if f.contains("png") {
-                let img = image::load_from_memory_with_format(data, image::ImageFormat::Png)
+                let img = image::load_from_memory_with_format(&data, image::ImageFormat::Png)
                     .map_err(|e| format!("PNG image does not decode: {e}"))?;
                 img.to_rgb8()
             } else {
@@ -868,7 +870,7 @@ pub fn to_jpeg(image: &ImageData) -> Result<(Vec<u8>, bool), String> {
             step,
             big_endian,
             data,
-        } => raw_to_rgb(*width, *height, encoding, *step, *big_endian, data)?,
+        } => raw_to_rgb(width, height, &encoding, step, big_endian, &data)?,
     };
     let mut out = Vec::new();
     image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 95)
@@ -1047,7 +1049,7 @@ mod tests {
     fn raw_bgr_images_come_out_as_rgb_jpeg() {
         let (w, h) = (16u32, 8u32);
         let data: Vec<u8> = (0..w * h).flat_map(|_| [10u8, 20, 200]).collect();
-        let (jpeg, reencoded) = to_jpeg(&ImageData::Raw {
+        let (jpeg, reencoded) = to_jpeg(ImageData::Raw {
             width: w,
             height: h,
             encoding: "bgr8".into(),
@@ -1060,7 +1062,7 @@ mod tests {
         let rgb = crate::image::decode_rgb(&jpeg).unwrap();
         let p = rgb.get_pixel(5, 5);
         assert!(p[0] > 180 && p[2] < 30, "{p:?}");
-        assert!(to_jpeg(&ImageData::Raw {
+        assert!(to_jpeg(ImageData::Raw {
             width: w,
             height: h,
             encoding: "32FC1".into(),
