@@ -244,6 +244,18 @@ with AnyReader([Path(sys.argv[1])], default_typestore=get_typestore(Stores.ROS2_
             let (vx, vy): (f64, f64) = (r[9].parse().unwrap(), r[10].parse().unwrap());
             assert!(vx > 0.0 && vy > 0.0 && vx < 100.0, "{r:?}");
         }
+        // rerun reads it too: the MCAP checks clean and converts to ROS messages it decodes.
+        if let Some(rerun) = common::rerun_cli() {
+            let check = run_ok(Command::new(&rerun).args(["mcap", "check"]).arg(&ros));
+            assert!(check.contains("/omniloc/pose") && !check.contains("error"), "{check}");
+            let rrd = t.dir.join(format!("est-{tracked}.rrd"));
+            run_ok(Command::new(&rerun).args(["mcap", "convert"]).arg(&ros).arg("-o").arg(&rrd));
+            let print = run_ok(Command::new(&rerun).args(["rrd", "print"]).arg(&rrd));
+            assert!(
+                print.contains("with 40 rows") && print.contains("PoseWithCovarianceStamped:message"),
+                "{print}"
+            );
+        }
     }
 }
 
