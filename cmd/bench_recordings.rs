@@ -43,7 +43,10 @@ pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<
         ..SimParams::default()
     }
     .check()?;
-    eprintln!("rendering {frames} frames of {}x{}", params.width, params.height);
+    eprintln!(
+        "rendering {frames} frames of {}x{}",
+        params.width, params.height
+    );
     simulate(&params, &folder, &ProgressBar::hidden())?;
     let bags = sets.join("recording-bags");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/twin_to_bags.py");
@@ -62,7 +65,9 @@ pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<
         );
     }
     let bag: PathBuf = bags.join("ros2-mcap");
-    let calibration = folder.join("omni_cam").join(omniloc::Calibration::FILE_NAME);
+    let calibration = folder
+        .join("omni_cam")
+        .join(omniloc::Calibration::FILE_NAME);
     let ingest_params = RecordingParams {
         calibration: Some(omniloc::Calibration::read(&calibration)?),
         ..RecordingParams::default()
@@ -108,7 +113,10 @@ pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<
         .output()
         .with_context(|| format!("running {}", python.display()))?;
     if !out.status.success() {
-        bail!("rosbags could not read the bag:\n{}", String::from_utf8_lossy(&out.stderr));
+        bail!(
+            "rosbags could not read the bag:\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let text = String::from_utf8_lossy(&out.stdout);
     let mut fields = text.split_whitespace();
@@ -126,7 +134,10 @@ pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<
         "ROS 2 bag (rosbag2, MCAP storage): {images} images of {}x{}, {messages} messages, {mb:.1} MB; best of {repeats}",
         params.width, params.height
     );
-    println!("{:<58} {:>9} {:>10} {:>8}", "", "seconds", "MB/s", "x rosbags");
+    println!(
+        "{:<58} {:>9} {:>10} {:>8}",
+        "", "seconds", "MB/s", "x rosbags"
+    );
     println!(
         "{:<58} {:>9.3} {:>10.0} {:>8.1}",
         "rosbags: read and deserialise every message",

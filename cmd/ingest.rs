@@ -81,7 +81,12 @@ pub struct Args {
     camera: omniloc::cold::CameraModel,
     /// --camera equirect: where the robot's forward appears, in degrees to the right of the
     /// image's centre column (0: forward is the centre).
-    #[arg(long, default_value_t = 0.0, value_name = "DEGREES", allow_negative_numbers = true)]
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        value_name = "DEGREES",
+        allow_negative_numbers = true
+    )]
     heading_offset: f64,
     /// Decode every JPEG fully (finds corrupt image data; about 3 ms per 640x480 image).
     #[arg(long)]
@@ -127,14 +132,17 @@ pub fn run(a: Args) -> Result<()> {
             Some(Calibration::equirect(0, 0, a.heading_offset.to_radians()))
         }
         (omniloc::cold::CameraModel::Equirect, Some(c)) if c.camera.is_omni() => {
-            bail!("--camera equirect with a mirror calibration ({}); leave out --calibration", a.calibration.as_ref().map_or("--center/--radii".into(), |p| p.display().to_string()))
+            bail!(
+                "--camera equirect with a mirror calibration ({}); leave out --calibration",
+                a.calibration
+                    .as_ref()
+                    .map_or("--center/--radii".into(), |p| p.display().to_string())
+            )
         }
         (_, c) => c,
     };
-    let recording = match a.folders.as_slice() {
-        [one] if !omniloc::cold::SequenceFolder::open(one).is_ok() => true,
-        _ => false,
-    };
+    let recording =
+        matches!(a.folders.as_slice(), [one] if omniloc::cold::SequenceFolder::open(one).is_err());
     if recording {
         return run_recording(&a, calibration);
     }

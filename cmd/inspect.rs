@@ -45,7 +45,9 @@ pub fn run(a: Args) -> Result<()> {
                 Some(o) => println!("  odometry: {}", o.display()),
                 None => println!("  odometry: none"),
             }
-            println!("ingest takes: the images, their poses from the file names, rooms from places.lst");
+            println!(
+                "ingest takes: the images, their poses from the file names, rooms from places.lst"
+            );
         }
         return Ok(());
     }
@@ -87,9 +89,26 @@ pub fn run(a: Args) -> Result<()> {
         );
         return Ok(());
     }
-    println!("{}: {}, {} file(s)", a.recording.display(), rec.container.describe(), rec.files.len());
-    let width = rec.topics.iter().map(|t| t.name.len()).max().unwrap_or(5).max(5);
-    let twidth = rec.topics.iter().map(|t| t.message_type.len()).max().unwrap_or(4).max(4);
+    println!(
+        "{}: {}, {} file(s)",
+        a.recording.display(),
+        rec.container.describe(),
+        rec.files.len()
+    );
+    let width = rec
+        .topics
+        .iter()
+        .map(|t| t.name.len())
+        .max()
+        .unwrap_or(5)
+        .max(5);
+    let twidth = rec
+        .topics
+        .iter()
+        .map(|t| t.message_type.len())
+        .max()
+        .unwrap_or(4)
+        .max(4);
     println!(
         "  {:width$}  {:twidth$}  {:8}  {:>7}  {:>8}  {:>8}",
         "topic", "type", "encoding", "count", "rate Hz", "span s"

@@ -264,7 +264,9 @@ pub fn run(a: Args) -> Result<()> {
                 // With tracking, ROS gets the tracked estimates only: one pose per image.
                 Output::Ros2(w) if tracking == e.track.is_some() => {
                     let (single_cov, var_heading) = covariance_from_confidence(e.confidence);
-                    let cov_xy = s.belief.map_or(single_cov, |b| covariance_of_points(&b.points));
+                    let cov_xy = s
+                        .belief
+                        .map_or(single_cov, |b| covariance_of_points(&b.points));
                     w.write(&RosPose {
                         stamp_ns: e.timestamp.nanos(),
                         x: e.x,

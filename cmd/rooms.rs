@@ -40,7 +40,11 @@ pub fn run(a: Args) -> Result<()> {
             .collect();
         let out = a.output.as_ref().context("--lab needs -o")?;
         write_atomic(out, FloorPlan::rectangles_geojson(&rooms).as_bytes())?;
-        println!("wrote the {lab} lab's plan ({} rooms) to {}", rooms.len(), out.display());
+        println!(
+            "wrote the {lab} lab's plan ({} rooms) to {}",
+            rooms.len(),
+            out.display()
+        );
         return Ok(());
     }
     let Some(path) = &a.plan else {
@@ -72,7 +76,11 @@ pub fn run(a: Args) -> Result<()> {
         }
         println!("{} poses: {outside} outside every room", poses.len());
         for r in &plan.rooms {
-            println!("  {:12} {:6} poses", r.room, per_room.get(r.room.as_str()).unwrap_or(&0));
+            println!(
+                "  {:12} {:6} poses",
+                r.room,
+                per_room.get(r.room.as_str()).unwrap_or(&0)
+            );
         }
     }
     if let Some(rrd) = &a.rrd {
@@ -80,7 +88,11 @@ pub fn run(a: Args) -> Result<()> {
         let outlines: Vec<(String, Vec<[f64; 2]>)> = plan
             .rooms
             .iter()
-            .flat_map(|r| r.polygons.iter().flat_map(move |p| p.iter().map(move |ring| (r.room.clone(), ring.clone()))))
+            .flat_map(|r| {
+                r.polygons
+                    .iter()
+                    .flat_map(move |p| p.iter().map(move |ring| (r.room.clone(), ring.clone())))
+            })
             .collect();
         rec.log_outlines("world/plan", &outlines)?;
         let rooms: Vec<String> = poses

@@ -1,7 +1,7 @@
 use std::path::PathBuf;
 
-use omniloc::recording::bag_writer::{cold_folder_to_bag, BagFormat};
 use anyhow::{bail, Result};
+use omniloc::recording::bag_writer::{cold_folder_to_bag, BagFormat};
 use omniloc::sim::{simulate, Condition, Lab, ProfileName, SimParams};
 
 #[derive(clap::Args)]
@@ -136,7 +136,9 @@ pub fn run(a: Args) -> Result<()> {
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(std::path::Path::new("."));
     std::fs::create_dir_all(parent)?;
-    let staging = tempfile::Builder::new().prefix(".simulate.").tempdir_in(parent)?;
+    let staging = tempfile::Builder::new()
+        .prefix(".simulate.")
+        .tempdir_in(parent)?;
     let folder = match bag {
         Some(_) => staging.path().join("sequence"),
         None => a.output.clone(),

@@ -144,6 +144,7 @@ def ros_messages(frames, odom, typestore, damage=None):
         )
     )
     cameras = ["/camera/image/compressed"] + (["/camera2/image/compressed"] if "two-cameras" in damage else [])
+    raw = damage.get("encoding")
     for i, f in enumerate(frames):
         data = f["jpeg"]
         fmt = "jpeg"
@@ -154,6 +155,9 @@ def ros_messages(frames, odom, typestore, damage=None):
         for cam in cameras:
             if "no-camera" in damage:
                 break
+            if raw:
+                msgs.append((cam, *image_message(T, header(f["ns"], "omni_cam"), f["jpeg"], raw), ))
+                continue
             msgs.append(
                 (
                     cam,
@@ -189,29 +193,56 @@ def ros_messages(frames, odom, typestore, damage=None):
     return msgs
 
 
+def image_message(T, header, jpeg, encoding):
+    """The JPEG as another camera driver would publish it: PNG, or raw rgb8, bgr8 or mono8."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    img = Image.open(io.BytesIO(jpeg)).convert("RGB")
+    ns = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+    if encoding == "png":
+        out = io.BytesIO()
+        img.save(out, format="PNG")
+        data = np.frombuffer(out.getvalue(), dtype=np.uint8)
+        return "sensor_msgs/msg/CompressedImage", ns, T["sensor_msgs/msg/CompressedImage"](header=header, format="png", data=data)
+    a = np.asarray(img)
+    if encoding == "bgr8":
+        a = a[:, :, ::-1]
+    elif encoding == "mono8":
+        a = np.asarray(img.convert("L"))
+    channels = 1 if a.ndim == 2 else 3
+    h, w = a.shape[:2]
+    return "sensor_msgs/msg/Image", ns, T["sensor_msgs/msg/Image"](
+        header=header, height=h, width=w, encoding=encoding, is_bigendian=0, step=w * channels, data=np.ascontiguousarray(a).reshape(-1)
+    )
+
+
+def write_messages(writer, msgs, typestore, serialize):
+    """Every message through one rosbags writer, a connection per topic."""
+    with writer as w:
+        conns = {}
+        for topic, msgtype, ns, msg in msgs:
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=typestore)
+            w.write(conns[topic], ns, serialize(msg, msgtype))
+
+
 def write_rosbag2(path: Path, msgs, storage):
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
     typestore = get_typestore(Stores.ROS2_HUMBLE)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-    with Writer(path, version=9 if storage == "mcap" else 8, storage_plugin=plugin) as w:
-        conns = {}
-        for topic, msgtype, ns, msg in msgs:
-            if topic not in conns:
-                conns[topic] = w.add_connection(topic, msgtype, typestore=typestore)
-            w.write(conns[topic], ns, typestore.serialize_cdr(msg, msgtype))
+    writer = Writer(path, version=9 if storage == "mcap" else 8, storage_plugin=plugin)
+    write_messages(writer, msgs, typestore, typestore.serialize_cdr)
 
 
 def write_ros1(path: Path, msgs, typestore):
     from rosbags.rosbag1 import Writer
 
-    with Writer(path) as w:
-        conns = {}
-        for topic, msgtype, ns, msg in msgs:
-            if topic not in conns:
-                conns[topic] = w.add_connection(topic, msgtype, typestore=typestore)
-            w.write(conns[topic], ns, typestore.serialize_ros1(msg, msgtype))
+    write_messages(Writer(path), msgs, typestore, typestore.serialize_ros1)
 
 
 def write_ros2_direct(path: Path, frames, odom):
@@ -347,13 +378,14 @@ def main():
         "--damage",
         default="",
         help="for the ROS formats, comma-separated: no-camera, two-cameras, webp (an unknown image format), "
-        "bad-image=N (image N does not decode), pose-stops (ground truth ends half-way)",
+        "bad-image=N (image N does not decode), pose-stops (ground truth ends half-way), "
+        "encoding=png|rgb8|bgr8|mono8 (the images as PNG or raw sensor_msgs/Image)",
     )
     a = ap.parse_args()
     damage = {}
     for d in filter(None, a.damage.split(",")):
         k, _, v = d.partition("=")
-        damage[k] = int(v) if v else True
+        damage[k] = (int(v) if v.isdigit() else v) if v else True
     frames, odom = read_sequence(a.sequence)
     if not frames:
         sys.exit(f"{a.sequence}: no COLD-named JPEGs")

@@ -334,7 +334,9 @@ impl std::str::FromStr for CameraModel {
         match s {
             "omni" => Ok(CameraModel::Omni),
             "equirect" => Ok(CameraModel::Equirect),
-            other => Err(format!("camera {other:?}: omni (a mirror) or equirect (a 360-degree camera)")),
+            other => Err(format!(
+                "camera {other:?}: omni (a mirror) or equirect (a 360-degree camera)"
+            )),
         }
     }
 }

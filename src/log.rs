@@ -117,7 +117,6 @@ pub struct RecordingSource {
     pub images_reencoded: usize,
 }
 
-
 /// One omnidirectional image with its ground truth, as later stages see it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
@@ -345,30 +344,7 @@ impl LogWriter {
         pose: &Pose2,
         room: &str,
     ) -> Result<(), LogError> {
-        let label_ch = self.channel(
-            LABEL_TOPIC,
-            ("omniloc.PlaceLabel", "jsonschema", PLACE_LABEL_SCHEMA),
-            "json",
-            &BTreeMap::new(),
-        )?;
-        let pose_ch = self.foxglove_channel::<PoseInFrame>(POSE_TOPIC)?;
-        let image_ch = self.foxglove_channel::<CompressedImage>(IMAGE_TOPIC)?;
-        let t = time.nanos();
-        let label = PlaceLabel {
-            timestamp: time.into(),
-            image_name: image_name.to_string(),
-            room: room.to_string(),
-            truth: true,
-        };
-        self.put(label_ch, t, &serde_json::to_vec(&label).unwrap_or_default())?;
-        self.put(pose_ch, t, &encode(&pose_message(time, "map", pose)))?;
-        let image = CompressedImage {
-            timestamp: Some(foxglove_time(time)),
-            frame_id: "omni_cam".into(),
-            data: jpeg.to_vec().into(),
-            format: "jpeg".into(),
-        };
-        self.put(image_ch, t, &encode(&image))
+        self.write_labelled_image(time, image_name, jpeg, Some((pose, room)))
     }
 
     /// Writes one image that has no ground truth: its label says so, and no pose is written.
@@ -378,21 +354,38 @@ impl LogWriter {
         image_name: &str,
         jpeg: &[u8],
     ) -> Result<(), LogError> {
+        self.write_labelled_image(time, image_name, jpeg, None)
+    }
+
+    fn write_labelled_image(
+        &mut self,
+        time: ColdTime,
+        image_name: &str,
+        jpeg: &[u8],
+        truth: Option<(&Pose2, &str)>,
+    ) -> Result<(), LogError> {
         let label_ch = self.channel(
             LABEL_TOPIC,
             ("omniloc.PlaceLabel", "jsonschema", PLACE_LABEL_SCHEMA),
             "json",
             &BTreeMap::new(),
         )?;
+        let pose_ch = match truth {
+            Some(_) => Some(self.foxglove_channel::<PoseInFrame>(POSE_TOPIC)?),
+            None => None,
+        };
         let image_ch = self.foxglove_channel::<CompressedImage>(IMAGE_TOPIC)?;
         let t = time.nanos();
         let label = PlaceLabel {
             timestamp: time.into(),
             image_name: image_name.to_string(),
-            room: String::new(),
-            truth: false,
+            room: truth.map_or(String::new(), |(_, room)| room.to_string()),
+            truth: truth.is_some(),
         };
         self.put(label_ch, t, &serde_json::to_vec(&label).unwrap_or_default())?;
+        if let (Some(ch), Some((pose, _))) = (pose_ch, truth) {
+            self.put(ch, t, &encode(&pose_message(time, "map", pose)))?;
+        }
         let image = CompressedImage {
             timestamp: Some(foxglove_time(time)),
             frame_id: "omni_cam".into(),
@@ -1175,7 +1168,10 @@ impl Frames {
     fn incomplete_error(&self, p: &PartialFrame) -> LogError {
         let missing: Vec<&str> = [
             (p.label.is_none(), LABEL_TOPIC),
-            (p.pose.is_none() && p.label.as_ref().is_none_or(|l| l.truth), POSE_TOPIC),
+            (
+                p.pose.is_none() && p.label.as_ref().is_none_or(|l| l.truth),
+                POSE_TOPIC,
+            ),
             (p.jpeg.is_none(), IMAGE_TOPIC),
         ]
         .into_iter()

@@ -199,8 +199,10 @@ impl Recorder {
         let strips: Vec<Vec<[f32; 3]>> = outlines
             .iter()
             .map(|(_, ring)| {
-                let mut s: Vec<[f32; 3]> =
-                    ring.iter().map(|p| [p[0] as f32, p[1] as f32, 0.0]).collect();
+                let mut s: Vec<[f32; 3]> = ring
+                    .iter()
+                    .map(|p| [p[0] as f32, p[1] as f32, 0.0])
+                    .collect();
                 if let Some(&first) = s.first() {
                     s.push(first);
                 }

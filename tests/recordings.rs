@@ -8,7 +8,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::{ok, python_with, refused, render, run_omniloc, run_ok, s, small_sim};
+use common::{ok, python_with, refused, render, run_ok, run_omniloc, s, small_sim};
 use omniloc::recording::plan::FloorPlan;
 use omniloc::sim::Condition;
 use omniloc::{Frame, Log};
@@ -47,7 +47,9 @@ fn twin(python: &Path, frames: usize, damage: &str) -> Twin {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().to_path_buf();
     let folder = render(&dir, "seq", &small_sim(frames, Condition::Cloudy, 7, 3));
-    let calibration = folder.join("omni_cam").join(omniloc::Calibration::FILE_NAME);
+    let calibration = folder
+        .join("omni_cam")
+        .join(omniloc::Calibration::FILE_NAME);
     assert!(calibration.is_file(), "{}", calibration.display());
     let plan = dir.join("plan.geojson");
     ok(&run_omniloc(["rooms", "--lab", "builtin", "-o", s(&plan)]));
@@ -71,7 +73,12 @@ fn twin(python: &Path, frames: usize, damage: &str) -> Twin {
     }
 }
 
-fn ingest(t: &Twin, recording: &Path, out: &str, extra: &[&str]) -> (PathBuf, std::process::Output) {
+fn ingest(
+    t: &Twin,
+    recording: &Path,
+    out: &str,
+    extra: &[&str],
+) -> (PathBuf, std::process::Output) {
     let log = t.dir.join(out);
     let mut args = vec![
         "ingest".to_string(),
@@ -103,11 +110,27 @@ fn every_recorder_gives_the_cold_folders_frames_poses_and_rooms() {
         ("rosbag2 SQLite", t.bags.join("ros2-sqlite"), vec![]),
         ("ROS 1 bag", t.bags.join("ros1.bag"), vec![]),
         ("mcap-ros2-support", t.bags.join("ros2-direct.mcap"), vec![]),
-        ("Foxglove protobuf", t.bags.join("foxglove-protobuf.mcap"), vec![]),
+        (
+            "Foxglove protobuf",
+            t.bags.join("foxglove-protobuf.mcap"),
+            vec![],
+        ),
         ("Foxglove JSON", t.bags.join("foxglove-json.mcap"), vec![]),
-        ("rosbag2 MCAP, truth from /tf", t.bags.join("ros2-mcap"), vec!["--pose-tf", "map:base_link"]),
-        ("ROS 1, truth from /tf", t.bags.join("ros1.bag"), vec!["--pose-tf", "map:base_link"]),
-        ("Foxglove protobuf, truth from FrameTransforms", t.bags.join("foxglove-protobuf.mcap"), vec!["--pose-tf", "map:base_link"]),
+        (
+            "rosbag2 MCAP, truth from /tf",
+            t.bags.join("ros2-mcap"),
+            vec!["--pose-tf", "map:base_link"],
+        ),
+        (
+            "ROS 1, truth from /tf",
+            t.bags.join("ros1.bag"),
+            vec!["--pose-tf", "map:base_link"],
+        ),
+        (
+            "Foxglove protobuf, truth from FrameTransforms",
+            t.bags.join("foxglove-protobuf.mcap"),
+            vec!["--pose-tf", "map:base_link"],
+        ),
     ];
     for (i, (what, rec, extra)) in cases.iter().enumerate() {
         let (log, o) = ingest(&t, rec, &format!("rec{i}.mcap"), extra);
@@ -124,27 +147,47 @@ fn every_recorder_gives_the_cold_folders_frames_poses_and_rooms() {
             assert!(b.truth, "{what}");
             let d = (a.pose.x - b.pose.x).hypot(a.pose.y - b.pose.y);
             let dh = omniloc::cold::wrap_angle(a.pose.heading - b.pose.heading).abs();
-            assert!(d < 0.001 && dh < 0.01, "{what}: frame {} pose {:?} vs {:?}", a.index, b.pose, a.pose);
+            assert!(
+                d < 0.001 && dh < 0.01,
+                "{what}: frame {} pose {:?} vs {:?}",
+                a.index,
+                b.pose,
+                a.pose
+            );
             assert_eq!(
                 b.room,
-                plan.room_near(a.pose.x, a.pose.y, omniloc::recording::plan::NEAR_ROOM_M).unwrap_or(""),
+                plan.room_near(a.pose.x, a.pose.y, omniloc::recording::plan::NEAR_ROOM_M)
+                    .unwrap_or(""),
                 "{what}: frame {}",
                 a.index
             );
         }
-        assert_eq!(odometry_count(&log), cold_odometry, "{what}: odometry samples");
+        assert_eq!(
+            odometry_count(&log),
+            cold_odometry,
+            "{what}: odometry samples"
+        );
         let info = Log::open(&log).unwrap().info().unwrap().clone();
-        let source = info.recording.expect("omniloc.log_info records the recording");
+        let source = info
+            .recording
+            .expect("omniloc.log_info records the recording");
         assert_eq!(source.frames_with_truth, cold.len(), "{what}");
         assert_eq!(source.pose_frame, "map", "{what}");
-        assert_eq!(info.calibration, omniloc::Calibration::read(&t.calibration).unwrap());
+        assert_eq!(
+            info.calibration,
+            omniloc::Calibration::read(&t.calibration).unwrap()
+        );
     }
     // The rooms the plan gives agree with the twin's own labels away from the doorways.
     let agree = cold
         .iter()
         .filter(|f| plan.room_at(f.pose.x, f.pose.y) == Some(f.room.as_str()))
         .count();
-    assert!(agree * 10 >= cold.len() * 9, "{agree} of {} rooms agree", cold.len());
+    assert!(
+        agree * 10 >= cold.len() * 9,
+        "{agree} of {} rooms agree",
+        cold.len()
+    );
 
     // inspect: the topics and the choice ingest makes, in JSON.
     let o = run_omniloc(["inspect", s(&t.bags.join("ros2-sqlite")), "--json"]);
@@ -157,11 +200,20 @@ fn every_recorder_gives_the_cold_folders_frames_poses_and_rooms() {
         .unwrap();
     assert_eq!(camera["type"], "sensor_msgs/msg/CompressedImage");
     assert_eq!(camera["count"], cold.len() as u64);
-    assert!((camera["rate_hz"].as_f64().unwrap() - 1.0 / (cold[1].time.seconds() - cold[0].time.seconds())).abs() < 2.0);
+    assert!(
+        (camera["rate_hz"].as_f64().unwrap()
+            - 1.0 / (cold[1].time.seconds() - cold[0].time.seconds()))
+        .abs()
+            < 2.0
+    );
     assert_eq!(v["ingest"]["camera_topic"], "/camera/image/compressed");
     assert_eq!(v["ingest"]["odometry_topic"], "/odom");
     let table = ok(&run_omniloc(["inspect", s(&t.bags.join("ros1.bag"))]));
-    assert!(table.contains("sensor_msgs/CompressedImage") && table.contains("ground truth: /ground_truth/pose"), "{table}");
+    assert!(
+        table.contains("sensor_msgs/CompressedImage")
+            && table.contains("ground truth: /ground_truth/pose"),
+        "{table}"
+    );
 }
 
 #[test]
@@ -174,14 +226,44 @@ fn a_map_from_one_recorder_localizes_another_recorders_tour_alike() {
     ok(&o);
     let map = t.dir.join("map.omap");
     ok(&run_omniloc(["map", "build", s(&train), "-o", s(&map)]));
+    // The same map from the SQLite storage and from the ROS 1 bag: all but the sources agree.
+    let doc = |m: &Path| -> serde_json::Value {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&ok(&run_omniloc(["map", "info", s(m), "--json"]))).unwrap();
+        v.as_object_mut().unwrap().remove("sources");
+        v
+    };
+    let first = doc(&map);
+    for (name, rec) in [
+        ("sqlite", t.bags.join("ros2-sqlite")),
+        ("bag", t.bags.join("ros1.bag")),
+    ] {
+        let (log, o) = ingest(&t, &rec, &format!("train-{name}.mcap"), &[]);
+        ok(&o);
+        let other = t.dir.join(format!("{name}.omap"));
+        ok(&run_omniloc(["map", "build", s(&log), "-o", s(&other)]));
+        assert!(doc(&other) == first, "the map from {name} differs");
+    }
     // The same tour through two other recorders localizes with the same hit ratio.
     let mut hits = Vec::new();
-    for (name, rec) in [("ros1", t.bags.join("ros1.bag")), ("fox", t.bags.join("foxglove-protobuf.mcap"))] {
+    for (name, rec) in [
+        ("ros1", t.bags.join("ros1.bag")),
+        ("fox", t.bags.join("foxglove-protobuf.mcap")),
+    ] {
         let (log, o) = ingest(&t, &rec, &format!("{name}.mcap"), &[]);
         ok(&o);
         let report = t.dir.join(format!("{name}.json"));
-        ok(&run_omniloc(["localize", s(&map), s(&log), "-o", s(&t.dir.join(format!("{name}-est.mcap"))), "--json", s(&report)]));
-        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+        ok(&run_omniloc([
+            "localize",
+            s(&map),
+            s(&log),
+            "-o",
+            s(&t.dir.join(format!("{name}-est.mcap"))),
+            "--json",
+            s(&report),
+        ]));
+        let v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
         hits.push(v["hit_ratio"].as_f64().unwrap());
     }
     assert!((hits[0] - hits[1]).abs() <= 0.01, "{hits:?}");
@@ -203,10 +285,26 @@ fn estimates_go_back_to_ros_and_rosbags_reads_them() {
         let ros = t.dir.join(format!("est-{tracked}-ros2.mcap"));
         let csv = t.dir.join(format!("est-{tracked}.csv"));
         let track: &[&str] = if tracked { &["--track"] } else { &[] };
-        let mut a = vec!["localize", s(&map), s(&log), "-o", s(&est), "--csv", s(&csv)];
+        let mut a = vec![
+            "localize",
+            s(&map),
+            s(&log),
+            "-o",
+            s(&est),
+            "--csv",
+            s(&csv),
+        ];
         a.extend(track);
         ok(&run_omniloc(&a));
-        let mut a = vec!["localize", s(&map), s(&log), "-o", s(&ros), "--format", "ros2"];
+        let mut a = vec![
+            "localize",
+            s(&map),
+            s(&log),
+            "-o",
+            s(&ros),
+            "--format",
+            "ros2",
+        ];
         a.extend(track);
         ok(&run_omniloc(&a));
         // The expected poses: the CSV's rows of the kind ROS gets (tracked ones with --track).
@@ -216,7 +314,7 @@ fn estimates_go_back_to_ros_and_rosbags_reads_them() {
         let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
         let want: Vec<(f64, f64)> = lines
             .map(|l| l.split(',').collect::<Vec<_>>())
-            .filter(|r| (r[col("track")] != "") == tracked)
+            .filter(|r| !r[col("track")].is_empty() == tracked)
             .map(|r| (r[col("x")].parse().unwrap(), r[col("y")].parse().unwrap()))
             .collect();
         assert_eq!(want.len(), 40);
@@ -240,19 +338,32 @@ with AnyReader([Path(sys.argv[1])], default_typestore=get_typestore(Stores.ROS2_
             assert_eq!(r[1], "geometry_msgs/msg/PoseWithCovarianceStamped");
             assert_eq!(r[2], "map");
             let (gx, gy): (f64, f64) = (r[5].parse().unwrap(), r[6].parse().unwrap());
-            assert!((gx - x).abs() < 1e-6 && (gy - y).abs() < 1e-6, "{r:?} vs {x} {y}");
+            assert!(
+                (gx - x).abs() < 1e-6 && (gy - y).abs() < 1e-6,
+                "{r:?} vs {x} {y}"
+            );
             let (vx, vy): (f64, f64) = (r[9].parse().unwrap(), r[10].parse().unwrap());
             assert!(vx > 0.0 && vy > 0.0 && vx < 100.0, "{r:?}");
         }
         // rerun reads it too: the MCAP checks clean and converts to ROS messages it decodes.
         if let Some(rerun) = common::rerun_cli() {
             let check = run_ok(Command::new(&rerun).args(["mcap", "check"]).arg(&ros));
-            assert!(check.contains("/omniloc/pose") && !check.contains("error"), "{check}");
+            assert!(
+                check.contains("/omniloc/pose") && !check.contains("error"),
+                "{check}"
+            );
             let rrd = t.dir.join(format!("est-{tracked}.rrd"));
-            run_ok(Command::new(&rerun).args(["mcap", "convert"]).arg(&ros).arg("-o").arg(&rrd));
+            run_ok(
+                Command::new(&rerun)
+                    .args(["mcap", "convert"])
+                    .arg(&ros)
+                    .arg("-o")
+                    .arg(&rrd),
+            );
             let print = run_ok(Command::new(&rerun).args(["rrd", "print"]).arg(&rrd));
             assert!(
-                print.contains("with 40 rows") && print.contains("PoseWithCovarianceStamped:message"),
+                print.contains("with 40 rows")
+                    && print.contains("PoseWithCovarianceStamped:message"),
                 "{print}"
             );
         }
@@ -266,10 +377,31 @@ fn damaged_recordings_are_refused_in_one_line_and_leave_nothing() {
     };
     let cases: &[(&str, &[&str], &[&str])] = &[
         ("no-camera", &[], &["no image topic", "/odom"]),
-        ("two-cameras", &[], &["2 topics could be the camera", "/camera/image/compressed", "/camera2/image/compressed", "--camera-topic"]),
-        ("webp", &[], &["topic /camera/image/compressed, message 0", "\"webp\""]),
-        ("bad-image=3", &[], &["topic /camera/image/compressed, message 3", "JPEG"]),
-        ("", &["--pose-tf", "map:laser"], &["TF chain map -> laser does not connect", "laser_mount"]),
+        (
+            "two-cameras",
+            &[],
+            &[
+                "2 topics could be the camera",
+                "/camera/image/compressed",
+                "/camera2/image/compressed",
+                "--camera-topic",
+            ],
+        ),
+        (
+            "webp",
+            &[],
+            &["topic /camera/image/compressed, message 0", "\"webp\""],
+        ),
+        (
+            "bad-image=3",
+            &[],
+            &["topic /camera/image/compressed, message 3", "JPEG"],
+        ),
+        (
+            "",
+            &["--pose-tf", "map:laser"],
+            &["TF chain map -> laser does not connect", "laser_mount"],
+        ),
         ("", &["--pose-tf", "map:camera"], &["\"camera\""]),
     ];
     for (damage, extra, wants) in cases {
@@ -283,11 +415,27 @@ fn damaged_recordings_are_refused_in_one_line_and_leave_nothing() {
             let err = String::from_utf8_lossy(&o.stderr);
             assert_eq!(err.trim().lines().count(), 1, "{damage}: {err}");
             assert!(!log.exists(), "{damage}: output left behind");
-            assert_eq!(std::fs::read_dir(&t.dir).unwrap().filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().contains("partial")).count(), 0);
+            assert_eq!(
+                std::fs::read_dir(&t.dir)
+                    .unwrap()
+                    .filter(|e| e
+                        .as_ref()
+                        .unwrap()
+                        .file_name()
+                        .to_string_lossy()
+                        .contains("partial"))
+                    .count(),
+                0
+            );
         }
         // With --camera-topic the two-camera recording is fine.
         if *damage == "two-cameras" {
-            let (log, o) = ingest(&t, &t.bags.join("ros2-mcap"), "one.mcap", &["--camera-topic", "/camera2/image/compressed"]);
+            let (log, o) = ingest(
+                &t,
+                &t.bags.join("ros2-mcap"),
+                "one.mcap",
+                &["--camera-topic", "/camera2/image/compressed"],
+            );
             ok(&o);
             assert_eq!(frames(&log).len(), 12);
         }
@@ -310,21 +458,53 @@ fn a_pose_topic_that_stops_leaves_later_images_without_truth_and_out_of_maps() {
     let out = ok(&o);
     let got = frames(&log);
     let with = got.iter().filter(|f| f.truth).count();
-    assert!(out.contains(&format!("{with} with ground truth, {} without", 24 - with)), "{out}");
+    assert!(
+        out.contains(&format!("{with} with ground truth, {} without", 24 - with)),
+        "{out}"
+    );
     assert!((10..=13).contains(&with), "{with}");
-    assert!(got.iter().skip(with).all(|f| !f.truth), "the images after the poses stop");
+    assert!(
+        got.iter().skip(with).all(|f| !f.truth),
+        "the images after the poses stop"
+    );
     let map = t.dir.join("map.omap");
-    ok(&run_omniloc(["map", "build", s(&log), "-o", s(&map), "--thin", "0"]));
+    ok(&run_omniloc([
+        "map",
+        "build",
+        s(&log),
+        "-o",
+        s(&map),
+        "--thin",
+        "0",
+    ]));
     let doc: serde_json::Value =
         serde_json::from_str(&ok(&run_omniloc(["map", "info", s(&map), "--json"]))).unwrap();
-    let names: Vec<&str> = doc["image_names"].as_array().unwrap().iter().map(|n| n.as_str().unwrap()).collect();
+    let names: Vec<&str> = doc["image_names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
     assert_eq!(names.len(), with, "every image with truth, none without");
     for f in &got {
-        assert_eq!(names.contains(&f.image_name.as_str()), f.truth, "{}", f.image_name);
+        assert_eq!(
+            names.contains(&f.image_name.as_str()),
+            f.truth,
+            "{}",
+            f.image_name
+        );
     }
     // Localization covers every image; the report scores those with truth.
     let json = t.dir.join("r.json");
-    ok(&run_omniloc(["localize", s(&map), s(&log), "-o", s(&t.dir.join("e.mcap")), "--json", s(&json)]));
+    ok(&run_omniloc([
+        "localize",
+        s(&map),
+        s(&log),
+        "-o",
+        s(&t.dir.join("e.mcap")),
+        "--json",
+        s(&json),
+    ]));
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     assert_eq!(v["images"].as_u64(), Some(24), "{v}");
 }
@@ -338,15 +518,28 @@ fn floor_plans_that_overlap_or_miss_the_trajectory_and_truncated_bags_are_refuse
     let overlap = t.dir.join("overlap.geojson");
     std::fs::write(
         &overlap,
-        FloorPlan::rectangles_geojson(&[("A", [-1.0, -1.0, 5.0, 1.0]), ("B", [4.0, -2.0, 8.0, 2.0])]),
+        FloorPlan::rectangles_geojson(&[
+            ("A", [-1.0, -1.0, 5.0, 1.0]),
+            ("B", [4.0, -2.0, 8.0, 2.0]),
+        ]),
     )
     .unwrap();
     let beside = t.dir.join("beside.geojson");
-    std::fs::write(&beside, FloorPlan::rectangles_geojson(&[("A", [100.0, 100.0, 105.0, 105.0])])).unwrap();
+    std::fs::write(
+        &beside,
+        FloorPlan::rectangles_geojson(&[("A", [100.0, 100.0, 105.0, 105.0])]),
+    )
+    .unwrap();
     let rec = t.bags.join("ros2-mcap");
     for (plan, wants) in [
         (&overlap, vec!["rooms A and B overlap"]),
-        (&beside, vec!["23 of 23 poses lie outside every room", "is it in the pose frame"]),
+        (
+            &beside,
+            vec![
+                "23 of 23 poses lie outside every room",
+                "is it in the pose frame",
+            ],
+        ),
     ] {
         let out = t.dir.join("p.mcap");
         let o = run_omniloc(["ingest", s(&rec), "-o", s(&out), "--rooms", s(plan)]);
@@ -357,12 +550,22 @@ fn floor_plans_that_overlap_or_miss_the_trajectory_and_truncated_bags_are_refuse
         assert!(!out.exists());
     }
     // A bag cut short: the error names the file and says so.
-    for (name, cut) in [("ros1.bag", t.bags.join("ros1.bag")), ("cut.mcap", t.bags.join("ros2-mcap").join("ros2-mcap.mcap"))] {
+    for (name, cut) in [
+        ("ros1.bag", t.bags.join("ros1.bag")),
+        ("cut.mcap", t.bags.join("ros2-mcap").join("ros2-mcap.mcap")),
+    ] {
         let bytes = std::fs::read(&cut).unwrap();
         let short = t.dir.join(format!("short-{name}"));
         std::fs::write(&short, &bytes[..bytes.len() * 2 / 3]).unwrap();
         let out = t.dir.join("short.mcap");
-        let o = run_omniloc(["ingest", s(&short), "-o", s(&out), "--calibration", s(&t.calibration)]);
+        let o = run_omniloc([
+            "ingest",
+            s(&short),
+            "-o",
+            s(&out),
+            "--calibration",
+            s(&t.calibration),
+        ]);
         refused(&o, &[s(&short)]);
         assert!(!out.exists());
     }
@@ -387,17 +590,29 @@ fn a_360_camera_sees_the_panorama_the_mirror_sees() {
     let (omni, equirect) = both_cameras(dir.path(), "pose", 4, 1);
     let size = PanoramaSize::default();
     let pano = |folder: &Path| {
-        let calib = omniloc::Calibration::read(&folder.join("omni_cam").join(omniloc::Calibration::FILE_NAME)).unwrap();
+        let calib = omniloc::Calibration::read(
+            &folder
+                .join("omni_cam")
+                .join(omniloc::Calibration::FILE_NAME),
+        )
+        .unwrap();
         let files = omniloc::cold::jpeg_files(&folder.join("omni_cam")).unwrap();
         let u = Unwarper::new(&calib, size).unwrap();
-        (calib, u.unwarp(&decode_rgb(&std::fs::read(&files[0]).unwrap()).unwrap()).unwrap())
+        (
+            calib,
+            u.unwarp(&decode_rgb(&std::fs::read(&files[0]).unwrap()).unwrap())
+                .unwrap(),
+        )
     };
     let (calib, e) = pano(&equirect);
     assert_eq!(calib.camera, omniloc::cold::CameraModel::Equirect);
     let (_, o) = pano(&omni);
     let corr = |a: &[f32], b: &[f32]| {
         let n = a.len() as f64;
-        let (ma, mb) = (a.iter().map(|&v| v as f64).sum::<f64>() / n, b.iter().map(|&v| v as f64).sum::<f64>() / n);
+        let (ma, mb) = (
+            a.iter().map(|&v| v as f64).sum::<f64>() / n,
+            b.iter().map(|&v| v as f64).sum::<f64>() / n,
+        );
         let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
         for (&x, &y) in a.iter().zip(b) {
             let (x, y) = (x as f64 - ma, y as f64 - mb);
@@ -410,7 +625,10 @@ fn a_360_camera_sees_the_panorama_the_mirror_sees() {
     let same = corr(&e.data, &o.data);
     // The same panorama turned half a revolution is another view: the cameras agree on heading.
     let turned = corr(&e.shifted(size.columns as isize / 2).data, &o.data);
-    assert!(same > 0.8 && same > turned + 0.2, "same pose {same:.3}, turned {turned:.3}");
+    assert!(
+        same > 0.8 && same > turned + 0.2,
+        "same pose {same:.3}, turned {turned:.3}"
+    );
 }
 
 #[test]
@@ -425,26 +643,73 @@ fn an_equirect_recording_maps_and_localizes() {
     let train_log = d.join("train.mcap");
     ok(&run_omniloc(["ingest", s(&train), "-o", s(&train_log)]));
     // The test tour through a ROS 2 bag, its camera named on the command line.
-    run_ok(Command::new(&python).arg(script()).arg(&test).arg(d.join("bags")).args(["--formats", "ros2-mcap"]));
+    run_ok(
+        Command::new(&python)
+            .arg(script())
+            .arg(&test)
+            .arg(d.join("bags"))
+            .args(["--formats", "ros2-mcap"]),
+    );
     let plan = d.join("plan.geojson");
     ok(&run_omniloc(["rooms", "--lab", "builtin", "-o", s(&plan)]));
     let test_log = d.join("test.mcap");
-    ok(&run_omniloc(["ingest", s(&d.join("bags/ros2-mcap")), "-o", s(&test_log), "--camera", "equirect", "--rooms", s(&plan)]));
+    ok(&run_omniloc([
+        "ingest",
+        s(&d.join("bags/ros2-mcap")),
+        "-o",
+        s(&test_log),
+        "--camera",
+        "equirect",
+        "--rooms",
+        s(&plan),
+    ]));
     let info = Log::open(&test_log).unwrap().info().unwrap().clone();
-    assert_eq!(info.calibration.camera, omniloc::cold::CameraModel::Equirect);
-    assert_eq!((info.calibration.width, info.calibration.height), (480, 240));
+    assert_eq!(
+        info.calibration.camera,
+        omniloc::cold::CameraModel::Equirect
+    );
+    assert_eq!(
+        (info.calibration.width, info.calibration.height),
+        (480, 240)
+    );
     let map = d.join("map.omap");
     ok(&run_omniloc(["map", "build", s(&train_log), "-o", s(&map)]));
     let json = d.join("r.json");
-    ok(&run_omniloc(["localize", s(&map), s(&test_log), "-o", s(&d.join("e.mcap")), "--json", s(&json), "--track"]));
+    ok(&run_omniloc([
+        "localize",
+        s(&map),
+        s(&test_log),
+        "-o",
+        s(&d.join("e.mcap")),
+        "--json",
+        s(&json),
+        "--track",
+    ]));
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     let tracked = v["hit_ratio"].as_f64().unwrap();
     let single = v["single_image"]["hit_ratio"].as_f64().unwrap();
-    assert!(single > 40.0 && tracked > 60.0, "single {single} tracked {tracked}");
+    assert!(
+        single > 40.0 && tracked > 60.0,
+        "single {single} tracked {tracked}"
+    );
     // A mirror camera's log against the 360 camera's map is another camera.
     let omni_log = d.join("omni.mcap");
-    ok(&run_omniloc(["ingest", s(&d.join("test-omni")), "-o", s(&omni_log)]));
-    refused(&run_omniloc(["localize", s(&map), s(&omni_log), "-o", s(&d.join("x.mcap"))]), &["camera"]);
+    ok(&run_omniloc([
+        "ingest",
+        s(&d.join("test-omni")),
+        "-o",
+        s(&omni_log),
+    ]));
+    refused(
+        &run_omniloc([
+            "localize",
+            s(&map),
+            s(&omni_log),
+            "-o",
+            s(&d.join("x.mcap")),
+        ]),
+        &["camera"],
+    );
 }
 
 #[test]
@@ -454,7 +719,9 @@ fn the_twins_own_bags_are_read_by_rosbags_and_ingest_like_its_folder() {
     };
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    let common = ["--lab", "builtin", "--frames", "16", "--size", "320x240", "--seed", "3"];
+    let common = [
+        "--lab", "builtin", "--frames", "16", "--size", "320x240", "--seed", "3",
+    ];
     let folder = d.join("seq");
     let ros2 = d.join("tour-ros2");
     let ros1 = d.join("tour.bag");
@@ -487,20 +754,88 @@ with Reader(Path(sys.argv[2])) as r:
         assert c.digest == store.generate_msgdef(c.msgtype)[1], (c.topic, c.digest)
 print("md5 ok")
 "#;
-    let out = run_ok(Command::new(&python).args(["-c", check]).arg(&ros2).arg(&ros1));
-    let counts = format!("/camera/image/compressed=16 /ground_truth/pose=16 /odom={} /tf=16 /tf_static=1", odometry_count(&cold_log));
+    let out = run_ok(
+        Command::new(&python)
+            .args(["-c", check])
+            .arg(&ros2)
+            .arg(&ros1),
+    );
+    let counts = format!(
+        "/camera/image/compressed=16 /ground_truth/pose=16 /odom={} /tf=16 /tf_static=1",
+        odometry_count(&cold_log)
+    );
     assert_eq!(out.lines().filter(|l| *l == counts).count(), 2, "{out}");
     assert!(out.contains("md5 ok"), "{out}");
-    let calibration = folder.join("omni_cam").join(omniloc::Calibration::FILE_NAME);
+    let calibration = folder
+        .join("omni_cam")
+        .join(omniloc::Calibration::FILE_NAME);
     for bag in [&ros2, &ros1] {
-        let log = d.join(format!("{}.mcap", bag.file_name().unwrap().to_string_lossy()));
-        ok(&run_omniloc(["ingest", s(bag), "-o", s(&log), "--calibration", s(&calibration)]));
+        let log = d.join(format!(
+            "{}.mcap",
+            bag.file_name().unwrap().to_string_lossy()
+        ));
+        ok(&run_omniloc([
+            "ingest",
+            s(bag),
+            "-o",
+            s(&log),
+            "--calibration",
+            s(&calibration),
+        ]));
         let got = frames(&log);
         assert_eq!(got.len(), cold.len());
         for (a, b) in cold.iter().zip(&got) {
             assert!(a.jpeg == b.jpeg && a.time == b.time);
             assert!((a.pose.x - b.pose.x).abs() < 1e-9 && (a.pose.y - b.pose.y).abs() < 1e-9);
             assert!(omniloc::cold::wrap_angle(a.pose.heading - b.pose.heading).abs() < 1e-9);
+        }
+    }
+}
+
+#[test]
+fn png_and_raw_images_come_in_as_the_same_pictures() {
+    let Some(python) = python_with(&["rosbags", "mcap", "mcap_ros2", "foxglove", "numpy", "PIL"])
+    else {
+        return;
+    };
+    for encoding in ["png", "rgb8", "bgr8", "mono8"] {
+        let t = twin(&python, 8, &format!("encoding={encoding}"));
+        let cold = frames(&t.cold_log);
+        for rec in [t.bags.join("ros2-mcap"), t.bags.join("ros1.bag")] {
+            let (log, o) = ingest(&t, &rec, "raw.mcap", &[]);
+            let out = ok(&o);
+            assert!(out.contains("8 re-encoded as JPEG"), "{encoding}: {out}");
+            let got = frames(&log);
+            assert_eq!(got.len(), cold.len());
+            for (a, b) in cold.iter().zip(&got) {
+                let (a, b) = (
+                    omniloc::image::decode_rgb(&a.jpeg).unwrap(),
+                    omniloc::image::decode_rgb(&b.jpeg).unwrap(),
+                );
+                assert_eq!(a.dimensions(), b.dimensions());
+                let grey = |p: &image::Rgb<u8>| {
+                    0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64
+                };
+                let diff: f64 = a
+                    .pixels()
+                    .zip(b.pixels())
+                    .map(|(p, q)| match encoding {
+                        "mono8" => (grey(p) - q[0] as f64).abs(),
+                        _ => {
+                            (0..3)
+                                .map(|c| (p[c] as f64 - q[c] as f64).abs())
+                                .sum::<f64>()
+                                / 3.0
+                        }
+                    })
+                    .sum::<f64>()
+                    / (a.width() * a.height()) as f64;
+                assert!(
+                    diff < 2.5,
+                    "{encoding} from {}: mean difference {diff:.2} of 255",
+                    rec.display()
+                );
+            }
         }
     }
 }

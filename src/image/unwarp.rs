@@ -205,7 +205,13 @@ impl Unwarper {
                 let clamp = |v: i64, hi: i64| v.clamp(0, hi - 1) as u32;
                 // An equirectangular frame's columns wrap around; the mirror's edge does not.
                 let wrap = calib.camera == CameraModel::Equirect;
-                let column = |v: i64| if wrap { v.rem_euclid(w) as u32 } else { clamp(v, w) };
+                let column = |v: i64| {
+                    if wrap {
+                        v.rem_euclid(w) as u32
+                    } else {
+                        clamp(v, w)
+                    }
+                };
                 let (x0, y0) = (x0 as i64, y0 as i64);
                 let idx = |xx: i64, yy: i64| clamp(yy, h) * calib.width + column(xx);
                 taps.push((

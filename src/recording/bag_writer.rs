@@ -60,10 +60,7 @@ fn fields(ty: &str, format: BagFormat) -> &'static str {
         ("std_msgs/Header", BagFormat::Ros1) => ROS1_HEADER,
         ("std_msgs/Header", BagFormat::Ros2) => ROS2_HEADER,
         ("builtin_interfaces/Time", _) => ROS2_TIME,
-        _ => TYPES
-            .iter()
-            .find(|(n, _)| *n == ty)
-            .map_or("", |(_, f)| *f),
+        _ => TYPES.iter().find(|(n, _)| *n == ty).map_or("", |(_, f)| *f),
     }
 }
 
@@ -118,10 +115,24 @@ pub fn ros1_md5(ty: &str) -> String {
 
 /// One message to write, in ROS terms.
 pub enum BagMessage<'a> {
-    CompressedImage { frame_id: &'a str, jpeg: &'a [u8] },
-    Odometry { frame_id: &'a str, child: &'a str, pose: Pose2 },
-    PoseStamped { frame_id: &'a str, pose: Pose2 },
-    Transform { parent: &'a str, child: &'a str, pose: Pose2 },
+    CompressedImage {
+        frame_id: &'a str,
+        jpeg: &'a [u8],
+    },
+    Odometry {
+        frame_id: &'a str,
+        child: &'a str,
+        pose: Pose2,
+    },
+    PoseStamped {
+        frame_id: &'a str,
+        pose: Pose2,
+    },
+    Transform {
+        parent: &'a str,
+        child: &'a str,
+        pose: Pose2,
+    },
 }
 
 impl BagMessage<'_> {
@@ -206,7 +217,11 @@ fn ros2_bytes(m: &BagMessage, stamp_ns: u64) -> Vec<u8> {
         stamp: Time2::from_nanos(stamp_ns),
         frame_id: frame_id.to_string(),
     };
-    let zero = Vector3 { x: 0.0, y: 0.0, z: 0.0 };
+    let zero = Vector3 {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+    };
     match m {
         BagMessage::CompressedImage { frame_id, jpeg } => cdr_bytes(&CompressedImageOut {
             header: header(frame_id),
@@ -316,15 +331,15 @@ fn ros1_bytes(m: &BagMessage, stamp_ns: u64, seq: u32) -> Vec<u8> {
 
 /// A bag being written; it appears at its path only when [`BagWriter::finish`] succeeds.
 pub enum BagWriter {
-    Ros2(Rosbag2),
-    Ros1(Ros1Bag),
+    Ros2(Box<Rosbag2>),
+    Ros1(Box<Ros1Bag>),
 }
 
 impl BagWriter {
     pub fn create(path: &Path, format: BagFormat) -> Result<Self, LogError> {
         Ok(match format {
-            BagFormat::Ros2 => BagWriter::Ros2(Rosbag2::create(path)?),
-            BagFormat::Ros1 => BagWriter::Ros1(Ros1Bag::create(path)?),
+            BagFormat::Ros2 => BagWriter::Ros2(Box::new(Rosbag2::create(path)?)),
+            BagFormat::Ros1 => BagWriter::Ros1(Box::new(Ros1Bag::create(path)?)),
         })
     }
 
@@ -415,7 +430,11 @@ impl Rosbag2 {
                 let ros2_name = ty.replacen('/', "/msg/", 1);
                 let schema = self
                     .writer
-                    .add_schema(&ros2_name, "ros2msg", definition(ty, BagFormat::Ros2).as_bytes())
+                    .add_schema(
+                        &ros2_name,
+                        "ros2msg",
+                        definition(ty, BagFormat::Ros2).as_bytes(),
+                    )
                     .map_err(|e| self.err(e))?;
                 let id = self
                     .writer
@@ -446,7 +465,11 @@ impl Rosbag2 {
             path: self.dest.clone(),
             source,
         };
-        let first = if self.first == u64::MAX { 0 } else { self.first };
+        let first = if self.first == u64::MAX {
+            0
+        } else {
+            self.first
+        };
         let total: u64 = self.channels.values().map(|c| c.2).sum();
         let mut yaml = format!(
             "rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n  duration:\n    nanoseconds: {}\n  starting_time:\n    nanoseconds_since_epoch: {first}\n  message_count: {total}\n  topics_with_message_count:\n",
@@ -465,7 +488,12 @@ impl Rosbag2 {
             self.last.saturating_sub(first)
         );
         std::fs::write(self.folder.path().join("metadata.yaml"), yaml).map_err(io)?;
-        let Rosbag2 { folder, dest, writer, .. } = self;
+        let Rosbag2 {
+            folder,
+            dest,
+            writer,
+            ..
+        } = self;
         let mut inner = writer.into_inner();
         inner.flush().map_err(|source| LogError::Io {
             path: dest.clone(),
@@ -492,16 +520,20 @@ pub struct Ros1Bag {
     /// Per connection in the current chunk: (time, offset) of each message.
     chunk_index: BTreeMap<u32, Vec<(u64, u32)>>,
     chunk_times: (u64, u64),
-    /// (chunk position, start, end, per-connection counts).
-    chunk_infos: Vec<(u64, u64, u64, Vec<(u32, u32)>)>,
+    chunk_infos: Vec<ChunkInfo>,
     sequence: u32,
 }
+
+/// A written chunk: its file position, first and last message time, per-connection counts.
+type ChunkInfo = (u64, u64, u64, Vec<(u32, u32)>);
 
 const CHUNK_BYTES: usize = 1 << 20;
 const BAG_HEADER_BYTES: usize = 4096;
 
 fn field(name: &str, value: &[u8]) -> Vec<u8> {
-    let mut f = ((name.len() + 1 + value.len()) as u32).to_le_bytes().to_vec();
+    let mut f = ((name.len() + 1 + value.len()) as u32)
+        .to_le_bytes()
+        .to_vec();
     f.extend(name.as_bytes());
     f.push(b'=');
     f.extend(value);
@@ -560,7 +592,10 @@ impl Ros1Bag {
             field("topic", topic.as_bytes()),
             field("type", ty.as_bytes()),
             field("md5sum", ros1_md5(ty).as_bytes()),
-            field("message_definition", definition(ty, BagFormat::Ros1).as_bytes()),
+            field(
+                "message_definition",
+                definition(ty, BagFormat::Ros1).as_bytes(),
+            ),
         ]
         .concat();
         record(
@@ -601,7 +636,10 @@ impl Ros1Bag {
             .entry(conn)
             .or_default()
             .push((stamp_ns, offset));
-        self.chunk_times = (self.chunk_times.0.min(stamp_ns), self.chunk_times.1.max(stamp_ns));
+        self.chunk_times = (
+            self.chunk_times.0.min(stamp_ns),
+            self.chunk_times.1.max(stamp_ns),
+        );
         if self.chunk.len() >= CHUNK_BYTES {
             self.flush_chunk()?;
         }
@@ -688,7 +726,9 @@ impl Ros1Bag {
         // Padded with spaces to 4096 bytes, lengths included, as the format asks.
         let pad = BAG_HEADER_BYTES - 8 - header_len;
         let header = record(&header_fields, &vec![b' '; pad]);
-        self.file.seek(SeekFrom::Start(13)).map_err(|e| self.io(e))?;
+        self.file
+            .seek(SeekFrom::Start(13))
+            .map_err(|e| self.io(e))?;
         self.file.write_all(&header).map_err(|e| self.io(e))?;
         self.file.flush().map_err(|e| self.io(e))?;
         let Ros1Bag { out, file, .. } = self;
@@ -724,10 +764,11 @@ pub fn cold_folder_to_bag(
     let mut images: Vec<(ImageName, PathBuf)> = Vec::new();
     for path in seq.image_files()? {
         let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        let parsed = ImageName::parse(name).map_err(|why| crate::recording::RecordingError::Container {
-            path: path.clone(),
-            why: format!("image name does not parse: {why}"),
-        })?;
+        let parsed =
+            ImageName::parse(name).map_err(|why| crate::recording::RecordingError::Container {
+                path: path.clone(),
+                why: format!("image name does not parse: {why}"),
+            })?;
         images.push((parsed, path));
     }
     images.sort_by_key(|(n, _)| n.time);
@@ -748,19 +789,16 @@ pub fn cold_folder_to_bag(
             },
         )?;
     }
+    let odometry_message = |s: &cold::OdometrySample| BagMessage::Odometry {
+        frame_id: "odom",
+        child: "base_link",
+        pose: s.pose,
+    };
     let mut odom = odometry.iter().peekable();
     for (name, path) in &images {
         let t = name.time.nanos();
         while let Some(s) = odom.next_if(|s| s.time.nanos() <= t) {
-            w.write(
-                BAG_ODOMETRY_TOPIC,
-                s.time.nanos(),
-                &BagMessage::Odometry {
-                    frame_id: "odom",
-                    child: "base_link",
-                    pose: s.pose,
-                },
-            )?;
+            w.write(BAG_ODOMETRY_TOPIC, s.time.nanos(), &odometry_message(s))?;
             report.odometry += 1;
         }
         let jpeg = std::fs::read(path).map_err(|source| crate::recording::RecordingError::Io {
@@ -796,15 +834,7 @@ pub fn cold_folder_to_bag(
         report.bytes += jpeg.len() as u64;
     }
     for s in odom {
-        w.write(
-            BAG_ODOMETRY_TOPIC,
-            s.time.nanos(),
-            &BagMessage::Odometry {
-                frame_id: "odom",
-                child: "base_link",
-                pose: s.pose,
-            },
-        )?;
+        w.write(BAG_ODOMETRY_TOPIC, s.time.nanos(), &odometry_message(s))?;
         report.odometry += 1;
     }
     w.finish()?;

@@ -141,7 +141,10 @@ fn names(c: &[(&Topic, Kind)]) -> String {
 }
 
 /// Picks the topics: the given ones (checked), else the only candidate of each role.
-pub fn choose_topics(rec: &Recording, params: &RecordingParams) -> Result<Selection, RecordingError> {
+pub fn choose_topics(
+    rec: &Recording,
+    params: &RecordingParams,
+) -> Result<Selection, RecordingError> {
     let refuse = |why: String| RecordingError::Topics {
         path: rec.path.clone(),
         why,
@@ -156,7 +159,11 @@ pub fn choose_topics(rec: &Recording, params: &RecordingParams) -> Result<Select
             let t = rec.topic(name).ok_or_else(|| {
                 refuse(format!(
                     "has no topic {name}; its topics: {}",
-                    rec.topics.iter().map(|t| t.name.as_str()).collect::<Vec<_>>().join(", ")
+                    rec.topics
+                        .iter()
+                        .map(|t| t.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 ))
             })?;
             let k = Kind::of(&t.message_type)
@@ -167,7 +174,11 @@ pub fn choose_topics(rec: &Recording, params: &RecordingParams) -> Result<Select
                         t.message_type
                     ))
                 })?;
-            return Ok(Some((t.clone(), k, format!("{what}: {name} ({}), as given", t.message_type))));
+            return Ok(Some((
+                t.clone(),
+                k,
+                format!("{what}: {name} ({}), as given", t.message_type),
+            )));
         }
         let c = kinds(rec, role);
         match c.len() {
@@ -175,7 +186,10 @@ pub fn choose_topics(rec: &Recording, params: &RecordingParams) -> Result<Select
             1 => Ok(Some((
                 c[0].0.clone(),
                 c[0].1,
-                format!("{what}: {} ({}), the only {what} topic", c[0].0.name, c[0].0.message_type),
+                format!(
+                    "{what}: {} ({}), the only {what} topic",
+                    c[0].0.name, c[0].0.message_type
+                ),
             ))),
             _ => Err(refuse(format!(
                 "{} topics could be the {what}: {}; choose one with {flag}",
@@ -211,7 +225,10 @@ pub fn choose_topics(rec: &Recording, params: &RecordingParams) -> Result<Select
         }
         reasons.push(format!(
             "ground truth: {child} in {parent}, composed through {}",
-            tf.iter().map(|(t, _)| t.name.as_str()).collect::<Vec<_>>().join(" and ")
+            tf.iter()
+                .map(|(t, _)| t.name.as_str())
+                .collect::<Vec<_>>()
+                .join(" and ")
         ));
         (
             TruthSource::Tf {
@@ -230,7 +247,12 @@ pub fn choose_topics(rec: &Recording, params: &RecordingParams) -> Result<Select
         )? {
             Some((t, k, why)) => {
                 reasons.push(why);
-                (TruthSource::Topic { topic: t.name.clone() }, Some((t, k)))
+                (
+                    TruthSource::Topic {
+                        topic: t.name.clone(),
+                    },
+                    Some((t, k)),
+                )
             }
             None => {
                 reasons.push(
@@ -317,15 +339,25 @@ fn read_motion(rec: &Recording, sel: &Selection) -> Result<Motion, RecordingErro
             .ok_or_else(|| message_error(rec, &msg.topic.name, msg.index, "unknown type".into()))?;
         let decoded = decode(kind, &msg.topic.encoding, msg.data)
             .map_err(|why| message_error(rec, &msg.topic.name, msg.index, why))?;
-        let is_truth = sel.pose.as_ref().is_some_and(|(t, _)| t.name == msg.topic.name);
-        let is_odom = sel.odometry.as_ref().is_some_and(|t| t.name == msg.topic.name);
+        let is_truth = sel
+            .pose
+            .as_ref()
+            .is_some_and(|(t, _)| t.name == msg.topic.name);
+        let is_odom = sel
+            .odometry
+            .as_ref()
+            .is_some_and(|t| t.name == msg.topic.name);
         match decoded {
             Decoded::Pose {
                 stamp_ns,
                 frame_id,
                 pose,
             } => {
-                let stamp = if stamp_ns == 0 { msg.log_time } else { stamp_ns };
+                let stamp = if stamp_ns == 0 {
+                    msg.log_time
+                } else {
+                    stamp_ns
+                };
                 if is_truth {
                     frames.insert(frame_id);
                     m.truth.push(stamp, pose);
@@ -359,8 +391,7 @@ fn read_motion(rec: &Recording, sel: &Selection) -> Result<Motion, RecordingErro
     }
     m.pose_frame = match &sel.truth {
         TruthSource::Tf { parent, child } => {
-            m.tf
-                .check_connects(parent, child)
+            m.tf.check_connects(parent, child)
                 .map_err(|why| RecordingError::Topics {
                     path: rec.path.clone(),
                     why,
@@ -381,10 +412,7 @@ fn image_time(stamp_ns: u64, log_time: u64) -> u64 {
     }
 }
 
-fn estimate_from_images(
-    rec: &Recording,
-    sel: &Selection,
-) -> Result<RingEstimate, RecordingError> {
+fn estimate_from_images(rec: &Recording, sel: &Selection) -> Result<RingEstimate, RecordingError> {
     let picked: BTreeSet<u64> = spread(sel.camera.count as usize, RING_FRAMES)
         .into_iter()
         .map(|i| i as u64)
@@ -392,7 +420,9 @@ fn estimate_from_images(
     let mut jpegs = Vec::with_capacity(picked.len());
     rec.read(&[&sel.camera.name], |msg| {
         if picked.contains(&msg.index) {
-            if let Ok(Decoded::Image { image, .. }) = decode(sel.camera_kind, &msg.topic.encoding, msg.data) {
+            if let Ok(Decoded::Image { image, .. }) =
+                decode(sel.camera_kind, &msg.topic.encoding, msg.data)
+            {
                 if let Ok((j, _)) = to_jpeg(image) {
                     jpegs.push(j);
                 }
@@ -578,7 +608,10 @@ pub fn ingest_recording(
     if report.source.images == 0 {
         return Err(RecordingError::Topics {
             path: rec.path.clone(),
-            why: format!("topic {} has no usable image; nothing written", sel.camera.name),
+            why: format!(
+                "topic {} has no usable image; nothing written",
+                sel.camera.name
+            ),
         });
     }
     if let (Some(plan), TruthSource::Tf { .. }) = (&plan, &sel.truth) {
@@ -613,7 +646,11 @@ pub fn ingest_recording(
 }
 
 fn truth_samples_timed(track: &PoseTrack) -> Vec<(u64, crate::cold::Pose2)> {
-    track.samples().iter().map(|(t, p)| (*t, planar(p))).collect()
+    track
+        .samples()
+        .iter()
+        .map(|(t, p)| (*t, planar(p)))
+        .collect()
 }
 
 fn truth_samples(track: &PoseTrack) -> Vec<crate::cold::Pose2> {

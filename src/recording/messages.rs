@@ -151,7 +151,10 @@ pub fn decode(kind: Kind, encoding: &Encoding, data: &[u8]) -> Result<Decoded, S
         (Encoding::Ros1, false) => decode_ros1(kind, data),
         (Encoding::Protobuf, true) => decode_foxglove_protobuf(kind, data),
         (Encoding::Json, true) => decode_foxglove_json(kind, data),
-        (e, _) => Err(format!("{kind:?} in encoding {:?} is not read by omniloc", e.name())),
+        (e, _) => Err(format!(
+            "{kind:?} in encoding {:?} is not read by omniloc",
+            e.name()
+        )),
     }
 }
 
@@ -903,7 +906,9 @@ fn raw_to_rgb(
     }
     let row = width as usize * channels * bytes_per;
     if (step as usize) < row {
-        return Err(format!("raw image step {step} is shorter than a row ({row} bytes)"));
+        return Err(format!(
+            "raw image step {step} is shorter than a row ({row} bytes)"
+        ));
     }
     let need = step as usize * (height as usize - 1) + row;
     if data.len() < need {
@@ -1018,11 +1023,23 @@ mod tests {
 
     #[test]
     fn ros2_pose_with_covariance_round_trips_through_cdr() {
-        let bytes = pose_with_covariance_cdr(1_500_000_123, "map", 1.5, -2.0, 0.5, [[0.04, 0.01], [0.01, 0.09]], 0.02);
+        let bytes = pose_with_covariance_cdr(
+            1_500_000_123,
+            "map",
+            1.5,
+            -2.0,
+            0.5,
+            [[0.04, 0.01], [0.01, 0.09]],
+            0.02,
+        );
         // CDR little-endian encapsulation header.
         assert_eq!(&bytes[..4], &[0, 1, 0, 0]);
         match decode(Kind::PoseWithCovarianceStamped, &Encoding::Cdr, &bytes).unwrap() {
-            Decoded::Pose { stamp_ns, frame_id, pose } => {
+            Decoded::Pose {
+                stamp_ns,
+                frame_id,
+                pose,
+            } => {
                 assert_eq!(stamp_ns, 1_500_000_123);
                 assert_eq!(frame_id, "map");
                 assert_eq!(pose.translation, [1.5, -2.0, 0.0]);

@@ -288,13 +288,22 @@ impl Recording {
                     }
                     read_mcap(file, &mut |ch, t, _| {
                         let ty = ch.schema.as_ref().map_or("", |s| s.name.as_str());
-                        note(&mut topics, &ch.topic, ty, Encoding::from_mcap(&ch.message_encoding), Some(t));
+                        note(
+                            &mut topics,
+                            &ch.topic,
+                            ty,
+                            Encoding::from_mcap(&ch.message_encoding),
+                            Some(t),
+                        );
                         Ok(())
                     })?
                 }
                 Container::Rosbag2Sqlite => {
                     for t in sqlite_topics(file)? {
-                        let e = topics.entry(t.name.clone()).or_insert_with(|| Topic { count: 0, ..t.clone() });
+                        let e = topics.entry(t.name.clone()).or_insert_with(|| Topic {
+                            count: 0,
+                            ..t.clone()
+                        });
                         if e.count == 0 {
                             e.first_ns = t.first_ns;
                             e.last_ns = t.last_ns;
@@ -443,29 +452,31 @@ fn mcap_channels(path: &Path) -> Result<Vec<(String, String, Encoding)>, Recordi
         .unwrap_or_default())
 }
 
-fn read_mcap(
-    path: &Path,
-    each: &mut dyn FnMut(&mcap::Channel, u64, &[u8]) -> Result<(), RecordingError>,
-) -> Result<(), RecordingError> {
+/// Called with each message of a file: its channel (MCAP) or topic, log time and bytes.
+type McapVisit<'a> = dyn FnMut(&mcap::Channel, u64, &[u8]) -> Result<(), RecordingError> + 'a;
+type TopicVisit<'a> = dyn FnMut(&str, u64, &[u8]) -> Result<(), RecordingError> + 'a;
+
+fn read_mcap(path: &Path, each: &mut McapVisit) -> Result<(), RecordingError> {
     let map = map_file(path)?;
     let stream = mcap::MessageStream::new(&map).map_err(|e| RecordingError::Container {
         path: path.into(),
         why: format!("not a readable MCAP file: {e}"),
     })?;
-    let mut n = 0u64;
-    for m in stream {
+    for (n, m) in stream.enumerate() {
         let m = m.map_err(|e| RecordingError::Container {
             path: path.into(),
             why: format!(
                 "after message {n}: {e}{}",
-                if matches!(e, mcap::McapError::UnexpectedEof | mcap::McapError::UnexpectedEoc) {
+                if matches!(
+                    e,
+                    mcap::McapError::UnexpectedEof | mcap::McapError::UnexpectedEoc
+                ) {
                     " (the file is truncated)"
                 } else {
                     ""
                 }
             ),
         })?;
-        n += 1;
         each(&m.channel, m.log_time, &m.data)?;
     }
     Ok(())
@@ -494,7 +505,12 @@ fn sqlite_topics(path: &Path) -> Result<Vec<Topic>, RecordingError> {
         .map_err(|e| sqlite_error(path, e))?;
     let rows = q
         .query_map([], |r| {
-            Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, i64>(2)?, r.get::<_, i64>(3)?))
+            Ok((
+                r.get::<_, i64>(0)?,
+                r.get::<_, i64>(1)?,
+                r.get::<_, i64>(2)?,
+                r.get::<_, i64>(3)?,
+            ))
         })
         .map_err(|e| sqlite_error(path, e))?;
     for row in rows {
@@ -506,7 +522,12 @@ fn sqlite_topics(path: &Path) -> Result<Vec<Topic>, RecordingError> {
         .map_err(|e| sqlite_error(path, e))?;
     let rows = q
         .query_map([], |r| {
-            Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?, r.get::<_, String>(2)?, r.get::<_, String>(3)?))
+            Ok((
+                r.get::<_, i64>(0)?,
+                r.get::<_, String>(1)?,
+                r.get::<_, String>(2)?,
+                r.get::<_, String>(3)?,
+            ))
         })
         .map_err(|e| sqlite_error(path, e))?;
     let mut out = Vec::new();
@@ -529,7 +550,7 @@ fn read_sqlite(
     path: &Path,
     topics: &[Topic],
     wanted: &[&str],
-    each: &mut dyn FnMut(&str, u64, &[u8]) -> Result<(), RecordingError>,
+    each: &mut TopicVisit,
 ) -> Result<(), RecordingError> {
     let db = open_sqlite(path)?;
     let mut names: BTreeMap<i64, String> = BTreeMap::new();
@@ -611,7 +632,10 @@ fn check_ros1_index(path: &Path) -> Result<(), RecordingError> {
     let index_pos = index_pos.ok_or_else(|| bad("no index_pos field".into()))?;
     let len = map.len() as u64;
     if index_pos == 0 {
-        return Err(bad("its index position is 0: the bag was not closed (reindex it with `rosbag reindex`)".into()));
+        return Err(bad(
+            "its index position is 0: the bag was not closed (reindex it with `rosbag reindex`)"
+                .into(),
+        ));
     }
     if index_pos >= len {
         return Err(bad(format!(
@@ -626,19 +650,20 @@ fn ros1_connections(path: &Path) -> Result<BTreeMap<u32, (String, String)>, Reco
     let bag = open_ros1(path)?;
     let mut out = BTreeMap::new();
     for record in bag.index_records() {
-        if let rosbag::IndexRecord::Connection(c) =
-            record.map_err(|e| ros1_error(path, "index section (the bag may be truncated or still open)", e))?
-        {
+        if let rosbag::IndexRecord::Connection(c) = record.map_err(|e| {
+            ros1_error(
+                path,
+                "index section (the bag may be truncated or still open)",
+                e,
+            )
+        })? {
             out.insert(c.id, (c.topic.to_string(), c.tp.to_string()));
         }
     }
     Ok(out)
 }
 
-fn read_ros1(
-    path: &Path,
-    each: &mut dyn FnMut(&str, u64, &[u8]) -> Result<(), RecordingError>,
-) -> Result<(), RecordingError> {
+fn read_ros1(path: &Path, each: &mut TopicVisit) -> Result<(), RecordingError> {
     let bag = open_ros1(path)?;
     let mut topics: BTreeMap<u32, String> = BTreeMap::new();
     let mut chunk_number = 0usize;
@@ -654,7 +679,14 @@ fn read_ros1(
                 }
                 rosbag::MessageRecord::MessageData(d) => {
                     let topic = topics.get(&d.conn_id).ok_or_else(|| {
-                        ros1_error(path, &format!("chunk {chunk_number}"), format!("message on connection {} before its connection record", d.conn_id))
+                        ros1_error(
+                            path,
+                            &format!("chunk {chunk_number}"),
+                            format!(
+                                "message on connection {} before its connection record",
+                                d.conn_id
+                            ),
+                        )
                     })?;
                     each(topic, d.time, d.data)?;
                 }

@@ -61,10 +61,16 @@ impl FloorPlan {
                 .ok_or_else(|| bad(format!("feature {i} ({room}) has no geometry")))?;
             let coords = geom.get("coordinates");
             let polygons = match geom.get("type").and_then(Value::as_str) {
-                Some("Polygon") => vec![polygon(coords).map_err(|w| bad(format!("feature {i} ({room}): {w}")))?],
+                Some("Polygon") => {
+                    vec![polygon(coords).map_err(|w| bad(format!("feature {i} ({room}): {w}")))?]
+                }
                 Some("MultiPolygon") => coords
                     .and_then(Value::as_array)
-                    .ok_or_else(|| bad(format!("feature {i} ({room}): MultiPolygon without coordinates")))?
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "feature {i} ({room}): MultiPolygon without coordinates"
+                        ))
+                    })?
                     .iter()
                     .map(|p| polygon(Some(p)))
                     .collect::<Result<_, _>>()
@@ -178,7 +184,10 @@ impl FloorPlan {
             })
             .collect();
         let (lo, hi) = bounds(&pts);
-        format!("x {:.1}..{:.1}, y {:.1}..{:.1} m", lo[0], hi[0], lo[1], hi[1])
+        format!(
+            "x {:.1}..{:.1}, y {:.1}..{:.1} m",
+            lo[0], hi[0], lo[1], hi[1]
+        )
     }
 
     /// A plan of axis-aligned rectangles (x0, y0, x1, y1), as GeoJSON text.
@@ -220,7 +229,10 @@ fn polygon(coords: Option<&Value>) -> Result<Vec<Vec<[f64; 2]>>, String> {
         let pts = ring.as_array().ok_or("a ring is not an array")?;
         let mut r = Vec::with_capacity(pts.len());
         for p in pts {
-            let xy = p.as_array().filter(|a| a.len() >= 2).ok_or("a position is not [x, y]")?;
+            let xy = p
+                .as_array()
+                .filter(|a| a.len() >= 2)
+                .ok_or("a position is not [x, y]")?;
             let (Some(x), Some(y)) = (xy[0].as_f64(), xy[1].as_f64()) else {
                 return Err("a position is not two numbers".into());
             };
@@ -290,7 +302,12 @@ fn segments_cross(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> bool {
             v.signum()
         }
     };
-    let (o1, o2, o3, o4) = (orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b));
+    let (o1, o2, o3, o4) = (
+        orient(a, b, c),
+        orient(a, b, d),
+        orient(c, d, a),
+        orient(c, d, b),
+    );
     // Proper crossings only: touching and collinear edges are shared walls.
     o1 * o2 < 0.0 && o3 * o4 < 0.0
 }

@@ -113,7 +113,10 @@ pub fn covariance_from_confidence(confidence: f64) -> ([[f64; 2]; 2], f64) {
     let c = confidence.clamp(0.0, 1.0);
     let sigma = 0.3 + 3.0 * (1.0 - c);
     let sigma_heading = 0.1 + std::f64::consts::PI * (1.0 - c);
-    ([[sigma * sigma, 0.0], [0.0, sigma * sigma]], sigma_heading * sigma_heading)
+    (
+        [[sigma * sigma, 0.0], [0.0, sigma * sigma]],
+        sigma_heading * sigma_heading,
+    )
 }
 
 /// The covariance of a particle cloud's positions (with a floor of 1 cm^2: a collapsed cloud is

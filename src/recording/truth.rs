@@ -197,7 +197,11 @@ impl TfTree {
         }
         let known = self.frames();
         if !known.contains(parent) || !known.contains(child) {
-            let missing = if known.contains(parent) { child } else { parent };
+            let missing = if known.contains(parent) {
+                child
+            } else {
+                parent
+            };
             return Err(format!(
                 "no transform mentions frame {missing:?} (frames in /tf and /tf_static: {})",
                 known.into_iter().collect::<Vec<_>>().join(", ")
@@ -211,7 +215,13 @@ impl TfTree {
     }
 
     /// `child`'s pose in `parent` at `t`, composed along the tree.
-    pub fn lookup(&self, parent: &str, child: &str, t: u64, max_gap_ns: u64) -> Result<Pose3, Miss> {
+    pub fn lookup(
+        &self,
+        parent: &str,
+        child: &str,
+        t: u64,
+        max_gap_ns: u64,
+    ) -> Result<Pose3, Miss> {
         let up_child = self.up(child);
         let up_parent = self.up(parent);
         let Some(common) = up_child.iter().find(|f| up_parent.contains(f)).cloned() else {
@@ -259,9 +269,16 @@ mod tests {
         t.push(3_000, yaw(2.0, 0.0, 1.0));
         t.finish();
         let p = planar(&t.at(2_000, 1_000).unwrap());
-        assert!((p.x - 1.0).abs() < 1e-12 && (p.heading - 0.5).abs() < 1e-12, "{p:?}");
+        assert!(
+            (p.x - 1.0).abs() < 1e-12 && (p.heading - 0.5).abs() < 1e-12,
+            "{p:?}"
+        );
         assert_eq!(t.at(2_000, 999), Err(Miss::Gap));
-        assert_eq!(t.at(3_500, 10_000), Err(Miss::Gap), "no extrapolation past the last sample");
+        assert_eq!(
+            t.at(3_500, 10_000),
+            Err(Miss::Gap),
+            "no extrapolation past the last sample"
+        );
         assert!(t.at(3_000, 0).is_ok(), "a sample at the time itself");
     }
 
@@ -274,18 +291,30 @@ mod tests {
             child: c.into(),
             pose,
         };
-        tf.add(&tr("map", "odom", yaw(1.0, 0.0, std::f64::consts::FRAC_PI_2), 0), true);
+        tf.add(
+            &tr("map", "odom", yaw(1.0, 0.0, std::f64::consts::FRAC_PI_2), 0),
+            true,
+        );
         tf.add(&tr("odom", "base_link", yaw(1.0, 0.0, 0.0), 100), false);
         tf.add(&tr("odom", "base_link", yaw(3.0, 0.0, 0.0), 300), false);
         tf.add(&tr("laser", "scan", yaw(0.0, 0.0, 0.0), 0), true);
         tf.finish();
         let p = planar(&tf.lookup("map", "base_link", 200, 1000).unwrap());
         // odom is turned 90 degrees in map: 2 m along odom's x is 2 m along map's y.
-        assert!((p.x - 1.0).abs() < 1e-9 && (p.y - 2.0).abs() < 1e-9, "{p:?}");
+        assert!(
+            (p.x - 1.0).abs() < 1e-9 && (p.y - 2.0).abs() < 1e-9,
+            "{p:?}"
+        );
         assert!((p.heading - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
         let why = tf.check_connects("map", "scan").unwrap_err();
-        assert!(why.contains("does not connect") && why.contains("laser"), "{why}");
-        assert!(tf.check_connects("map", "camera").unwrap_err().contains("\"camera\""));
+        assert!(
+            why.contains("does not connect") && why.contains("laser"),
+            "{why}"
+        );
+        assert!(tf
+            .check_connects("map", "camera")
+            .unwrap_err()
+            .contains("\"camera\""));
         let back = planar(&tf.lookup("base_link", "map", 200, 1000).unwrap());
         assert!((back.heading + std::f64::consts::FRAC_PI_2).abs() < 1e-9);
     }
