@@ -228,13 +228,17 @@ fn run_recording(a: &Args, calibration: Option<Calibration>) -> Result<()> {
     }
     let s = &report.source;
     println!(
-        "ingested {} images of {} into {}: {} with ground truth, {} without (no pose within {} s; kept for localization, left out of maps){}{}; {} odometry samples ({:.1} MB of images in {:.2} s)",
+        "ingested {} images of {} into {}: {} with ground truth, {} without{}{}{}; {} odometry samples ({:.1} MB of images in {:.2} s)",
         s.images,
         path.display(),
         a.output.display(),
         s.frames_with_truth,
         s.frames_without_truth,
-        s.max_pose_gap_s,
+        if s.frames_without_truth > 0 {
+            format!(" (no pose within {} s of them: they localize without truth and stay out of maps)", s.max_pose_gap_s)
+        } else {
+            String::new()
+        },
         if s.rooms.is_some() { format!(", {} outside every room of the plan", s.frames_outside_rooms) } else { ", no rooms (no --rooms plan)".into() },
         if s.images_reencoded > 0 { format!(", {} re-encoded as JPEG", s.images_reencoded) } else { String::new() },
         report.odometry,
@@ -256,12 +260,17 @@ fn write_rrd(log_path: &std::path::Path, rrd: &std::path::Path) -> Result<()> {
     let log = Log::open(log_path)?;
     let mut poses = Vec::new();
     let mut rooms = Vec::new();
+    let mut frames = 0;
     for frame in log.frames()? {
         let f = frame?;
-        poses.push(f.pose);
-        rooms.push(f.room);
+        frames += 1;
+        // Images of a recording without truth at their time have no pose to draw.
+        if f.truth {
+            poses.push(f.pose);
+            rooms.push(f.room);
+        }
     }
-    if poses.is_empty() {
+    if frames == 0 {
         bail!("{}: no frames", log_path.display());
     }
     let rec = Recorder::create(rrd, "omniloc_ingest")?;
@@ -269,7 +278,9 @@ fn write_rrd(log_path: &std::path::Path, rrd: &std::path::Path) -> Result<()> {
     for frame in log.frames()? {
         let f = frame?;
         rec.set_frame(f.index);
-        rec.log_pose("world/robot", &f.pose, &f.room)?;
+        if f.truth {
+            rec.log_pose("world/robot", &f.pose, &f.room)?;
+        }
         rec.log_jpeg("camera/omni", &f.jpeg)?;
     }
     rec.finish()?;
