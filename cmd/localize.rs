@@ -1,5 +1,5 @@
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
 use omniloc::cold::Pose2;
@@ -22,13 +22,16 @@ use omniloc::Map;
 pub struct Args {
     /// The map (.omap from `omniloc map build`).
     map: PathBuf,
-    /// Logs to localize: image logs, or descriptor logs made with the map's descriptor.
-    #[arg(required = true)]
+    /// Logs to localize: image logs, or descriptor logs made with the map's descriptor (more with
+    /// --manifest).
+    #[arg(required_unless_present = "manifest")]
     logs: Vec<PathBuf>,
     /// Estimates log to write (MCAP): omniloc.Estimate per image, the estimate as a
     /// foxglove.PoseInFrame on /omniloc/estimate/pose and the ground truth on /ground_truth/pose.
-    #[arg(short, long)]
-    output: PathBuf,
+    #[arg(short, long, required_unless_present = "out_dir", conflicts_with = "out_dir")]
+    output: Option<PathBuf>,
+    #[command(flatten)]
+    batch: crate::batch::BatchArgs,
     /// hierarchical: the map's classifier then its fine step; global-nn: nearest of all map images;
     /// nearest-representative: nearest zone mean, then retrieval; visual-compass: e-NSAD of edge
     /// panoramas at every shift (slow by nature: use --limit).
@@ -188,6 +191,50 @@ fn csv_row(e: &Estimate) -> String {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    let inputs = a.batch.inputs(&a.logs)?;
+    match (&a.batch.out_dir, &a.output) {
+        (Some(dir), _) => {
+            for (flag, given) in [("--json", a.json.is_some()), ("--csv", a.csv.is_some()), ("--rrd", a.rrd.is_some())] {
+                if given {
+                    bail!("{flag} writes one file for the run; with --out-dir, `omniloc report DIR` gives the merged report");
+                }
+            }
+            let map_sha = sha256_file(&a.map)?;
+            crate::batch::run_each(
+                dir,
+                &inputs,
+                ESTIMATES_SUFFIX,
+                a.batch.skip_existing,
+                |input, out| already_done(out, &map_sha, input),
+                |input, out| run_one(&a, &[input.to_path_buf()], out),
+            )
+        }
+        (None, Some(out)) => run_one(&a, &inputs, out),
+        (None, None) => bail!("give -o FILE or --out-dir DIR"),
+    }
+}
+
+/// What `--out-dir` names each input's estimates log: `tour.mcap` -> `DIR/tour.estimates.mcap`.
+pub const ESTIMATES_SUFFIX: &str = ".estimates.mcap";
+
+/// An estimates log that opens, whose every estimate reads (chunk CRCs checked), made with this
+/// map from this input alone: a shard run again passes over it.
+fn already_done(out: &Path, map_sha: &str, input: &Path) -> bool {
+    let Ok(log) = omniloc::Log::open(out) else {
+        return false;
+    };
+    let Ok(Some(meta)) = log.metadata(ESTIMATES_METADATA) else {
+        return false;
+    };
+    let logs = serde_json::to_string(&[input.display().to_string()]).unwrap_or_default();
+    meta.get("map_sha256").map(String::as_str) == Some(map_sha)
+        && meta.get("logs") == Some(&logs)
+        && log
+            .estimates::<Estimate>()
+            .is_ok_and(|mut es| es.all(|e| e.is_ok()))
+}
+
+fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
     if let Some(p) = a.min_confidence {
         if !(0.0..=1.0).contains(&p) {
             bail!("--min-confidence {p}: a probability between 0 and 1");
@@ -217,16 +264,16 @@ pub fn run(a: Args) -> Result<()> {
         read: a.read.options(),
     };
     let mut writer = match a.format {
-        OutputFormat::Omniloc => Output::Omniloc(LogWriter::create(&a.output)?),
+        OutputFormat::Omniloc => Output::Omniloc(LogWriter::create(output)?),
         OutputFormat::Ros2 => {
             let frame = match &a.frame_id {
                 Some(f) => f.clone(),
-                None => omniloc::Log::open(&a.logs[0])
+                None => omniloc::Log::open(&logs[0])
                     .ok()
                     .and_then(|l| l.info().ok().and_then(|i| i.recording.clone()))
                     .map_or_else(|| "map".to_string(), |r| r.pose_frame),
             };
-            Output::Ros2(Ros2PoseWriter::create(&a.output, &frame)?)
+            Output::Ros2(Ros2PoseWriter::create(output, &frame)?)
         }
     };
     let recorder = a
@@ -246,7 +293,7 @@ pub fn run(a: Args) -> Result<()> {
     let start = std::time::Instant::now();
     let mut offset = 0usize;
     let mut skipped_chunks = 0usize;
-    for log in &a.logs {
+    for log in logs {
         let bar = crate::progress::bar("localize");
         if let Ok(l) = omniloc::Log::open(log) {
             let frames = l.info().map(|i| i.frames).unwrap_or(0);
@@ -308,7 +355,7 @@ pub fn run(a: Args) -> Result<()> {
     let Some(info) = first_info else {
         bail!(
             "{}: no log facts (omniloc.log_info) to write the estimates with",
-            a.logs[0].display()
+            logs[0].display()
         );
     };
     let meta = BTreeMap::from([
@@ -331,7 +378,7 @@ pub fn run(a: Args) -> Result<()> {
         (
             "logs".to_string(),
             serde_json::to_string(
-                &a.logs
+                &logs
                     .iter()
                     .map(|l| l.display().to_string())
                     .collect::<Vec<_>>(),
@@ -377,7 +424,7 @@ pub fn run(a: Args) -> Result<()> {
         } else {
             String::new()
         },
-        a.output.display()
+        output.display()
     );
     Ok(())
 }

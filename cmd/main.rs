@@ -1,5 +1,6 @@
 //! The `omniloc` command: argument parsing and wiring only; the work is in the library.
 
+mod batch;
 mod bench;
 mod bench_localize;
 mod bench_recordings;
@@ -23,7 +24,13 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "omniloc", version, about = "Where is the robot? Appearance-based localization from one omnidirectional image.", long_about = None)]
+#[command(
+    name = "omniloc",
+    version,
+    about = "Where is the robot? Appearance-based localization from one omnidirectional image.",
+    long_about = None,
+    after_help = "Exit status: 0 done; 65 bad input (a damaged or missing file, another camera, a wrong value: running again fails again); 75 a failure worth retrying (I/O, disk full); 2 a usage error."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -81,7 +88,12 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            // What a scheduler should do: 65 the input is bad (do not retry), 75 retry.
+            let failure = match e.downcast_ref::<batch::BatchFailed>() {
+                Some(b) => b.failure,
+                None => omniloc::batch::Failure::of(e.as_ref()),
+            };
+            ExitCode::from(failure.exit_code())
         }
     }
 }

@@ -5,6 +5,7 @@
 //! descriptors ([`train`], [`zones`], [`rough`], [`fine`], [`map`]) and localize against them. [`sim`] renders COLD-layout sequences of a synthetic twin of
 //! the labs; [`viz`] writes rerun recordings of any stage.
 
+pub mod batch;
 pub mod cold;
 pub mod compass;
 pub mod descriptor;
@@ -61,6 +62,8 @@ pub enum Error {
     Localize(#[from] localize::LocalizeError),
     #[error(transparent)]
     Recording(#[from] recording::RecordingError),
+    #[error(transparent)]
+    Batch(#[from] batch::BatchError),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

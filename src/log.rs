@@ -817,6 +817,20 @@ impl Log {
     }
 
     /// The descriptor configuration (JSON) of a descriptor log.
+    /// The fields of the MCAP metadata record `name` (e.g. [`ESTIMATES_METADATA`]), if the log has one.
+    pub fn metadata(&self, name: &str) -> Result<Option<BTreeMap<String, String>>, LogError> {
+        for index in &self.indexed.summary.metadata_indexes {
+            if index.name == name {
+                let m = mcap::read::metadata(&self.indexed.map, index).map_err(|e| LogError::Mcap {
+                    path: self.path.clone(),
+                    why: format!("metadata {name}: {e}"),
+                })?;
+                return Ok(Some(m.metadata));
+            }
+        }
+        Ok(None)
+    }
+
     pub fn descriptor_config(&self) -> Result<&str, LogError> {
         self.expect_topic(DESCRIPTOR_TOPIC, "omniloc.Descriptor")?;
         self.descriptor_config

@@ -348,3 +348,89 @@ fn what_cannot_be_localized_is_refused_and_leaves_no_estimates() {
     );
     assert!(fs::metadata(&bare).unwrap().len() < fs::metadata(&m).unwrap().len());
 }
+
+/// The report JSON without the timings (each run measures its own).
+fn without_timings(mut v: serde_json::Value) -> serde_json::Value {
+    match &mut v {
+        serde_json::Value::Object(m) => {
+            m.remove("ms_per_image");
+            for x in m.values_mut() {
+                *x = without_timings(x.take());
+            }
+        }
+        serde_json::Value::Array(a) => {
+            for x in a.iter_mut() {
+                *x = without_timings(x.take());
+            }
+        }
+        _ => {}
+    }
+    v
+}
+
+#[test]
+fn shards_run_as_schedulers_run_them_merge_into_one_runs_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let m = map(d, &[]);
+    let tests: Vec<PathBuf> = ["test-cloudy.mcap", "test-night.mcap", "test-sunny.mcap"]
+        .iter()
+        .map(|t| sample(t))
+        .collect();
+    let manifest = d.join("inputs.txt");
+    fs::write(
+        &manifest,
+        format!("# the three test tours\n{}\n\n", tests.iter().map(|t| s(t)).collect::<Vec<_>>().join("\n")),
+    )
+    .unwrap();
+    // One run over all.
+    let all = d.join("all.mcap");
+    ok(&run_omniloc(["localize", s(&m), "--manifest", s(&manifest), "-o", s(&all)]));
+    let one: serde_json::Value = serde_json::from_str(&ok(&run_omniloc(["report", s(&all), "--json"]))).unwrap();
+    // A Slurm job array of two and a Kubernetes Indexed Job of three, as their schedulers start
+    // them: the index in the environment, the command the same for every task.
+    let bin = env!("CARGO_BIN_EXE_omniloc");
+    for (var, count, out) in [("SLURM_ARRAY_TASK_ID", 2, "slurm"), ("JOB_COMPLETION_INDEX", 3, "k8s")] {
+        let out_dir = d.join(out);
+        for i in 0..count {
+            let script = format!(
+                "\"{bin}\" localize \"{}\" --manifest \"{}\" --shard ${var}/{count} --out-dir \"{}\"",
+                s(&m),
+                s(&manifest),
+                s(&out_dir)
+            );
+            let o = Command::new("sh").args(["-c", &script]).env(var, i.to_string()).output().unwrap();
+            ok(&o);
+        }
+        let merged: serde_json::Value =
+            serde_json::from_str(&ok(&run_omniloc(["report", s(&out_dir), "--json"]))).unwrap();
+        assert_eq!(without_timings(merged), without_timings(one.clone()), "{out}");
+        // Again with --skip-existing: nothing to do, the same report.
+        let again = ok(&run_omniloc(["localize", s(&m), "--manifest", s(&manifest), "--out-dir", s(&out_dir), "--skip-existing"]));
+        assert!(again.contains("3 inputs: 0 done now, 3 done already, 0 failed"), "{again}");
+    }
+    // A damaged input fails once with the bad-input status, is named, and the others complete.
+    let bytes = fs::read(&tests[1]).unwrap();
+    let damaged = d.join("damaged.mcap");
+    fs::write(&damaged, &bytes[..bytes.len() / 2]).unwrap();
+    let out_dir = d.join("with-damage");
+    let o = run_omniloc(["localize", s(&m), s(&tests[0]), s(&damaged), s(&tests[2]), "--out-dir", s(&out_dir)]);
+    assert_eq!(o.status.code(), Some(65), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("3 inputs: 2 done now, 0 done already, 1 failed"));
+    let record: serde_json::Value = json(&out_dir.join("damaged.failed.json"));
+    assert_eq!(record["failure"], "bad-input");
+    assert!(record["error"].as_str().unwrap().contains("damaged.mcap"), "{record}");
+    let o = run_omniloc(["report", s(&out_dir)]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && err.contains("failed:") && err.contains("damaged.mcap"), "{err}");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("test-sunny"));
+    // Refused shapes: a shard out of range, two inputs of one name.
+    refused(&run_omniloc(["localize", s(&m), s(&tests[0]), "--shard", "2/2", "--out-dir", s(&out_dir)]), &["shard \"2/2\""]);
+    let copy = d.join("again");
+    fs::create_dir_all(&copy).unwrap();
+    fs::copy(&tests[0], copy.join("test-cloudy.mcap")).unwrap();
+    refused(
+        &run_omniloc(["localize", s(&m), s(&tests[0]), s(&copy.join("test-cloudy.mcap")), "--out-dir", s(&out_dir)]),
+        &["would both write", "test-cloudy.estimates.mcap"],
+    );
+}
