@@ -193,8 +193,9 @@ impl ReadArgs {
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// An image log written by `omniloc ingest`.
-    log: PathBuf,
+    /// An image log written by `omniloc ingest` (several, or --manifest, with --out-dir).
+    #[arg(required_unless_present = "manifest", value_name = "LOG")]
+    logs: Vec<PathBuf>,
     /// Which descriptor. HOG is the default: as robust to illumination as gist in `omniloc bench`,
     /// at a third of the cost.
     #[arg(long, value_enum, default_value = "hog")]
@@ -212,20 +213,72 @@ pub struct Args {
     rrd: Option<PathBuf>,
     #[command(flatten)]
     read: ReadArgs,
+    #[command(flatten)]
+    batch: crate::batch::BatchArgs,
 }
 
+/// What `--out-dir` names each input's descriptor log: `tour.mcap` -> `DIR/tour.descriptors.mcap`.
+pub const DESCRIPTORS_SUFFIX: &str = ".descriptors.mcap";
+
 pub fn run(a: Args) -> Result<()> {
-    if a.output.is_none() && a.npy.is_none() && a.rrd.is_none() {
-        bail!("nothing to write: give -o descriptors.mcap, --npy PREFIX or --rrd OUT.rrd");
-    }
+    let inputs = a.batch.inputs(&a.logs)?;
     let config = a.params.config(a.descriptor)?;
-    let bar = crate::progress::bar("describe");
+    if let Some(dir) = &a.batch.out_dir {
+        if a.output.is_some() || a.npy.is_some() || a.rrd.is_some() {
+            bail!("-o, --npy and --rrd name one file; with --out-dir each input gets DIR/<name>{DESCRIPTORS_SUFFIX}");
+        }
+        let config_json = serde_json::to_string(&config)?;
+        return crate::batch::run_each(
+            dir,
+            &inputs,
+            DESCRIPTORS_SUFFIX,
+            a.batch.skip_existing,
+            |input, out| already_described(out, &config_json, input),
+            |input, out| {
+                let outputs = DescribeOutputs {
+                    mcap: Some(out.to_path_buf()),
+                    npy_prefix: None,
+                    rrd: None,
+                };
+                describe_one(&a, input, &config, &outputs)
+            },
+        );
+    }
+    if a.output.is_none() && a.npy.is_none() && a.rrd.is_none() {
+        bail!("nothing to write: give -o descriptors.mcap, --npy PREFIX or --rrd OUT.rrd (or --out-dir DIR)");
+    }
+    let [input] = inputs.as_slice() else {
+        bail!("{} logs for one -o/--npy/--rrd: describe them into a folder with --out-dir DIR", inputs.len());
+    };
     let outputs = DescribeOutputs {
         mcap: a.output.clone(),
         npy_prefix: a.npy.clone(),
         rrd: a.rrd.clone(),
     };
-    let report = describe_log(&a.log, &config, &outputs, a.read.options(), &bar)?;
+    describe_one(&a, input, &config, &outputs)
+}
+
+/// A descriptor log that opens, reads whole, and was made from this input with this configuration.
+fn already_described(out: &std::path::Path, config_json: &str, input: &std::path::Path) -> bool {
+    let Ok(log) = omniloc::Log::open(out) else {
+        return false;
+    };
+    let Ok(Some(meta)) = log.metadata(omniloc::log::DESCRIPTOR_METADATA) else {
+        return false;
+    };
+    meta.get("config").map(String::as_str) == Some(config_json)
+        && meta.get("source_log") == Some(&input.display().to_string())
+        && log.descriptors().is_ok_and(|mut d| d.all(|r| r.is_ok()))
+}
+
+fn describe_one(
+    a: &Args,
+    input: &std::path::Path,
+    config: &DescriptorConfig,
+    outputs: &DescribeOutputs,
+) -> Result<()> {
+    let bar = crate::progress::bar("describe");
+    let report = describe_log(input, config, outputs, a.read.options(), &bar)?;
     bar.finish_and_clear();
     for w in &report.warnings {
         eprintln!("warning: {w}");

@@ -434,3 +434,59 @@ fn shards_run_as_schedulers_run_them_merge_into_one_runs_report() {
         &["would both write", "test-cloudy.estimates.mcap"],
     );
 }
+
+#[test]
+fn the_kubernetes_recipe_runs_as_written_and_describe_shards_alike() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    fs::create_dir_all(&data).unwrap();
+    let m = map(dir.path(), &[]);
+    fs::copy(&m, data.join("building.omap")).unwrap();
+    let mut list = String::new();
+    for t in ["test-cloudy.mcap", "test-night.mcap", "test-sunny.mcap"] {
+        fs::copy(sample(t), data.join(t)).unwrap();
+        list += &format!("{t}\n");
+    }
+    fs::write(data.join("week-48.txt"), list).unwrap();
+    // The manifest in docs/, its command run for every index as the pods would, /data here.
+    let yaml = fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/k8s-indexed-job.yaml")).unwrap();
+    let job: serde_yaml_ng::Value = serde_yaml_ng::from_str(&yaml).unwrap();
+    assert_eq!(job["spec"]["completionMode"], "Indexed");
+    let completions = job["spec"]["completions"].as_u64().unwrap();
+    let container = &job["spec"]["template"]["spec"]["containers"][0];
+    let command = container["args"][0].as_str().unwrap().replace("/data", s(&data));
+    let bin_dir = Path::new(env!("CARGO_BIN_EXE_omniloc")).parent().unwrap().to_path_buf();
+    let path = format!("{}:{}", bin_dir.display(), std::env::var("PATH").unwrap_or_default());
+    for i in 0..completions {
+        let o = Command::new("sh")
+            .args(["-c", &command])
+            .env("JOB_COMPLETION_INDEX", i.to_string())
+            .env("PATH", &path)
+            .output()
+            .unwrap();
+        ok(&o);
+    }
+    let merged = ok(&run_omniloc(["report", s(&data.join("estimates"))]));
+    for t in ["test-cloudy", "test-night", "test-sunny"] {
+        assert!(merged.contains(t), "{merged}");
+    }
+    // The failure policy: 65 fails the index, 75 is retried.
+    let rules = job["spec"]["podFailurePolicy"]["rules"].as_sequence().unwrap();
+    assert_eq!(rules[0]["onExitCodes"]["values"][0], 65);
+    assert_eq!(rules[1]["onExitCodes"]["values"][0], 75);
+
+    // describe in shards: the same descriptor logs as one describe per log.
+    let out = dir.path().join("descriptors");
+    for i in 0..2 {
+        ok(&run_omniloc(["describe", "--manifest", s(&data.join("week-48.txt")), "--shard", &format!("{i}/2"), "--out-dir", s(&out)]));
+    }
+    let single = dir.path().join("night.mcap");
+    ok(&run_omniloc(["describe", s(&data.join("test-night.mcap")), "-o", s(&single)]));
+    let read = |p: &Path| -> Vec<Vec<f32>> {
+        Log::open(p).unwrap().descriptors().unwrap().map(|r| r.unwrap().values).collect()
+    };
+    assert_eq!(read(&out.join("test-night.descriptors.mcap")), read(&single));
+    let again = ok(&run_omniloc(["describe", "--manifest", s(&data.join("week-48.txt")), "--out-dir", s(&out), "--skip-existing"]));
+    assert!(again.contains("3 inputs: 0 done now, 3 done already"), "{again}");
+    refused(&run_omniloc(["describe", s(&sample("test-night.mcap")), s(&sample("test-sunny.mcap")), "-o", s(&single)]), &["--out-dir"]);
+}
