@@ -248,7 +248,10 @@ pub fn run(a: Args) -> Result<()> {
         bail!("nothing to write: give -o descriptors.mcap, --npy PREFIX or --rrd OUT.rrd (or --out-dir DIR)");
     }
     let [input] = inputs.as_slice() else {
-        bail!("{} logs for one -o/--npy/--rrd: describe them into a folder with --out-dir DIR", inputs.len());
+        bail!(
+            "{} logs for one -o/--npy/--rrd: describe them into a folder with --out-dir DIR",
+            inputs.len()
+        );
     };
     let outputs = DescribeOutputs {
         mcap: a.output.clone(),

@@ -52,6 +52,12 @@ pub struct Args {
     /// plots and summary.md.
     #[arg(short, long)]
     output: PathBuf,
+    /// Run only shard I of N of the grid's configurations (every N-th from the I-th, in the
+    /// tables' order), into the same -o folder, e.g. one Slurm array task or Ray task each; then
+    /// run again without --shard to collect the results (nothing is computed twice) and write the
+    /// tables.
+    #[arg(long, value_name = "I/N")]
+    shard: Option<omniloc::batch::Shard>,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -101,10 +107,21 @@ pub fn run(a: Args) -> Result<()> {
     );
     let bar = crate::progress::bar("eval");
     let start = std::time::Instant::now();
-    let (results, _, warnings) = run_grid(&grid, &a.output, &bar)?;
+    let shard = a.shard.unwrap_or(omniloc::batch::Shard::WHOLE);
+    let (results, _, warnings) = run_grid(&grid, &a.output, shard, &bar)?;
     bar.finish_and_clear();
     for w in &warnings {
         eprintln!("warning: {w}");
+    }
+    if shard != omniloc::batch::Shard::WHOLE {
+        let mine = (0..configs)
+            .filter(|i| i % shard.count == shard.index)
+            .count();
+        println!(
+            "shard {shard}: its {mine} configurations done in {:.1} s; `omniloc eval` with the same flags and no --shard writes the tables once every shard is done",
+            start.elapsed().as_secs_f64()
+        );
+        return Ok(());
     }
     let files = write_tables(&grid, &a.output, &results)?;
     print!(

@@ -28,7 +28,12 @@ pub struct Args {
     logs: Vec<PathBuf>,
     /// Estimates log to write (MCAP): omniloc.Estimate per image, the estimate as a
     /// foxglove.PoseInFrame on /omniloc/estimate/pose and the ground truth on /ground_truth/pose.
-    #[arg(short, long, required_unless_present = "out_dir", conflicts_with = "out_dir")]
+    #[arg(
+        short,
+        long,
+        required_unless_present = "out_dir",
+        conflicts_with = "out_dir"
+    )]
     output: Option<PathBuf>,
     #[command(flatten)]
     batch: crate::batch::BatchArgs,
@@ -194,7 +199,11 @@ pub fn run(a: Args) -> Result<()> {
     let inputs = a.batch.inputs(&a.logs)?;
     match (&a.batch.out_dir, &a.output) {
         (Some(dir), _) => {
-            for (flag, given) in [("--json", a.json.is_some()), ("--csv", a.csv.is_some()), ("--rrd", a.rrd.is_some())] {
+            for (flag, given) in [
+                ("--json", a.json.is_some()),
+                ("--csv", a.csv.is_some()),
+                ("--rrd", a.rrd.is_some()),
+            ] {
                 if given {
                     bail!("{flag} writes one file for the run; with --out-dir, `omniloc report DIR` gives the merged report");
                 }

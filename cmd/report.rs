@@ -29,12 +29,19 @@ pub fn run(a: Args) -> Result<()> {
                 .collect();
             names.sort();
             for n in names {
-                let name = n.file_name().map(|f| f.to_string_lossy().to_string()).unwrap_or_default();
+                let name = n
+                    .file_name()
+                    .map(|f| f.to_string_lossy().to_string())
+                    .unwrap_or_default();
                 if name.ends_with(crate::localize::ESTIMATES_SUFFIX) {
                     logs.push(n);
                 } else if name.ends_with(FAILED_SUFFIX) {
                     let text = std::fs::read_to_string(&n)?;
-                    failed.push(serde_json::from_str(&text).with_context(|| format!("{}: not a failed-input record", n.display()))?);
+                    failed.push(
+                        serde_json::from_str(&text).with_context(|| {
+                            format!("{}: not a failed-input record", n.display())
+                        })?,
+                    );
                 }
             }
         } else {

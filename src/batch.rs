@@ -199,10 +199,16 @@ mod tests {
         let mut seen: Vec<u32> = (0..3)
             .flat_map(|i| Shard { index: i, count: 3 }.select(&inputs))
             .collect();
-        assert_eq!(Shard { index: 1, count: 3 }.select(&inputs), vec![1, 4, 7, 10]);
+        assert_eq!(
+            Shard { index: 1, count: 3 }.select(&inputs),
+            vec![1, 4, 7, 10]
+        );
         seen.sort();
         assert_eq!(seen, inputs);
-        assert_eq!("2/5".parse::<Shard>().unwrap(), Shard { index: 2, count: 5 });
+        assert_eq!(
+            "2/5".parse::<Shard>().unwrap(),
+            Shard { index: 2, count: 5 }
+        );
         for bad in ["5/5", "1/0", "x/2", "3", "-1/2"] {
             assert!(bad.parse::<Shard>().is_err(), "{bad}");
         }
@@ -211,7 +217,12 @@ mod tests {
     #[test]
     fn two_inputs_of_one_name_are_refused_and_io_trouble_is_retryable() {
         let dir = Path::new("out");
-        let e = plan(dir, &[PathBuf::from("a/tour.mcap"), PathBuf::from("b/tour.mcap")], ".estimates.mcap").unwrap_err();
+        let e = plan(
+            dir,
+            &[PathBuf::from("a/tour.mcap"), PathBuf::from("b/tour.mcap")],
+            ".estimates.mcap",
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("out/tour.estimates.mcap"), "{e}");
         let full = std::io::Error::new(std::io::ErrorKind::StorageFull, "disk full");
         assert_eq!(Failure::of(&full), Failure::Retryable);

@@ -11,6 +11,7 @@ use std::time::Instant;
 use indicatif::ProgressBar;
 use serde::{Deserialize, Serialize};
 
+use crate::batch::Shard;
 use crate::descriptor::{describe_log, describe_records, DescribeOutputs, DescriptorConfig};
 use crate::fine::FineKind;
 use crate::fsio::write_atomic;
@@ -174,9 +175,13 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Option<T>, Exp
 }
 
 /// Runs (or resumes) the grid into `out`; returns the results and any warnings.
+/// Runs the grid's configurations (those of `shard`: every N-th from the I-th, in the grid's
+/// order; [`Shard::WHOLE`] for all) that have no result yet, and returns the results there are.
+/// Shards may run at once on one results folder: every file is written atomically.
 pub fn run_grid(
     grid: &Grid,
     out: &Path,
+    shard: Shard,
     progress: &ProgressBar,
 ) -> Result<(Vec<RunResult>, Option<Vec<CompassResult>>, Vec<String>), ExperimentError> {
     if grid.descriptors.is_empty()
@@ -228,7 +233,7 @@ pub fn run_grid(
     let per_descriptor = grid.zones.len() * grid.rough.len() * grid.fine.len();
     progress.set_length((grid.descriptors.len() * (per_descriptor + 1) + 1) as u64);
     let mut results = Vec::new();
-    for config in &grid.descriptors {
+    for (d, config) in grid.descriptors.iter().enumerate() {
         let keys: Vec<(ZoneMethod, RoughKind, FineKind, String)> = grid
             .zones
             .iter()
@@ -238,6 +243,10 @@ pub fn run_grid(
                     .flat_map(move |r| grid.fine.iter().map(move |f| (*z, *r, *f)))
             })
             .map(|(z, r, f)| (z, r, f, key(config, z, r, f)))
+            .enumerate()
+            // The grid's index of a configuration: descriptor-major, as the tables list them.
+            .filter(|(i, _)| (d * per_descriptor + i) % shard.count == shard.index)
+            .map(|(_, k)| k)
             .collect();
         let todo: Vec<&(ZoneMethod, RoughKind, FineKind, String)> = keys
             .iter()
@@ -323,7 +332,8 @@ pub fn run_grid(
     let compass_path = runs.join("compass.json");
     let compass = match read_json::<Vec<CompassResult>>(&compass_path)? {
         Some(c) => Some(c),
-        None if grid.compass_frames > 0 => {
+        // The compass baseline is one job: the first shard's.
+        None if grid.compass_frames > 0 && shard.index == 0 => {
             let params = MapParams {
                 descriptor: grid.descriptors[0].clone(),
                 zones: ZoneMethod::Rooms,

@@ -821,10 +821,11 @@ impl Log {
     pub fn metadata(&self, name: &str) -> Result<Option<BTreeMap<String, String>>, LogError> {
         for index in &self.indexed.summary.metadata_indexes {
             if index.name == name {
-                let m = mcap::read::metadata(&self.indexed.map, index).map_err(|e| LogError::Mcap {
-                    path: self.path.clone(),
-                    why: format!("metadata {name}: {e}"),
-                })?;
+                let m =
+                    mcap::read::metadata(&self.indexed.map, index).map_err(|e| LogError::Mcap {
+                        path: self.path.clone(),
+                        why: format!("metadata {name}: {e}"),
+                    })?;
                 return Ok(Some(m.metadata));
             }
         }

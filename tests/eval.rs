@@ -140,3 +140,95 @@ fn eval_writes_the_tables_resumes_and_refuses_another_grid() {
     refused(&run_omniloc(grid("spectral:1")), &["spectral"]);
     refused(&run_omniloc(grid("spectral:5..3")), &["spectral:5..3"]);
 }
+
+#[test]
+fn eval_shards_split_the_grid_and_the_collecting_run_computes_nothing_twice() {
+    let dir = tempfile::tempdir().unwrap();
+    let (train, cloudy) = (sample("train-cloudy.mcap"), sample("test-cloudy.mcap"));
+    let grid = |out: &std::path::Path, shard: Option<&str>| {
+        let mut a: Vec<String> = [
+            "eval",
+            "--train",
+            s(&train),
+            "--test",
+            s(&cloudy),
+            "--descriptors",
+            "hog",
+            "--rough",
+            "nearest,lda",
+            "--fine",
+            "retrieval",
+            "--zones",
+            "rooms,spectral:2",
+            "--compass-frames",
+            "0",
+            "-o",
+            s(out),
+        ]
+        .iter()
+        .map(|x| x.to_string())
+        .collect();
+        if let Some(sh) = shard {
+            a.extend(["--shard".to_string(), sh.to_string()]);
+        }
+        a
+    };
+    let whole = dir.path().join("whole");
+    ok(&run_omniloc(grid(&whole, None)));
+    let sharded = dir.path().join("sharded");
+    let mut mine = Vec::new();
+    for i in 0..3 {
+        let text = ok(&run_omniloc(grid(&sharded, Some(&format!("{i}/3")))));
+        assert!(text.contains(&format!("shard {i}/3")), "{text}");
+        let runs: Vec<_> = fs::read_dir(sharded.join("runs"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        mine.push(runs.len());
+    }
+    // Four configurations over three shards: 2, 1, 1, each shard adding its own.
+    assert_eq!(mine, vec![2, 3, 4]);
+    assert!(
+        !sharded.join("summary.md").exists(),
+        "a shard writes no tables"
+    );
+    let runs = |d: &std::path::Path| -> Vec<(String, Vec<u8>)> {
+        let mut v: Vec<_> = fs::read_dir(d.join("runs"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .map(|p| {
+                (
+                    p.file_name().unwrap().to_string_lossy().to_string(),
+                    fs::read(&p).unwrap(),
+                )
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    let before = runs(&sharded);
+    ok(&run_omniloc(grid(&sharded, None)));
+    assert_eq!(
+        runs(&sharded),
+        before,
+        "the collecting run recomputed a result"
+    );
+    // The same configurations and scores as one run (timings aside).
+    let scores = |d: &std::path::Path| -> Vec<serde_json::Value> {
+        runs(d)
+            .into_iter()
+            .map(|(_, b)| {
+                let mut v: serde_json::Value = serde_json::from_slice(&b).unwrap();
+                v.as_object_mut().unwrap().remove("build_seconds");
+                for t in v["tests"].as_array_mut().unwrap() {
+                    let t = t.as_object_mut().unwrap();
+                    t.remove("rough_ms");
+                    t.remove("fine_ms");
+                }
+                v
+            })
+            .collect()
+    };
+    assert_eq!(scores(&sharded), scores(&whole));
+    assert!(sharded.join("table1_rough.md").exists());
+}

@@ -380,17 +380,31 @@ fn shards_run_as_schedulers_run_them_merge_into_one_runs_report() {
     let manifest = d.join("inputs.txt");
     fs::write(
         &manifest,
-        format!("# the three test tours\n{}\n\n", tests.iter().map(|t| s(t)).collect::<Vec<_>>().join("\n")),
+        format!(
+            "# the three test tours\n{}\n\n",
+            tests.iter().map(|t| s(t)).collect::<Vec<_>>().join("\n")
+        ),
     )
     .unwrap();
     // One run over all.
     let all = d.join("all.mcap");
-    ok(&run_omniloc(["localize", s(&m), "--manifest", s(&manifest), "-o", s(&all)]));
-    let one: serde_json::Value = serde_json::from_str(&ok(&run_omniloc(["report", s(&all), "--json"]))).unwrap();
+    ok(&run_omniloc([
+        "localize",
+        s(&m),
+        "--manifest",
+        s(&manifest),
+        "-o",
+        s(&all),
+    ]));
+    let one: serde_json::Value =
+        serde_json::from_str(&ok(&run_omniloc(["report", s(&all), "--json"]))).unwrap();
     // A Slurm job array of two and a Kubernetes Indexed Job of three, as their schedulers start
     // them: the index in the environment, the command the same for every task.
     let bin = env!("CARGO_BIN_EXE_omniloc");
-    for (var, count, out) in [("SLURM_ARRAY_TASK_ID", 2, "slurm"), ("JOB_COMPLETION_INDEX", 3, "k8s")] {
+    for (var, count, out) in [
+        ("SLURM_ARRAY_TASK_ID", 2, "slurm"),
+        ("JOB_COMPLETION_INDEX", 3, "k8s"),
+    ] {
         let out_dir = d.join(out);
         for i in 0..count {
             let script = format!(
@@ -399,38 +413,95 @@ fn shards_run_as_schedulers_run_them_merge_into_one_runs_report() {
                 s(&manifest),
                 s(&out_dir)
             );
-            let o = Command::new("sh").args(["-c", &script]).env(var, i.to_string()).output().unwrap();
+            let o = Command::new("sh")
+                .args(["-c", &script])
+                .env(var, i.to_string())
+                .output()
+                .unwrap();
             ok(&o);
         }
         let merged: serde_json::Value =
             serde_json::from_str(&ok(&run_omniloc(["report", s(&out_dir), "--json"]))).unwrap();
-        assert_eq!(without_timings(merged), without_timings(one.clone()), "{out}");
+        assert_eq!(
+            without_timings(merged),
+            without_timings(one.clone()),
+            "{out}"
+        );
         // Again with --skip-existing: nothing to do, the same report.
-        let again = ok(&run_omniloc(["localize", s(&m), "--manifest", s(&manifest), "--out-dir", s(&out_dir), "--skip-existing"]));
-        assert!(again.contains("3 inputs: 0 done now, 3 done already, 0 failed"), "{again}");
+        let again = ok(&run_omniloc([
+            "localize",
+            s(&m),
+            "--manifest",
+            s(&manifest),
+            "--out-dir",
+            s(&out_dir),
+            "--skip-existing",
+        ]));
+        assert!(
+            again.contains("3 inputs: 0 done now, 3 done already, 0 failed"),
+            "{again}"
+        );
     }
     // A damaged input fails once with the bad-input status, is named, and the others complete.
     let bytes = fs::read(&tests[1]).unwrap();
     let damaged = d.join("damaged.mcap");
     fs::write(&damaged, &bytes[..bytes.len() / 2]).unwrap();
     let out_dir = d.join("with-damage");
-    let o = run_omniloc(["localize", s(&m), s(&tests[0]), s(&damaged), s(&tests[2]), "--out-dir", s(&out_dir)]);
-    assert_eq!(o.status.code(), Some(65), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("3 inputs: 2 done now, 0 done already, 1 failed"));
+    let o = run_omniloc([
+        "localize",
+        s(&m),
+        s(&tests[0]),
+        s(&damaged),
+        s(&tests[2]),
+        "--out-dir",
+        s(&out_dir),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(65),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stdout)
+        .contains("3 inputs: 2 done now, 0 done already, 1 failed"));
     let record: serde_json::Value = json(&out_dir.join("damaged.failed.json"));
     assert_eq!(record["failure"], "bad-input");
-    assert!(record["error"].as_str().unwrap().contains("damaged.mcap"), "{record}");
+    assert!(
+        record["error"].as_str().unwrap().contains("damaged.mcap"),
+        "{record}"
+    );
     let o = run_omniloc(["report", s(&out_dir)]);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success() && err.contains("failed:") && err.contains("damaged.mcap"), "{err}");
+    assert!(
+        o.status.success() && err.contains("failed:") && err.contains("damaged.mcap"),
+        "{err}"
+    );
     assert!(String::from_utf8_lossy(&o.stdout).contains("test-sunny"));
     // Refused shapes: a shard out of range, two inputs of one name.
-    refused(&run_omniloc(["localize", s(&m), s(&tests[0]), "--shard", "2/2", "--out-dir", s(&out_dir)]), &["shard \"2/2\""]);
+    refused(
+        &run_omniloc([
+            "localize",
+            s(&m),
+            s(&tests[0]),
+            "--shard",
+            "2/2",
+            "--out-dir",
+            s(&out_dir),
+        ]),
+        &["shard \"2/2\""],
+    );
     let copy = d.join("again");
     fs::create_dir_all(&copy).unwrap();
     fs::copy(&tests[0], copy.join("test-cloudy.mcap")).unwrap();
     refused(
-        &run_omniloc(["localize", s(&m), s(&tests[0]), s(&copy.join("test-cloudy.mcap")), "--out-dir", s(&out_dir)]),
+        &run_omniloc([
+            "localize",
+            s(&m),
+            s(&tests[0]),
+            s(&copy.join("test-cloudy.mcap")),
+            "--out-dir",
+            s(&out_dir),
+        ]),
         &["would both write", "test-cloudy.estimates.mcap"],
     );
 }
@@ -449,14 +520,26 @@ fn the_kubernetes_recipe_runs_as_written_and_describe_shards_alike() {
     }
     fs::write(data.join("week-48.txt"), list).unwrap();
     // The manifest in docs/, its command run for every index as the pods would, /data here.
-    let yaml = fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/k8s-indexed-job.yaml")).unwrap();
+    let yaml =
+        fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/k8s-indexed-job.yaml"))
+            .unwrap();
     let job: serde_yaml_ng::Value = serde_yaml_ng::from_str(&yaml).unwrap();
     assert_eq!(job["spec"]["completionMode"], "Indexed");
     let completions = job["spec"]["completions"].as_u64().unwrap();
     let container = &job["spec"]["template"]["spec"]["containers"][0];
-    let command = container["args"][0].as_str().unwrap().replace("/data", s(&data));
-    let bin_dir = Path::new(env!("CARGO_BIN_EXE_omniloc")).parent().unwrap().to_path_buf();
-    let path = format!("{}:{}", bin_dir.display(), std::env::var("PATH").unwrap_or_default());
+    let command = container["args"][0]
+        .as_str()
+        .unwrap()
+        .replace("/data", s(&data));
+    let bin_dir = Path::new(env!("CARGO_BIN_EXE_omniloc"))
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    let path = format!(
+        "{}:{}",
+        bin_dir.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
     for i in 0..completions {
         let o = Command::new("sh")
             .args(["-c", &command])
@@ -471,22 +554,64 @@ fn the_kubernetes_recipe_runs_as_written_and_describe_shards_alike() {
         assert!(merged.contains(t), "{merged}");
     }
     // The failure policy: 65 fails the index, 75 is retried.
-    let rules = job["spec"]["podFailurePolicy"]["rules"].as_sequence().unwrap();
+    let rules = job["spec"]["podFailurePolicy"]["rules"]
+        .as_sequence()
+        .unwrap();
     assert_eq!(rules[0]["onExitCodes"]["values"][0], 65);
     assert_eq!(rules[1]["onExitCodes"]["values"][0], 75);
 
     // describe in shards: the same descriptor logs as one describe per log.
     let out = dir.path().join("descriptors");
     for i in 0..2 {
-        ok(&run_omniloc(["describe", "--manifest", s(&data.join("week-48.txt")), "--shard", &format!("{i}/2"), "--out-dir", s(&out)]));
+        ok(&run_omniloc([
+            "describe",
+            "--manifest",
+            s(&data.join("week-48.txt")),
+            "--shard",
+            &format!("{i}/2"),
+            "--out-dir",
+            s(&out),
+        ]));
     }
     let single = dir.path().join("night.mcap");
-    ok(&run_omniloc(["describe", s(&data.join("test-night.mcap")), "-o", s(&single)]));
+    ok(&run_omniloc([
+        "describe",
+        s(&data.join("test-night.mcap")),
+        "-o",
+        s(&single),
+    ]));
     let read = |p: &Path| -> Vec<Vec<f32>> {
-        Log::open(p).unwrap().descriptors().unwrap().map(|r| r.unwrap().values).collect()
+        Log::open(p)
+            .unwrap()
+            .descriptors()
+            .unwrap()
+            .map(|r| r.unwrap().values)
+            .collect()
     };
-    assert_eq!(read(&out.join("test-night.descriptors.mcap")), read(&single));
-    let again = ok(&run_omniloc(["describe", "--manifest", s(&data.join("week-48.txt")), "--out-dir", s(&out), "--skip-existing"]));
-    assert!(again.contains("3 inputs: 0 done now, 3 done already"), "{again}");
-    refused(&run_omniloc(["describe", s(&sample("test-night.mcap")), s(&sample("test-sunny.mcap")), "-o", s(&single)]), &["--out-dir"]);
+    assert_eq!(
+        read(&out.join("test-night.descriptors.mcap")),
+        read(&single)
+    );
+    let again = ok(&run_omniloc([
+        "describe",
+        "--manifest",
+        s(&data.join("week-48.txt")),
+        "--out-dir",
+        s(&out),
+        "--skip-existing",
+    ]));
+    assert!(
+        again.contains("3 inputs: 0 done now, 3 done already"),
+        "{again}"
+    );
+    refused(
+        &run_omniloc([
+            "describe",
+            s(&sample("test-night.mcap")),
+            s(&sample("test-sunny.mcap")),
+            "-o",
+            s(&single),
+        ]),
+        &["--out-dir"],
+    );
 }
