@@ -357,11 +357,29 @@ def write_foxglove_json(path: Path, frames, odom):
         w.start(profile="", library="twin_to_bags.py")
         image_schema = w.register_schema("foxglove.CompressedImage", "jsonschema", json.dumps({"type": "object"}).encode())
         pose_schema = w.register_schema("foxglove.PoseInFrame", "jsonschema", json.dumps({"type": "object"}).encode())
+        tf_schema = w.register_schema("foxglove.FrameTransforms", "jsonschema", json.dumps({"type": "object"}).encode())
         cam = w.register_channel("/camera", "json", image_schema)
         gt = w.register_channel("/ground_truth", "json", pose_schema)
         od = w.register_channel("/odom", "json", pose_schema)
+        tf = w.register_channel("/tf", "json", tf_schema)
+
+        def transform(s):
+            p = pose(s)
+            return {
+                "transforms": [
+                    {
+                        "timestamp": ts(s["ns"]),
+                        "parent_frame_id": "map",
+                        "child_frame_id": "base_link",
+                        "translation": p["position"],
+                        "rotation": p["orientation"],
+                    }
+                ]
+            }
+
         rows = [(fr["ns"], cam, {"timestamp": ts(fr["ns"]), "frame_id": "omni_cam", "format": "jpeg", "data": base64.b64encode(fr["jpeg"]).decode()}) for fr in frames]
         rows += [(s["ns"], gt, {"timestamp": ts(s["ns"]), "frame_id": "map", "pose": pose(s)}) for s in truth_samples(frames)]
+        rows += [(s["ns"], tf, transform(s)) for s in truth_samples(frames)]
         rows += [(o["ns"], od, {"timestamp": ts(o["ns"]), "frame_id": "odom", "pose": pose(o)}) for o in odom]
         rows.sort(key=lambda r: r[0])
         for seq, (ns, ch, msg) in enumerate(rows):

@@ -131,6 +131,11 @@ fn every_recorder_gives_the_cold_folders_frames_poses_and_rooms() {
             t.bags.join("foxglove-protobuf.mcap"),
             vec!["--pose-tf", "map:base_link"],
         ),
+        (
+            "Foxglove JSON, truth from FrameTransforms",
+            t.bags.join("foxglove-json.mcap"),
+            vec!["--pose-tf", "map:base_link"],
+        ),
     ];
     for (i, (what, rec, extra)) in cases.iter().enumerate() {
         let (log, o) = ingest(&t, rec, &format!("rec{i}.mcap"), extra);
