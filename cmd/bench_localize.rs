@@ -233,7 +233,7 @@ pub fn run(
         }
         let small_map_path = dir.join("small.omap");
         let small = build_map(
-            &[log.clone()],
+            std::slice::from_ref(&log),
             &MapParams {
                 thin_metres: 1.0,
                 ..map.document.config.clone()

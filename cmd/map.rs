@@ -18,7 +18,7 @@ pub struct Args {
 #[derive(clap::Subcommand)]
 enum MapCommand {
     /// Build a two-layer map (zones, classifier, per-zone fine step) from training logs.
-    Build(BuildArgs),
+    Build(Box<BuildArgs>),
     /// Print what a map holds: configuration, sources, zones, chosen hyperparameters.
     Info(InfoArgs),
 }
@@ -88,7 +88,7 @@ pub struct InfoArgs {
 
 pub fn run(a: Args) -> Result<()> {
     match a.command {
-        MapCommand::Build(b) => build(b),
+        MapCommand::Build(b) => build(*b),
         MapCommand::Info(i) => info(i),
     }
 }

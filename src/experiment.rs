@@ -175,15 +175,19 @@ fn read_json<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Option<T>, Exp
 }
 
 /// Runs (or resumes) the grid into `out`; returns the results and any warnings.
+/// What [`run_grid`] gives: the configurations' results, the visual compass's, warnings.
+pub type GridOutcome = (Vec<RunResult>, Option<Vec<CompassResult>>, Vec<String>);
+
 /// Runs the grid's configurations (those of `shard`: every N-th from the I-th, in the grid's
 /// order; [`Shard::WHOLE`] for all) that have no result yet, and returns the results there are.
 /// Shards may run at once on one results folder: every file is written atomically.
+/// Returns the results, the visual compass's (when run) and warnings.
 pub fn run_grid(
     grid: &Grid,
     out: &Path,
     shard: Shard,
     progress: &ProgressBar,
-) -> Result<(Vec<RunResult>, Option<Vec<CompassResult>>, Vec<String>), ExperimentError> {
+) -> Result<GridOutcome, ExperimentError> {
     if grid.descriptors.is_empty()
         || grid.zones.is_empty()
         || grid.rough.is_empty()

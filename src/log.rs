@@ -771,10 +771,10 @@ impl Log {
         Ok(RecordReader {
             path: self.path.clone(),
             source: Source::Stream(
-                mcap::io::MessageReader::new_with_options(
+                Box::new(mcap::io::MessageReader::new_with_options(
                     BufReader::with_capacity(1 << 20, file),
                     options,
-                ),
+                )),
                 self.indexed.clone(),
             ),
             record: 0,
@@ -1038,7 +1038,7 @@ impl Indexed {
 }
 
 enum Source {
-    Stream(mcap::io::MessageReader<BufReader<File>>, Indexed),
+    Stream(Box<mcap::io::MessageReader<BufReader<File>>>, Indexed),
     Chunks(ChunkSource),
 }
 

@@ -871,6 +871,10 @@ struct Pass {
     micros: Vec<f64>,
 }
 
+#[allow(
+    clippy::too_many_arguments,
+    reason = "one filter pass's inputs; issue 22 gathers them"
+)]
 fn run_pass<'a>(
     map: &'a Map,
     grid: &'a PlaceGrid,

@@ -133,7 +133,9 @@ fn real_cold_names_parse() {
 fn bad_inputs_are_named_and_leave_nothing() {
     let dir = tempfile::tempdir().unwrap();
     let good = render(dir.path(), "good", &small_sim(6, Condition::Cloudy, 1, 0));
-    let cases: Vec<(&str, Box<dyn Fn(&Path)>, &str)> = vec![
+    // (what, how the folder is damaged, what the error names)
+    type Case<'a> = (&'a str, Box<dyn Fn(&Path)>, &'a str);
+    let cases: Vec<Case> = vec![
         (
             "missing places.lst",
             Box::new(|f: &Path| fs::remove_file(f.join("localization/places.lst")).unwrap()),

@@ -319,7 +319,7 @@ fn estimates_go_back_to_ros_and_rosbags_reads_them() {
         let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
         let want: Vec<(f64, f64)> = lines
             .map(|l| l.split(',').collect::<Vec<_>>())
-            .filter(|r| !r[col("track")].is_empty() == tracked)
+            .filter(|r| r[col("track")].is_empty() != tracked)
             .map(|r| (r[col("x")].parse().unwrap(), r[col("y")].parse().unwrap()))
             .collect();
         assert_eq!(want.len(), 40);

@@ -22,7 +22,7 @@ fn a_python_without_the_module_is_absent() {
         return;
     }
     let bare = dir.path().join("bare/bin/python");
-    match probe_python(&[bare.clone()], &["numpy"]) {
+    match probe_python(std::slice::from_ref(&bare), &["numpy"]) {
         Probe::Absent(why) => assert!(
             why.contains("numpy") && why.contains("pip install"),
             "{why}"
@@ -30,7 +30,10 @@ fn a_python_without_the_module_is_absent() {
         Probe::Ready(p) => panic!("{} has no numpy but was taken as ready", p.display()),
     }
     // The same interpreter is ready for what it has.
-    assert_eq!(probe_python(&[bare.clone()], &["json"]), Probe::Ready(bare));
+    assert_eq!(
+        probe_python(std::slice::from_ref(&bare), &["json"]),
+        Probe::Ready(bare)
+    );
 }
 
 #[test]
@@ -49,7 +52,7 @@ fn a_rerun_of_another_version_is_absent() {
     let fake = dir.path().join("rerun");
     std::fs::write(&fake, "#!/bin/sh\necho 'rerun-cli 0.1.0'\n").unwrap();
     Command::new("chmod").arg("+x").arg(&fake).status().unwrap();
-    match probe_rerun(&[fake.clone()], RERUN_VERSION) {
+    match probe_rerun(std::slice::from_ref(&fake), RERUN_VERSION) {
         Probe::Absent(why) => assert!(
             why.contains("0.1.0") && why.contains(RERUN_VERSION),
             "{why}"
@@ -62,7 +65,7 @@ fn a_rerun_of_another_version_is_absent() {
     )
     .unwrap();
     assert_eq!(
-        probe_rerun(&[fake.clone()], RERUN_VERSION),
+        probe_rerun(std::slice::from_ref(&fake), RERUN_VERSION),
         Probe::Ready(fake)
     );
 }

@@ -128,13 +128,18 @@ impl CnnParams {
                 self.std.len()
             )));
         }
-        if !(1..=16).contains(&self.tiles) || panorama.columns % self.tiles != 0 {
+        if !(1..=16).contains(&self.tiles) || !panorama.columns.is_multiple_of(self.tiles) {
             return Err(DescriptorError::Params(format!(
                 "CNN tiles {} must be 1..16 and divide the panorama's {} columns",
                 self.tiles, panorama.columns
             )));
         }
-        if self.std.iter().any(|s| !(*s > 0.0)) {
+        // Not positive, or NaN.
+        if self
+            .std
+            .iter()
+            .any(|s| s.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater))
+        {
             return Err(DescriptorError::Params(
                 "CNN std values must be positive".into(),
             ));

@@ -40,6 +40,9 @@ pub enum DescriptorError {
 pub trait Descriptor: Send + Sync {
     /// Length of the vectors `describe` returns.
     fn len(&self) -> usize;
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
     fn describe(&self, panorama: &Panorama) -> Result<Vec<f32>, DescriptorError>;
 }
 

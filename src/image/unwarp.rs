@@ -318,7 +318,7 @@ mod tests {
             let expect = 2.0 * std::f64::consts::PI * c / 256.0;
             let diff = (az - expect).rem_euclid(2.0 * std::f64::consts::PI);
             assert!(
-                diff < 1e-9 || diff > 2.0 * std::f64::consts::PI - 1e-9,
+                !(1e-9..=2.0 * std::f64::consts::PI - 1e-9).contains(&diff),
                 "{az} vs {expect}"
             );
         }

@@ -42,9 +42,9 @@ impl Lda {
             means.row_mut(z).zip_mut_with(&row, |m, v| *m += v);
             counts[z] += 1;
         }
-        for z in 0..k {
-            if counts[z] > 0 {
-                means.row_mut(z).mapv_inplace(|m| m / counts[z] as f64);
+        for (z, &count) in counts.iter().enumerate() {
+            if count > 0 {
+                means.row_mut(z).mapv_inplace(|m| m / count as f64);
             }
         }
         let mut xc = d.x.clone();

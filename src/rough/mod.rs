@@ -304,7 +304,9 @@ pub fn fit_rough(
     let jobs: Vec<(usize, usize)> = (0..cands.len())
         .flat_map(|c| used_folds.iter().map(move |f| (c, *f)))
         .collect();
-    let results: Vec<Result<(usize, Vec<(usize, Vec<f64>)>), RoughError>> = jobs
+    // Per job: the candidate, and each validated row's class probabilities.
+    type FoldScores = (usize, Vec<(usize, Vec<f64>)>);
+    let results: Vec<Result<FoldScores, RoughError>> = jobs
         .par_iter()
         .map(|&(c, f)| {
             let train_rows: Vec<usize> = (0..n).filter(|&i| folds[i] != f).collect();

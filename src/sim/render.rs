@@ -593,6 +593,10 @@ fn dynamic_albedo(d: &Dynamic, z: f32, top: bool) -> [f32; 3] {
 }
 
 /// Illumination at a point of room `room`, before albedo.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the renderer's inner loop; a struct per call costs"
+)]
 fn illumination(
     world: &World,
     light: &Light,
@@ -653,6 +657,7 @@ fn illumination(
 }
 
 /// Renders the panorama seen from `pose` (rows span the calibration's elevation range).
+#[allow(clippy::too_many_arguments, reason = "issue 22 breaks it into steps")]
 pub fn render_panorama(
     world: &World,
     calib: &Calibration,

@@ -844,11 +844,11 @@ pub fn grown_world(
             }
         }
     }
-    for i in 0..n {
-        if owner[i] != u32::MAX {
-            w.cells[i] = Cell {
+    for (cell, &room) in w.cells.iter_mut().zip(&owner).take(n) {
+        if room != u32::MAX {
+            *cell = Cell {
                 kind: Kind::Free,
-                room: owner[i] as u8,
+                room: room as u8,
                 ..Cell::OUTSIDE
             };
         }

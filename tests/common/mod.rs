@@ -63,9 +63,9 @@ pub fn shared_cold() -> Option<PathBuf> {
 fn candidates(name: &str) -> Vec<PathBuf> {
     let venv =
         std::env::var_os("OMNILOC_TOOLS_VENV").map(|v| PathBuf::from(v).join("bin").join(name));
-    let path = std::env::var_os("PATH")
+    let path: Vec<PathBuf> = std::env::var_os("PATH")
         .map(|p| std::env::split_paths(&p).map(|d| d.join(name)).collect())
-        .unwrap_or_else(Vec::new);
+        .unwrap_or_default();
     venv.into_iter()
         .chain(path)
         .filter(|c| c.is_file())
