@@ -2,7 +2,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use indicatif::ProgressBar;
 use omniloc::descriptor::{
     cnn::tiny_network, describe_records, CnnParams, DescriptorConfig, DescriptorKind, GistParams,
     HogParams,
@@ -170,7 +169,7 @@ fn track_sets(dir: &Path, n: usize, a: &mut Args) -> Result<crate::bench_track::
             &[folder],
             &log,
             &IngestParams::default(),
-            &ProgressBar::hidden(),
+            &omniloc::progress::Silent,
         )?;
         out.drift_doubled.push(log);
     }
@@ -223,7 +222,7 @@ pub fn render_and_ingest(dir: &Path, name: &str, params: SimParams) -> Result<Pa
         &[folder],
         &log,
         &IngestParams::default(),
-        &ProgressBar::hidden(),
+        &omniloc::progress::Silent,
     )?;
     Ok(log)
 }
@@ -667,7 +666,7 @@ fn maps(
             ..Default::default()
         },
         Default::default(),
-        &ProgressBar::hidden(),
+        &omniloc::progress::Silent,
     )?;
     let test_records: Vec<Vec<DescriptorRecord>> = tests
         .iter()
@@ -721,7 +720,7 @@ fn maps(
     let mut first_map = None;
     for (name, log, p) in runs {
         let start = Instant::now();
-        let map = build_map(&[log], &p, &|_: &str| ProgressBar::hidden())?;
+        let map = build_map(&[log], &p, &omniloc::progress::silent)?;
         let seconds = start.elapsed().as_secs_f64();
         if p.rough == RoughKind::Nearest {
             nearest_seconds = seconds;

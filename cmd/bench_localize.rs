@@ -5,7 +5,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Result;
-use indicatif::ProgressBar;
 use omniloc::descriptor::{DescriptorConfig, DescriptorKind, HogParams};
 use omniloc::image::{decode_rgb, PanoramaSize};
 use omniloc::localize::{localize_log, locate, Estimate, LocalizeParams, Method, Query};
@@ -30,9 +29,7 @@ pub fn default_map(train: &Path, thin: f64, dir: &Path) -> Result<(Map, PathBuf)
         seed: 1,
         keep_panoramas: true,
     };
-    let map = build_map(&[train.to_path_buf()], &params, &|_: &str| {
-        ProgressBar::hidden()
-    })?;
+    let map = build_map(&[train.to_path_buf()], &params, &omniloc::progress::silent)?;
     map.save(&map_path)?;
     Ok((map, map_path))
 }
@@ -67,7 +64,7 @@ fn localize_all(
             map_path,
             t,
             &params,
-            &ProgressBar::hidden(),
+            &omniloc::progress::Silent,
             &mut |s| {
                 all.push(s.estimate);
                 Ok(())
@@ -211,7 +208,7 @@ pub fn run(
                 ..omniloc::sim::SimParams::default()
             }
             .check()?;
-            omniloc::sim::simulate(&sim, &folder, &ProgressBar::hidden())?;
+            omniloc::sim::simulate(&sim, &folder, &omniloc::progress::Silent)?;
             let got = std::fs::read_dir(folder.join("omni_cam"))
                 .map(|d| d.count())
                 .unwrap_or(0)
@@ -226,7 +223,7 @@ pub fn run(
             &folders,
             &log,
             &omniloc::ingest::IngestParams::default(),
-            &ProgressBar::hidden(),
+            &omniloc::progress::Silent,
         )?;
         for f in &folders {
             std::fs::remove_dir_all(f)?;
@@ -238,7 +235,7 @@ pub fn run(
                 thin_metres: 1.0,
                 ..map.document.config.clone()
             },
-            &|_: &str| ProgressBar::hidden(),
+            &omniloc::progress::silent,
         )?;
         small.save(&small_map_path)?;
         let before = crate::bench::peak_rss_mb();
@@ -256,7 +253,7 @@ pub fn run(
                 track: None,
                 read: Default::default(),
             },
-            &ProgressBar::hidden(),
+            &omniloc::progress::Silent,
             &mut |_| {
                 count += 1;
                 Ok(())

@@ -6,7 +6,6 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use indicatif::ProgressBar;
 use omniloc::recording::ingest::{ingest_recording, RecordingParams};
 use omniloc::recording::messages::{decode, Kind};
 use omniloc::recording::Recording;
@@ -47,7 +46,7 @@ pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<
         "rendering {frames} frames of {}x{}",
         params.width, params.height
     );
-    simulate(&params, &folder, &ProgressBar::hidden())?;
+    simulate(&params, &folder, &omniloc::progress::Silent)?;
     let bags = sets.join("recording-bags");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/twin_to_bags.py");
     let out = Command::new(python)
@@ -102,7 +101,7 @@ pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<
     for k in 0..repeats {
         let log = sets.join(format!("recording-{k}.mcap"));
         let t = Instant::now();
-        let report = ingest_recording(&bag, &log, &ingest_params, &ProgressBar::hidden())?;
+        let report = ingest_recording(&bag, &log, &ingest_params, &omniloc::progress::Silent)?;
         omniloc_best = omniloc_best.min(t.elapsed().as_secs_f64());
         images = report.source.images;
     }

@@ -5,7 +5,6 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use indicatif::ProgressBar;
 use omniloc::localize::{localize_log, Estimate, LocalizeParams, Method};
 use omniloc::report::{reports, Report};
 use omniloc::track::{TrackMode, TrackParams};
@@ -43,7 +42,7 @@ fn run_log(
         map_path,
         log,
         &params,
-        &ProgressBar::hidden(),
+        &omniloc::progress::Silent,
         &mut |s| {
             if s.estimate.track.is_some() {
                 tracked.push(s.estimate);

@@ -6,7 +6,6 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use indicatif::ProgressBar;
 use omniloc::descriptor::{describe_records, DescriptorConfig, DescriptorKind, GistParams};
 use omniloc::eval::map_quality;
 use omniloc::fine::FineKind;
@@ -112,7 +111,7 @@ pub fn run(cold: &Path, sets: &Path, thin: f64, profile: ProfileName) -> Result<
         seed: 1,
         keep_panoramas: false,
     };
-    let map = build_map(&[train_log], &params, &|_: &str| ProgressBar::hidden())
+    let map = build_map(&[train_log], &params, &omniloc::progress::silent)
         .context("building the map of the training tour")?;
     let mut representative = Vec::new();
     let mut global = Vec::new();

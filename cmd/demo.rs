@@ -2,7 +2,6 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use indicatif::ProgressBar;
 use omniloc::cold::Pose2;
 use omniloc::descriptor::{DescriptorConfig, DescriptorKind, HogParams};
 use omniloc::fine::FineKind;
@@ -84,7 +83,7 @@ pub fn run(a: Args) -> Result<()> {
         seed: 1,
         keep_panoramas: true,
     };
-    let map = build_map(&train[..1], &params, &|w: &str| crate::progress::bar(w))?;
+    let map = build_map(&train[..1], &params, &crate::progress::boxed)?;
     let temp = tempfile::tempdir()?;
     let map_path = temp.path().join("demo.omap");
     map.save(&map_path)?;
@@ -148,7 +147,7 @@ pub fn run(a: Args) -> Result<()> {
             &map_path,
             t,
             &compass,
-            &ProgressBar::hidden(),
+            &omniloc::progress::Silent,
             &mut |s| {
                 total.push(s.estimate.micros.total / 1000.0);
                 Ok(())

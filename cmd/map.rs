@@ -109,7 +109,7 @@ fn build(a: BuildArgs) -> Result<()> {
         keep_panoramas: !a.no_panoramas,
     };
     let start = std::time::Instant::now();
-    let map = build_map(&a.logs, &params, &|what: &str| crate::progress::bar(what))?;
+    let map = build_map(&a.logs, &params, &crate::progress::boxed)?;
     map.save(&a.output)?;
     if let Some(rrd) = &a.rrd {
         map.record(rrd)?;

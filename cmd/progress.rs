@@ -2,7 +2,32 @@
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-pub fn bar(what: &str) -> ProgressBar {
+/// A terminal progress bar, as the library's [`omniloc::progress::Progress`].
+pub struct Bar(pub ProgressBar);
+
+impl std::ops::Deref for Bar {
+    type Target = ProgressBar;
+    fn deref(&self) -> &ProgressBar {
+        &self.0
+    }
+}
+
+impl omniloc::progress::Progress for Bar {
+    fn set_length(&self, steps: u64) {
+        self.0.set_length(steps);
+    }
+    fn inc(&self, steps: u64) {
+        self.0.inc(steps);
+    }
+    fn println(&self, line: &str) {
+        self.0.println(line);
+    }
+    fn finish(&self) {
+        self.0.finish_and_clear();
+    }
+}
+
+pub fn bar(what: &str) -> Bar {
     let bar = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::stderr());
     bar.set_style(
         ProgressStyle::with_template("{prefix:>10} [{bar:40}] {pos}/{len} {per_sec} eta {eta}")
@@ -10,5 +35,10 @@ pub fn bar(what: &str) -> ProgressBar {
             .progress_chars("=> "),
     );
     bar.set_prefix(what.to_string());
-    bar
+    Bar(bar)
+}
+
+/// A bar per named part of a longer job, for the library's progress factories.
+pub fn boxed(what: &str) -> Box<dyn omniloc::progress::Progress> {
+    Box::new(bar(what))
 }

@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use indicatif::ProgressBar;
+use crate::progress::Progress;
 use serde::{Deserialize, Serialize};
 
 use crate::batch::Shard;
@@ -186,7 +186,7 @@ pub fn run_grid(
     grid: &Grid,
     out: &Path,
     shard: Shard,
-    progress: &ProgressBar,
+    progress: &dyn Progress,
 ) -> Result<GridOutcome, ExperimentError> {
     if grid.descriptors.is_empty()
         || grid.zones.is_empty()
@@ -270,7 +270,7 @@ pub fn run_grid(
                         ..Default::default()
                     },
                     Default::default(),
-                    &ProgressBar::hidden(),
+                    &crate::progress::Silent,
                 )?;
                 cached.push(p);
             }
@@ -303,7 +303,7 @@ pub fn run_grid(
                 &cached
             };
             let start = Instant::now();
-            let map = build_map(inputs, &params, &|_: &str| ProgressBar::hidden())?;
+            let map = build_map(inputs, &params, &crate::progress::silent)?;
             let build_seconds = start.elapsed().as_secs_f64();
             let result = RunResult {
                 key: k.clone(),
@@ -349,7 +349,7 @@ pub fn run_grid(
                 seed: grid.seed,
                 keep_panoramas: true,
             };
-            let map = build_map(&train, &params, &|_: &str| ProgressBar::hidden())?;
+            let map = build_map(&train, &params, &crate::progress::silent)?;
             let map_path = cache.join("compass.omap");
             map.save(&map_path)?;
             let mut both = Vec::new();
@@ -370,7 +370,7 @@ pub fn run_grid(
                         &map_path,
                         Path::new(t),
                         &lp,
-                        &ProgressBar::hidden(),
+                        &crate::progress::Silent,
                         &mut |s| {
                             es.push(s.estimate);
                             Ok(())

@@ -4,7 +4,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use indicatif::ProgressBar;
+use crate::progress::Progress;
 
 use crate::cold::{
     self, Calibration, ColdError, ImageName, OdometrySample, SequenceFacts, SequenceFolder,
@@ -222,7 +222,7 @@ pub fn ingest(
     folders: &[PathBuf],
     output: &Path,
     params: &IngestParams,
-    progress: &ProgressBar,
+    progress: &dyn Progress,
 ) -> Result<IngestReport, IngestError> {
     let start = Instant::now();
     if folders.is_empty() {
@@ -327,7 +327,7 @@ pub fn ingest(
         let bytes = match checked {
             Ok(b) => b,
             Err(why) if params.skip_bad => {
-                progress.println(format!("warning: skipping {}: {why}", f.path.display()));
+                progress.println(&format!("warning: skipping {}: {why}", f.path.display()));
                 report.skipped.push((f.path.clone(), why));
                 continue;
             }

@@ -21,6 +21,7 @@ pub mod map;
 pub mod net;
 pub mod odometry;
 pub mod plot;
+pub mod progress;
 pub mod recording;
 pub mod report;
 pub mod rough;

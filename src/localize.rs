@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::time::Instant;
 
-use indicatif::ProgressBar;
+use crate::progress::Progress;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -373,7 +373,7 @@ pub fn localize_log(
     map_path: &Path,
     log_path: &Path,
     params: &LocalizeParams,
-    progress: &ProgressBar,
+    progress: &dyn Progress,
     sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
 ) -> Result<LocalizeSummary, LocalizeError> {
     let log = Log::open_with(log_path, params.read)?;

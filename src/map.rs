@@ -17,7 +17,6 @@
 
 use std::path::{Path, PathBuf};
 
-use indicatif::ProgressBar;
 use ndarray::{Array2, Axis};
 use serde::{Deserialize, Serialize};
 
@@ -165,7 +164,7 @@ fn majority_rooms(zones: &Zones, rooms: &[String]) -> Vec<(String, f64)> {
 pub fn build_map(
     logs: &[PathBuf],
     params: &MapParams,
-    bar: &dyn Fn(&str) -> ProgressBar,
+    bar: &crate::progress::ProgressFactory,
 ) -> Result<Map, MapError> {
     let params = params.clone().check()?;
     let training = load_training(
@@ -185,7 +184,7 @@ pub fn build_map(
 pub fn fit_map(
     ts: TrainingSet,
     mut params: MapParams,
-    bar: &dyn Fn(&str) -> ProgressBar,
+    bar: &crate::progress::ProgressFactory,
 ) -> Result<Map, MapError> {
     params.descriptor = ts.config.clone();
     let zones = fit_zones(params.zones, ts.descriptors.view(), &ts.rooms, params.seed)?;
@@ -220,7 +219,7 @@ pub fn fit_map(
     let progress = bar(&format!("fit {}", params.rough));
     progress.set_length(1);
     let mut rough = fit_rough(params.rough, &data, &validate)?;
-    progress.finish_and_clear();
+    progress.finish();
     drop(data);
     let members: Vec<Vec<usize>> = (0..zones.len())
         .map(|z| (0..n).filter(|&i| zones.assignment[i] == z).collect())
@@ -266,7 +265,7 @@ pub fn fit_map(
             regressors.push(ZoneRegressor::fit(&rows)?);
             progress.inc(1);
         }
-        progress.finish_and_clear();
+        progress.finish();
     }
     let mut store = Store::new();
     rough.report.model = rough.model.save(&mut store, "rough");

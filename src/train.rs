@@ -8,7 +8,6 @@
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use indicatif::ProgressBar;
 use ndarray::Array2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -151,7 +150,7 @@ pub fn load_training(
     logs: &[PathBuf],
     flags_config: &DescriptorConfig,
     params: &TrainingParams,
-    bar: &dyn Fn(&str) -> ProgressBar,
+    bar: &crate::progress::ProgressFactory,
 ) -> Result<TrainingSet, TrainError> {
     if logs.is_empty() {
         return Err(TrainError::Params("no training logs given".into()));
@@ -275,7 +274,7 @@ pub fn load_training(
             let progress = bar(&format!("describe {}", si + 1));
             progress.set_length(info.frames as u64);
             let mut err = None;
-            describer.for_each(log, &progress, |frame, pano, values| {
+            describer.for_each(log, progress.as_ref(), |frame, pano, values| {
                 if err.is_none() && frame.truth {
                     if let Err(e) = keep(
                         frame.time.nanos(),
@@ -291,7 +290,7 @@ pub fn load_training(
                 }
                 Ok(())
             })?;
-            progress.finish_and_clear();
+            progress.finish();
             if let Some(e) = err {
                 return Err(e);
             }
@@ -374,7 +373,7 @@ pub fn load_training(
                 v
             })
             .collect::<Result<_, _>>()?;
-        progress.finish_and_clear();
+        progress.finish();
         augmented = Array2::from_shape_vec((rows.len(), length), rows.concat())
             .map_err(|e| TrainError::Params(e.to_string()))?;
         augmented_of = jobs.iter().map(|j| j.0).collect();

@@ -7,7 +7,6 @@ use std::path::Path;
 use std::process::Command;
 
 use common::*;
-use indicatif::ProgressBar;
 use omniloc::cold::{read_places, ImageName};
 use omniloc::ingest::{ingest, IngestError, IngestParams};
 use omniloc::sim::Condition;
@@ -48,7 +47,7 @@ fn try_ingest(
             skip_bad,
             ..Default::default()
         },
-        &ProgressBar::hidden(),
+        &omniloc::progress::Silent,
     )
 }
 
@@ -478,7 +477,7 @@ fn labels_match_by_nearest_time_when_names_differ() {
             match_tolerance_s: 0.005,
             ..Default::default()
         },
-        &ProgressBar::hidden(),
+        &omniloc::progress::Silent,
     )
     .unwrap_err()
     .to_string();

@@ -219,7 +219,7 @@ fn a_world_grown_around_real_seq2_keeps_every_pose_and_label() {
         &[out],
         &log,
         &Default::default(),
-        &indicatif::ProgressBar::hidden(),
+        &omniloc::progress::Silent,
     )
     .unwrap();
     let frames: Vec<_> = omniloc::Log::open(&log)

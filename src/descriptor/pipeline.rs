@@ -5,7 +5,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use indicatif::ProgressBar;
+use crate::progress::Progress;
 use rayon::prelude::*;
 
 use super::{Descriptor, DescriptorConfig, DescriptorError};
@@ -87,7 +87,7 @@ impl Describer {
     pub fn for_each(
         &self,
         log: &Log,
-        progress: &ProgressBar,
+        progress: &dyn Progress,
         mut sink: impl FnMut(Frame, Panorama, Vec<f32>) -> Result<(), DescribeError>,
     ) -> Result<(), DescribeError> {
         let mut frames = log.frames()?;
@@ -123,7 +123,7 @@ pub fn describe_records(
     let info = log.info()?.clone();
     let describer = Describer::new(config, &info, log_path)?;
     let mut out = Vec::new();
-    describer.for_each(&log, &ProgressBar::hidden(), |f, _, values| {
+    describer.for_each(&log, &crate::progress::Silent, |f, _, values| {
         out.push(DescriptorRecord {
             timestamp: f.time.into(),
             image_name: f.image_name,
@@ -165,7 +165,7 @@ pub fn describe_log(
     config: &DescriptorConfig,
     outputs: &DescribeOutputs,
     read: ReadOptions,
-    progress: &ProgressBar,
+    progress: &dyn Progress,
 ) -> Result<DescribeReport, DescribeError> {
     let start = Instant::now();
     let log = Log::open_with(log_path, read)?;

@@ -5,7 +5,7 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use indicatif::ProgressBar;
+use crate::progress::Progress;
 
 use super::messages::{decode, to_jpeg, Decoded, Kind, Role};
 use super::plan::{FloorPlan, NEAR_ROOM_M};
@@ -444,7 +444,7 @@ pub fn ingest_recording(
     path: &Path,
     output: &Path,
     params: &RecordingParams,
-    progress: &ProgressBar,
+    progress: &dyn Progress,
 ) -> Result<RecordingReport, RecordingError> {
     let start = Instant::now();
     let rec = Recording::open(path)?;
@@ -531,7 +531,7 @@ pub fn ingest_recording(
         let (t, jpeg, reencoded, info) = match converted {
             Ok(v) => v,
             Err(why) if params.skip_bad => {
-                progress.println(format!(
+                progress.println(&format!(
                     "warning: skipping {}: topic {}, message {index}: {why}",
                     rec.path.display(),
                     msg.topic.name

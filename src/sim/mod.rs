@@ -9,7 +9,7 @@ pub mod world;
 
 use std::path::{Path, PathBuf};
 
-use indicatif::ProgressBar;
+use crate::progress::Progress;
 use rayon::prelude::*;
 
 pub use profile::{Profile, ProfileName};
@@ -560,7 +560,7 @@ pub struct SimReport {
 pub fn simulate(
     params: &SimParams,
     output: &Path,
-    progress: &ProgressBar,
+    progress: &dyn Progress,
 ) -> Result<SimReport, SimError> {
     let start = std::time::Instant::now();
     let io = |path: &Path| {

@@ -5,7 +5,6 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use indicatif::ProgressBar;
 use omniloc::ingest::{ingest, IngestParams};
 use omniloc::sim::{simulate, Condition, Lab, ProfileName, SimParams};
 
@@ -30,7 +29,7 @@ pub fn small_sim(frames: usize, condition: Condition, seed: u64, path_seed: u64)
 /// Renders a small COLD folder into `dir/name`.
 pub fn render(dir: &Path, name: &str, params: &SimParams) -> PathBuf {
     let out = dir.join(name);
-    simulate(params, &out, &ProgressBar::hidden()).expect("simulate");
+    simulate(params, &out, &omniloc::progress::Silent).expect("simulate");
     out
 }
 
@@ -42,7 +41,7 @@ pub fn rendered_log(dir: &Path, name: &str, params: &SimParams) -> PathBuf {
         &[folder],
         &log,
         &IngestParams::default(),
-        &ProgressBar::hidden(),
+        &omniloc::progress::Silent,
     )
     .expect("ingest");
     log
