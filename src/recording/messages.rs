@@ -564,42 +564,69 @@ fn decode_foxglove_protobuf(kind: Kind, data: &[u8]) -> Result<Decoded, String> 
     use foxglove::messages as fx;
     let bad = |e: prost::DecodeError| format!("does not decode as protobuf {kind:?}: {e}");
     Ok(match kind {
-        Kind::FoxgloveCompressedImage => {
-            let m = fx::CompressedImage::decode(data).map_err(bad)?;
-            Decoded::Image {
-                stamp_ns: fox_time(m.timestamp.as_ref()),
-                frame_id: m.frame_id,
-                image: ImageData::Compressed {
-                    format: m.format,
-                    data: m.data.to_vec(),
-                },
-            }
-        }
+        Kind::FoxgloveCompressedImage => from_foxglove(Foxglove::CompressedImage(
+            fx::CompressedImage::decode(data).map_err(bad)?,
+        ))?,
         Kind::FoxgloveRawImage => {
-            let m = fx::RawImage::decode(data).map_err(bad)?;
-            Decoded::Image {
-                stamp_ns: fox_time(m.timestamp.as_ref()),
-                frame_id: m.frame_id,
-                image: ImageData::Raw {
-                    width: m.width,
-                    height: m.height,
-                    encoding: m.encoding,
-                    step: m.step,
-                    big_endian: false,
-                    data: m.data.to_vec(),
-                },
-            }
+            from_foxglove(Foxglove::RawImage(fx::RawImage::decode(data).map_err(bad)?))?
         }
-        Kind::FoxglovePoseInFrame => {
-            let m = fx::PoseInFrame::decode(data).map_err(bad)?;
-            Decoded::Pose {
-                stamp_ns: fox_time(m.timestamp.as_ref()),
-                frame_id: m.frame_id,
-                pose: fox_pose(m.pose.as_ref()),
-            }
-        }
-        Kind::FoxglovePosesInFrame => {
-            let m = fx::PosesInFrame::decode(data).map_err(bad)?;
+        Kind::FoxglovePoseInFrame => from_foxglove(Foxglove::PoseInFrame(
+            fx::PoseInFrame::decode(data).map_err(bad)?,
+        ))?,
+        Kind::FoxglovePosesInFrame => from_foxglove(Foxglove::PosesInFrame(
+            fx::PosesInFrame::decode(data).map_err(bad)?,
+        ))?,
+        Kind::FoxgloveFrameTransforms => from_foxglove(Foxglove::FrameTransforms(
+            fx::FrameTransforms::decode(data).map_err(bad)?,
+        ))?,
+        _ => return Err(format!("{kind:?} is not a Foxglove schema")),
+    })
+}
+
+/// A Foxglove message, from protobuf or from JSON.
+enum Foxglove {
+    CompressedImage(foxglove::messages::CompressedImage),
+    RawImage(foxglove::messages::RawImage),
+    PoseInFrame(foxglove::messages::PoseInFrame),
+    PosesInFrame(foxglove::messages::PosesInFrame),
+    FrameTransforms(foxglove::messages::FrameTransforms),
+}
+
+fn from_foxglove(m: Foxglove) -> Result<Decoded, String> {
+    use foxglove::messages as fx;
+    let unit = fx::Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        w: 1.0,
+    };
+    Ok(match m {
+        Foxglove::CompressedImage(m) => Decoded::Image {
+            stamp_ns: fox_time(m.timestamp.as_ref()),
+            frame_id: m.frame_id,
+            image: ImageData::Compressed {
+                format: m.format,
+                data: m.data.to_vec(),
+            },
+        },
+        Foxglove::RawImage(m) => Decoded::Image {
+            stamp_ns: fox_time(m.timestamp.as_ref()),
+            frame_id: m.frame_id,
+            image: ImageData::Raw {
+                width: m.width,
+                height: m.height,
+                encoding: m.encoding,
+                step: m.step,
+                big_endian: false,
+                data: m.data.to_vec(),
+            },
+        },
+        Foxglove::PoseInFrame(m) => Decoded::Pose {
+            stamp_ns: fox_time(m.timestamp.as_ref()),
+            frame_id: m.frame_id,
+            pose: fox_pose(m.pose.as_ref()),
+        },
+        Foxglove::PosesInFrame(m) => {
             let first = m.poses.first().ok_or("PosesInFrame with no pose")?;
             Decoded::Pose {
                 stamp_ns: fox_time(m.timestamp.as_ref()),
@@ -607,33 +634,24 @@ fn decode_foxglove_protobuf(kind: Kind, data: &[u8]) -> Result<Decoded, String> 
                 pose: fox_pose(Some(first)),
             }
         }
-        Kind::FoxgloveFrameTransforms => {
-            let m = fx::FrameTransforms::decode(data).map_err(bad)?;
-            Decoded::Transforms(
-                m.transforms
-                    .into_iter()
-                    .map(|t| {
-                        let v = t.translation.unwrap_or_default();
-                        let q = t.rotation.unwrap_or(fx::Quaternion {
-                            x: 0.0,
-                            y: 0.0,
-                            z: 0.0,
-                            w: 1.0,
-                        });
-                        Transform {
-                            stamp_ns: fox_time(t.timestamp.as_ref()),
-                            parent: t.parent_frame_id,
-                            child: t.child_frame_id,
-                            pose: Pose3 {
-                                translation: [v.x, v.y, v.z],
-                                rotation: [q.x, q.y, q.z, q.w],
-                            },
-                        }
-                    })
-                    .collect(),
-            )
-        }
-        _ => return Err(format!("{kind:?} is not a Foxglove schema")),
+        Foxglove::FrameTransforms(m) => Decoded::Transforms(
+            m.transforms
+                .into_iter()
+                .map(|t| {
+                    let v = t.translation.unwrap_or_default();
+                    let q = t.rotation.unwrap_or(unit);
+                    Transform {
+                        stamp_ns: fox_time(t.timestamp.as_ref()),
+                        parent: t.parent_frame_id,
+                        child: t.child_frame_id,
+                        pose: Pose3 {
+                            translation: [v.x, v.y, v.z],
+                            rotation: [q.x, q.y, q.z, q.w],
+                        },
+                    }
+                })
+                .collect(),
+        ),
     })
 }
 
@@ -646,8 +664,33 @@ struct JsonTimestamp {
 }
 
 impl JsonTimestamp {
-    fn nanos(&self) -> u64 {
-        self.sec * 1_000_000_000 + self.nsec
+    fn foxglove(&self) -> foxglove::messages::Timestamp {
+        let ns = self.sec * 1_000_000_000 + self.nsec;
+        foxglove::messages::Timestamp::new(
+            (ns / 1_000_000_000).min(u64::from(u32::MAX)) as u32,
+            (ns % 1_000_000_000) as u32,
+        )
+    }
+}
+
+impl JsonVector {
+    fn foxglove(&self) -> foxglove::messages::Vector3 {
+        foxglove::messages::Vector3 {
+            x: self.x,
+            y: self.y,
+            z: self.z,
+        }
+    }
+}
+
+impl JsonQuaternion {
+    fn foxglove(&self) -> foxglove::messages::Quaternion {
+        foxglove::messages::Quaternion {
+            x: self.x,
+            y: self.y,
+            z: self.z,
+            w: self.w,
+        }
     }
 }
 
@@ -697,15 +740,10 @@ struct JsonPose {
 }
 
 impl JsonPose {
-    fn pose3(&self) -> Pose3 {
-        Pose3 {
-            translation: [self.position.x, self.position.y, self.position.z],
-            rotation: [
-                self.orientation.x,
-                self.orientation.y,
-                self.orientation.z,
-                self.orientation.w,
-            ],
+    fn foxglove(&self) -> foxglove::messages::Pose {
+        foxglove::messages::Pose {
+            position: Some(self.position.foxglove()),
+            orientation: Some(self.orientation.foxglove()),
         }
     }
 }
@@ -780,69 +818,64 @@ fn base64_bytes(s: &str) -> Result<Vec<u8>, String> {
 }
 
 fn decode_foxglove_json(kind: Kind, data: &[u8]) -> Result<Decoded, String> {
-    Ok(match kind {
+    use foxglove::messages as fx;
+    let message = match kind {
         Kind::FoxgloveCompressedImage => {
             let m: JsonCompressedImage = json(kind, data)?;
-            Decoded::Image {
-                stamp_ns: m.timestamp.nanos(),
+            Foxglove::CompressedImage(fx::CompressedImage {
+                timestamp: Some(m.timestamp.foxglove()),
                 frame_id: m.frame_id,
-                image: ImageData::Compressed {
-                    format: m.format,
-                    data: base64_bytes(&m.data)?,
-                },
-            }
+                data: base64_bytes(&m.data)?.into(),
+                format: m.format,
+            })
         }
         Kind::FoxgloveRawImage => {
             let m: JsonRawImage = json(kind, data)?;
-            Decoded::Image {
-                stamp_ns: m.timestamp.nanos(),
+            Foxglove::RawImage(fx::RawImage {
+                timestamp: Some(m.timestamp.foxglove()),
                 frame_id: m.frame_id,
-                image: ImageData::Raw {
-                    width: m.width,
-                    height: m.height,
-                    encoding: m.encoding,
-                    step: m.step,
-                    big_endian: false,
-                    data: base64_bytes(&m.data)?,
-                },
-            }
+                width: m.width,
+                height: m.height,
+                encoding: m.encoding,
+                step: m.step,
+                data: base64_bytes(&m.data)?.into(),
+            })
         }
         Kind::FoxglovePoseInFrame => {
             let m: JsonPoseInFrame = json(kind, data)?;
-            Decoded::Pose {
-                stamp_ns: m.timestamp.nanos(),
+            Foxglove::PoseInFrame(fx::PoseInFrame {
+                timestamp: Some(m.timestamp.foxglove()),
                 frame_id: m.frame_id,
-                pose: m.pose.pose3(),
-            }
+                pose: Some(m.pose.foxglove()),
+            })
         }
         Kind::FoxglovePosesInFrame => {
             let m: JsonPosesInFrame = json(kind, data)?;
-            let first = m.poses.first().ok_or("PosesInFrame with no pose")?;
-            Decoded::Pose {
-                stamp_ns: m.timestamp.nanos(),
-                frame_id: m.frame_id.clone(),
-                pose: first.pose3(),
-            }
+            Foxglove::PosesInFrame(fx::PosesInFrame {
+                timestamp: Some(m.timestamp.foxglove()),
+                frame_id: m.frame_id,
+                poses: m.poses.iter().map(JsonPose::foxglove).collect(),
+            })
         }
         Kind::FoxgloveFrameTransforms => {
             let m: JsonFrameTransforms = json(kind, data)?;
-            Decoded::Transforms(
-                m.transforms
+            Foxglove::FrameTransforms(fx::FrameTransforms {
+                transforms: m
+                    .transforms
                     .into_iter()
-                    .map(|t| Transform {
-                        stamp_ns: t.timestamp.nanos(),
-                        parent: t.parent_frame_id,
-                        child: t.child_frame_id,
-                        pose: Pose3 {
-                            translation: [t.translation.x, t.translation.y, t.translation.z],
-                            rotation: [t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w],
-                        },
+                    .map(|t| fx::FrameTransform {
+                        timestamp: Some(t.timestamp.foxglove()),
+                        parent_frame_id: t.parent_frame_id,
+                        child_frame_id: t.child_frame_id,
+                        translation: Some(t.translation.foxglove()),
+                        rotation: Some(t.rotation.foxglove()),
                     })
                     .collect(),
-            )
+            })
         }
         _ => return Err(format!("{kind:?} is not a Foxglove schema")),
-    })
+    };
+    from_foxglove(message)
 }
 
 /// Turns an image message into the JPEG omniloc's logs hold: JPEG passes through untouched, PNG and
