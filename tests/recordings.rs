@@ -844,3 +844,58 @@ fn png_and_raw_images_come_in_as_the_same_pictures() {
         }
     }
 }
+
+#[test]
+fn damaged_bags_are_refused_or_read_but_never_crash() {
+    let Some(python) = python_with(WRITERS) else {
+        return;
+    };
+    let t = twin(&python, 10, "none");
+    let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = move || {
+        // xorshift: a fixed sequence of damage, so a failure reproduces.
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        seed
+    };
+    for rec in [
+        t.bags.join("ros1.bag"),
+        t.bags.join("ros2-mcap").join("ros2-mcap.mcap"),
+    ] {
+        let clean = std::fs::read(&rec).unwrap();
+        for k in 0..16 {
+            let mut d = clean.clone();
+            if k % 2 == 0 {
+                d.truncate(20 + (next() as usize) % (clean.len() - 20));
+            } else {
+                for _ in 0..k {
+                    let i = (next() as usize) % d.len();
+                    d[i] = next() as u8;
+                }
+            }
+            let damaged = t.dir.join(format!(
+                "damaged-{k}.{}",
+                rec.extension().unwrap().to_string_lossy()
+            ));
+            std::fs::write(&damaged, &d).unwrap();
+            let out = t.dir.join("damaged-out.mcap");
+            let o = run_omniloc([
+                "ingest",
+                s(&damaged),
+                "-o",
+                s(&out),
+                "--calibration",
+                s(&t.calibration),
+            ]);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(!err.contains("panicked"), "{}: {err}", damaged.display());
+            match o.status.code() {
+                Some(0) => assert!(out.exists()),
+                Some(65) => assert!(!out.exists() && err.contains(s(&damaged)), "{err}"),
+                other => panic!("{}: exit {other:?}: {err}", damaged.display()),
+            }
+            let _ = std::fs::remove_file(&out);
+        }
+    }
+}
