@@ -899,3 +899,56 @@ fn damaged_bags_are_refused_or_read_but_never_crash() {
         }
     }
 }
+
+#[test]
+fn a_recording_without_a_floor_plan_maps_by_spectral_zones_and_localizes_without_room_hits() {
+    let Some(python) = python_with(WRITERS) else {
+        return;
+    };
+    let t = twin(&python, 40, "none");
+    let log = t.dir.join("no-rooms.mcap");
+    let out = ok(&run_omniloc([
+        "ingest",
+        s(&t.bags.join("ros2-mcap")),
+        "-o",
+        s(&log),
+        "--calibration",
+        s(&t.calibration),
+    ]));
+    assert!(out.contains("no rooms (no --rooms plan)"), "{out}");
+    assert!(frames(&log).iter().all(|f| f.room.is_empty()));
+    let map = t.dir.join("spectral.omap");
+    // Room zones need rooms: refused, saying what to do instead.
+    refused(
+        &run_omniloc(["map", "build", s(&log), "-o", s(&map)]),
+        &["have no room", "spectral"],
+    );
+    assert!(!map.exists());
+    ok(&run_omniloc([
+        "map",
+        "build",
+        s(&log),
+        "-o",
+        s(&map),
+        "--zones",
+        "spectral:3",
+    ]));
+    let json = t.dir.join("r.json");
+    ok(&run_omniloc([
+        "localize",
+        s(&map),
+        s(&log),
+        "-o",
+        s(&t.dir.join("e.mcap")),
+        "--json",
+        s(&json),
+    ]));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert!(
+        v["hit_ratio"].is_null(),
+        "no rooms, no room hit: {}",
+        v["hit_ratio"]
+    );
+    assert!(v["median_error_cm"].as_f64().unwrap() >= 0.0);
+    assert_eq!(v["images"].as_u64(), Some(40));
+}
