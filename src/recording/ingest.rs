@@ -269,10 +269,9 @@ pub fn choose_topics(
         "odometry",
         &[Role::Odometry, Role::Pose],
     )? {
-        Some((t, _, why)) if pose.as_ref().is_some_and(|(p, _)| p.name == t.name) => {
+        Some((t, _, _)) if pose.as_ref().is_some_and(|(p, _)| p.name == t.name) => {
             // The only odometry topic is the ground truth itself (simulators publish truth as
             // Odometry): it is not wheel odometry.
-            let _ = why;
             reasons.push(format!("odometry: none ({} is the ground truth)", t.name));
             None
         }
@@ -353,11 +352,7 @@ fn read_motion(rec: &Recording, sel: &Selection) -> Result<Motion, RecordingErro
                 frame_id,
                 pose,
             } => {
-                let stamp = if stamp_ns == 0 {
-                    msg.log_time
-                } else {
-                    stamp_ns
-                };
+                let stamp = message_time(stamp_ns, msg.log_time);
                 if is_truth {
                     frames.insert(frame_id);
                     m.truth.push(stamp, pose);
@@ -403,8 +398,8 @@ fn read_motion(rec: &Recording, sel: &Selection) -> Result<Motion, RecordingErro
     Ok(m)
 }
 
-/// The image's time: its header stamp, or the log time where the stamp is zero (some drivers).
-fn image_time(stamp_ns: u64, log_time: u64) -> u64 {
+/// A message's time: its header stamp, or the log time where the stamp is zero (some drivers).
+fn message_time(stamp_ns: u64, log_time: u64) -> u64 {
     if stamp_ns == 0 {
         log_time
     } else {
@@ -519,7 +514,7 @@ pub fn ingest_recording(
         let image = match decoded {
             Ok(Decoded::Image {
                 stamp_ns, image, ..
-            }) => Ok((image_time(stamp_ns, msg.log_time), image)),
+            }) => Ok((message_time(stamp_ns, msg.log_time), image)),
             Ok(_) => Err("not an image".to_string()),
             Err(why) => Err(why),
         };
