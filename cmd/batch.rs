@@ -43,6 +43,27 @@ impl BatchArgs {
     }
 }
 
+/// Whether a batch output is complete: it opens, its metadata record `name` holds every
+/// `(field, value)` of `expected` (this input, this map or configuration), and `reads_whole` (each
+/// record read, chunk CRCs checked) holds.
+pub fn output_verifies(
+    out: &Path,
+    name: &str,
+    expected: &[(&str, &str)],
+    reads_whole: impl FnOnce(&omniloc::Log) -> bool,
+) -> bool {
+    let Ok(log) = omniloc::Log::open(out) else {
+        return false;
+    };
+    let Ok(Some(meta)) = log.metadata(name) else {
+        return false;
+    };
+    expected
+        .iter()
+        .all(|(field, value)| meta.get(*field).map(String::as_str) == Some(*value))
+        && reads_whole(&log)
+}
+
 /// The run failed for some inputs; the exit status tells a scheduler whether to retry.
 #[derive(Debug, thiserror::Error)]
 #[error("{failed} of {total} inputs failed ({}); see the {FAILED_SUFFIX} files", names.join(", "))]

@@ -263,15 +263,15 @@ pub fn run(a: Args) -> Result<()> {
 
 /// A descriptor log that opens, reads whole, and was made from this input with this configuration.
 fn already_described(out: &std::path::Path, config_json: &str, input: &std::path::Path) -> bool {
-    let Ok(log) = omniloc::Log::open(out) else {
-        return false;
-    };
-    let Ok(Some(meta)) = log.metadata(omniloc::log::DESCRIPTOR_METADATA) else {
-        return false;
-    };
-    meta.get("config").map(String::as_str) == Some(config_json)
-        && meta.get("source_log") == Some(&input.display().to_string())
-        && log.descriptors().is_ok_and(|mut d| d.all(|r| r.is_ok()))
+    crate::batch::output_verifies(
+        out,
+        omniloc::log::DESCRIPTOR_METADATA,
+        &[
+            ("config", config_json),
+            ("source_log", &input.display().to_string()),
+        ],
+        |log| log.descriptors().is_ok_and(|mut d| d.all(|r| r.is_ok())),
+    )
 }
 
 fn describe_one(

@@ -229,18 +229,16 @@ pub const ESTIMATES_SUFFIX: &str = ".estimates.mcap";
 /// An estimates log that opens, whose every estimate reads (chunk CRCs checked), made with this
 /// map from this input alone: a shard run again passes over it.
 fn already_done(out: &Path, map_sha: &str, input: &Path) -> bool {
-    let Ok(log) = omniloc::Log::open(out) else {
-        return false;
-    };
-    let Ok(Some(meta)) = log.metadata(ESTIMATES_METADATA) else {
-        return false;
-    };
     let logs = serde_json::to_string(&[input.display().to_string()]).unwrap_or_default();
-    meta.get("map_sha256").map(String::as_str) == Some(map_sha)
-        && meta.get("logs") == Some(&logs)
-        && log
-            .estimates::<Estimate>()
-            .is_ok_and(|mut es| es.all(|e| e.is_ok()))
+    crate::batch::output_verifies(
+        out,
+        ESTIMATES_METADATA,
+        &[("map_sha256", map_sha), ("logs", &logs)],
+        |log| {
+            log.estimates::<Estimate>()
+                .is_ok_and(|mut es| es.all(|e| e.is_ok()))
+        },
+    )
 }
 
 fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {

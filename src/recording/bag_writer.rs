@@ -146,15 +146,6 @@ impl BagMessage<'_> {
     }
 }
 
-fn quaternion(heading: f64) -> Quaternion {
-    Quaternion {
-        x: 0.0,
-        y: 0.0,
-        z: (heading / 2.0).sin(),
-        w: (heading / 2.0).cos(),
-    }
-}
-
 fn pose_msg(p: &Pose2) -> PoseMsg {
     PoseMsg {
         position: Vector3 {
@@ -162,7 +153,7 @@ fn pose_msg(p: &Pose2) -> PoseMsg {
             y: p.y,
             z: 0.0,
         },
-        orientation: quaternion(p.heading),
+        orientation: Quaternion::of_heading(p.heading),
     }
 }
 
@@ -262,7 +253,7 @@ fn ros2_bytes(m: &BagMessage, stamp_ns: u64) -> Vec<u8> {
                         y: pose.y,
                         z: 0.0,
                     },
-                    quaternion(pose.heading),
+                    Quaternion::of_heading(pose.heading),
                 ),
             }],
         }),
@@ -288,7 +279,7 @@ fn ros1_bytes(m: &BagMessage, stamp_ns: u64, seq: u32) -> Vec<u8> {
         }
     };
     let pose = |o: &mut Vec<u8>, p: &Pose2| {
-        let q = quaternion(p.heading);
+        let q = Quaternion::of_heading(p.heading);
         f64s(o, &[p.x, p.y, 0.0, q.x, q.y, q.z, q.w]);
     };
     match m {

@@ -199,6 +199,19 @@ pub struct Quaternion {
     pub w: f64,
 }
 
+impl Quaternion {
+    /// The rotation by `heading` radians about z (a planar robot's yaw).
+    pub fn of_heading(heading: f64) -> Self {
+        let half = heading / 2.0;
+        Self {
+            x: 0.0,
+            y: 0.0,
+            z: half.sin(),
+            w: half.cos(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 pub struct PoseMsg {
     pub position: Vector3,
@@ -1016,14 +1029,13 @@ pub fn pose_with_covariance_cdr(
     cov_xy: [[f64; 2]; 2],
     var_heading: f64,
 ) -> Vec<u8> {
-    let half = heading / 2.0;
     let mut covariance: Covariance = [[0.0; 6]; 6];
     covariance[0][0] = cov_xy[0][0];
     covariance[0][1] = cov_xy[0][1];
     covariance[1][0] = cov_xy[1][0];
     covariance[1][1] = cov_xy[1][1];
-    // z, roll and pitch are not estimated: a planar robot's are fixed, so their variance is 0
-    // by REP 145's planar convention would mislead; a large value says "unknown".
+    // z, roll and pitch are not estimated: a large variance says "unknown" (a variance of 0
+    // would claim they are known exactly).
     covariance[2][2] = 1e6;
     covariance[3][3] = 1e6;
     covariance[4][4] = 1e6;
@@ -1036,12 +1048,7 @@ pub fn pose_with_covariance_cdr(
         pose: PoseWithCovariance {
             pose: PoseMsg {
                 position: Vector3 { x, y, z: 0.0 },
-                orientation: Quaternion {
-                    x: 0.0,
-                    y: 0.0,
-                    z: half.sin(),
-                    w: half.cos(),
-                },
+                orientation: Quaternion::of_heading(heading),
             },
             covariance,
         },

@@ -319,11 +319,12 @@ impl Recording {
                     for (topic, ty) in connections.values() {
                         note(&mut topics, topic, ty, Encoding::Ros1, None);
                     }
+                    let types: BTreeMap<&str, &str> = connections
+                        .values()
+                        .map(|(n, ty)| (n.as_str(), ty.as_str()))
+                        .collect();
                     read_ros1(file, &mut |topic, t, _| {
-                        let ty = connections
-                            .values()
-                            .find(|(n, _)| n == topic)
-                            .map_or("", |(_, ty)| ty.as_str());
+                        let ty = types.get(topic).copied().unwrap_or("");
                         note(&mut topics, topic, ty, Encoding::Ros1, Some(t));
                         Ok(())
                     })?
