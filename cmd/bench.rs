@@ -54,7 +54,7 @@ pub struct Args {
     #[arg(long)]
     maps: bool,
     /// --maps: training images kept one every METRES along the path.
-    #[arg(long, default_value_t = 0.3, value_name = "METRES")]
+    #[arg(long, default_value_t = omniloc::MapParams::default().thin_metres, value_name = "METRES")]
     thin: f64,
     /// --maps: augmentation for the regression map (EFFECTS[:COPIES]).
     #[arg(long, default_value = "rotation,occlusion,blur,noise,bright,dark:8")]

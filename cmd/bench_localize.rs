@@ -5,29 +5,17 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Result;
-use omniloc::descriptor::{DescriptorConfig, DescriptorKind, HogParams};
-use omniloc::image::{decode_rgb, PanoramaSize};
+use omniloc::image::decode_rgb;
 use omniloc::localize::{localize_log, locate, Estimate, LocalizeParams, Method, Query};
 use omniloc::report::reports;
-use omniloc::zones::ZoneMethod;
 use omniloc::{build_map, Log, Map, MapParams};
 
 /// The default map (room zones, LDA, retrieval, HOG) of `train`, saved as `dir/bench.omap`.
 pub fn default_map(train: &Path, thin: f64, dir: &Path) -> Result<(Map, PathBuf)> {
     let map_path = dir.join("bench.omap");
     let params = MapParams {
-        descriptor: DescriptorConfig::new(
-            PanoramaSize::default(),
-            DescriptorKind::Hog(HogParams::default()),
-        ),
-        zones: ZoneMethod::Rooms,
-        rough: omniloc::rough::RoughKind::Lda,
-        fine: omniloc::fine::FineKind::Retrieval,
-        augment: None,
-        augment_classifier: false,
         thin_metres: thin,
-        seed: 1,
-        keep_panoramas: true,
+        ..MapParams::default()
     };
     let map = build_map(&[train.to_path_buf()], &params, &omniloc::progress::silent)?;
     map.save(&map_path)?;

@@ -3,18 +3,13 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use omniloc::cold::Pose2;
-use omniloc::descriptor::{DescriptorConfig, DescriptorKind, HogParams};
-use omniloc::fine::FineKind;
 use omniloc::fsio::write_atomic;
-use omniloc::image::PanoramaSize;
 use omniloc::localize::{
     localize_log, record_estimate, record_map, record_tracked, Estimate, LocalizeParams, Method,
 };
 use omniloc::report::reports;
-use omniloc::rough::RoughKind;
 use omniloc::track::TrackParams;
 use omniloc::viz::Recorder;
-use omniloc::zones::ZoneMethod;
 use omniloc::{build_map, Log, MapParams};
 
 #[derive(clap::Args)]
@@ -69,20 +64,7 @@ pub fn run(a: Args) -> Result<()> {
             a.logs.display()
         );
     }
-    let params = MapParams {
-        descriptor: DescriptorConfig::new(
-            PanoramaSize::default(),
-            DescriptorKind::Hog(HogParams::default()),
-        ),
-        zones: ZoneMethod::Rooms,
-        rough: RoughKind::Lda,
-        fine: FineKind::Retrieval,
-        augment: None,
-        augment_classifier: false,
-        thin_metres: 0.3,
-        seed: 1,
-        keep_panoramas: true,
-    };
+    let params = MapParams::default();
     let map = build_map(&train[..1], &params, &crate::progress::boxed)?;
     let temp = tempfile::tempdir()?;
     let map_path = temp.path().join("demo.omap");

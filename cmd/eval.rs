@@ -39,7 +39,7 @@ pub struct Args {
     #[arg(long)]
     augment: Option<AugmentParams>,
     /// One training image every METRES along the path.
-    #[arg(long, default_value_t = 0.3, value_name = "METRES")]
+    #[arg(long, default_value_t = omniloc::MapParams::default().thin_metres, value_name = "METRES")]
     thin: f64,
     #[arg(long, default_value_t = 1)]
     seed: u64,

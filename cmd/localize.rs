@@ -12,7 +12,7 @@ use omniloc::log::{LogInfo, LogWriter, ESTIMATES_METADATA};
 use omniloc::recording::ros_out::{
     covariance_from_confidence, covariance_of_points, Ros2PoseWriter, RosPose,
 };
-use omniloc::report::{render, reports, Report};
+use omniloc::report::{pooled_json, render, reports, ESTIMATES_SUFFIX};
 use omniloc::track::{TrackParams, TrackSpec};
 use omniloc::train::sha256_file;
 use omniloc::viz::Recorder;
@@ -105,63 +105,6 @@ enum Output {
     Ros2(Ros2PoseWriter),
 }
 
-/// The report of all estimates pooled (its keys at the top) with one per input log; with
-/// tracking, the tracked estimates at the top and the single-image ones under `single_image`.
-#[derive(serde::Serialize)]
-struct JsonReport<'a> {
-    #[serde(flatten)]
-    all: &'a Report,
-    logs: &'a [Report],
-    #[serde(skip_serializing_if = "Option::is_none")]
-    single_image: Option<JsonReportPart<'a>>,
-}
-
-#[derive(serde::Serialize)]
-struct JsonReportPart<'a> {
-    #[serde(flatten)]
-    all: &'a Report,
-    logs: &'a [Report],
-}
-
-pub fn pooled_json(all: &[Estimate]) -> Result<String> {
-    let methods: std::collections::BTreeSet<_> = all.iter().map(|e| e.method).collect();
-    if methods.len() > 1 {
-        bail!("estimates of several methods: give them to `omniloc report` one method at a time for --json");
-    }
-    let tracks: std::collections::BTreeSet<_> = all.iter().filter_map(|e| e.track).collect();
-    if tracks.len() > 1 {
-        bail!("estimates of several tracking modes: one mode at a time for --json");
-    }
-    let part = |tracked: bool| -> Option<(Report, Vec<Report>)> {
-        let es: Vec<Estimate> = all
-            .iter()
-            .filter(|e| e.track.is_some() == tracked)
-            .cloned()
-            .collect();
-        let groups = reports(&es);
-        let mut pooled = es;
-        pooled.iter_mut().for_each(|e| e.source_log = "all".into());
-        let overall = reports(&pooled).into_iter().next()?;
-        Some((overall, groups))
-    };
-    let single = part(false);
-    let Some((top, top_logs)) = (if tracks.is_empty() {
-        single.clone()
-    } else {
-        part(true)
-    }) else {
-        bail!("no estimates");
-    };
-    Ok(serde_json::to_string_pretty(&JsonReport {
-        all: &top,
-        logs: &top_logs,
-        single_image: single
-            .as_ref()
-            .filter(|_| !tracks.is_empty())
-            .map(|(all, logs)| JsonReportPart { all, logs }),
-    })?)
-}
-
 fn csv_row(e: &Estimate) -> String {
     let o = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
     let t = e.truth.unwrap_or(Pose2 {
@@ -222,9 +165,6 @@ pub fn run(a: Args) -> Result<()> {
         (None, None) => bail!("give -o FILE or --out-dir DIR"),
     }
 }
-
-/// What `--out-dir` names each input's estimates log: `tour.mcap` -> `DIR/tour.estimates.mcap`.
-pub const ESTIMATES_SUFFIX: &str = ".estimates.mcap";
 
 /// An estimates log that opens, whose every estimate reads (chunk CRCs checked), made with this
 /// map from this input alone: a shard run again passes over it.

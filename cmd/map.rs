@@ -61,7 +61,7 @@ pub struct BuildArgs {
     #[arg(long)]
     augment_classifier: bool,
     /// Keep one training image every METRES along each log's path (the method: 0.3; 0 keeps all).
-    #[arg(long, default_value_t = 0.3, value_name = "METRES")]
+    #[arg(long, default_value_t = omniloc::MapParams::default().thin_metres, value_name = "METRES")]
     thin: f64,
     /// Seed for everything random (clustering restarts, forests, networks, augmentation).
     #[arg(long, default_value_t = 1)]

@@ -1,10 +1,7 @@
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
-use omniloc::batch::{FailedInput, FAILED_SUFFIX};
-use omniloc::localize::Estimate;
-use omniloc::report::{render, reports};
-use omniloc::Log;
+use anyhow::Result;
+use omniloc::report::{gather, pooled_json, render, reports};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -18,49 +15,14 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let mut all: Vec<Estimate> = Vec::new();
-    let mut failed: Vec<FailedInput> = Vec::new();
-    let mut logs: Vec<PathBuf> = Vec::new();
-    for p in &a.estimates {
-        if p.is_dir() {
-            let mut names: Vec<PathBuf> = std::fs::read_dir(p)
-                .with_context(|| format!("{}: cannot list the folder", p.display()))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .collect();
-            names.sort();
-            for n in names {
-                let name = n
-                    .file_name()
-                    .map(|f| f.to_string_lossy().to_string())
-                    .unwrap_or_default();
-                if name.ends_with(crate::localize::ESTIMATES_SUFFIX) {
-                    logs.push(n);
-                } else if name.ends_with(FAILED_SUFFIX) {
-                    let text = std::fs::read_to_string(&n)?;
-                    failed.push(
-                        serde_json::from_str(&text).with_context(|| {
-                            format!("{}: not a failed-input record", n.display())
-                        })?,
-                    );
-                }
-            }
-        } else {
-            logs.push(p.clone());
-        }
-    }
-    // The estimates in the order one run over the same inputs writes them: by input, as logged.
-    for p in &logs {
-        for e in Log::open(p)?.estimates::<Estimate>()? {
-            all.push(e?);
-        }
-    }
-    for f in &failed {
+    let gathered = gather(&a.estimates)?;
+    for f in &gathered.failed {
         eprintln!("failed: {} ({:?}): {}", f.input, f.failure, f.error);
     }
     if a.json {
-        println!("{}", crate::localize::pooled_json(&all)?);
+        println!("{}", pooled_json(&gathered.estimates)?);
     } else {
-        print!("{}", render(&reports(&all)));
+        print!("{}", render(&reports(&gathered.estimates)));
     }
     Ok(())
 }

@@ -65,6 +65,8 @@ pub enum Error {
     Recording(#[from] recording::RecordingError),
     #[error(transparent)]
     Batch(#[from] batch::BatchError),
+    #[error(transparent)]
+    Report(#[from] report::ReportError),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

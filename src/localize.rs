@@ -366,6 +366,143 @@ struct Prepared {
     micros: StepTimes,
 }
 
+/// The estimate of one prepared query (with the query kept when the log is tracked afterwards).
+fn estimate_of(
+    map: &Map,
+    params: &LocalizeParams,
+    log_path: &Path,
+    p: Prepared,
+) -> Result<WithQuery, LocalizeError> {
+    let located = locate(map, params.method, &p.query).map_err(|why| LocalizeError::Frame {
+        log: log_path.into(),
+        index: p.index,
+        image: p.image_name.clone(),
+        why,
+    })?;
+    let zone_name = map.zones.names[located.zone].clone();
+    let true_zone = p
+        .truth
+        .as_ref()
+        .and_then(|t| map.zones.true_zone(&p.room, t, &map.poses));
+    let error_cm = p
+        .truth
+        .map(|t| (located.x - t.x).hypot(located.y - t.y) * 100.0);
+    let heading_error_deg = p.truth.and_then(|t| {
+        located
+            .heading
+            .map(|h| wrap_angle(h - t.heading).abs().to_degrees())
+    });
+    let mut micros = p.micros;
+    micros.rough = located.rough_us;
+    micros.fine = located.fine_us;
+    micros.total = micros.decode + micros.unwarp + micros.descriptor + micros.rough + micros.fine;
+    let e = Estimate {
+        timestamp: p.time,
+        image_name: p.image_name,
+        source_log: log_path.display().to_string(),
+        method: params.method,
+        x: located.x,
+        y: located.y,
+        heading: located.heading,
+        zone: zone_name,
+        confidence: located.confidence,
+        margin: located.margin,
+        rejected: params
+            .min_confidence
+            .is_some_and(|m| located.confidence < m),
+        map_image: map.document.image_names[located.map_image].clone(),
+        landed_room: map.document.image_rooms[located.map_image].clone(),
+        truth: p.truth,
+        // An empty room is no room (a recording without a floor plan): no room hit to score.
+        room: p.truth.filter(|_| !p.room.is_empty()).map(|_| p.room),
+        true_zone: true_zone.map(|z| map.zones.names[z].clone()),
+        error_cm,
+        heading_error_deg,
+        micros,
+        track: None,
+    };
+    Ok((e, params.track.is_some().then_some(p.query)))
+}
+
+/// The query of one decoded image: unwarped, described, with its compass edge image and
+/// signature; and the time each step took.
+pub fn query_of_image(
+    describer: &Describer,
+    rgb: &image::RgbImage,
+) -> Result<(Query, Panorama, StepTimes), String> {
+    let t = Instant::now();
+    let pano = describer.unwarp(rgb)?;
+    let unwarp = t.elapsed().as_secs_f64() * 1e6;
+    let t = Instant::now();
+    let raw = describer
+        .descriptor
+        .describe(&pano)
+        .map_err(|e| e.to_string())?;
+    let edges = compass::edge_image(&pano);
+    let signature = compass::signature(&edges);
+    let descriptor = t.elapsed().as_secs_f64() * 1e6;
+    let query = Query {
+        raw,
+        edges: Some(edges),
+        signature: Some(signature),
+    };
+    let micros = StepTimes {
+        unwarp,
+        descriptor,
+        ..Default::default()
+    };
+    Ok((query, pano, micros))
+}
+
+/// Localizes queries that come without a log (a caller's arrays of images or descriptors), in
+/// order: no ground truth, each named `image_<i>` of source `source`.
+pub fn localize_queries(
+    map: &Map,
+    source: &Path,
+    params: &LocalizeParams,
+    queries: Vec<(Query, StepTimes)>,
+) -> Result<Vec<Estimate>, LocalizeError> {
+    if params.method == Method::VisualCompass
+        && (map.edges.is_none() || queries.iter().any(|(q, _)| q.edges.is_none()))
+    {
+        return Err(LocalizeError::Input {
+            log: source.into(),
+            why: "the visual compass needs images (and a map with panoramas), not descriptors"
+                .into(),
+        });
+    }
+    let expected = map.descriptors.ncols();
+    if let Some((i, (q, _))) = queries
+        .iter()
+        .enumerate()
+        .find(|(_, (q, _))| q.raw.len() != expected)
+    {
+        return Err(LocalizeError::Input {
+            log: source.into(),
+            why: format!(
+                "query {i} has {} descriptor values, the map's descriptor {expected}",
+                q.raw.len()
+            ),
+        });
+    }
+    queries
+        .into_par_iter()
+        .enumerate()
+        .map(|(index, (query, micros))| {
+            let p = Prepared {
+                index,
+                time: JsonTime { sec: 0, nsec: 0 },
+                image_name: format!("image_{index}"),
+                truth: None,
+                room: String::new(),
+                query,
+                micros,
+            };
+            estimate_of(map, params, source, p).map(|(e, _)| e)
+        })
+        .collect()
+}
+
 /// Localizes every frame of the log at `log_path` (an image log, or a descriptor log made with the
 /// map's descriptor) and hands each estimate, in log order, to `sink` with the query panorama.
 pub fn localize_log(
@@ -390,59 +527,7 @@ pub fn localize_log(
             why: "the visual compass needs the map's panoramas: build it without --no-panoramas, from image logs".into(),
         });
     }
-    let tracking = params.track.is_some();
-    let estimate = |p: Prepared| -> Result<WithQuery, LocalizeError> {
-        let located = locate(map, params.method, &p.query).map_err(|why| LocalizeError::Frame {
-            log: log_path.into(),
-            index: p.index,
-            image: p.image_name.clone(),
-            why,
-        })?;
-        let zone_name = map.zones.names[located.zone].clone();
-        let true_zone = p
-            .truth
-            .as_ref()
-            .and_then(|t| map.zones.true_zone(&p.room, t, &map.poses));
-        let error_cm = p
-            .truth
-            .map(|t| (located.x - t.x).hypot(located.y - t.y) * 100.0);
-        let heading_error_deg = p.truth.and_then(|t| {
-            located
-                .heading
-                .map(|h| wrap_angle(h - t.heading).abs().to_degrees())
-        });
-        let mut micros = p.micros;
-        micros.rough = located.rough_us;
-        micros.fine = located.fine_us;
-        micros.total =
-            micros.decode + micros.unwarp + micros.descriptor + micros.rough + micros.fine;
-        let e = Estimate {
-            timestamp: p.time,
-            image_name: p.image_name,
-            source_log: log_path.display().to_string(),
-            method: params.method,
-            x: located.x,
-            y: located.y,
-            heading: located.heading,
-            zone: zone_name,
-            confidence: located.confidence,
-            margin: located.margin,
-            rejected: params
-                .min_confidence
-                .is_some_and(|m| located.confidence < m),
-            map_image: map.document.image_names[located.map_image].clone(),
-            landed_room: map.document.image_rooms[located.map_image].clone(),
-            truth: p.truth,
-            // An empty room is no room (a recording without a floor plan): no room hit to score.
-            room: p.truth.filter(|_| !p.room.is_empty()).map(|_| p.room),
-            true_zone: true_zone.map(|z| map.zones.names[z].clone()),
-            error_cm,
-            heading_error_deg,
-            micros,
-            track: None,
-        };
-        Ok((e, tracking.then_some(p.query)))
-    };
+    let estimate = |p: Prepared| estimate_of(map, params, log_path, p);
     let mut kept: Vec<(Estimate, Query)> = Vec::new();
     let mut frames = 0usize;
     if log.has_topic(crate::log::DESCRIPTOR_TOPIC) {
@@ -541,34 +626,16 @@ pub fn localize_log(
                 let t = Instant::now();
                 let rgb = decode_rgb(&f.jpeg).map_err(bad)?;
                 let decode = t.elapsed().as_secs_f64() * 1e6;
-                let t = Instant::now();
-                let pano = describer.unwarp(&rgb).map_err(bad)?;
-                let unwarp = t.elapsed().as_secs_f64() * 1e6;
-                let t = Instant::now();
-                let raw = describer
-                    .descriptor
-                    .describe(&pano)
-                    .map_err(|e| bad(e.to_string()))?;
-                let edges = compass::edge_image(&pano);
-                let signature = compass::signature(&edges);
-                let descriptor = t.elapsed().as_secs_f64() * 1e6;
+                let (query, pano, mut micros) = query_of_image(&describer, &rgb).map_err(bad)?;
+                micros.decode = decode;
                 let p = Prepared {
                     index: f.index,
                     time: f.time.into(),
                     image_name: f.image_name,
                     truth: f.truth.then_some(f.pose),
                     room: f.room,
-                    query: Query {
-                        raw,
-                        edges: Some(edges),
-                        signature: Some(signature),
-                    },
-                    micros: StepTimes {
-                        decode,
-                        unwarp,
-                        descriptor,
-                        ..Default::default()
-                    },
+                    query,
+                    micros,
                 };
                 Ok((estimate(p)?, pano))
             })

@@ -77,6 +77,28 @@ fn keep_by_default() -> bool {
     true
 }
 
+/// The measured best configuration (README, `bench --maps`): HOG of the default panorama, one
+/// zone per room, shrinkage LDA, retrieval inside the zone, one training image per 0.3 m of path,
+/// seed 1, compass panoramas kept.
+impl Default for MapParams {
+    fn default() -> Self {
+        Self {
+            descriptor: DescriptorConfig::new(
+                crate::image::PanoramaSize::default(),
+                crate::descriptor::DescriptorKind::Hog(crate::descriptor::hog::HogParams::default()),
+            ),
+            zones: ZoneMethod::Rooms,
+            rough: RoughKind::Lda,
+            fine: FineKind::Retrieval,
+            augment: None,
+            augment_classifier: false,
+            thin_metres: 0.3,
+            seed: 1,
+            keep_panoramas: true,
+        }
+    }
+}
+
 impl MapParams {
     pub fn check(self) -> Result<Self, MapError> {
         TrainingParams {

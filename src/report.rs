@@ -286,3 +286,147 @@ pub fn render(reports: &[Report]) -> String {
     s += &render_side_by_side(reports);
     s
 }
+
+/// What `--out-dir` names each input's estimates log: `tour.mcap` -> `DIR/tour.estimates.mcap`.
+pub const ESTIMATES_SUFFIX: &str = ".estimates.mcap";
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error("estimates of several methods ({0}): report one method at a time")]
+    SeveralMethods(String),
+    #[error("estimates of several tracking modes ({0}): report one mode at a time")]
+    SeveralTrackModes(String),
+    #[error("no estimates to report")]
+    Empty,
+    #[error("{path}: {why}")]
+    Input {
+        path: std::path::PathBuf,
+        why: String,
+    },
+    #[error(transparent)]
+    Log(#[from] crate::log::LogError),
+}
+
+/// The report of all estimates pooled (its keys at the top) with one per input log; with
+/// tracking, the tracked estimates at the top and the single-image ones under `single_image`.
+#[derive(Debug, Clone, Serialize)]
+pub struct PooledReport {
+    #[serde(flatten)]
+    pub all: Report,
+    pub logs: Vec<Report>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub single_image: Option<PooledPart>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct PooledPart {
+    #[serde(flatten)]
+    pub all: Report,
+    pub logs: Vec<Report>,
+}
+
+/// Pools estimates of one method (and at most one tracking mode) into one report, with one
+/// report per source log beside it.
+pub fn pooled(all: &[Estimate]) -> Result<PooledReport, ReportError> {
+    let names = |v: Vec<String>| v.join(", ");
+    let methods: std::collections::BTreeSet<_> = all.iter().map(|e| e.method).collect();
+    if methods.len() > 1 {
+        return Err(ReportError::SeveralMethods(names(
+            methods.iter().map(|m| m.to_string()).collect(),
+        )));
+    }
+    let tracks: std::collections::BTreeSet<_> = all.iter().filter_map(|e| e.track).collect();
+    if tracks.len() > 1 {
+        return Err(ReportError::SeveralTrackModes(names(
+            tracks.iter().map(|m| m.to_string()).collect(),
+        )));
+    }
+    let part = |tracked: bool| -> Option<(Report, Vec<Report>)> {
+        let es: Vec<Estimate> = all
+            .iter()
+            .filter(|e| e.track.is_some() == tracked)
+            .cloned()
+            .collect();
+        let groups = reports(&es);
+        let mut pooled = es;
+        pooled.iter_mut().for_each(|e| e.source_log = "all".into());
+        let overall = reports(&pooled).into_iter().next()?;
+        Some((overall, groups))
+    };
+    let single = part(false);
+    let top = if tracks.is_empty() {
+        single.clone()
+    } else {
+        part(true)
+    };
+    let (all, logs) = top.ok_or(ReportError::Empty)?;
+    Ok(PooledReport {
+        all,
+        logs,
+        single_image: single
+            .filter(|_| !tracks.is_empty())
+            .map(|(all, logs)| PooledPart { all, logs }),
+    })
+}
+
+/// [`pooled`] as the pretty JSON that `localize --json` and `report --json` print.
+pub fn pooled_json(all: &[Estimate]) -> Result<String, ReportError> {
+    let report = pooled(all)?;
+    serde_json::to_string_pretty(&report).map_err(|e| ReportError::Input {
+        path: "report".into(),
+        why: e.to_string(),
+    })
+}
+
+/// What a set of estimates logs and `--out-dir` folders holds, in the order one run over the
+/// same inputs writes it: the estimates by input as logged, and the inputs that failed.
+#[derive(Debug, Default)]
+pub struct Gathered {
+    pub logs: Vec<std::path::PathBuf>,
+    pub estimates: Vec<Estimate>,
+    pub failed: Vec<crate::batch::FailedInput>,
+}
+
+/// Reads estimates logs and the folders of `localize --out-dir` (each `*.estimates.mcap` in
+/// them, by name; each `*.failed.json` as a failed input).
+pub fn gather(paths: &[std::path::PathBuf]) -> Result<Gathered, ReportError> {
+    let mut out = Gathered::default();
+    for p in paths {
+        if !p.is_dir() {
+            out.logs.push(p.clone());
+            continue;
+        }
+        let listing = std::fs::read_dir(p).map_err(|e| ReportError::Input {
+            path: p.clone(),
+            why: format!("cannot list the folder: {e}"),
+        })?;
+        let mut names: Vec<std::path::PathBuf> =
+            listing.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        names.sort();
+        for n in names {
+            let name = n
+                .file_name()
+                .map(|f| f.to_string_lossy().to_string())
+                .unwrap_or_default();
+            if name.ends_with(ESTIMATES_SUFFIX) {
+                out.logs.push(n);
+            } else if name.ends_with(crate::batch::FAILED_SUFFIX) {
+                let bad = |why: String| ReportError::Input {
+                    path: n.clone(),
+                    why,
+                };
+                let text = std::fs::read_to_string(&n).map_err(|e| bad(e.to_string()))?;
+                out.failed.push(
+                    serde_json::from_str(&text)
+                        .map_err(|e| bad(format!("not a failed-input record: {e}")))?,
+                );
+            }
+        }
+    }
+    for p in &out.logs {
+        for e in crate::log::Log::open(p)?.estimates::<Estimate>()? {
+            out.estimates.push(e?);
+        }
+    }
+    Ok(out)
+}

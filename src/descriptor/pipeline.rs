@@ -66,6 +66,25 @@ impl Describer {
         })
     }
 
+    /// A describer for images of a camera given by its calibration alone (no log): a caller's
+    /// arrays of images.
+    pub fn for_camera(
+        config: &DescriptorConfig,
+        calibration: &crate::cold::Calibration,
+    ) -> Result<Self, DescribeError> {
+        let unwarper = Unwarper::new(calibration, config.panorama).map_err(|why| {
+            DescribeError::Calibration {
+                log: "calibration".into(),
+                why,
+            }
+        })?;
+        Ok(Self {
+            config: config.clone(),
+            descriptor: config.build()?,
+            unwarper,
+        })
+    }
+
     /// Unwarps a decoded image, keeping its colour when the descriptor reads colour.
     pub fn unwarp(&self, rgb: &image::RgbImage) -> Result<Panorama, String> {
         if self.config.reads_color() {
