@@ -89,7 +89,12 @@ pub struct Args {
     /// rosbags: --python).
     #[arg(long, value_name = "N")]
     recordings: Option<usize>,
-    /// The python for --recordings (rosbags installed).
+    /// Batch localization on Ray: images/s of N rendered recordings (40 images each) with 1 and 2
+    /// Ray workers beside the serial command, and Ray's overhead per task (needs a python with
+    /// the omniloc package and Ray: --python).
+    #[arg(long, value_name = "N")]
+    fleet: Option<usize>,
+    /// The python for --recordings (rosbags installed) and --fleet (omniloc and ray installed).
     #[arg(long, default_value = "python3")]
     python: PathBuf,
     /// --recordings: runs of each side; the best is reported.
@@ -240,6 +245,24 @@ pub fn run(mut a: Args) -> Result<()> {
     let sets = &sets_dir;
     if a.twin_difficulty {
         return crate::bench_twin::run(&a.cold, sets, a.thin, a.profile);
+    }
+    if let Some(recordings) = a.fleet {
+        let me = std::env::current_exe()?;
+        let status = std::process::Command::new(&a.python)
+            .args(["-m", "omniloc.fleet", "bench", "--recordings"])
+            .arg(recordings.to_string())
+            .arg("--train")
+            .arg(&a.train)
+            .env("OMNILOC_BIN", &me)
+            .status()
+            .with_context(|| format!("running {}", a.python.display()))?;
+        if !status.success() {
+            anyhow::bail!(
+                "{} -m omniloc.fleet bench failed (pip install './python[fleet]' into it?)",
+                a.python.display()
+            );
+        }
+        return Ok(());
     }
     if let Some(frames) = a.recordings {
         return crate::bench_recordings::run(sets, frames, &a.python, a.repeats.max(1));

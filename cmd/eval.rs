@@ -58,6 +58,15 @@ pub struct Args {
     /// tables.
     #[arg(long, value_name = "I/N")]
     shard: Option<omniloc::batch::Shard>,
+    /// Only compute the descriptor logs (training and test) into -o's cache/, for this --shard's
+    /// descriptors (every N-th): run once per descriptor before the configurations' shards, so
+    /// each image is described once per descriptor and the shards share it.
+    #[arg(long)]
+    describe_only: bool,
+    /// Print the grid's size as JSON ({"descriptors": D, "configurations": C}) and do nothing:
+    /// what a driver needs to start D describe tasks and C configuration tasks.
+    #[arg(long)]
+    plan: bool,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -100,6 +109,26 @@ pub fn run(a: Args) -> Result<()> {
         omniloc_version: env!("CARGO_PKG_VERSION").to_string(),
     };
     let configs = grid.descriptors.len() * grid.zones.len() * grid.rough.len() * grid.fine.len();
+    let shard = a.shard.unwrap_or(omniloc::batch::Shard::WHOLE);
+    if a.plan {
+        println!(
+            "{}",
+            serde_json::json!({"descriptors": grid.descriptors.len(), "configurations": configs})
+        );
+        return Ok(());
+    }
+    if a.describe_only {
+        let start = std::time::Instant::now();
+        let n = omniloc::experiment::describe_grid(&grid, &a.output, shard)?;
+        println!(
+            "described {} training and {} test logs with {n} descriptor(s) in {:.1} s -> {}",
+            grid.train.len(),
+            grid.test.len(),
+            start.elapsed().as_secs_f64(),
+            a.output.join("cache").display()
+        );
+        return Ok(());
+    }
     println!(
         "eval: {configs} configurations x {} test logs into {}",
         grid.test.len(),
@@ -107,7 +136,6 @@ pub fn run(a: Args) -> Result<()> {
     );
     let bar = crate::progress::bar("eval");
     let start = std::time::Instant::now();
-    let shard = a.shard.unwrap_or(omniloc::batch::Shard::WHOLE);
     let (results, _, warnings) = run_grid(&grid, &a.output, shard, &bar)?;
     bar.finish_and_clear();
     for w in &warnings {

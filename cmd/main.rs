@@ -10,6 +10,7 @@ mod calibrate;
 mod demo;
 mod describe;
 mod eval;
+mod fleet;
 mod ingest;
 mod inspect;
 mod localize;
@@ -64,6 +65,9 @@ enum Command {
     /// The method's experiments as one grid (descriptors x zonings x classifiers x fine methods):
     /// Markdown and CSV tables, SVG plots, a summary; resumable.
     Eval(eval::Args),
+    /// Batch localization and the experiment grid as Ray tasks (the Python package's
+    /// omniloc.fleet, with this binary as the unit of work).
+    Fleet(fleet::Args),
     /// Measure descriptor speed and nearest-neighbour quality; prints tables.
     Bench(bench::Args),
 }
@@ -90,6 +94,7 @@ fn main() -> ExitCode {
         Command::Report(a) => report::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Fleet(a) => fleet::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

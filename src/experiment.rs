@@ -12,7 +12,7 @@ use crate::progress::Progress;
 use serde::{Deserialize, Serialize};
 
 use crate::batch::Shard;
-use crate::descriptor::{describe_log, describe_records, DescribeOutputs, DescriptorConfig};
+use crate::descriptor::{describe_log, DescribeOutputs, DescriptorConfig};
 use crate::fine::FineKind;
 use crate::fsio::write_atomic;
 use crate::image::augment::AugmentParams;
@@ -205,17 +205,7 @@ pub fn run_grid(
             why: e.to_string(),
         })?;
     }
-    let grid_path = out.join("grid.json");
-    match read_json::<Grid>(&grid_path)? {
-        Some(g) if &g != grid => {
-            return Err(ExperimentError::Results {
-                path: grid_path,
-                why: "holds the results of another grid: give another -o, or delete the folder to start over".into(),
-            })
-        }
-        Some(_) => {}
-        None => write_atomic(&grid_path, serde_json::to_string_pretty(grid).unwrap_or_default().as_bytes())?,
-    }
+    claim_folder(grid, out)?;
     let mut warnings = Vec::new();
     let lab = |p: &str| {
         Log::open(Path::new(p))
@@ -256,26 +246,16 @@ pub fn run_grid(
             .iter()
             .filter(|k| !runs.join(format!("{}.json", k.3)).exists())
             .collect();
-        // Each descriptor is computed once per image: training logs into descriptor logs, test logs in memory.
+        // Each descriptor is computed once per image, into descriptor logs in cache/ that every
+        // shard (and `describe_grid`, run first) shares.
         let mut cached = Vec::new();
         let mut tests = Vec::new();
         if !todo.is_empty() {
-            for (i, t) in train.iter().enumerate() {
-                let p = cache.join(format!("{}-train{i}.mcap", config.name()));
-                describe_log(
-                    t,
-                    config,
-                    &DescribeOutputs {
-                        mcap: Some(p.clone()),
-                        ..Default::default()
-                    },
-                    Default::default(),
-                    &crate::progress::Silent,
-                )?;
-                cached.push(p);
-            }
-            for t in &grid.test {
-                tests.push(describe_records(Path::new(t), config)?);
+            let (train_cache, test_cache) = describe_into_cache(grid, config, &cache)?;
+            cached = train_cache;
+            for p in &test_cache {
+                let log = Log::open(p)?;
+                tests.push(log.descriptors()?.collect::<Result<Vec<_>, _>>()?);
             }
         }
         progress.inc(1);
@@ -414,6 +394,96 @@ pub fn run_grid(
     };
     progress.inc(1);
     Ok((results, compass, warnings))
+}
+
+/// The descriptor logs of the grid's training and test logs under `config`, in `cache`: reused
+/// where they verify, computed where they do not.
+fn describe_into_cache(
+    grid: &Grid,
+    config: &DescriptorConfig,
+    cache: &Path,
+) -> Result<(Vec<PathBuf>, Vec<PathBuf>), ExperimentError> {
+    let mut out = (Vec::new(), Vec::new());
+    for (role, logs, into) in [
+        ("train", &grid.train, &mut out.0),
+        ("test", &grid.test, &mut out.1),
+    ] {
+        for (i, source) in logs.iter().enumerate() {
+            let p = cache.join(format!("{}-{role}{i}.mcap", config.name()));
+            if !cache_verifies(Path::new(source), config, &p) {
+                describe_log(
+                    Path::new(source),
+                    config,
+                    &DescribeOutputs {
+                        mcap: Some(p.clone()),
+                        ..Default::default()
+                    },
+                    Default::default(),
+                    &crate::progress::Silent,
+                )?;
+            }
+            into.push(p);
+        }
+    }
+    Ok(out)
+}
+
+/// Whether `cached` is a whole descriptor log of `source` under `config`: one descriptor per
+/// frame of the source, each read (chunk CRCs checked).
+fn cache_verifies(source: &Path, config: &DescriptorConfig, cached: &Path) -> bool {
+    let Ok(log) = Log::open(cached) else {
+        return false;
+    };
+    let Ok(Some(meta)) = log.metadata(crate::log::DESCRIPTOR_METADATA) else {
+        return false;
+    };
+    let Ok(config_json) = serde_json::to_string(config) else {
+        return false;
+    };
+    let frames = Log::open(source)
+        .ok()
+        .and_then(|l| l.info().ok().map(|i| i.frames));
+    meta.get("config") == Some(&config_json)
+        && meta.get("source_log").map(String::as_str) == Some(&source.display().to_string())
+        && log
+            .descriptors()
+            .is_ok_and(|rs| Some(rs.map(|r| r.is_ok()).filter(|ok| *ok).count()) == frames)
+}
+
+/// Records the grid in `out/grid.json`, or checks that the folder holds this grid's results.
+fn claim_folder(grid: &Grid, out: &Path) -> Result<(), ExperimentError> {
+    let grid_path = out.join("grid.json");
+    match read_json::<Grid>(&grid_path)? {
+        Some(g) if &g != grid => {
+            return Err(ExperimentError::Results {
+                path: grid_path,
+                why: "holds the results of another grid: give another -o, or delete the folder to start over".into(),
+            })
+        }
+        Some(_) => {}
+        None => write_atomic(&grid_path, serde_json::to_string_pretty(grid).unwrap_or_default().as_bytes())?,
+    }
+    Ok(())
+}
+
+/// Computes the descriptor logs of this shard's descriptors of the grid (every N-th from the
+/// I-th) into `out/cache`, for the configurations' shards to share; returns how many
+/// descriptors it covered.
+pub fn describe_grid(grid: &Grid, out: &Path, shard: Shard) -> Result<usize, ExperimentError> {
+    let cache = out.join("cache");
+    std::fs::create_dir_all(&cache).map_err(|e| ExperimentError::Results {
+        path: cache.clone(),
+        why: e.to_string(),
+    })?;
+    claim_folder(grid, out)?;
+    let mut done = 0;
+    for (d, config) in grid.descriptors.iter().enumerate() {
+        if d % shard.count == shard.index {
+            describe_into_cache(grid, config, &cache)?;
+            done += 1;
+        }
+    }
+    Ok(done)
 }
 
 fn header(grid: &Grid) -> String {
