@@ -684,7 +684,7 @@ fn maps(
     describe_log(
         train,
         config,
-        &DescribeOutputs {
+        DescribeOutputs {
             mcap: Some(train_desc.clone()),
             ..Default::default()
         },

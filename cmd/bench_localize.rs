@@ -262,7 +262,7 @@ pub fn run(
 fn tiled(map: &Map, factor: usize) -> Map {
     let n = map.poses.len();
     let len = map.descriptors.ncols();
-    let mut rng = omniloc::sim::rng::Rng::new(7);
+    let mut rng = omniloc::rng::Rng::new(7);
     let descriptors = ndarray::Array2::from_shape_fn((n * factor, len), |(i, j)| {
         map.descriptors[[i % n, j]]
             + if i >= n {

@@ -1,8 +1,8 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
+use omniloc::compass::check_turning;
 use omniloc::fsio::write_atomic;
-use omniloc::image::ring::check_turning;
 use omniloc::ingest::{estimate_ring, turning_pairs};
 use omniloc::viz::Recorder;
 

@@ -4,12 +4,11 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use omniloc::cold::Pose2;
 use omniloc::fsio::write_atomic;
-use omniloc::localize::{
-    localize_log, record_estimate, record_map, record_tracked, Estimate, LocalizeParams, Method,
-};
+use omniloc::localize::{localize_log, Estimate, LocalizeParams, Method};
 use omniloc::report::reports;
 use omniloc::track::TrackParams;
 use omniloc::viz::Recorder;
+use omniloc::viz::{record_estimate, record_map, record_tracked};
 use omniloc::{build_map, Log, MapParams};
 
 #[derive(clap::Args)]

@@ -237,10 +237,9 @@ pub fn run(a: Args) -> Result<()> {
             |input, out| {
                 let outputs = DescribeOutputs {
                     mcap: Some(out.to_path_buf()),
-                    npy_prefix: None,
-                    rrd: None,
+                    ..Default::default()
                 };
-                describe_one(&a, input, &config, &outputs)
+                describe_one(&a, input, &config, outputs)
             },
         );
     }
@@ -253,12 +252,17 @@ pub fn run(a: Args) -> Result<()> {
             inputs.len()
         );
     };
+    let observer = match &a.rrd {
+        Some(p) => Some(Box::new(omniloc::viz::DescribeRecording::create(p)?)
+            as Box<dyn omniloc::descriptor::DescribeObserver>),
+        None => None,
+    };
     let outputs = DescribeOutputs {
         mcap: a.output.clone(),
         npy_prefix: a.npy.clone(),
-        rrd: a.rrd.clone(),
+        observer,
     };
-    describe_one(&a, input, &config, &outputs)
+    describe_one(&a, input, &config, outputs)
 }
 
 /// A descriptor log that opens, reads whole, and was made from this input with this configuration.
@@ -278,7 +282,7 @@ fn describe_one(
     a: &Args,
     input: &std::path::Path,
     config: &DescriptorConfig,
-    outputs: &DescribeOutputs,
+    outputs: DescribeOutputs,
 ) -> Result<()> {
     let bar = crate::progress::bar("describe");
     let report = describe_log(input, config, outputs, a.read.options(), &bar)?;

@@ -1,21 +1,18 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use omniloc::cold::Pose2;
 use omniloc::fsio::write_atomic;
-use omniloc::localize::{
-    localize_log, record_estimate, record_map, record_tracked, Estimate, LocalizeParams, Method,
-    Sighting,
-};
+use omniloc::localize::{localize_log, Estimate, LocalizeParams, Method, Sighting};
 use omniloc::log::{LogInfo, LogWriter, ESTIMATES_METADATA};
 use omniloc::recording::ros_out::{
     covariance_from_confidence, covariance_of_points, Ros2PoseWriter, RosPose,
 };
 use omniloc::report::{pooled_json, render, reports, ESTIMATES_SUFFIX};
 use omniloc::track::{TrackParams, TrackSpec};
-use omniloc::train::sha256_file;
 use omniloc::viz::Recorder;
+use omniloc::viz::{record_estimate, record_map, record_tracked};
 use omniloc::Map;
 
 #[derive(clap::Args)]
@@ -151,7 +148,8 @@ pub fn run(a: Args) -> Result<()> {
                     bail!("{flag} writes one file for the run; with --out-dir, `omniloc report DIR` gives the merged report");
                 }
             }
-            let map_sha = sha256_file(&a.map)?;
+            let map_sha = omniloc::fsio::sha256_file(&a.map)
+                .with_context(|| format!("{}: cannot read the map", a.map.display()))?;
             crate::batch::run_each(
                 dir,
                 &inputs,
@@ -307,7 +305,11 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
     };
     let meta = BTreeMap::from([
         ("map".to_string(), a.map.display().to_string()),
-        ("map_sha256".to_string(), sha256_file(&a.map)?),
+        (
+            "map_sha256".to_string(),
+            omniloc::fsio::sha256_file(&a.map)
+                .with_context(|| format!("{}: cannot read the map", a.map.display()))?,
+        ),
         ("method".to_string(), a.method.to_string()),
         (
             "track".to_string(),

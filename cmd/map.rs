@@ -112,7 +112,7 @@ fn build(a: BuildArgs) -> Result<()> {
     let map = build_map(&a.logs, &params, &crate::progress::boxed)?;
     map.save(&a.output)?;
     if let Some(rrd) = &a.rrd {
-        map.record(rrd)?;
+        omniloc::viz::record_map_overview(&map, rrd)?;
     }
     let d = &map.document;
     if d.silhouettes.len() > 1 {

@@ -147,6 +147,56 @@ pub fn best_match(query: &[u8], map_edges: &[u8]) -> Option<(usize, f64, f64)> {
     })
 }
 
+/// How the panorama's columns follow the robot's turns: the column shift between consecutive
+/// frames (their heading signatures' circular correlation, this module) against the true
+/// heading change, as a slope through the origin. 1 means the columns run with the calibration's
+/// direction; -1 a mirrored image. The first column's absolute direction (where the robot's
+/// forward appears) does not show in turning, so this checks the axis, not the offset.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TurnCheck {
+    pub pairs: usize,
+    pub slope: f64,
+    /// Share of the shifts' variance the slope explains.
+    pub r2: f64,
+}
+
+/// Pairs of consecutive frames (JPEGs) with the true heading change between them (rad); pairs
+/// turning less than 2 or more than 60 degrees say little and are left out. `None` with fewer than
+/// 5 usable pairs.
+pub fn check_turning(
+    pairs: &[(Vec<u8>, Vec<u8>, f64)],
+    calibration: &crate::cold::Calibration,
+) -> Option<TurnCheck> {
+    let unwarper =
+        crate::image::Unwarper::new(calibration, crate::image::PanoramaSize::default()).ok()?;
+    let signature = |j: &[u8]| -> Option<Vec<f32>> {
+        let img = crate::image::decode_rgb(j).ok()?;
+        let pano = unwarper.unwarp(&img).ok()?;
+        Some(signature(&edge_image(&pano)))
+    };
+    let xy: Vec<(f64, f64)> = pairs
+        .iter()
+        .filter(|p| (2f64.to_radians()..60f64.to_radians()).contains(&p.2.abs()))
+        .filter_map(|(a, b, turn)| {
+            let (sa, sb) = (signature(a)?, signature(b)?);
+            Some((*turn, shift_to_radians(heading_shift(&sb, &sa))))
+        })
+        .collect();
+    if xy.len() < 5 {
+        return None;
+    }
+    let sxx: f64 = xy.iter().map(|p| p.0 * p.0).sum();
+    let sxy: f64 = xy.iter().map(|p| p.0 * p.1).sum();
+    let syy: f64 = xy.iter().map(|p| p.1 * p.1).sum();
+    let slope = sxy / sxx.max(1e-12);
+    let residual: f64 = xy.iter().map(|p| (p.1 - slope * p.0).powi(2)).sum();
+    Some(TurnCheck {
+        pairs: xy.len(),
+        slope,
+        r2: 1.0 - residual / syy.max(1e-12),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -414,7 +414,7 @@ fn describe_into_cache(
                 describe_log(
                     Path::new(source),
                     config,
-                    &DescribeOutputs {
+                    DescribeOutputs {
                         mcap: Some(p.clone()),
                         ..Default::default()
                     },

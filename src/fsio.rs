@@ -102,3 +102,21 @@ pub fn write_atomic(dest: &Path, bytes: &[u8]) -> Result<(), OutputError> {
     drop(w);
     out.commit()
 }
+
+/// The SHA-256 of a file's bytes, in hex: what maps record of their sources and estimates of
+/// their map.
+pub fn sha256_file(path: &Path) -> std::io::Result<String> {
+    use sha2::{Digest, Sha256};
+    use std::io::Read;
+    let mut f = std::fs::File::open(path)?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = f.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}

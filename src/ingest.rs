@@ -415,7 +415,7 @@ pub type TurningPair = (Vec<u8>, Vec<u8>, f64);
 
 /// Up to 60 pairs of consecutive frames (at most 1 s apart: farther, the robot has also moved
 /// too far for the images to compare) of a sequence folder or image log with their true heading
-/// change (from the COLD names, or the log's poses), for [`check_turning`]; empty without
+/// change (from the COLD names, or the log's poses), for [`crate::compass::check_turning`]; empty without
 /// ground-truth headings.
 pub fn turning_pairs(source: &Path) -> Result<Vec<TurningPair>, IngestError> {
     const PAIRS: usize = 60;

@@ -30,6 +30,7 @@ use crate::image::{decode_rgb, Panorama};
 use crate::log::{JsonTime, Log, LogError, LogInfo, ReadOptions};
 use crate::map::Map;
 use crate::odometry::{Motion, OdometryTrack};
+pub use crate::query::Query;
 use crate::rough::argmax;
 use crate::track::{track, Appearance, Belief, Step, TrackMode, TrackParams};
 
@@ -50,8 +51,9 @@ pub enum LocalizeError {
     Input { log: PathBuf, why: String },
     #[error("{map}: {why}")]
     Map { map: PathBuf, why: String },
+    /// The consumer of the estimates (a file being written, a recording) failed.
     #[error(transparent)]
-    Viz(#[from] crate::viz::VizError),
+    Sink(Box<dyn std::error::Error + Send + Sync>),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -163,13 +165,6 @@ pub struct Sighting<'a> {
     pub panorama: Option<&'a Panorama>,
     /// The tracker's belief at this frame (tracked estimates).
     pub belief: Option<&'a Belief>,
-}
-
-/// What a query brings: its descriptor and, from an image, its compass edge image and signature.
-pub struct Query {
-    pub raw: Vec<f32>,
-    pub edges: Option<Vec<u8>>,
-    pub signature: Option<Vec<f32>>,
 }
 
 /// The answer of one method to one query.
@@ -790,83 +785,4 @@ fn track_log(
         })?;
     }
     Ok(())
-}
-
-/// A localization run in rerun, static part: the map's positions coloured by zone.
-pub fn record_map(rec: &crate::viz::Recorder, map: &Map) -> Result<(), crate::viz::VizError> {
-    let labels: Vec<String> = map
-        .zones
-        .assignment
-        .iter()
-        .map(|z| map.zones.names[*z].clone())
-        .collect();
-    rec.log_places("world/map", &map.poses, &labels, 0.04, false)
-}
-
-/// One estimate at `frame`: truth and estimate arrows, the error between them, error and
-/// confidence plots, the zone as text, the query panorama.
-pub fn record_estimate(
-    rec: &crate::viz::Recorder,
-    frame: usize,
-    e: &Estimate,
-    panorama: Option<&Panorama>,
-) -> Result<(), crate::viz::VizError> {
-    let pose = e.pose();
-    rec.set_frame(frame);
-    if let Some(t) = &e.truth {
-        rec.log_pose("world/truth", t, e.room.as_deref().unwrap_or(""))?;
-        rec.log_segment("world/error", t, &pose)?;
-    }
-    rec.log_pose("world/estimate", &pose, &e.zone)?;
-    if let Some(err) = e.error_cm {
-        rec.log_scalar("plots/error_cm/single_image", err)?;
-    }
-    rec.log_scalar("plots/confidence/single_image", e.confidence)?;
-    rec.log_line(
-        "estimate/zone",
-        &format!(
-            "zone {} (p = {:.2}{}), true room {}, error {} cm: {}",
-            e.zone,
-            e.confidence,
-            if e.rejected { ", rejected" } else { "" },
-            e.room.as_deref().unwrap_or("?"),
-            e.error_cm.map_or("?".into(), |v| format!("{v:.0}")),
-            e.image_name
-        ),
-    )?;
-    if let Some(p) = panorama {
-        rec.log_gray("camera/panorama", p.columns, p.rows, &p.data)?;
-    }
-    Ok(())
-}
-
-/// One tracked estimate at `frame`: the belief's particles, the tracked pose, its error and
-/// confidence beside the single-image ones.
-pub fn record_tracked(
-    rec: &crate::viz::Recorder,
-    frame: usize,
-    e: &Estimate,
-    belief: &Belief,
-) -> Result<(), crate::viz::VizError> {
-    let pose = e.pose();
-    rec.set_frame(frame);
-    rec.log_belief("world/belief", &belief.points)?;
-    rec.log_pose("world/tracked", &pose, &e.zone)?;
-    if let Some(t) = &e.truth {
-        rec.log_segment("world/tracked_error", t, &pose)?;
-    }
-    if let Some(err) = e.error_cm {
-        rec.log_scalar("plots/error_cm/tracked", err)?;
-    }
-    rec.log_scalar("plots/confidence/tracked", e.confidence)?;
-    rec.log_line(
-        "estimate/tracked",
-        &format!(
-            "tracked ({}): zone {} (belief within 1 m {:.2}), error {} cm",
-            e.track.map_or("?", |t| t.name()),
-            e.zone,
-            e.confidence,
-            e.error_cm.map_or("?".into(), |v| format!("{v:.0}")),
-        ),
-    )
 }

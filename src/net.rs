@@ -12,7 +12,7 @@ use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use ndarray::{Array2, ArrayView2};
 use serde::{Deserialize, Serialize};
 
-use crate::sim::rng::Rng;
+use crate::rng::Rng;
 use crate::store::{Store, StoreError};
 
 #[derive(Debug, thiserror::Error)]

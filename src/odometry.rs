@@ -366,7 +366,7 @@ fn solve_normal_equations(mut a: Vec<Vec<f64>>) -> Vec<f64> {
 mod tests {
     use super::*;
     use crate::cold::ColdTime;
-    use crate::sim::rng::Rng;
+    use crate::rng::Rng;
 
     fn pose(x: f64, y: f64, heading: f64) -> Pose2 {
         Pose2 { x, y, heading }

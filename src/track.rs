@@ -38,10 +38,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::cold::{wrap_angle, Pose2};
 use crate::compass;
-use crate::localize::Query;
 use crate::map::Map;
 use crate::odometry::{Motion, OdometryNoise};
-use crate::sim::rng::Rng;
+use crate::query::Query;
+use crate::rng::Rng;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]

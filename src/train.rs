@@ -5,13 +5,11 @@
 //! `omniloc describe -o` are read as they are, so descriptors are not computed twice. All inputs
 //! must share one descriptor configuration.
 
-use std::io::Read;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use ndarray::Array2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 use crate::cold::{Calibration, Pose2};
 use crate::descriptor::{DescribeError, Describer, DescriptorConfig};
@@ -101,24 +99,6 @@ impl TrainingSet {
     pub fn is_empty(&self) -> bool {
         self.poses.is_empty()
     }
-}
-
-pub fn sha256_file(path: &Path) -> Result<String, TrainError> {
-    let bad = |e: std::io::Error| TrainError::Input {
-        path: path.into(),
-        why: e.to_string(),
-    };
-    let mut f = std::fs::File::open(path).map_err(bad)?;
-    let mut h = Sha256::new();
-    let mut buf = vec![0u8; 1 << 20];
-    loop {
-        let n = f.read(&mut buf).map_err(bad)?;
-        if n == 0 {
-            break;
-        }
-        h.update(&buf[..n]);
-    }
-    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// The descriptor configuration of a descriptor log, or None for an image log.
@@ -316,7 +296,10 @@ pub fn load_training(
         }
         sources.push(Source {
             name: log.path().display().to_string(),
-            sha256: sha256_file(log.path())?,
+            sha256: crate::fsio::sha256_file(log.path()).map_err(|e| TrainError::Input {
+                path: log.path().into(),
+                why: e.to_string(),
+            })?,
             kind: kind.to_string(),
             frames,
             kept: count,

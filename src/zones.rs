@@ -326,7 +326,7 @@ mod tests {
 
     /// Three well-separated blobs on the unit sphere.
     fn blobs() -> (Array2<f32>, Vec<usize>) {
-        let mut rng = crate::sim::rng::Rng::new(3);
+        let mut rng = crate::rng::Rng::new(3);
         let n = 60;
         let x = Array2::from_shape_fn((n, 3), |(i, j)| {
             let c = i / 20;

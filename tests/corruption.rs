@@ -6,7 +6,7 @@ mod common;
 use std::fs;
 
 use common::*;
-use omniloc::sim::rng::Rng;
+use omniloc::rng::Rng;
 
 #[test]
 fn bit_flipped_and_truncated_logs_are_refused_or_harmless() {

@@ -360,7 +360,7 @@ pub fn tiny_network(input_width: usize, input_height: usize) -> Vec<u8> {
     let mut weights = |n: usize, scale: f32| -> Vec<f32> {
         (0..n)
             .map(|_| {
-                state = crate::sim::rng::hash64(state.wrapping_add(0x9E37_79B9_7F4A_7C15));
+                state = crate::rng::hash64(state.wrapping_add(0x9E37_79B9_7F4A_7C15));
                 ((state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0) * scale
             })
             .collect()

@@ -16,7 +16,8 @@ pub use cnn::{Cnn, CnnParams};
 pub use gist::{Gist, GistParams};
 pub use hog::{Hog, HogParams};
 pub use pipeline::{
-    describe_log, describe_records, DescribeError, DescribeOutputs, DescribeReport, Describer,
+    describe_log, describe_records, DescribeError, DescribeObserver, DescribeOutputs,
+    DescribeReport, Describer, ObserverError,
 };
 
 use crate::image::{Panorama, PanoramaSize};

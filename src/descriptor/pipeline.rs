@@ -14,7 +14,6 @@ use crate::image::{decode_rgb, Panorama, Unwarper};
 use crate::log::{
     DescriptorRecord, Frame, Log, LogError, LogInfo, LogWriter, ReadOptions, DESCRIPTOR_METADATA,
 };
-use crate::viz::{Recorder, VizError};
 
 #[derive(Debug, thiserror::Error)]
 pub enum DescribeError {
@@ -24,8 +23,9 @@ pub enum DescribeError {
     Descriptor(#[from] DescriptorError),
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// What watched the run (a rerun recording) failed.
     #[error(transparent)]
-    Viz(#[from] VizError),
+    Observer(ObserverError),
     #[error("{log}: frame {index} ({image}): {why}")]
     Frame {
         log: PathBuf,
@@ -169,20 +169,36 @@ pub struct DescribeReport {
     pub lost_frames: usize,
 }
 
+/// An error of a [`DescribeObserver`], whatever it writes to.
+pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
+
+/// Sees each frame as `describe_log` describes it, in log order, then the end: how a rerun
+/// recording of a describe run is made (the rerun layer's `DescribeRecording`) without the
+/// descriptors knowing of rerun.
+pub trait DescribeObserver {
+    fn frame(
+        &mut self,
+        index: usize,
+        panorama: &Panorama,
+        record: &DescriptorRecord,
+    ) -> Result<(), ObserverError>;
+    fn finish(self: Box<Self>) -> Result<(), ObserverError>;
+}
+
 /// Where `describe_log` writes.
-#[derive(Debug, Clone, Default)]
+#[derive(Default)]
 pub struct DescribeOutputs {
     pub mcap: Option<PathBuf>,
     /// Writes PREFIX.npy (float32, one row per image) and PREFIX.csv (name, timestamp, x, y, heading, room).
     pub npy_prefix: Option<PathBuf>,
-    pub rrd: Option<PathBuf>,
+    pub observer: Option<Box<dyn DescribeObserver>>,
 }
 
 /// Describes every image of the log at `log_path`. Outputs appear only if everything succeeds.
 pub fn describe_log(
     log_path: &Path,
     config: &DescriptorConfig,
-    outputs: &DescribeOutputs,
+    outputs: DescribeOutputs,
     read: ReadOptions,
     progress: &dyn Progress,
 ) -> Result<DescribeReport, DescribeError> {
@@ -193,15 +209,10 @@ pub fn describe_log(
     progress.set_length(info.frames as u64);
     let config_json = serde_json::to_string(config).unwrap_or_default();
     let mut writer = outputs.mcap.as_deref().map(LogWriter::create).transpose()?;
-    let recorder = outputs
-        .rrd
-        .as_deref()
-        .map(|p| Recorder::create(p, "omniloc_describe"))
-        .transpose()?;
+    let mut observer = outputs.observer;
     let mut rows: Vec<f32> = Vec::new();
     let mut csv = String::from("name,timestamp,x,y,heading,room\n");
     let mut count = 0usize;
-    let mut trajectory = (Vec::new(), Vec::new());
     describer.for_each(&log, progress, |frame, pano, values| {
         let record = DescriptorRecord {
             timestamp: frame.time.into(),
@@ -226,13 +237,9 @@ pub fn describe_log(
                 record.room
             ));
         }
-        if let Some(rec) = &recorder {
-            rec.set_frame(frame.index);
-            rec.log_gray("camera/panorama", pano.columns, pano.rows, &pano.data)?;
-            rec.log_bars("descriptor", &record.values)?;
-            rec.log_pose("world/robot", &record.pose, &record.room)?;
-            trajectory.0.push(record.pose);
-            trajectory.1.push(record.room.clone());
+        if let Some(o) = observer.as_mut() {
+            o.frame(frame.index, &pano, &record)
+                .map_err(DescribeError::Observer)?;
         }
         count += 1;
         Ok(())
@@ -261,9 +268,8 @@ pub fn describe_log(
         write_npy(&with_ext(prefix, "npy"), count, length, &rows)?;
         write_atomic(&with_ext(prefix, "csv"), csv.as_bytes())?;
     }
-    if let Some(rec) = recorder {
-        rec.log_trajectory(&trajectory.0, &trajectory.1)?;
-        rec.finish()?;
+    if let Some(o) = observer {
+        o.finish().map_err(DescribeError::Observer)?;
     }
     Ok(DescribeReport {
         frames: count,

@@ -10,7 +10,7 @@
 use serde_json::{json, Value};
 
 use super::{Candidate, RoughData, RoughError, RoughLocalizer};
-use crate::sim::rng::Rng;
+use crate::rng::Rng;
 use crate::store::Store;
 
 const LEAF: u32 = u32::MAX;

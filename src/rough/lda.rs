@@ -138,7 +138,7 @@ mod tests {
     /// The Woodbury path gives the same discriminant as solving with the d x d covariance.
     #[test]
     fn equals_the_direct_solution() {
-        let mut rng = crate::sim::rng::Rng::new(4);
+        let mut rng = crate::rng::Rng::new(4);
         let (n, len) = (40, 6);
         let zone: Vec<usize> = (0..n).map(|i| i % 2).collect();
         let x = Array2::from_shape_fn(

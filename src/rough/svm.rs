@@ -231,7 +231,7 @@ mod tests {
 
     #[test]
     fn decisions_equal_linfa_for_both_kernels() {
-        let mut rng = crate::sim::rng::Rng::new(9);
+        let mut rng = crate::rng::Rng::new(9);
         let n = 60;
         let x = Array2::from_shape_fn((n, 4), |(i, j)| {
             (i % 3) as f64 * f64::from(j == i % 3) + 0.3 * rng.normal()

@@ -3,7 +3,7 @@
 pub mod path;
 pub mod profile;
 pub mod render;
-pub mod rng;
+
 pub mod splice;
 pub mod world;
 
@@ -12,13 +12,13 @@ use std::path::{Path, PathBuf};
 use crate::progress::Progress;
 use rayon::prelude::*;
 
+use crate::rng::Rng;
 pub use profile::{Profile, ProfileName};
 pub use render::Condition;
 use render::{
     bloom, box_blur, dark_rooms, dynamic_objects, expose, render_panorama, ring_mean,
     rotation_blur, sun_direction, tilt, to_omni, Day, OmniLookup,
 };
-use rng::Rng;
 use world::{builtin_lab_laid_out, grown_world, Layout, PathPoint, World};
 
 use crate::cold::{self, Calibration, ColdTime, ImageName, OdometrySample, Pose2, SequenceFacts};

@@ -1,8 +1,8 @@
 //! Robot paths: tours of the built-in lab, and real COLD trajectories.
 
-use super::rng::Rng;
 use super::world::{freiburg_rooms, World};
 use crate::cold::{wrap_angle, Pose2};
+use crate::rng::Rng;
 
 /// COLD's image period (s) and the robot's speeds while recording.
 pub const FRAME_PERIOD: f64 = 0.204;

@@ -5,10 +5,10 @@ use image::RgbImage;
 use serde::{Deserialize, Serialize};
 
 use super::profile::Profile;
-use super::rng::{fast_floor, hash64, lattice, value_noise, wrap01, Rng};
 use super::world::{lamp_sum, Cell, Furniture, Kind, Style, World, CEILING, CELL, FIXED_SUN};
 use crate::cold::{Calibration, Pose2};
 use crate::image::unwarp::{image_to_direction, luma};
+use crate::rng::{fast_floor, hash64, lattice, value_noise, wrap01, Rng};
 
 /// Illumination, as in COLD's three recording conditions.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]

@@ -4,7 +4,7 @@
 
 use std::collections::VecDeque;
 
-use super::rng::{hash64, lattice};
+use crate::rng::{hash64, lattice};
 
 /// Grid resolution in metres: fine enough that 0.1 m walls and 0.4 m shelves keep their shape.
 pub const CELL: f64 = 0.05;

@@ -19,6 +19,12 @@
 //!
 //! A recording is written to a temporary file and renamed into place by [`Recorder::finish`].
 
+pub mod record;
+
+pub use record::{
+    record_estimate, record_map, record_map_overview, record_tracked, DescribeRecording,
+};
+
 use std::path::{Path, PathBuf};
 
 use crate::cold::Pose2;
