@@ -10,10 +10,11 @@ use omniloc::eval::nearest_neighbour_quality;
 use omniloc::image::{decode_rgb, Unwarper};
 use omniloc::ingest::{ingest, IngestParams};
 use omniloc::log::DescriptorRecord;
-use omniloc::sim::{simulate, Condition, ProfileName, SimParams};
+use omniloc::sim::{Condition, ProfileName, SimParams};
 use omniloc::Log;
 use rayon::prelude::*;
 
+use crate::bench_common::{label, peak_rss_mb, render_and_ingest};
 use crate::describe::DescriptorArgs;
 
 #[derive(clap::Args)]
@@ -213,23 +214,6 @@ fn rendered(
         ..SimParams::default()
     };
     render_and_ingest(dir, name, params)
-}
-
-/// Renders `params` into `dir/name` (with a progress bar) and ingests it as `dir/name.mcap`.
-pub fn render_and_ingest(dir: &Path, name: &str, params: SimParams) -> Result<PathBuf> {
-    let params = params.check()?;
-    let folder = dir.join(name);
-    let bar = crate::progress::bar(name);
-    simulate(&params, &folder, &bar)?;
-    bar.finish_and_clear();
-    let log = dir.join(format!("{name}.mcap"));
-    ingest(
-        &[folder],
-        &log,
-        &IngestParams::default(),
-        &omniloc::progress::Silent,
-    )?;
-    Ok(log)
 }
 
 pub fn run(mut a: Args) -> Result<()> {
@@ -612,12 +596,6 @@ fn describe_all(path: &Path, config: &DescriptorConfig) -> Result<Vec<Descriptor
 }
 
 fn quality(train: &Path, tests: &[PathBuf], configs: &[DescriptorConfig]) -> Result<()> {
-    let label = |p: &Path| {
-        p.file_stem()
-            .and_then(|s| s.to_str())
-            .unwrap_or("?")
-            .to_string()
-    };
     println!(
         "\nnearest-neighbour quality: train {} ({} test logs); room hit % / mean error cm",
         label(train),
@@ -648,17 +626,6 @@ fn quality(train: &Path, tests: &[PathBuf], configs: &[DescriptorConfig]) -> Res
     Ok(())
 }
 
-pub fn peak_rss_mb() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
-        })
-        .map_or(f64::NAN, |kb| kb / 1024.0)
-}
-
 fn maps(
     train: &Path,
     tests: &[PathBuf],
@@ -672,12 +639,6 @@ fn maps(
     use omniloc::rough::RoughKind;
     use omniloc::zones::ZoneMethod;
     use omniloc::{build_map, MapParams};
-    let label = |p: &Path| {
-        p.file_stem()
-            .and_then(|s| s.to_str())
-            .unwrap_or("?")
-            .to_string()
-    };
     let temp = tempfile::tempdir()?;
     // Describe once; every retrieval map is built from the descriptor log.
     let train_desc = temp.path().join("train-descriptors.mcap");

@@ -4,30 +4,12 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::bench_common::{default_map, label};
 use anyhow::Result;
 use omniloc::image::decode_rgb;
 use omniloc::localize::{localize_log, locate, Estimate, LocalizeParams, Method, Query};
 use omniloc::report::reports;
 use omniloc::{build_map, Log, Map, MapParams};
-
-/// The default map (room zones, LDA, retrieval, HOG) of `train`, saved as `dir/bench.omap`.
-pub fn default_map(train: &Path, thin: f64, dir: &Path) -> Result<(Map, PathBuf)> {
-    let map_path = dir.join("bench.omap");
-    let params = MapParams {
-        thin_metres: thin,
-        ..MapParams::default()
-    };
-    let map = build_map(&[train.to_path_buf()], &params, &omniloc::progress::silent)?;
-    map.save(&map_path)?;
-    Ok((map, map_path))
-}
-
-pub fn label(p: &Path) -> String {
-    p.file_stem()
-        .and_then(|s| s.to_str())
-        .unwrap_or("?")
-        .to_string()
-}
 
 fn localize_all(
     map: &Map,
@@ -226,7 +208,7 @@ pub fn run(
             &omniloc::progress::silent,
         )?;
         small.save(&small_map_path)?;
-        let before = crate::bench::peak_rss_mb();
+        let before = crate::bench_common::peak_rss_mb();
         let mut count = 0usize;
         let start = Instant::now();
         localize_log(
@@ -251,7 +233,7 @@ pub fn run(
             "\nlong log: {count} frames localized in {:.1} s; peak resident memory {:.0} MB before, {:.0} MB after",
             start.elapsed().as_secs_f64(),
             before,
-            crate::bench::peak_rss_mb()
+            crate::bench_common::peak_rss_mb()
         );
     }
     Ok(())

@@ -54,7 +54,7 @@ fn render(
         force: true,
         ..SimParams::default()
     };
-    crate::bench::render_and_ingest(dir, name, params)
+    crate::bench_common::render_and_ingest(dir, name, params)
 }
 
 /// Room hit of global nearest neighbour over the map's images (the map's own `GlobalNn`).

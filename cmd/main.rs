@@ -2,6 +2,7 @@
 
 mod batch;
 mod bench;
+mod bench_common;
 mod bench_localize;
 mod bench_recordings;
 mod bench_track;

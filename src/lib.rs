@@ -5,34 +5,18 @@
 //! descriptors ([`train`], [`zones`], [`rough`], [`fine`], [`map`]) and localize against them. [`sim`] renders COLD-layout sequences of a synthetic twin of
 //! the labs; [`viz`] writes rerun recordings of any stage.
 
-pub mod batch;
-pub mod cold;
-pub mod compass;
-pub mod descriptor;
-pub mod eval;
-pub mod experiment;
-pub mod fine;
-pub mod fsio;
-pub mod image;
-pub mod ingest;
-pub mod localize;
-pub mod log;
-pub mod map;
-pub mod net;
-pub mod odometry;
-pub mod plot;
-pub mod progress;
-pub mod query;
-pub mod recording;
-pub mod report;
-pub mod rng;
-pub mod rough;
-pub mod sim;
-pub mod store;
-pub mod track;
-pub mod train;
-pub mod viz;
-pub mod zones;
+// The library is four crates, each depending only on those before it (the compiler keeps the
+// order): core, then the twin and the method, then rerun output. This crate puts their modules
+// back under one name, so `omniloc::log`, `omniloc::map`, ... read as one library.
+pub use omniloc_core::{
+    batch, cold, fsio, image, ingest, log, odometry, progress, recording, rng, store,
+};
+pub use omniloc_method::{
+    compass, descriptor, eval, experiment, fine, localize, map, net, plot, query, report, rough,
+    track, train, zones,
+};
+pub use omniloc_rerun::viz;
+pub use omniloc_twin::sim;
 
 pub use cold::{Calibration, ColdTime, Pose2};
 pub use log::{Frame, Log, LogInfo, ReadOptions};

@@ -13,6 +13,12 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rayon::prelude::*;
 
+/// The library's modules under the one name the bindings use (core and method; no rerun).
+mod omniloc {
+    pub use omniloc_core::*;
+    pub use omniloc_method::*;
+}
+
 use omniloc::descriptor::{Describer, DescriptorConfig, DescriptorKind};
 use omniloc::localize::{
     localize_log, localize_queries, query_of_image, Estimate, LocalizeParams, Method, Query,

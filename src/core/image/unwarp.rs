@@ -297,7 +297,7 @@ impl Unwarper {
 }
 
 /// Rec. 601 luma of an RGB value.
-pub(crate) fn luma(rgb: [f32; 3]) -> f32 {
+pub fn luma(rgb: [f32; 3]) -> f32 {
     0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]
 }
 

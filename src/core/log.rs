@@ -41,10 +41,10 @@ pub const DESCRIPTOR_METADATA: &str = "omniloc.descriptor";
 /// Version of the topic/schema layout above; readers refuse logs of a newer one.
 pub const FORMAT_VERSION: u32 = 1;
 
-const PLACE_LABEL_SCHEMA: &[u8] = include_bytes!("../schemas/omniloc.PlaceLabel.json");
-const LOG_INFO_SCHEMA: &[u8] = include_bytes!("../schemas/omniloc.LogInfo.json");
-const DESCRIPTOR_SCHEMA: &[u8] = include_bytes!("../schemas/omniloc.Descriptor.json");
-const ESTIMATE_SCHEMA: &[u8] = include_bytes!("../schemas/omniloc.Estimate.json");
+const PLACE_LABEL_SCHEMA: &[u8] = include_bytes!("../../schemas/omniloc.PlaceLabel.json");
+const LOG_INFO_SCHEMA: &[u8] = include_bytes!("../../schemas/omniloc.LogInfo.json");
+const DESCRIPTOR_SCHEMA: &[u8] = include_bytes!("../../schemas/omniloc.Descriptor.json");
+const ESTIMATE_SCHEMA: &[u8] = include_bytes!("../../schemas/omniloc.Estimate.json");
 
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {

@@ -1,0 +1,291 @@
+//! The house's layers, checked from the source: the crates depend on each other one way only
+//! (core <- twin, core <- method <- rerun <- the binary), the heavy dependencies stay in the
+//! crates that use them, and inside each crate (and the binary's `cmd/`) the modules' `crate::`
+//! references form no circle. The compiler already refuses a circle between crates; this test
+//! keeps the arrows inside a crate from coming back and the crate order from changing unseen.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+/// The workspace's crates, bottom first, with the omniloc crates each may depend on.
+const CRATES: &[(&str, &str, &[&str])] = &[
+    ("omniloc-core", "src/core", &[]),
+    ("omniloc-twin", "src/twin", &["omniloc-core"]),
+    ("omniloc-method", "src/method", &["omniloc-core"]),
+    (
+        "omniloc-rerun",
+        "src/rerun",
+        &["omniloc-core", "omniloc-method"],
+    ),
+    (
+        "omniloc-python",
+        "python",
+        &["omniloc-core", "omniloc-method"],
+    ),
+];
+
+/// Dependencies that must not be needed to build a crate that does not use them.
+const HEAVY: &[(&str, &[&str])] = &[
+    ("rerun", &["omniloc-rerun"]),
+    ("tract-onnx", &["omniloc-method"]),
+    ("candle-core", &["omniloc-method"]),
+    ("candle-nn", &["omniloc-method"]),
+    ("pyo3", &["omniloc-python"]),
+];
+
+/// The names in a manifest's `[dependencies]` table.
+fn dependencies(manifest: &Path) -> BTreeSet<String> {
+    let text = std::fs::read_to_string(manifest).expect("read a workspace manifest");
+    let mut names = BTreeSet::new();
+    let mut in_deps = false;
+    for line in text.lines() {
+        let line = line.trim();
+        if line.starts_with('[') {
+            in_deps = line == "[dependencies]";
+            continue;
+        }
+        if in_deps && !line.starts_with('#') {
+            if let Some((name, _)) = line.split_once('=') {
+                names.insert(name.trim().to_string());
+            }
+        }
+    }
+    names
+}
+
+#[test]
+fn crates_depend_downward_only() {
+    for (name, dir, allowed) in CRATES {
+        let deps = dependencies(&Path::new(ROOT).join(dir).join("Cargo.toml"));
+        let ours: BTreeSet<&str> = deps
+            .iter()
+            .map(String::as_str)
+            .filter(|d| d.starts_with("omniloc"))
+            .collect();
+        let allowed: BTreeSet<&str> = allowed.iter().copied().collect();
+        assert_eq!(
+            ours, allowed,
+            "{name} ({dir}/Cargo.toml) depends on other omniloc crates than its layer allows"
+        );
+        for (heavy, users) in HEAVY {
+            if deps.contains(*heavy) {
+                assert!(
+                    users.contains(name),
+                    "{name} depends on {heavy}, which only {users:?} may link"
+                );
+            }
+        }
+    }
+}
+
+/// Every `.rs` file under `dir`.
+fn sources(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).expect("read a source folder") {
+            let path = entry.expect("a folder entry").path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.extension().is_some_and(|e| e == "rs") {
+                out.push(path);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// The top-level module a file belongs to: `a.rs` and `a/...` are module `a`.
+fn module_of(root: &Path, file: &Path) -> String {
+    let rel = file.strip_prefix(root).expect("a file under its crate");
+    let first = rel
+        .components()
+        .next()
+        .expect("a path")
+        .as_os_str()
+        .to_string_lossy();
+    first.trim_end_matches(".rs").to_string()
+}
+
+/// The first path segments after each `crate::` (and inside `crate::{...}`) in `text`, code only.
+fn crate_references(text: &str) -> BTreeSet<String> {
+    let mut found = BTreeSet::new();
+    for line in text.lines() {
+        let code = line.split("//").next().unwrap_or("");
+        let mut rest = code;
+        while let Some(at) = rest.find("crate::") {
+            rest = &rest[at + "crate::".len()..];
+            if let Some(inner) = rest.strip_prefix('{') {
+                let group = inner.split('}').next().unwrap_or("");
+                for item in group.split(',') {
+                    let head: String = item
+                        .trim()
+                        .chars()
+                        .take_while(|c| c.is_alphanumeric() || *c == '_')
+                        .collect();
+                    if !head.is_empty() {
+                        found.insert(head);
+                    }
+                }
+            } else {
+                let head: String = rest
+                    .chars()
+                    .take_while(|c| c.is_alphanumeric() || *c == '_')
+                    .collect();
+                if !head.is_empty() {
+                    found.insert(head);
+                }
+            }
+        }
+    }
+    found
+}
+
+/// The module graph of the sources under `root`: an edge a -> b where a file of module a names
+/// `crate::b`, b being one of the crate's own modules (not a name the crate root re-exports
+/// from a crate below).
+fn module_graph(root: &Path, crate_root_files: &[&str]) -> BTreeMap<String, BTreeSet<String>> {
+    let files = sources(root);
+    let modules: BTreeSet<String> = files
+        .iter()
+        .map(|f| module_of(root, f))
+        .filter(|m| !crate_root_files.contains(&m.as_str()))
+        .collect();
+    let mut graph: BTreeMap<String, BTreeSet<String>> = modules
+        .iter()
+        .map(|m| (m.clone(), BTreeSet::new()))
+        .collect();
+    for file in &files {
+        let from = module_of(root, file);
+        if crate_root_files.contains(&from.as_str()) {
+            continue;
+        }
+        let text = std::fs::read_to_string(file).expect("read a source file");
+        for to in crate_references(&text) {
+            if to != from && modules.contains(&to) {
+                graph.get_mut(&from).expect("a module").insert(to);
+            }
+        }
+    }
+    graph
+}
+
+/// A circle in `graph`, as the modules along it, if there is one.
+fn find_circle(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>> {
+    #[derive(Clone, Copy, PartialEq)]
+    enum Mark {
+        New,
+        Open,
+        Done,
+    }
+    fn visit(
+        node: &str,
+        graph: &BTreeMap<String, BTreeSet<String>>,
+        marks: &mut BTreeMap<String, Mark>,
+        path: &mut Vec<String>,
+    ) -> Option<Vec<String>> {
+        marks.insert(node.to_string(), Mark::Open);
+        path.push(node.to_string());
+        for next in graph.get(node).into_iter().flatten() {
+            match marks.get(next).copied().unwrap_or(Mark::New) {
+                Mark::Open => {
+                    let start = path
+                        .iter()
+                        .position(|p| p == next)
+                        .expect("an open node is on the path");
+                    let mut circle = path[start..].to_vec();
+                    circle.push(next.clone());
+                    return Some(circle);
+                }
+                Mark::New => {
+                    if let Some(c) = visit(next, graph, marks, path) {
+                        return Some(c);
+                    }
+                }
+                Mark::Done => {}
+            }
+        }
+        path.pop();
+        marks.insert(node.to_string(), Mark::Done);
+        None
+    }
+    let mut marks = BTreeMap::new();
+    for node in graph.keys() {
+        if marks.get(node).copied().unwrap_or(Mark::New) == Mark::New {
+            if let Some(c) = visit(node, graph, &mut marks, &mut Vec::new()) {
+                return Some(c);
+            }
+        }
+    }
+    None
+}
+
+#[test]
+fn the_circle_finder_finds_a_circle() {
+    let mut graph: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    graph.insert("localize".into(), ["track".to_string()].into());
+    graph.insert(
+        "track".into(),
+        ["query".to_string(), "localize".to_string()].into(),
+    );
+    graph.insert("query".into(), BTreeSet::new());
+    let circle = find_circle(&graph).expect("localize <-> track is a circle");
+    assert_eq!(circle, ["localize", "track", "localize"]);
+    graph.get_mut("track").expect("track").remove("localize");
+    assert_eq!(find_circle(&graph), None);
+    assert_eq!(
+        crate_references(
+            "use crate::{log, image::Ring};\nlet x = crate::map::Map::load(p); // crate::track"
+        ),
+        ["image", "log", "map"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    );
+}
+
+#[test]
+fn no_module_circle_inside_a_crate() {
+    for (name, dir) in [
+        ("omniloc-core", "src/core"),
+        ("omniloc-twin", "src/twin"),
+        ("omniloc-method", "src/method"),
+        ("omniloc-rerun", "src/rerun"),
+        ("the omniloc binary", "cmd"),
+    ] {
+        let graph = module_graph(&Path::new(ROOT).join(dir), &["lib", "main"]);
+        // The twin (sim) and the rerun layer (viz) hold one module each.
+        assert!(!graph.is_empty(), "{name}: no modules found under {dir}");
+        if let Some(circle) = find_circle(&graph) {
+            panic!(
+                "{name}: the modules under {dir} form a circle: {}",
+                circle.join(" -> ")
+            );
+        }
+    }
+}
+
+#[test]
+fn the_binary_uses_the_library_only_through_its_facade() {
+    // cmd/ is wiring: it names `omniloc::...` (the facade), never a workspace crate directly, so
+    // the crate cut can change without touching the binary.
+    for file in sources(&Path::new(ROOT).join("cmd")) {
+        let text = std::fs::read_to_string(&file).expect("read a source file");
+        for crate_name in [
+            "omniloc_core",
+            "omniloc_twin",
+            "omniloc_method",
+            "omniloc_rerun",
+        ] {
+            let path = format!("{crate_name}::");
+            assert!(
+                !text.contains(&path),
+                "{} names {crate_name}; use the omniloc facade",
+                file.display()
+            );
+        }
+    }
+}
