@@ -95,6 +95,13 @@ pub struct Args {
     /// the omniloc package and Ray: --python).
     #[arg(long, value_name = "N")]
     fleet: Option<usize>,
+    /// Map update: a map of N rendered recordings (--update-frames each) updated with one more,
+    /// beside the map rebuilt from all, in one run: times, hit ratios, and the removal's bytes.
+    #[arg(long, value_name = "N")]
+    update: Option<usize>,
+    /// --update: frames of each rendered recording.
+    #[arg(long, default_value_t = 150)]
+    update_frames: usize,
     /// The python for --recordings (rosbags installed) and --fleet (omniloc and ray installed).
     #[arg(long, default_value = "python3")]
     python: PathBuf,
@@ -247,6 +254,9 @@ pub fn run(mut a: Args) -> Result<()> {
             );
         }
         return Ok(());
+    }
+    if let Some(n) = a.update {
+        return crate::bench_update::run(sets, n, a.update_frames, a.thin, a.repeats.max(1));
     }
     if let Some(frames) = a.recordings {
         return crate::bench_recordings::run(sets, frames, &a.python, a.repeats.max(1));

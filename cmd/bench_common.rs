@@ -3,8 +3,11 @@
 
 use std::path::{Path, PathBuf};
 
+use std::time::Instant;
+
 use anyhow::Result;
 use omniloc::ingest::{ingest, IngestParams};
+use omniloc::localize::{localize_log, Estimate, LocalizeParams, Method};
 use omniloc::sim::{simulate, SimParams};
 use omniloc::{build_map, Map, MapParams};
 
@@ -54,4 +57,39 @@ pub fn peak_rss_mb() -> f64 {
                 .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
         })
         .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// Every image of `tests` localized against `map` by `method`; the estimates and the time per image (ms).
+pub fn localize_all(
+    map: &Map,
+    map_path: &Path,
+    tests: &[PathBuf],
+    method: Method,
+    limit: Option<usize>,
+) -> Result<(Vec<Estimate>, f64)> {
+    let params = LocalizeParams {
+        method,
+        min_confidence: None,
+        limit,
+        allow_other_camera: false,
+        track: None,
+        read: Default::default(),
+    };
+    let mut all = Vec::new();
+    let start = Instant::now();
+    for t in tests {
+        localize_log(
+            map,
+            map_path,
+            t,
+            &params,
+            &omniloc::progress::Silent,
+            &mut |s| {
+                all.push(s.estimate);
+                Ok(())
+            },
+        )?;
+    }
+    let ms = start.elapsed().as_secs_f64() * 1000.0 / all.len().max(1) as f64;
+    Ok((all, ms))
 }

@@ -4,46 +4,12 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::bench_common::{default_map, label};
+use crate::bench_common::{default_map, label, localize_all};
 use anyhow::Result;
 use omniloc::image::decode_rgb;
-use omniloc::localize::{localize_log, locate, Estimate, LocalizeParams, Method, Query};
+use omniloc::localize::{localize_log, locate, LocalizeParams, Method, Query};
 use omniloc::report::reports;
 use omniloc::{build_map, Log, Map, MapParams};
-
-fn localize_all(
-    map: &Map,
-    map_path: &Path,
-    tests: &[PathBuf],
-    method: Method,
-    limit: Option<usize>,
-) -> Result<(Vec<Estimate>, f64)> {
-    let params = LocalizeParams {
-        method,
-        min_confidence: None,
-        limit,
-        allow_other_camera: false,
-        track: None,
-        read: Default::default(),
-    };
-    let mut all = Vec::new();
-    let start = Instant::now();
-    for t in tests {
-        localize_log(
-            map,
-            map_path,
-            t,
-            &params,
-            &omniloc::progress::Silent,
-            &mut |s| {
-                all.push(s.estimate);
-                Ok(())
-            },
-        )?;
-    }
-    let ms = start.elapsed().as_secs_f64() * 1000.0 / all.len().max(1) as f64;
-    Ok((all, ms))
-}
 
 pub fn run(
     train: &Path,
@@ -308,5 +274,7 @@ fn tiled(map: &Map, factor: usize) -> Map {
         regressors: Vec::new(),
         edges: None,
         signatures: None,
+        odometry_steps: map.odometry_steps.clone(),
+        odometry_source: map.odometry_source.clone(),
     }
 }

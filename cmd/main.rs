@@ -7,6 +7,7 @@ mod bench_localize;
 mod bench_recordings;
 mod bench_track;
 mod bench_twin;
+mod bench_update;
 mod calibrate;
 mod demo;
 mod describe;

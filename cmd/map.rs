@@ -21,6 +21,40 @@ enum MapCommand {
     Build(Box<BuildArgs>),
     /// Print what a map holds: configuration, sources, zones, chosen hyperparameters.
     Info(InfoArgs),
+    /// Add recordings to a map, or take sources out, without a rebuild: only the new recordings
+    /// are described; the descriptor, thinning, seed and the rough step's hyperparameters stay
+    /// the map's (--retune chooses them again); room zones take new rooms, spectral zones keep
+    /// their count; regression networks are retrained only for zones whose images changed.
+    Update(UpdateArgs),
+}
+
+#[derive(clap::Args)]
+pub struct UpdateArgs {
+    /// The map to update (it is read, not changed).
+    map: PathBuf,
+    /// Recordings to add: image logs from `omniloc ingest`, or descriptor logs of the map's
+    /// descriptor. A recording already in the map, or of another camera, is refused.
+    logs: Vec<PathBuf>,
+    /// Take a source out of the map (repeatable): its name as `map info` lists it, its file
+    /// name, or a SHA-256 prefix of 8+ hex digits. Taking out what an update added gives back
+    /// the map before it, byte for byte.
+    #[arg(long, value_name = "SOURCE")]
+    remove: Vec<String>,
+    /// Choose the rough step's hyperparameters again by cross-validation (and refit the
+    /// standardiser and every regression network) instead of keeping the stored ones.
+    #[arg(long)]
+    retune: bool,
+    /// Add image logs of another camera than the map's (each is unwarped with its own
+    /// calibration; descriptors of two cameras compare less well).
+    #[arg(long)]
+    allow_other_camera: bool,
+    /// The day recorded for the added sources, YYYY-MM-DD (default: today, UTC; or the day of
+    /// SOURCE_DATE_EPOCH when that is set, for reproducible maps).
+    #[arg(long, value_name = "YYYY-MM-DD")]
+    date: Option<String>,
+    /// The map file to write (.omap); may be the input map's path.
+    #[arg(short, long)]
+    output: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -90,6 +124,7 @@ pub fn run(a: Args) -> Result<()> {
     match a.command {
         MapCommand::Build(b) => build(*b),
         MapCommand::Info(i) => info(i),
+        MapCommand::Update(u) => update(u),
     }
 }
 
@@ -149,4 +184,91 @@ fn info(a: InfoArgs) -> Result<()> {
         print!("{}", map.summary(bytes));
     }
     Ok(())
+}
+
+/// Today in UTC, or the day of SOURCE_DATE_EPOCH (reproducible-builds.org's convention).
+fn today() -> Result<String> {
+    let seconds = match std::env::var("SOURCE_DATE_EPOCH") {
+        Ok(v) => v
+            .trim()
+            .parse::<i64>()
+            .map_err(|e| anyhow::anyhow!("SOURCE_DATE_EPOCH={v:?}: {e}"))?,
+        Err(_) => std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs() as i64)
+            .unwrap_or(0),
+    };
+    Ok(civil_date(seconds.div_euclid(86_400)))
+}
+
+fn update(a: UpdateArgs) -> Result<()> {
+    let start = std::time::Instant::now();
+    let map = Map::load(&a.map)?;
+    let params = omniloc::update::UpdateParams {
+        add: a.logs.clone(),
+        remove: a.remove.clone(),
+        retune: a.retune,
+        allow_other_camera: a.allow_other_camera,
+        date: match &a.date {
+            Some(d) => d.clone(),
+            None => today()?,
+        },
+    };
+    let (map, summary) = omniloc::update::update_map(map, &params, &crate::progress::boxed)
+        .map_err(|e| match &e {
+            omniloc::update::UpdateError::Params(why) if why.starts_with("date") => {
+                anyhow::anyhow!("--date: {why}")
+            }
+            _ => anyhow::Error::new(e),
+        })?;
+    map.save(&a.output)?;
+    let d = &map.document;
+    let changed = if summary.changed_zones.is_empty() {
+        "none".to_string()
+    } else {
+        summary.changed_zones.join(" ")
+    };
+    println!(
+        "map {}: {} images (+{} from {} recordings, -{} from {} sources), {} zones (was {}; changed: {}), {} {} {}; {:.1} s, {:.2} MB",
+        a.output.display(),
+        d.images,
+        summary.added_images,
+        summary.added_sources,
+        summary.removed_images,
+        summary.removed_sources,
+        summary.zones_after,
+        summary.zones_before,
+        changed,
+        d.rough.kind,
+        d.rough.hyper,
+        if summary.retuned { "(tuned again)" } else { "(stored hyperparameters)" },
+        start.elapsed().as_secs_f64(),
+        std::fs::metadata(&a.output).map(|m| m.len()).unwrap_or(0) as f64 / 1e6
+    );
+    Ok(())
+}
+
+/// The proleptic Gregorian date of a day count since 1970-01-01 (Howard Hinnant's
+/// `civil_from_days`; a date crate for one line of output is not worth its build time).
+fn civil_date(days: i64) -> String {
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02}")
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn civil_dates() {
+        assert_eq!(super::civil_date(0), "1970-01-01");
+        assert_eq!(super::civil_date(20_439), "2025-12-17");
+        assert_eq!(super::civil_date(11_016), "2000-02-29");
+    }
 }

@@ -13,7 +13,7 @@ pub use omniloc_core::{
 };
 pub use omniloc_method::{
     compass, descriptor, eval, experiment, fine, localize, map, net, plot, query, report, rough,
-    track, train, zones,
+    track, train, update, zones,
 };
 pub use omniloc_rerun::viz;
 pub use omniloc_twin::sim;
@@ -45,6 +45,8 @@ pub enum Error {
     Output(#[from] fsio::OutputError),
     #[error(transparent)]
     Map(#[from] map::MapError),
+    #[error(transparent)]
+    Update(#[from] update::UpdateError),
     #[error(transparent)]
     Localize(#[from] localize::LocalizeError),
     #[error(transparent)]

@@ -485,3 +485,188 @@ fn bad_input_is_refused_naming_what_and_leaves_no_map() {
     );
     assert!(!out.exists());
 }
+
+/// The pooled hit ratio of `map` on `tests`, through the command line's JSON report.
+fn hit_ratio(dir: &Path, map: &Path, tests: &[&Path]) -> f64 {
+    let json = dir.join("report.json");
+    let mut args = vec!["localize".to_string(), s(map).to_string()];
+    args.extend(tests.iter().map(|t| s(t).to_string()));
+    args.extend([
+        "-o".into(),
+        s(&dir.join("e.mcap")).into(),
+        "--json".into(),
+        s(&json).into(),
+    ]);
+    ok(&run_omniloc(&args));
+    let report: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(&json).unwrap()).unwrap();
+    report["hit_ratio"].as_f64().expect("a hit ratio")
+}
+
+#[test]
+fn a_map_grows_by_a_recording_and_gives_it_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let a = sample("train-cloudy.mcap");
+    // Recording B: another tour under sunny light, not in the map.
+    let b = rendered_log(
+        d,
+        "b-sunny",
+        &small_sim(120, omniloc::sim::Condition::Sunny, 31, 9),
+    );
+    let (first, o) = build(d, "a.omap", &[]);
+    ok(&o);
+    let updated = d.join("ab.omap");
+    let summary = ok(&run_omniloc([
+        "map",
+        "update",
+        s(&first),
+        s(&b),
+        "--date",
+        "2026-12-17",
+        "-o",
+        s(&updated),
+    ]));
+    assert!(
+        summary.contains("+") && summary.contains("stored hyperparameters"),
+        "{summary}"
+    );
+    let rebuilt = d.join("ab-build.omap");
+    ok(&run_omniloc([
+        "map",
+        "build",
+        s(&a),
+        s(&b),
+        "-o",
+        s(&rebuilt),
+    ]));
+
+    // B's light and another light: the updated map places them as the map built from both.
+    let tests = [sample("test-sunny.mcap"), sample("test-night.mcap")];
+    let tests: Vec<&Path> = tests.iter().map(PathBuf::as_path).collect();
+    let (before, after, built) = (
+        hit_ratio(d, &first, &tests),
+        hit_ratio(d, &updated, &tests),
+        hit_ratio(d, &rebuilt, &tests),
+    );
+    assert!(
+        (after - built).abs() <= 1.0,
+        "updated {after:.1} %, built from both {built:.1} %"
+    );
+    assert!(
+        after > before,
+        "adding a sunny tour did not help the sunny and night tours: {before:.1} -> {after:.1} %"
+    );
+
+    // map info lists the sources with the day each came in.
+    let info = ok(&run_omniloc(["map", "info", s(&updated)]));
+    assert!(
+        info.contains("built      ")
+            && info.contains("2026-12-17 ")
+            && info.contains("b-sunny.mcap"),
+        "{info}"
+    );
+
+    // The same update again gives the same bytes; taking B out gives back A's map, byte for byte.
+    let again = d.join("ab-again.omap");
+    ok(&run_omniloc([
+        "map",
+        "update",
+        s(&first),
+        s(&b),
+        "--date",
+        "2026-12-17",
+        "-o",
+        s(&again),
+    ]));
+    assert_eq!(
+        fs::read(&updated).unwrap(),
+        fs::read(&again).unwrap(),
+        "one update, two maps"
+    );
+    let back = d.join("a-back.omap");
+    ok(&run_omniloc([
+        "map",
+        "update",
+        s(&updated),
+        "--remove",
+        "b-sunny.mcap",
+        "-o",
+        s(&back),
+    ]));
+    assert!(
+        fs::read(&first).unwrap() == fs::read(&back).unwrap(),
+        "removing B did not give back A's map"
+    );
+
+    // --retune runs the cross-validation again: still a valid map of both.
+    let retuned = d.join("ab-retuned.omap");
+    let out = ok(&run_omniloc([
+        "map",
+        "update",
+        s(&first),
+        s(&b),
+        "--retune",
+        "--date",
+        "2026-12-17",
+        "-o",
+        s(&retuned),
+    ]));
+    assert!(out.contains("tuned again"), "{out}");
+    assert_eq!(
+        Map::load(&retuned).unwrap().document.images,
+        Map::load(&updated).unwrap().document.images
+    );
+
+    // Refusals, each in one line, leaving no map: a recording already in it, another camera,
+    // another descriptor, a source it does not hold.
+    let out = d.join("refused.omap");
+    let case = |args: &[&str], wants: &[&str]| {
+        let mut all = vec!["map", "update", s(&updated)];
+        all.extend_from_slice(args);
+        all.extend_from_slice(&["-o", s(&out)]);
+        let o = run_omniloc(&all);
+        refused(&o, wants);
+        assert_eq!(o.status.code(), Some(65), "{args:?}");
+        assert_eq!(
+            String::from_utf8_lossy(&o.stderr).trim().lines().count(),
+            1,
+            "{args:?}: not one line"
+        );
+        assert!(!out.exists(), "{args:?} left a map");
+    };
+    case(&[s(&b)], &["b-sunny.mcap", "already in the map"]);
+    let mut wide = small_sim(12, omniloc::sim::Condition::Sunny, 32, 9);
+    (wide.width, wide.height) = (640, 480);
+    let wide = rendered_log(d, "wide", &wide);
+    case(
+        &[s(&wide)],
+        &["wide.mcap", "another camera than the map's", "640x480"],
+    );
+    let gist = d.join("c-gist.mcap");
+    let c = rendered_log(
+        d,
+        "c",
+        &small_sim(20, omniloc::sim::Condition::Night, 33, 10),
+    );
+    ok(&run_omniloc([
+        "describe",
+        s(&c),
+        "--descriptor",
+        "gist",
+        "-o",
+        s(&gist),
+    ]));
+    case(
+        &[s(&gist)],
+        &[
+            "c-gist.mcap",
+            "another configuration than the map's",
+            "gist",
+        ],
+    );
+    case(
+        &["--remove", "nowhere.mcap"],
+        &["no source \"nowhere.mcap\"", "b-sunny.mcap"],
+    );
+}

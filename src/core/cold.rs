@@ -358,6 +358,20 @@ fn default_elev_high() -> f64 {
 }
 
 impl Calibration {
+    /// The same camera and mirror: sensor size, centre, ring radii and heading offset agree (a
+    /// map's descriptors only compare with images unwarped the same way).
+    pub fn same_camera(&self, other: &Calibration) -> bool {
+        let close = |x: f64, y: f64| (x - y).abs() < 1e-6;
+        self.camera == other.camera
+            && self.width == other.width
+            && self.height == other.height
+            && close(self.center_x, other.center_x)
+            && close(self.center_y, other.center_y)
+            && close(self.inner_radius, other.inner_radius)
+            && close(self.outer_radius, other.outer_radius)
+            && close(self.first_column_angle, other.first_column_angle)
+    }
+
     /// The file name ingest looks for beside the images.
     pub const FILE_NAME: &'static str = "omni_calib.json";
 

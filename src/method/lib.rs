@@ -21,5 +21,6 @@ pub mod report;
 pub mod rough;
 pub mod track;
 pub mod train;
+pub mod update;
 pub mod zones;
 pub use map::{build_map, Map, MapParams};

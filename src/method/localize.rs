@@ -22,7 +22,7 @@ use crate::progress::Progress;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::cold::{wrap_angle, Calibration, Pose2};
+use crate::cold::{wrap_angle, Pose2};
 use crate::compass;
 use crate::descriptor::{DescribeError, Describer, DescriptorConfig};
 use crate::fine::retrieval::retrieve;
@@ -332,18 +332,6 @@ pub struct LocalizeSummary {
     pub skipped_chunks: usize,
 }
 
-fn same_camera(a: &Calibration, b: &Calibration) -> bool {
-    let close = |x: f64, y: f64| (x - y).abs() < 1e-6;
-    a.camera == b.camera
-        && a.width == b.width
-        && a.height == b.height
-        && close(a.center_x, b.center_x)
-        && close(a.center_y, b.center_y)
-        && close(a.inner_radius, b.inner_radius)
-        && close(a.outer_radius, b.outer_radius)
-        && close(a.first_column_angle, b.first_column_angle)
-}
-
 /// A single-image estimate, with its query when the log is tracked afterwards.
 type WithQuery = (Estimate, Option<Query>);
 
@@ -590,7 +578,7 @@ pub fn localize_log(
     }
     let info = log.info()?.clone();
     if let Some(theirs) = map.document.sources.iter().find_map(|s| s.calibration) {
-        if !same_camera(&info.calibration, &theirs) {
+        if !info.calibration.same_camera(&theirs) {
             let why = format!(
                 "another camera than the map's: {}, the map's {}",
                 info.calibration.describe(),

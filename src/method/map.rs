@@ -27,9 +27,10 @@ use crate::fine::regression::{ZoneRegressionReport, ZoneRegressor, ZoneRows};
 use crate::fine::retrieval::retrieve;
 use crate::fine::{FineError, FineEstimate, FineKind};
 use crate::image::augment::AugmentParams;
-use crate::odometry::OdometryNoise;
+use crate::odometry::{Motion, OdometryNoise};
 use crate::rough::{
-    fit_rough, load_model, FittedRough, RoughData, RoughError, RoughKind, RoughReport, Standardiser,
+    fit_rough, load_model, refit_rough, FittedRough, RoughData, RoughError, RoughKind, RoughReport,
+    Standardiser,
 };
 use crate::store::{Store, StoreError};
 use crate::train::{load_training, Source, TrainError, TrainingParams, TrainingSet};
@@ -159,6 +160,20 @@ pub struct Map {
     pub edges: Option<Vec<u8>>,
     /// Heading signatures (n x [`compass::SIGNATURE_LEN`]), when built from image logs.
     pub signatures: Option<Vec<f32>>,
+    /// The (odometry, true) motion steps the odometry noise was fitted on, and their sources.
+    pub odometry_steps: Vec<(Motion, Motion)>,
+    pub odometry_source: Vec<u32>,
+}
+
+/// What `map update` keeps of a map when it refits on a changed training set (see
+/// [`crate::update`]): everything here is taken as it is instead of fitted again.
+pub(crate) struct Kept {
+    pub zones: Zones,
+    pub standardiser: Standardiser,
+    /// The stored hyperparameters and their cross-validation report; `None` tunes again.
+    pub rough: Option<RoughReport>,
+    /// Per zone, the regression network to keep (the zone's images did not change).
+    pub regressors: Vec<Option<ZoneRegressor>>,
 }
 
 fn majority_rooms(zones: &Zones, rooms: &[String]) -> Vec<(String, f64)> {
@@ -205,12 +220,29 @@ pub fn build_map(
 /// The map of an already loaded training set.
 pub fn fit_map(
     ts: TrainingSet,
+    params: MapParams,
+    bar: &crate::progress::ProgressFactory,
+) -> Result<Map, MapError> {
+    fit_map_keeping(ts, params, None, bar)
+}
+
+/// [`fit_map`], taking what `kept` holds instead of fitting it.
+pub(crate) fn fit_map_keeping(
+    ts: TrainingSet,
     mut params: MapParams,
+    kept: Option<Kept>,
     bar: &crate::progress::ProgressFactory,
 ) -> Result<Map, MapError> {
     params.descriptor = ts.config.clone();
-    let zones = fit_zones(params.zones, ts.descriptors.view(), &ts.rooms, params.seed)?;
-    let standardiser = Standardiser::fit(ts.descriptors.view());
+    let (zones, standardiser, kept_rough, mut kept_regressors) = match kept {
+        Some(k) => (k.zones, k.standardiser, k.rough, k.regressors),
+        None => (
+            fit_zones(params.zones, ts.descriptors.view(), &ts.rooms, params.seed)?,
+            Standardiser::fit(ts.descriptors.view()),
+            None,
+            Vec::new(),
+        ),
+    };
     let n = ts.len();
     let copies_rows: Vec<usize> = if params.augment_classifier {
         (0..ts.augmented_of.len()).collect()
@@ -240,7 +272,10 @@ pub fn fit_map(
     };
     let progress = bar(&format!("fit {}", params.rough));
     progress.set_length(1);
-    let mut rough = fit_rough(params.rough, &data, &validate)?;
+    let mut rough = match &kept_rough {
+        Some(report) => refit_rough(report, &data)?,
+        None => fit_rough(params.rough, &data, &validate)?,
+    };
     progress.finish();
     drop(data);
     let members: Vec<Vec<usize>> = (0..zones.len())
@@ -251,6 +286,11 @@ pub fn fit_map(
         let progress = bar("regress");
         progress.set_length(zones.len() as u64);
         for (z, m) in members.iter().enumerate() {
+            if let Some(r) = kept_regressors.get_mut(z).and_then(Option::take) {
+                regressors.push(r);
+                progress.inc(1);
+                continue;
+            }
             let copies: Vec<usize> = (0..ts.augmented_of.len())
                 .filter(|&c| zones.assignment[ts.augmented_of[c]] == z)
                 .collect();
@@ -330,6 +370,8 @@ pub fn fit_map(
         rough,
         members,
         regressors,
+        odometry_steps: ts.odometry_steps,
+        odometry_source: ts.odometry_source,
     })
 }
 
@@ -408,6 +450,16 @@ impl Map {
                 &[n, compass::BANDS, compass::COLUMNS],
                 sig,
             );
+        }
+        if !self.odometry_steps.is_empty() {
+            let m = self.odometry_steps.len();
+            let steps: Vec<f64> = self
+                .odometry_steps
+                .iter()
+                .flat_map(|(o, t)| [o.forward, o.side, o.turn, t.forward, t.side, t.turn])
+                .collect();
+            s.put_f64("odometry.steps", &[m, 6], &steps);
+            s.put_u32("odometry.source", &[m], &self.odometry_source);
         }
         s
     }
@@ -533,7 +585,33 @@ impl Map {
         } else {
             None
         };
+        let (odometry_steps, odometry_source) = if store.contains("odometry.steps") {
+            let (shape_of, steps) = store.f64("odometry.steps", &[None, Some(6)])?;
+            let m = shape_of[0];
+            let (_, from) = store.u32("odometry.source", &[Some(m)])?;
+            if from.iter().any(|s| *s as usize >= document.sources.len()) {
+                return Err(bad(
+                    "odometry.source names a source the map does not have".into()
+                ));
+            }
+            let motion = |c: &[f64]| Motion {
+                forward: c[0],
+                side: c[1],
+                turn: c[2],
+            };
+            (
+                steps
+                    .chunks_exact(6)
+                    .map(|c| (motion(&c[..3]), motion(&c[3..])))
+                    .collect(),
+                from,
+            )
+        } else {
+            (Vec::new(), Vec::new())
+        };
         Ok(Map {
+            odometry_steps,
+            odometry_source,
             edges,
             signatures,
             descriptors: Array2::from_shape_vec((n, len), d).map_err(shape)?,
@@ -588,10 +666,18 @@ impl Map {
             c.augment.as_ref().map_or("none".to_string(), |a| a.to_string()),
             c.seed
         );
+        s += "sources (the day each was added):\n";
         for src in &d.sources {
             s += &format!(
-                "  {} ({}, {} {}): {} of {} frames, sha256 {}\n",
-                src.name, src.kind, src.lab, src.condition, src.kept, src.frames, src.sha256
+                "  {} {} ({}, {} {}): {} of {} frames, sha256 {}\n",
+                src.added.as_deref().unwrap_or("built     "),
+                src.name,
+                src.kind,
+                src.lab,
+                src.condition,
+                src.kept,
+                src.frames,
+                src.sha256
             );
         }
         s += &match &d.odometry_noise {

@@ -16,7 +16,7 @@ use crate::descriptor::{DescribeError, Describer, DescriptorConfig};
 use crate::image::augment::{augment, AugmentParams};
 use crate::image::Panorama;
 use crate::log::{Log, LogError};
-use crate::odometry::{step_pairs, OdometryNoise, OdometryTrack};
+use crate::odometry::{step_pairs, Motion, OdometryNoise, OdometryTrack};
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
@@ -69,6 +69,10 @@ pub struct Source {
     /// Steps of odometry against ground truth this log gave the noise estimate.
     #[serde(default)]
     pub odometry_steps: usize,
+    /// The day (UTC, YYYY-MM-DD) `map update` added this log; none for the logs the map was
+    /// built from (a build stores no clock time, so the same inputs give the same bytes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub added: Option<String>,
 }
 
 pub struct TrainingSet {
@@ -89,6 +93,10 @@ pub struct TrainingSet {
     pub sources: Vec<Source>,
     /// The training logs' odometry noise against their ground truth (none without odometry).
     pub odometry_noise: Option<OdometryNoise>,
+    /// The (odometry motion, true motion) steps it was fitted on, and the source of each: kept
+    /// in the map so `map update` refits the noise on exactly the steps of the sources it holds.
+    pub odometry_steps: Vec<(Motion, Motion)>,
+    pub odometry_source: Vec<u32>,
 }
 
 impl TrainingSet {
@@ -174,6 +182,7 @@ pub fn load_training(
     let mut source_of: Vec<u32> = Vec::new();
     let mut sources = Vec::new();
     let mut odometry_pairs = Vec::new();
+    let mut odometry_source = Vec::new();
     for (si, log) in opened.iter().enumerate() {
         let path = log.path().to_path_buf();
         if !log.has_topic(crate::log::IMAGE_TOPIC) && !log.has_topic(crate::log::DESCRIPTOR_TOPIC) {
@@ -284,6 +293,7 @@ pub fn load_training(
                 .unwrap_or_default();
             let n = pairs.len();
             odometry_pairs.extend(pairs);
+            odometry_source.extend(std::iter::repeat_n(si as u32, n));
             n
         } else {
             0
@@ -313,25 +323,12 @@ pub fn load_training(
                 .unwrap_or_default(),
             calibration: info.map(|i| i.calibration).filter(|_| kind == "images"),
             odometry_steps,
+            added: None,
         });
     }
     let n = kept.len();
     let length = kept[0].values.len();
-    // Consecutive images of one log share a block; blocks never span two logs.
-    let block_size = n.div_ceil(BLOCKS).max(1);
-    let mut block = Vec::with_capacity(n);
-    let (mut next_block, mut in_block, mut prev_source) = (0usize, 0usize, u32::MAX);
-    for &s in &source_of {
-        if s != prev_source || in_block == block_size {
-            if prev_source != u32::MAX {
-                next_block += 1;
-            }
-            in_block = 0;
-            prev_source = s;
-        }
-        block.push(next_block);
-        in_block += 1;
-    }
+    let block = blocks_along(&source_of);
     let mut augmented_of = Vec::new();
     let mut augmented = Array2::<f32>::zeros((0, length));
     if let Some(aug) = &params.augment {
@@ -384,5 +381,28 @@ pub fn load_training(
         augmented_of,
         sources,
         odometry_noise: OdometryNoise::fit(&odometry_pairs),
+        odometry_steps: odometry_pairs,
+        odometry_source,
     })
+}
+
+/// The cross-validation block of each training image, given the source of each in order:
+/// about [`BLOCKS`] blocks of consecutive images over the whole set, never spanning two logs.
+pub fn blocks_along(source_of: &[u32]) -> Vec<usize> {
+    let n = source_of.len();
+    let block_size = n.div_ceil(BLOCKS).max(1);
+    let mut block = Vec::with_capacity(n);
+    let (mut next_block, mut in_block, mut prev_source) = (0usize, 0usize, u32::MAX);
+    for &s in source_of {
+        if s != prev_source || in_block == block_size {
+            if prev_source != u32::MAX {
+                next_block += 1;
+            }
+            in_block = 0;
+            prev_source = s;
+        }
+        block.push(next_block);
+        in_block += 1;
+    }
+    block
 }

@@ -140,20 +140,7 @@ pub fn fit_zones(
     let n = descriptors.nrows();
     let (names, assignment, silhouettes, bandwidth) = match method {
         ZoneMethod::Rooms => {
-            let unlabelled = rooms.iter().filter(|r| r.is_empty()).count();
-            if unlabelled > 0 {
-                return Err(ZoneError::Params(format!(
-                    "by rooms: {unlabelled} of {} training images have no room (a recording ingested without a floor plan, or poses outside it); zone by spectral clustering instead",
-                    rooms.len()
-                )));
-            }
-            let mut names: Vec<String> = rooms.to_vec();
-            names.sort();
-            names.dedup();
-            let assignment = rooms
-                .iter()
-                .map(|r| names.binary_search(r).unwrap_or(0))
-                .collect::<Vec<_>>();
+            let (names, assignment) = room_zones(rooms)?;
             let s = if names.len() >= 2 {
                 vec![(names.len(), silhouette(descriptors, &assignment))]
             } else {
@@ -190,30 +177,71 @@ pub fn fit_zones(
             (names, assignment, silhouettes, Some(sigma))
         }
     };
-    let k = names.len();
-    let mut sums = Array2::<f64>::zeros((k, descriptors.ncols()));
-    let mut counts = vec![0usize; k];
-    for (row, &z) in descriptors.outer_iter().zip(&assignment) {
-        sums.row_mut(z)
-            .zip_mut_with(&row, |s, v| *s += f64::from(*v));
-        counts[z] += 1;
-    }
-    if let Some(z) = counts.iter().position(|c| *c == 0) {
-        return Err(ZoneError::Empty {
-            zone: names[z].clone(),
-        });
-    }
-    let representatives = Array2::from_shape_fn(sums.dim(), |(z, j)| {
-        (sums[[z, j]] / counts[z] as f64) as f32
-    });
-    Ok(Zones {
+    Zones::from_assignment(
         method,
         names,
         assignment,
-        representatives,
+        descriptors,
         silhouettes,
         bandwidth,
-    })
+    )
+}
+
+impl Zones {
+    /// Zones of given names and membership, their representatives the mean descriptor of each
+    /// (what `map update` uses to keep a map's zones while images come and go).
+    pub fn from_assignment(
+        method: ZoneMethod,
+        names: Vec<String>,
+        assignment: Vec<usize>,
+        descriptors: ArrayView2<f32>,
+        silhouettes: Vec<(usize, f64)>,
+        bandwidth: Option<f64>,
+    ) -> Result<Zones, ZoneError> {
+        let k = names.len();
+        let mut sums = Array2::<f64>::zeros((k, descriptors.ncols()));
+        let mut counts = vec![0usize; k];
+        for (row, &z) in descriptors.outer_iter().zip(&assignment) {
+            sums.row_mut(z)
+                .zip_mut_with(&row, |s, v| *s += f64::from(*v));
+            counts[z] += 1;
+        }
+        if let Some(z) = counts.iter().position(|c| *c == 0) {
+            return Err(ZoneError::Empty {
+                zone: names[z].clone(),
+            });
+        }
+        let representatives = Array2::from_shape_fn(sums.dim(), |(z, j)| {
+            (sums[[z, j]] / counts[z] as f64) as f32
+        });
+        Ok(Zones {
+            method,
+            names,
+            assignment,
+            representatives,
+            silhouettes,
+            bandwidth,
+        })
+    }
+}
+
+/// One zone per room label, in name order, and the zone of each image.
+pub fn room_zones(rooms: &[String]) -> Result<(Vec<String>, Vec<usize>), ZoneError> {
+    let unlabelled = rooms.iter().filter(|r| r.is_empty()).count();
+    if unlabelled > 0 {
+        return Err(ZoneError::Params(format!(
+            "by rooms: {unlabelled} of {} training images have no room (a recording ingested without a floor plan, or poses outside it); zone by spectral clustering instead",
+            rooms.len()
+        )));
+    }
+    let mut names: Vec<String> = rooms.to_vec();
+    names.sort();
+    names.dedup();
+    let assignment = rooms
+        .iter()
+        .map(|r| names.binary_search(r).unwrap_or(0))
+        .collect::<Vec<_>>();
+    Ok((names, assignment))
 }
 
 fn name_by_first_appearance(labels: &[usize]) -> (Vec<String>, Vec<usize>) {

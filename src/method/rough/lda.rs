@@ -1,9 +1,10 @@
 //! Linear discriminant analysis with a shrunk shared covariance, written here on faer (linfa has
 //! none). `Sigma = (1 - lambda) S + lambda (tr S / d) I`, the form scikit-learn's `shrinkage`
 //! takes, with `lambda` cross-validated. Descriptors can be long (4096 CNN values) and the
-//! training set short (~500 images), so `Sigma^-1` is never formed: with the centred rows `X`,
+//! training set short (~500 images): there `Sigma^-1` is never formed: with the centred rows `X`,
 //! Woodbury's identity turns the d x d solve into the n x n eigendecomposition of `X X^T`, shared
-//! by every class.
+//! by every class. With more images than values (HOG's 256 over a map of thousands) the d x d
+//! Cholesky solve is the cheaper one, and is taken.
 
 use faer::{Mat, Side};
 use ndarray::Array2;
@@ -60,27 +61,11 @@ impl Lda {
                 why: "the training descriptors do not vary".into(),
             });
         }
-        let g = xc.dot(&xc.t());
-        let eig = Mat::<f64>::from_fn(n, n, |i, j| g[[i, j]])
-            .self_adjoint_eigen(Side::Lower)
-            .map_err(|e| RoughError::Fit {
-                classifier: "lda",
-                why: format!("eigendecomposition: {e:?}"),
-            })?;
-        let u = eig.U();
-        let s = eig.S();
-        let v = Array2::from_shape_fn((n, n), |(i, j)| u[(i, j)]);
-        let c = b / a;
-        // Sigma^-1 M^T = (M^T - X^T V diag(1/(c + l)) V^T X M^T) / b
-        let xm = xc.dot(&means.t()); // n x k
-        let mut vt_xm = v.t().dot(&xm);
-        for (i, mut row) in vt_xm.outer_iter_mut().enumerate() {
-            let l = s[i].max(0.0);
-            row.mapv_inplace(|x| x / (c + l));
-        }
-        let correction = xc.t().dot(&v.dot(&vt_xm)); // len x k
-        let coef_t = (&means.t() - &correction) / b;
-        let coef = coef_t.t().to_owned();
+        let coef = if len < n {
+            direct_coefficients(&xc, &means, a, b)?
+        } else {
+            woodbury_coefficients(&xc, &means, a, b)?
+        };
         let intercept = (0..k)
             .map(|z| {
                 if counts[z] == 0 {
@@ -109,6 +94,62 @@ impl Lda {
     }
 }
 
+/// `Sigma^-1 M^T` (as zones x length) through the n x n eigendecomposition of `X X^T`.
+fn woodbury_coefficients(
+    xc: &Array2<f64>,
+    means: &Array2<f64>,
+    a: f64,
+    b: f64,
+) -> Result<Array2<f64>, RoughError> {
+    let n = xc.nrows();
+    let g = xc.dot(&xc.t());
+    let eig = Mat::<f64>::from_fn(n, n, |i, j| g[[i, j]])
+        .self_adjoint_eigen(Side::Lower)
+        .map_err(|e| RoughError::Fit {
+            classifier: "lda",
+            why: format!("eigendecomposition: {e:?}"),
+        })?;
+    let u = eig.U();
+    let s = eig.S();
+    let v = Array2::from_shape_fn((n, n), |(i, j)| u[(i, j)]);
+    let c = b / a;
+    // Sigma^-1 M^T = (M^T - X^T V diag(1/(c + l)) V^T X M^T) / b
+    let xm = xc.dot(&means.t()); // n x k
+    let mut vt_xm = v.t().dot(&xm);
+    for (i, mut row) in vt_xm.outer_iter_mut().enumerate() {
+        let l = s[i].max(0.0);
+        row.mapv_inplace(|x| x / (c + l));
+    }
+    let correction = xc.t().dot(&v.dot(&vt_xm)); // len x k
+    let coef_t = (&means.t() - &correction) / b;
+    Ok(coef_t.t().to_owned())
+}
+
+/// `Sigma^-1 M^T` (as zones x length) by the Cholesky factor of `Sigma = a X^T X + b I`.
+fn direct_coefficients(
+    xc: &Array2<f64>,
+    means: &Array2<f64>,
+    a: f64,
+    b: f64,
+) -> Result<Array2<f64>, RoughError> {
+    use faer::linalg::solvers::Solve;
+    let len = xc.ncols();
+    let k = means.nrows();
+    let scatter = xc.t().dot(xc);
+    let sigma = Mat::<f64>::from_fn(len, len, |i, j| {
+        a * scatter[[i, j]] + if i == j { b } else { 0.0 }
+    });
+    let rhs = Mat::<f64>::from_fn(len, k, |i, z| means[[z, i]]);
+    let solution = sigma
+        .llt(Side::Lower)
+        .map_err(|e| RoughError::Fit {
+            classifier: "lda",
+            why: format!("Cholesky factorisation: {e:?}"),
+        })?
+        .solve(&rhs);
+    Ok(Array2::from_shape_fn((k, len), |(z, i)| solution[(i, z)]))
+}
+
 impl RoughLocalizer for Lda {
     fn scores(&self, _raw: &[f32], x: &[f64]) -> Vec<f64> {
         self.coef
@@ -134,6 +175,25 @@ impl RoughLocalizer for Lda {
 mod tests {
     use super::*;
     use faer::linalg::solvers::Solve;
+
+    /// Both solves give the same coefficients, with fewer and with more values than images.
+    #[test]
+    fn woodbury_equals_direct() {
+        let mut rng = crate::rng::Rng::new(9);
+        for (n, len) in [(30, 8), (12, 20)] {
+            let xc = Array2::from_shape_fn((n, len), |_| rng.normal());
+            let means = Array2::from_shape_fn((3, len), |_| rng.normal());
+            let (a, b) = (0.7 / n as f64, 0.3);
+            let w = woodbury_coefficients(&xc, &means, a, b).unwrap();
+            let d = direct_coefficients(&xc, &means, a, b).unwrap();
+            for (x, y) in w.iter().zip(&d) {
+                assert!(
+                    (x - y).abs() < 1e-8 * (1.0 + x.abs()),
+                    "{n}x{len}: {x} vs {y}"
+                );
+            }
+        }
+    }
 
     /// The Woodbury path gives the same discriminant as solving with the d x d covariance.
     #[test]

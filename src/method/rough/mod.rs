@@ -387,6 +387,27 @@ pub fn fit_rough(
     })
 }
 
+/// Refits the classifier a report describes, with its stored hyperparameters, on all of `data`
+/// (no cross-validation). The report is kept as it is: its scores, temperature and confusion are
+/// those of the tuning that chose the hyperparameters (`map update` without `--retune`).
+pub fn refit_rough(report: &RoughReport, data: &RoughData) -> Result<FittedRough, RoughError> {
+    let cands = candidates(report.kind, data);
+    let Some(chosen) = cands.iter().find(|c| c.hyper == report.hyper) else {
+        return Err(RoughError::Fit {
+            classifier: report.kind.name(),
+            why: format!(
+                "the stored hyperparameters {} are not among this omniloc's candidates; tune again",
+                report.hyper
+            ),
+        });
+    };
+    let model = (chosen.fit)(data)?;
+    Ok(FittedRough {
+        model,
+        report: report.clone(),
+    })
+}
+
 /// The temperature minimising the negative log-likelihood of the true zones (golden-section
 /// search on log T over 1e-3..1e3).
 fn fit_temperature(scored: &[(usize, &Vec<f64>)]) -> f64 {
