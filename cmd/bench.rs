@@ -99,6 +99,14 @@ pub struct Args {
     /// beside the map rebuilt from all, in one run: times, hit ratios, and the removal's bytes.
     #[arg(long, value_name = "N")]
     update: Option<usize>,
+    /// Search against map size: --train's map tiled to each of these sizes; per-query times of
+    /// the hierarchy, global NN and the tracker, indexed and exact, recall@1, build/load time,
+    /// map size, peak memory.
+    #[arg(long, value_delimiter = ',', num_args = 0.., value_name = "N,N,...", default_missing_value = "500,5000,50000,500000")]
+    scale: Option<Vec<usize>>,
+    /// --scale: queries timed (from the first --test log).
+    #[arg(long, default_value_t = 200)]
+    scale_queries: usize,
     /// --update: frames of each rendered recording.
     #[arg(long, default_value_t = 150)]
     update_frames: usize,
@@ -254,6 +262,10 @@ pub fn run(mut a: Args) -> Result<()> {
             );
         }
         return Ok(());
+    }
+    if let Some(sizes) = &a.scale {
+        let test = a.test.first().cloned().unwrap_or_else(|| a.train.clone());
+        return crate::bench_scale::run(&a.train, &test, a.thin, sizes, a.scale_queries);
     }
     if let Some(n) = a.update {
         return crate::bench_update::run(sets, n, a.update_frames, a.thin, a.repeats.max(1));

@@ -4,12 +4,12 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::bench_common::{default_map, label, localize_all};
+use crate::bench_common::{default_map, label, localize_all, tiled};
 use anyhow::Result;
 use omniloc::image::decode_rgb;
 use omniloc::localize::{localize_log, locate, LocalizeParams, Method, Query};
 use omniloc::report::reports;
-use omniloc::{build_map, Log, Map, MapParams};
+use omniloc::{build_map, Log, MapParams};
 
 pub fn run(
     train: &Path,
@@ -109,6 +109,7 @@ pub fn run(
     );
     for target in [500usize, 5_000, 50_000] {
         let big = tiled(&map, target.div_ceil(map.poses.len()));
+        big.search();
         let time = |m: Method| {
             let t = Instant::now();
             for q in &queries {
@@ -203,78 +204,4 @@ pub fn run(
         );
     }
     Ok(())
-}
-
-/// The map with its images repeated `factor` times, each copy offset by 100 m (so copies are
-/// distinct places) and its descriptors perturbed slightly (so searches cannot stop early).
-fn tiled(map: &Map, factor: usize) -> Map {
-    let n = map.poses.len();
-    let len = map.descriptors.ncols();
-    let mut rng = omniloc::rng::Rng::new(7);
-    let descriptors = ndarray::Array2::from_shape_fn((n * factor, len), |(i, j)| {
-        map.descriptors[[i % n, j]]
-            + if i >= n {
-                0.002 * rng.normal() as f32
-            } else {
-                0.0
-            }
-    });
-    let poses = (0..n * factor)
-        .map(|i| {
-            let p = map.poses[i % n];
-            omniloc::cold::Pose2 {
-                x: p.x + 100.0 * (i / n) as f64,
-                ..p
-            }
-        })
-        .collect();
-    let mut zones = map.zones.clone();
-    zones.assignment = (0..n * factor)
-        .map(|i| map.zones.assignment[i % n])
-        .collect();
-    let members = (0..zones.len())
-        .map(|z| {
-            (0..n * factor)
-                .filter(|&i| zones.assignment[i] == z)
-                .collect()
-        })
-        .collect();
-    let mut document = map.document.clone();
-    document.image_names = (0..n * factor)
-        .map(|i| document.image_names[i % n].clone())
-        .collect();
-    document.image_rooms = (0..n * factor)
-        .map(|i| document.image_rooms[i % n].clone())
-        .collect();
-    Map {
-        document,
-        descriptors,
-        poses,
-        source: vec![0; n * factor],
-        block: vec![0; n * factor],
-        zones,
-        standardiser: map.standardiser.clone(),
-        rough: omniloc::rough::FittedRough {
-            model: omniloc::rough::load_model(
-                map.document.rough.kind,
-                &{
-                    let mut s = omniloc::store::Store::new();
-                    let _ = map.rough.model.save(&mut s, "rough");
-                    s
-                },
-                "rough",
-                &map.document.rough.model,
-                map.zones.len(),
-                len,
-            )
-            .expect("the map's own classifier reloads"),
-            report: map.document.rough.clone(),
-        },
-        members,
-        regressors: Vec::new(),
-        edges: None,
-        signatures: None,
-        odometry_steps: map.odometry_steps.clone(),
-        odometry_source: map.odometry_source.clone(),
-    }
 }

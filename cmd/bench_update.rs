@@ -82,7 +82,7 @@ pub fn run(dir: &Path, recordings: usize, frames: usize, thin: f64, repeats: usi
         ..Default::default()
     };
     let (update_s, (updated, _)) = best_of(repeats, || {
-        Ok(update_map(Map::load(&first_path)?, &update, silent)?)
+        Ok(update_map(&Map::load(&first_path)?, &update, silent)?)
     })?;
     let updated_path = dir.join("updated.omap");
     updated.save(&updated_path)?;
@@ -97,7 +97,7 @@ pub fn run(dir: &Path, recordings: usize, frames: usize, thin: f64, repeats: usi
         ..Default::default()
     };
     let (remove_s, (removed, _)) = best_of(repeats, || {
-        Ok(update_map(Map::load(&updated_path)?, &removal, silent)?)
+        Ok(update_map(&Map::load(&updated_path)?, &removal, silent)?)
     })?;
     let same_bytes = removed.to_bytes() == first.to_bytes();
 

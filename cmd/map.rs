@@ -214,7 +214,7 @@ fn update(a: UpdateArgs) -> Result<()> {
             None => today()?,
         },
     };
-    let (map, summary) = omniloc::update::update_map(map, &params, &crate::progress::boxed)
+    let (map, summary) = omniloc::update::update_map(&map, &params, &crate::progress::boxed)
         .map_err(|e| match &e {
             omniloc::update::UpdateError::Params(why) if why.starts_with("date") => {
                 anyhow::anyhow!("--date: {why}")

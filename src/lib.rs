@@ -13,7 +13,7 @@ pub use omniloc_core::{
 };
 pub use omniloc_method::{
     compass, descriptor, eval, experiment, fine, localize, map, net, plot, query, report, rough,
-    track, train, update, zones,
+    search, track, train, update, zones,
 };
 pub use omniloc_rerun::viz;
 pub use omniloc_twin::sim;

@@ -20,6 +20,7 @@ What you choose:
 
 from __future__ import annotations
 
+import datetime
 import json
 import os
 from dataclasses import dataclass
@@ -317,6 +318,26 @@ class Map:
     def save(self, path: PathLike) -> None:
         """Writes the map (to a temporary file renamed into place)."""
         self._native.save(os.fspath(path))
+
+    def update(
+        self,
+        add: Sequence[PathLike] = (),
+        remove: Sequence[str] = (),
+        retune: bool = False,
+        allow_other_camera: bool = False,
+        date: Optional[str] = None,
+    ) -> "Map":
+        """A new map: this one with the recordings ``add`` added and the sources ``remove`` taken
+        out (names as `info` lists them, file names, or SHA-256 prefixes), as ``omniloc map
+        update`` makes it, byte for byte. Only the new recordings are described; the stored
+        hyperparameters are kept unless ``retune``. ``date`` (YYYY-MM-DD, default today in UTC)
+        is recorded for the added recordings. This map is unchanged. Raises `MapError`."""
+        if date is None:
+            date = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")
+        native = self._native.update(
+            [os.fspath(p) for p in add], [str(r) for r in remove], retune, allow_other_camera, date
+        )
+        return Map(native)
 
     def info(self) -> Dict[str, Any]:
         """The map's document: configuration, sources, zones, chosen hyperparameters, sizes."""

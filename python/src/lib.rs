@@ -457,6 +457,34 @@ impl NativeMap {
         Ok(())
     }
 
+    /// A new map: this one with the recordings `add` added and the sources `remove` taken out
+    /// (what `omniloc map update` does; this map is unchanged).
+    fn update(
+        &self,
+        py: Python<'_>,
+        add: Vec<PathBuf>,
+        remove: Vec<String>,
+        retune: bool,
+        allow_other_camera: bool,
+        date: String,
+    ) -> PyResult<NativeMap> {
+        let params = omniloc::update::UpdateParams {
+            add,
+            remove,
+            retune,
+            allow_other_camera,
+            date,
+        };
+        let (map, _) = py.detach(|| {
+            omniloc::update::update_map(&self.map, &params, &omniloc::progress::silent)
+                .map_err(map_error)
+        })?;
+        Ok(NativeMap {
+            map,
+            path: std::sync::Mutex::new(None),
+        })
+    }
+
     /// The map's JSON document (configuration, sources, zones, chosen hyperparameters).
     fn document(&self) -> PyResult<String> {
         to_json(&self.map.document)

@@ -51,6 +51,22 @@ def test_a_map_built_from_python_is_the_command_lines_byte_for_byte(cli_map, tmp
     assert len(other.info()["zone_names"]) == 4
 
 
+def test_a_map_updated_from_python_is_the_command_lines_byte_for_byte(cli_map, tmp_path):
+    sunny = SAMPLES / "test-sunny.mcap"
+    m = omniloc.Map.load(cli_map)
+    grown = m.update(add=[sunny], date="2026-12-17")
+    grown.save(tmp_path / "py.omap")
+    cli("map", "update", cli_map, sunny, "--date", "2026-12-17", "-o", tmp_path / "cli.omap")
+    assert (tmp_path / "py.omap").read_bytes() == (tmp_path / "cli.omap").read_bytes()
+    assert [s.get("added") for s in grown.info()["sources"]] == [None, "2026-12-17"]
+    assert m.info()["images"] < grown.info()["images"]  # the loaded map is unchanged
+    back = grown.update(remove=["test-sunny.mcap"])
+    back.save(tmp_path / "back.omap")
+    assert (tmp_path / "back.omap").read_bytes() == cli_map.read_bytes()
+    with pytest.raises(omniloc.MapError, match="already in the map"):
+        grown.update(add=[sunny])
+
+
 def test_localize_gives_the_command_lines_estimates_and_report(cli_map, tmp_path):
     m = omniloc.Map.load(cli_map)
     for method in ["hierarchical", "global-nn"]:

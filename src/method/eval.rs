@@ -21,12 +21,7 @@ pub fn nearest(train: &[DescriptorRecord], query: &[f32]) -> Option<usize> {
         if t.values.len() != query.len() {
             continue;
         }
-        let d: f32 = t
-            .values
-            .iter()
-            .zip(query)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum();
+        let d = crate::search::squared_distance(&t.values, query);
         if d < best_d {
             best_d = d;
             best = Some(i);

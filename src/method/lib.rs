@@ -19,6 +19,7 @@ pub mod plot;
 pub mod query;
 pub mod report;
 pub mod rough;
+pub mod search;
 pub mod track;
 pub mod train;
 pub mod update;

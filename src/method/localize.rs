@@ -181,14 +181,40 @@ pub struct Located {
     pub fine_us: f64,
 }
 
-fn sq(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+use crate::search::squared_distance as sq;
+
+/// The map image `found` (index, squared distance) as a fine estimate.
+fn estimate_at(map: &Map, (i, d): (usize, f32)) -> crate::fine::FineEstimate {
+    crate::fine::FineEstimate {
+        x: map.poses[i].x,
+        y: map.poses[i].y,
+        map_image: i,
+        distance: f64::from(d).sqrt(),
+    }
 }
 
+/// Candidates an indexed search looks through for the margin's second place.
+const MARGIN_CANDIDATES: usize = 64;
+
 /// The retrieval margin of `matched` for `raw` among the images searched (see [`Estimate::margin`]).
-fn margin(map: &Map, raw: &[f32], matched: usize, searched: &[usize]) -> Option<f64> {
+/// Through an index (`indexed`: its nearest candidates), the second place is the nearest of them
+/// more than 1 m away.
+fn margin(
+    map: &Map,
+    raw: &[f32],
+    matched: usize,
+    searched: &[usize],
+    indexed: Option<&[(usize, f32)]>,
+) -> Option<f64> {
     let d1 = f64::from(sq(map.descriptors.row(matched).as_slice()?, raw)).sqrt();
     let here = map.poses[matched];
+    if let Some(found) = indexed {
+        let d2 = found
+            .iter()
+            .find(|(i, _)| map.poses[*i].distance(&here) > 1.0)
+            .map(|(_, d)| f64::from(*d).sqrt())?;
+        return Some(((d2 - d1) / d2.max(1e-12)).clamp(0.0, 1.0));
+    }
     let d2 = searched
         .iter()
         .filter(|&&i| map.poses[i].distance(&here) > 1.0)
@@ -233,21 +259,28 @@ pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, String> {
                     })
                     .unwrap_or(0)
             };
-            let fine = if method == Method::Hierarchical {
-                map.fine_in_zone(zone, &q.raw, &x)
-            } else {
-                retrieve(
-                    map.descriptors.view(),
-                    &map.poses,
-                    &map.members[zone],
-                    &q.raw,
-                )
-                .ok_or("an empty zone")?
+            // Through an index, one search gives the retrieval's answer and the margin's
+            // candidates.
+            let searcher = &map.search().zones[zone];
+            let found = searcher
+                .is_approximate()
+                .then(|| searcher.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES));
+            let regressed = method == Method::Hierarchical && map.regressors.get(zone).is_some();
+            let fine = match (&found, regressed) {
+                (Some(found), false) => estimate_at(map, *found.first().ok_or("an empty zone")?),
+                _ if method == Method::Hierarchical => map.fine_in_zone(zone, &q.raw, &x),
+                _ => map.retrieve_in_zone(zone, &q.raw).ok_or("an empty zone")?,
             };
             let m = if fine.distance.is_nan() {
                 None
             } else {
-                margin(map, &q.raw, fine.map_image, &map.members[zone])
+                margin(
+                    map,
+                    &q.raw,
+                    fine.map_image,
+                    &map.members[zone],
+                    found.as_deref(),
+                )
             };
             (
                 zone,
@@ -259,11 +292,20 @@ pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, String> {
             )
         }
         Method::GlobalNn => {
-            let all: Vec<usize> = (0..map.poses.len()).collect();
-            let fine =
-                retrieve(map.descriptors.view(), &map.poses, &all, &q.raw).ok_or("an empty map")?;
+            let global = &map.search().global;
+            let (fine, m) = if global.is_approximate() {
+                let found = global.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES);
+                let fine = estimate_at(map, *found.first().ok_or("an empty map")?);
+                let m = margin(map, &q.raw, fine.map_image, &[], Some(&found));
+                (fine, m)
+            } else {
+                let all: Vec<usize> = (0..map.poses.len()).collect();
+                let fine = retrieve(map.descriptors.view(), &map.poses, &all, &q.raw)
+                    .ok_or("an empty map")?;
+                let m = margin(map, &q.raw, fine.map_image, &all, None);
+                (fine, m)
+            };
             let zone = map.zones.assignment[fine.map_image];
-            let m = margin(map, &q.raw, fine.map_image, &all);
             (
                 zone,
                 fine.x,

@@ -9,11 +9,13 @@
 //! `standardiser.mean` / `.scale` (length, f64), `rough.*` (the classifier's arrays),
 //! `fine.<zone>.*` (regression networks), `images.compass` (n x 32 x 128 u8 edge images for the
 //! visual compass; `--no-panoramas` drops them), `images.signature` (n x 4 x 128 heading
-//! signatures), `checksum.sha256`. The header's `__metadata__["omniloc"]`
+//! signatures), `odometry.steps` / `.source` (the steps the odometry noise was fitted on, for
+//! `map update`), `checksum.sha256`. The header's `__metadata__["omniloc"]`
 //! is a JSON document ([`MapDocument`]): format version, configuration, sources with SHA-256,
 //! omniloc's version, image names and rooms, zone names, silhouettes, chosen hyperparameters with
-//! their cross-validation scores, the calibration temperature and the confusion matrix. No clock
-//! time is stored: the same inputs and seed give the same bytes.
+//! their cross-validation scores, the calibration temperature and the confusion matrix. A build
+//! stores no clock time: the same inputs and seed give the same bytes (an update records the day
+//! it added each recording, which `--date` fixes).
 
 use std::path::{Path, PathBuf};
 
@@ -32,6 +34,7 @@ use crate::rough::{
     fit_rough, load_model, refit_rough, FittedRough, RoughData, RoughError, RoughKind, RoughReport,
     Standardiser,
 };
+use crate::search::MapSearch;
 use crate::store::{Store, StoreError};
 use crate::train::{load_training, Source, TrainError, TrainingParams, TrainingSet};
 use crate::zones::{fit_zones, ZoneError, ZoneMethod, Zones};
@@ -163,6 +166,8 @@ pub struct Map {
     /// The (odometry, true) motion steps the odometry noise was fitted on, and their sources.
     pub odometry_steps: Vec<(Motion, Motion)>,
     pub odometry_source: Vec<u32>,
+    /// The zones' and the whole map's searchers, built at the first search ([`Map::search`]).
+    pub search: std::sync::OnceLock<MapSearch>,
 }
 
 /// What `map update` keeps of a map when it refits on a changed training set (see
@@ -372,20 +377,50 @@ pub(crate) fn fit_map_keeping(
         regressors,
         odometry_steps: ts.odometry_steps,
         odometry_source: ts.odometry_source,
-    })
+        search: Default::default(),
+    }
+    .with_search())
 }
 
 impl Map {
-    pub fn fine_in_zone(&self, zone: usize, raw: &[f32], x: &[f64]) -> FineEstimate {
-        match self.regressors.get(zone) {
-            Some(r) => r.locate(x, &self.poses, &self.members[zone]),
-            None => retrieve(
+    /// The searchers of the zones and of the whole map: an index for sets of
+    /// [`crate::search::APPROXIMATE_FROM`] images or more, exact below. Built when a map is
+    /// loaded or fitted; a map put together by hand builds them at its first search, which
+    /// should then come before any parallel loop over queries.
+    fn with_search(self) -> Self {
+        self.search();
+        self
+    }
+
+    pub fn search(&self) -> &MapSearch {
+        self.search
+            .get_or_init(|| MapSearch::build(self.descriptors.view(), &self.members))
+    }
+
+    /// The zone's map image nearest `raw` (through the zone's index when it has one).
+    pub fn retrieve_in_zone(&self, zone: usize, raw: &[f32]) -> Option<FineEstimate> {
+        let searcher = self.search().zones.get(zone)?;
+        if !searcher.is_approximate() {
+            return retrieve(
                 self.descriptors.view(),
                 &self.poses,
                 &self.members[zone],
                 raw,
-            )
-            .unwrap_or(FineEstimate {
+            );
+        }
+        let (i, d) = *searcher.nearest(self.descriptors.view(), raw, 1).first()?;
+        Some(FineEstimate {
+            x: self.poses[i].x,
+            y: self.poses[i].y,
+            map_image: i,
+            distance: f64::from(d).sqrt(),
+        })
+    }
+
+    pub fn fine_in_zone(&self, zone: usize, raw: &[f32], x: &[f64]) -> FineEstimate {
+        match self.regressors.get(zone) {
+            Some(r) => r.locate(x, &self.poses, &self.members[zone]),
+            None => self.retrieve_in_zone(zone, raw).unwrap_or(FineEstimate {
                 x: f64::NAN,
                 y: f64::NAN,
                 map_image: 0,
@@ -610,6 +645,7 @@ impl Map {
             (Vec::new(), Vec::new())
         };
         Ok(Map {
+            search: Default::default(),
             odometry_steps,
             odometry_source,
             edges,
@@ -634,7 +670,8 @@ impl Map {
             members,
             regressors,
             document,
-        })
+        }
+        .with_search())
     }
 
     /// A readable summary (`omniloc map info`).

@@ -319,11 +319,7 @@ pub struct Appearance<'a> {
 }
 
 fn distance(a: &[f32], b: &[f32]) -> f32 {
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y) * (x - y))
-        .sum::<f32>()
-        .sqrt()
+    crate::search::squared_distance(a, b).sqrt()
 }
 
 impl<'a> Appearance<'a> {
@@ -333,6 +329,8 @@ impl<'a> Appearance<'a> {
         // The median over at most 400 evenly spread map images: enough for a scale, and linear
         // rather than quadratic in the map's size.
         let step = n.div_ceil(400).max(1);
+        // Built here, before the parallel loop (a first search inside it would build it there).
+        let global = &map.search().global;
         let mut nn: Vec<f32> = (0..n)
             .step_by(step)
             .collect::<Vec<_>>()
@@ -340,6 +338,13 @@ impl<'a> Appearance<'a> {
             .map(|&i| {
                 let a = map.descriptors.row(i);
                 let a = a.as_slice().unwrap_or(&[]);
+                if global.is_approximate() {
+                    return global
+                        .nearest(map.descriptors.view(), a, 2)
+                        .into_iter()
+                        .find(|(j, _)| *j != i)
+                        .map_or(f32::INFINITY, |(_, d2)| d2.sqrt());
+                }
                 (0..n)
                     .filter(|&j| j != i)
                     .map(|j| distance(a, map.descriptors.row(j).as_slice().unwrap_or(&[])))
@@ -362,14 +367,29 @@ impl<'a> Appearance<'a> {
     pub fn observe(&self, q: &Query) -> Observation {
         let t = Instant::now();
         let map = self.map;
-        let d: Vec<f32> = (0..map.poses.len())
-            .map(|i| distance(&q.raw, map.descriptors.row(i).as_slice().unwrap_or(&[])))
-            .collect();
-        let best = d.iter().copied().fold(f32::INFINITY, f32::min);
+        // Through the map's index the candidates are the nearest MAX_PLACES (all that can be
+        // kept); exactly, every map image.
+        let global = &map.search().global;
+        let d: Vec<(usize, f32)> = if global.is_approximate() {
+            global
+                .nearest(map.descriptors.view(), &q.raw, MAX_PLACES)
+                .into_iter()
+                .map(|(i, d2)| (i, d2.sqrt()))
+                .collect()
+        } else {
+            (0..map.poses.len())
+                .map(|i| {
+                    (
+                        i,
+                        distance(&q.raw, map.descriptors.row(i).as_slice().unwrap_or(&[])),
+                    )
+                })
+                .collect()
+        };
+        let best = d.iter().map(|p| p.1).fold(f32::INFINITY, f32::min);
         let mut places: Vec<Place> = d
             .iter()
-            .enumerate()
-            .filter_map(|(i, &di)| {
+            .filter_map(|&(i, di)| {
                 let l = (-(f64::from(di - best)) / self.tau).exp() as f32;
                 (l >= LIKELIHOOD_FLOOR).then_some(Place {
                     image: i as u32,

@@ -253,10 +253,9 @@ fn append(mut old: TrainingSet, new: TrainingSet) -> Result<TrainingSet, UpdateE
     Ok(old)
 }
 
-/// Adds and removes recordings (see the module's documentation). Consumes the map: the networks
-/// of unchanged zones move into the new one.
+/// Adds and removes recordings (see the module's documentation): a new map, `map` unchanged.
 pub fn update_map(
-    map: Map,
+    map: &Map,
     params: &UpdateParams,
     bar: &crate::progress::ProgressFactory,
 ) -> Result<(Map, UpdateSummary), UpdateError> {
@@ -269,7 +268,7 @@ pub fn update_map(
     }
     let mut removed = Vec::new();
     for which in &params.remove {
-        let i = find_source(&map, which)?;
+        let i = find_source(map, which)?;
         if removed.contains(&i) {
             return Err(UpdateError::Params(format!(
                 "source {which:?} is named twice"
@@ -285,13 +284,13 @@ pub fn update_map(
             "that takes out every source: nothing would be left of the map".into(),
         ));
     }
-    refuse_inputs(&map, &kept_sources, &params)?;
+    refuse_inputs(map, &kept_sources, &params)?;
 
     let old_rows: Vec<usize> = (0..map.poses.len())
         .filter(|&i| kept_sources.contains(&(map.source[i] as usize)))
         .collect();
-    let mut ts = training_of(&map, &kept_sources);
-    let mut signatures = kept_signatures(&map, &old_rows);
+    let mut ts = training_of(map, &kept_sources);
+    let mut signatures = kept_signatures(map, &old_rows);
     let mut added_images = 0;
     if !params.add.is_empty() {
         let mut new = load_training(
@@ -345,7 +344,7 @@ pub fn update_map(
     } else {
         map.standardiser.clone()
     };
-    let zones = updated_zones(&map, &ts, &old_rows, &standardiser, params.retune)?;
+    let zones = updated_zones(map, &ts, &old_rows, &standardiser, params.retune)?;
     // A zone changed when an image came or went: compare its members' names, by zone name.
     let members_named = |names: &[String], assignment: &[usize], zone: usize| -> Vec<String> {
         (0..assignment.len())
@@ -366,13 +365,8 @@ pub fn update_map(
         })
         .map(|(_, n)| n.clone())
         .collect();
-    let Map {
-        document: old_document,
-        zones: old_zones,
-        regressors,
-        rough,
-        ..
-    } = map;
+    let (old_document, old_zones, regressors, rough) =
+        (&map.document, &map.zones, &map.regressors, &map.rough);
     let kept_regressors: Vec<_> = zones
         .names
         .iter()
@@ -384,7 +378,6 @@ pub fn update_map(
                 .and_then(|z| regressors.get(z).cloned())
         })
         .collect();
-    drop(regressors);
     let rough_report = (!params.retune).then(|| {
         let mut report = rough.report.clone();
         report.confusion = remap_confusion(&report.confusion, &old_zones.names, &zones.names);

@@ -14,12 +14,11 @@ pub fn retrieve(
 ) -> Option<FineEstimate> {
     let mut best: Option<(usize, f32)> = None;
     for &i in members {
-        let d: f32 = descriptors
-            .row(i)
-            .iter()
-            .zip(query)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum();
+        let row = descriptors.row(i);
+        let d = match row.as_slice() {
+            Some(r) => crate::search::squared_distance(r, query),
+            None => crate::search::squared_distance(&row.to_vec(), query),
+        };
         if best.is_none_or(|b| d < b.1) {
             best = Some((i, d));
         }

@@ -1,0 +1,141 @@
+//! `omniloc bench --scale`: search against map size. The map of --train tiled (perturbed copies
+//! of its images, each copy 100 m away) to about 500, 5,000, 50,000 and 500,000 images; per query,
+//! one thread: the hierarchy's search, global NN and the tracker's observation, through the
+//! map's searchers (an index from 4,096 images of a set on) beside an exact scan of the same
+//! sets, with recall@1 of the indexed search against the exact one; the index's build time, the
+//! map's load time and size, and peak memory.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Result;
+use omniloc::localize::{locate, Method, Query};
+use omniloc::track::Appearance;
+
+use crate::bench_common::{default_map, peak_rss_mb, tiled};
+
+/// The nearest of `rows` to `q`, every image compared (what a search without an index does).
+fn exact_nearest(map: &omniloc::Map, rows: &[usize], q: &[f32]) -> usize {
+    let mut best = (0usize, f32::INFINITY);
+    for &i in rows {
+        let row = map.descriptors.row(i);
+        let d = omniloc::search::squared_distance(row.as_slice().unwrap_or(&[]), q);
+        if d < best.1 {
+            best = (i, d);
+        }
+    }
+    best.0
+}
+
+pub fn run(train: &Path, test: &Path, thin: f64, sizes: &[usize], queries: usize) -> Result<()> {
+    let temp = tempfile::tempdir()?;
+    let (map, _) = default_map(train, thin, temp.path())?;
+    let queries: Vec<Query> =
+        omniloc::descriptor::describe_records(test, &map.document.config.descriptor)?
+            .into_iter()
+            .take(queries)
+            .map(|r| Query {
+                raw: r.values,
+                edges: None,
+                signature: None,
+            })
+            .collect();
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    println!(
+        "search against map size: {} tiled, {} queries of {}, one thread; an index (IVF, about {} candidates a query) for sets of {}+ images",
+        map.poses.len(),
+        queries.len(),
+        test.display(),
+        omniloc::search::CANDIDATES,
+        omniloc::search::APPROXIMATE_FROM
+    );
+    println!(
+        "{:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9}",
+        "images",
+        "hier ms",
+        "exact ms",
+        "recall@1",
+        "global ms",
+        "exact ms",
+        "recall@1",
+        "track ms",
+        "exact ms",
+        "index s",
+        "load s",
+        "map MB",
+        "peak MB"
+    );
+    for &target in sizes {
+        let big = tiled(&map, target.div_ceil(map.poses.len()));
+        let t = Instant::now();
+        big.search();
+        let index_s = t.elapsed().as_secs_f64();
+        let path = temp.path().join("scale.omap");
+        big.save(&path)?;
+        let map_mb = std::fs::metadata(&path)?.len() as f64 / 1e6;
+        let t = Instant::now();
+        let loaded = omniloc::Map::load(&path)?;
+        let load_s = t.elapsed().as_secs_f64();
+        drop(loaded);
+        std::fs::remove_file(&path)?;
+        let all: Vec<usize> = (0..big.poses.len()).collect();
+        let per_query = |f: &dyn Fn(&Query)| -> f64 {
+            let t = Instant::now();
+            for q in &queries {
+                f(q);
+            }
+            t.elapsed().as_secs_f64() * 1000.0 / queries.len().max(1) as f64
+        };
+        let row = one.install(|| -> Result<String> {
+            let appearance = Appearance::new(&big, omniloc::track::DEFAULT_TEMPERATURE);
+            let hier = per_query(&|q| {
+                std::hint::black_box(locate(&big, Method::Hierarchical, q).ok());
+            });
+            let global = per_query(&|q| {
+                std::hint::black_box(locate(&big, Method::GlobalNn, q).ok());
+            });
+            let track = per_query(&|q| {
+                std::hint::black_box(appearance.observe(q));
+            });
+            // The same sets scanned exactly: the zone the classifier gives, and the whole map.
+            let zone_of = |q: &Query| {
+                let x = big.standardiser.apply(&q.raw);
+                omniloc::rough::argmax(&big.rough.probabilities(&q.raw, &x))
+            };
+            let hier_exact = per_query(&|q| {
+                std::hint::black_box(exact_nearest(&big, &big.members[zone_of(q)], &q.raw));
+            });
+            let global_exact = per_query(&|q| {
+                std::hint::black_box(exact_nearest(&big, &all, &q.raw));
+            });
+            let (mut hier_hits, mut global_hits) = (0usize, 0usize);
+            for q in &queries {
+                let z = zone_of(q);
+                let found = big.retrieve_in_zone(z, &q.raw).map(|f| f.map_image);
+                hier_hits += usize::from(found == Some(exact_nearest(&big, &big.members[z], &q.raw)));
+                let found = big.search().global.nearest(big.descriptors.view(), &q.raw, 1);
+                global_hits += usize::from(found.first().map(|f| f.0) == Some(exact_nearest(&big, &all, &q.raw)));
+            }
+            let n = queries.len().max(1) as f64;
+            Ok(format!(
+                "{:>9} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>8.3} {:>8.3} {:>9.2} {:>9.2} {:>9.1} {:>9.0}",
+                big.poses.len(),
+                hier,
+                hier_exact,
+                hier_hits as f64 / n,
+                global,
+                global_exact,
+                global_hits as f64 / n,
+                track,
+                global_exact,
+                index_s,
+                load_s,
+                map_mb,
+                peak_rss_mb()
+            ))
+        })?;
+        println!("{row}");
+    }
+    println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image (the tracker's exact observation scans the whole map, as global NN's)");
+    Ok(())
+}
