@@ -58,8 +58,8 @@ pub fn run(train: &Path, test: &Path, thin: f64, sizes: &[usize], queries: usize
         "global ms",
         "exact ms",
         "recall@1",
-        "track ms",
-        "exact ms",
+        "observe",
+        "frame ms",
         "index s",
         "load s",
         "map MB",
@@ -77,6 +77,37 @@ pub fn run(train: &Path, test: &Path, thin: f64, sizes: &[usize], queries: usize
         let loaded = omniloc::Map::load(&path)?;
         let load_s = t.elapsed().as_secs_f64();
         drop(loaded);
+        // The whole tracker per frame (observation and particle filter, 1,000 particles) on the
+        // test tour, from the estimates' own timings.
+        let params = omniloc::localize::LocalizeParams {
+            method: Method::Hierarchical,
+            min_confidence: None,
+            limit: None,
+            allow_other_camera: false,
+            track: Some(
+                omniloc::track::TrackParams::default()
+                    .check()
+                    .map_err(anyhow::Error::msg)?,
+            ),
+            read: Default::default(),
+        };
+        let mut frame_us = Vec::new();
+        one.install(|| {
+            omniloc::localize::localize_log(
+                &big,
+                &path,
+                test,
+                &params,
+                &omniloc::progress::Silent,
+                &mut |s| {
+                    if s.estimate.track.is_some() {
+                        frame_us.push(s.estimate.micros.rough + s.estimate.micros.fine);
+                    }
+                    Ok(())
+                },
+            )
+        })?;
+        let frame_ms = frame_us.iter().sum::<f64>() / frame_us.len().max(1) as f64 / 1000.0;
         std::fs::remove_file(&path)?;
         let all: Vec<usize> = (0..big.poses.len()).collect();
         let per_query = |f: &dyn Fn(&Query)| -> f64 {
@@ -127,7 +158,7 @@ pub fn run(train: &Path, test: &Path, thin: f64, sizes: &[usize], queries: usize
                 global_exact,
                 global_hits as f64 / n,
                 track,
-                global_exact,
+                frame_ms,
                 index_s,
                 load_s,
                 map_mb,
@@ -136,6 +167,6 @@ pub fn run(train: &Path, test: &Path, thin: f64, sizes: &[usize], queries: usize
         })?;
         println!("{row}");
     }
-    println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image (the tracker's exact observation scans the whole map, as global NN's)");
+    println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image; observe: the tracker's appearance observation (ms); frame ms: the whole tracker per frame, observation and particle filter");
     Ok(())
 }
