@@ -280,7 +280,7 @@ pub fn run(mut a: Args) -> Result<()> {
             ..Default::default()
         }
         .check()
-        .map_err(anyhow::Error::msg)?;
+        .map_err(|e| anyhow::anyhow!("--{e}"))?;
         let track_sets = match a.render {
             Some(n) => track_sets(sets, n, &mut a)?,
             None => crate::bench_track::TrackSets {

@@ -197,7 +197,8 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
                 seed: a.seed,
             }
             .check()
-            .map_err(anyhow::Error::msg)
+            // The parameters are named as their flags: the flag is the message's first word.
+            .map_err(|e| anyhow::anyhow!("--{e}"))
         })
         .transpose()?;
     let params = LocalizeParams {

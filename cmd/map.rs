@@ -143,6 +143,18 @@ fn build(a: BuildArgs) -> Result<()> {
         seed: a.seed,
         keep_panoramas: !a.no_panoramas,
     };
+    // The library names what is wrong with a value; here it gets the flag that sets it.
+    let params = params.check().map_err(|e| match e {
+        omniloc::map::MapError::Train(omniloc::train::TrainError::Thin(_)) => {
+            anyhow::anyhow!("--{e}")
+        }
+        omniloc::map::MapError::ClassifierWithoutCopies => {
+            anyhow::anyhow!(
+                "--augment-classifier needs --augment: there are no augmented copies to train on"
+            )
+        }
+        other => other.into(),
+    })?;
     let start = std::time::Instant::now();
     let map = build_map(&a.logs, &params, &crate::progress::boxed)?;
     map.save(&a.output)?;

@@ -58,6 +58,9 @@ pub enum MapError {
     Store(#[from] StoreError),
     #[error("{path}: {why}")]
     Format { path: PathBuf, why: String },
+    /// `augment_classifier` without `augment` (the command line's `--augment-classifier`).
+    #[error("augment_classifier needs augment: there are no augmented copies to train on")]
+    ClassifierWithoutCopies,
 }
 
 /// Everything that decides what map comes out, besides the training logs.
@@ -112,7 +115,7 @@ impl MapParams {
         }
         .check()?;
         if self.augment_classifier && self.augment.is_none() {
-            return Err(TrainError::Params("--augment-classifier needs --augment".into()).into());
+            return Err(MapError::ClassifierWithoutCopies);
         }
         Ok(self)
     }

@@ -138,19 +138,25 @@ impl Default for TrackParams {
     }
 }
 
+/// What is wrong with a [`TrackParams`] value (named as the parameter; the command line's flag
+/// has the same name).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TrackParamsError {
+    #[error("particles {0}: between 50 and 200000")]
+    Particles(usize),
+    #[error(
+        "temperature {0}: a positive factor up to 100 (1 = the map's typical neighbour distance)"
+    )]
+    Temperature(f64),
+}
+
 impl TrackParams {
-    pub fn check(self) -> Result<Self, String> {
+    pub fn check(self) -> Result<Self, TrackParamsError> {
         if !(50..=200_000).contains(&self.particles) {
-            return Err(format!(
-                "--particles {}: between 50 and 200000",
-                self.particles
-            ));
+            return Err(TrackParamsError::Particles(self.particles));
         }
         if !(self.temperature.is_finite() && self.temperature > 0.0 && self.temperature <= 100.0) {
-            return Err(format!(
-                "--temperature {}: a positive factor up to 100 (1 = the map's typical neighbour distance)",
-                self.temperature
-            ));
+            return Err(TrackParamsError::Temperature(self.temperature));
         }
         Ok(self)
     }

@@ -28,6 +28,9 @@ pub enum TrainError {
     Input { path: PathBuf, why: String },
     #[error("{0}")]
     Params(String),
+    /// The thinning distance (the command line's `--thin`).
+    #[error("thin {0}: must be a distance in metres, 0 or more")]
+    Thin(f64),
 }
 
 /// Blocks of consecutive training images across the whole set (cross-validation deals them to folds).
@@ -44,10 +47,7 @@ pub struct TrainingParams {
 impl TrainingParams {
     pub fn check(self) -> Result<Self, TrainError> {
         if !(self.thin_metres >= 0.0 && self.thin_metres.is_finite()) {
-            return Err(TrainError::Params(format!(
-                "--thin {}: must be a distance in metres, 0 or more",
-                self.thin_metres
-            )));
+            return Err(TrainError::Thin(self.thin_metres));
         }
         Ok(self)
     }
