@@ -731,7 +731,7 @@ fn maps(
         if p.rough == RoughKind::Nearest {
             nearest_seconds = seconds;
         }
-        let mb = map.to_bytes().len() as f64 / 1e6;
+        let mb = map.to_bytes()?.len() as f64 / 1e6;
         let mut line = format!(
             "{name:<44} {seconds:>8.2} {:>8.1}x {mb:>7.2} {:>6.1}",
             seconds / nearest_seconds,

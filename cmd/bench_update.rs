@@ -99,7 +99,7 @@ pub fn run(dir: &Path, recordings: usize, frames: usize, thin: f64, repeats: usi
     let (remove_s, (removed, _)) = best_of(repeats, || {
         Ok(update_map(&Map::load(&updated_path)?, &removal, silent)?)
     })?;
-    let same_bytes = removed.to_bytes() == first.to_bytes();
+    let same_bytes = removed.to_bytes()? == first.to_bytes()?;
 
     println!(
         "map update: a map of {recordings} rendered recordings ({} images) + 1 sunny recording ({} frames), lda + retrieval, HOG, thinned every {thin} m; best of {repeats}",

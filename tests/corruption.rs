@@ -193,7 +193,11 @@ fn a_map_truncated_or_flipped_anywhere_is_refused() {
         match omniloc::Map::load(&damaged) {
             // A flip in JSON whitespace or a name's case can leave the same map: then it must be
             // the same bytes once written again.
-            Ok(m) => assert_eq!(m.to_bytes(), bytes, "{what} at {at}: damaged map loaded"),
+            Ok(m) => assert_eq!(
+                m.to_bytes().unwrap(),
+                bytes,
+                "{what} at {at}: damaged map loaded"
+            ),
             Err(e) => assert!(
                 e.to_string().contains("damaged.omap"),
                 "{what} at {at}: {e}"

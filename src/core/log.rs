@@ -279,6 +279,14 @@ impl LogWriter {
         })
     }
 
+    /// A record that does not serialise (never expected: plain data).
+    fn json_err(&self, e: serde_json::Error) -> LogError {
+        LogError::Mcap {
+            path: self.out.dest().to_path_buf(),
+            why: format!("a record does not serialise: {e}"),
+        }
+    }
+
     fn mcap_err(&self, e: mcap::McapError) -> LogError {
         LogError::Mcap {
             path: self.out.dest().to_path_buf(),
@@ -382,7 +390,8 @@ impl LogWriter {
             room: truth.map_or(String::new(), |(_, room)| room.to_string()),
             truth: truth.is_some(),
         };
-        self.put(label_ch, t, &serde_json::to_vec(&label).unwrap_or_default())?;
+        let label = serde_json::to_vec(&label).map_err(|e| self.json_err(e))?;
+        self.put(label_ch, t, &label)?;
         if let (Some(ch), Some((pose, _))) = (pose_ch, truth) {
             self.put(ch, t, &encode(&pose_message(time, "map", pose)))?;
         }
@@ -466,7 +475,7 @@ impl LogWriter {
 
     /// Writes the per-log facts (message and metadata record), closes the file and renames it into place.
     pub fn finish(mut self, info: &LogInfo) -> Result<(), LogError> {
-        let json = serde_json::to_string(info).unwrap_or_default();
+        let json = serde_json::to_string(info).map_err(|e| self.json_err(e))?;
         let ch = self.channel(
             INFO_TOPIC,
             ("omniloc.LogInfo", "jsonschema", LOG_INFO_SCHEMA),
@@ -475,7 +484,8 @@ impl LogWriter {
         )?;
         let t = self.first_time.unwrap_or(0);
         self.put(ch, t, json.as_bytes())?;
-        self.write_metadata(INFO_METADATA, info_metadata(info))?;
+        let metadata = info_metadata(info).map_err(|e| self.json_err(e))?;
+        self.write_metadata(INFO_METADATA, metadata)?;
         self.writer.finish().map_err(|e| self.mcap_err(e))?;
         let LogWriter { out, writer, .. } = self;
         let mut inner = writer.into_inner();
@@ -489,24 +499,24 @@ impl LogWriter {
     }
 }
 
-fn info_metadata(info: &LogInfo) -> BTreeMap<String, String> {
-    fn j<T: Serialize>(v: &T) -> String {
-        serde_json::to_string(v).unwrap_or_default()
+fn info_metadata(info: &LogInfo) -> Result<BTreeMap<String, String>, serde_json::Error> {
+    fn j<T: Serialize>(v: &T) -> Result<String, serde_json::Error> {
+        serde_json::to_string(v)
     }
     let mut m = BTreeMap::from([
         ("format_version".into(), info.format_version.to_string()),
-        ("facts".into(), j(&info.facts)),
-        ("calibration".into(), j(&info.calibration)),
+        ("facts".into(), j(&info.facts)?),
+        ("calibration".into(), j(&info.calibration)?),
         ("frames".into(), info.frames.to_string()),
-        ("source_folders".into(), j(&info.source_folders)),
+        ("source_folders".into(), j(&info.source_folders)?),
     ]);
     if let Some(how) = &info.calibration_estimated {
         m.insert("calibration_estimated".into(), how.clone());
     }
     if let Some(source) = &info.recording {
-        m.insert("recording".into(), j(source));
+        m.insert("recording".into(), j(source)?);
     }
-    m
+    Ok(m)
 }
 
 fn info_from_metadata(m: &BTreeMap<String, String>) -> Result<LogInfo, String> {

@@ -28,6 +28,10 @@ pub enum StoreError {
         name: String,
         why: String,
     },
+    /// The arrays do not make a safetensors file (never expected: the put_* functions check
+    /// every shape against its bytes).
+    #[error("array {name}: {why}")]
+    Serialise { name: String, why: String },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -201,29 +205,32 @@ impl Store {
     }
 
     /// The safetensors bytes: the arrays, `document` under `__metadata__[document_key]`, the checksum.
-    pub fn to_bytes(&self, document_key: &str, document: &str) -> Vec<u8> {
+    pub fn to_bytes(&self, document_key: &str, document: &str) -> Result<Vec<u8>, StoreError> {
         let sum = self.checksum(document_key, document);
         let mut views: Vec<(String, TensorView)> = Vec::new();
+        let bad = |name: &str, e: safetensors::SafeTensorError| StoreError::Serialise {
+            name: name.to_string(),
+            why: e.to_string(),
+        };
         for (name, a) in &self.arrays {
             if name != CHECKSUM {
-                // Shapes and byte counts agree by construction (the put_* functions).
-                if let Ok(v) = TensorView::new(a.dtype, a.shape.clone(), &a.bytes) {
-                    views.push((name.clone(), v));
-                }
+                let v = TensorView::new(a.dtype, a.shape.clone(), &a.bytes)
+                    .map_err(|e| bad(name, e))?;
+                views.push((name.clone(), v));
             }
         }
-        if let Ok(v) = TensorView::new(Dtype::U8, vec![32], &sum) {
-            views.push((CHECKSUM.to_string(), v));
-        }
+        views.push((
+            CHECKSUM.to_string(),
+            TensorView::new(Dtype::U8, vec![32], &sum).map_err(|e| bad(CHECKSUM, e))?,
+        ));
         let meta =
             std::collections::HashMap::from([(document_key.to_string(), document.to_string())]);
-        // Serialising views that were just validated cannot fail.
-        safetensors::serialize(views, Some(meta)).unwrap_or_default()
+        safetensors::serialize(views, Some(meta)).map_err(|e| bad("(header)", e))
     }
 
     /// Writes atomically: a temporary file renamed into place.
     pub fn write(&self, path: &Path, document_key: &str, document: &str) -> Result<(), StoreError> {
-        write_atomic(path, &self.to_bytes(document_key, document))?;
+        write_atomic(path, &self.to_bytes(document_key, document)?)?;
         Ok(())
     }
 
@@ -293,7 +300,7 @@ mod tests {
         assert!(r.u32("a", &[Some(4)]).is_err());
         assert!(r.f32("a", &[None]).is_err());
         let bytes = std::fs::read(&p).unwrap();
-        assert_eq!(bytes, s.to_bytes("doc", "{\"x\":1}"));
+        assert_eq!(bytes, s.to_bytes("doc", "{\"x\":1}").unwrap());
         // Every single-byte flip in the data and every truncation is refused.
         for i in (0..bytes.len()).step_by(3) {
             let mut b = bytes.clone();

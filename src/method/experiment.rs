@@ -26,6 +26,14 @@ use crate::zones::ZoneMethod;
 pub enum ExperimentError {
     #[error("{0}")]
     Grid(String),
+    /// A value that does not serialise to JSON (never expected: every field is plain data).
+    #[error("{what} does not serialise: {source}")]
+    Serialise {
+        what: &'static str,
+        #[source]
+        source: serde_json::Error,
+    },
+
     #[error("{path}: {why}")]
     Results { path: PathBuf, why: String },
     #[error(transparent)]
@@ -461,7 +469,15 @@ fn claim_folder(grid: &Grid, out: &Path) -> Result<(), ExperimentError> {
             })
         }
         Some(_) => {}
-        None => write_atomic(&grid_path, serde_json::to_string_pretty(grid).unwrap_or_default().as_bytes())?,
+        None => {
+            let json = serde_json::to_string_pretty(grid).map_err(|source| {
+                ExperimentError::Serialise {
+                    what: "the grid",
+                    source,
+                }
+            })?;
+            write_atomic(&grid_path, json.as_bytes())?
+        }
     }
     Ok(())
 }

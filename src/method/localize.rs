@@ -562,8 +562,8 @@ pub fn localize_log(
         if &theirs != config {
             return Err(input(format!(
                 "made with another descriptor configuration than the map ({} vs {}): describe the image log again, or give it instead",
-                serde_json::to_string(&theirs).unwrap_or_default(),
-                serde_json::to_string(config).unwrap_or_default()
+                serde_json::to_string(&theirs).unwrap_or_else(|e| e.to_string()),
+                serde_json::to_string(config).unwrap_or_else(|e| e.to_string())
             )));
         }
         if params.method == Method::VisualCompass {

@@ -58,6 +58,13 @@ pub enum MapError {
     Store(#[from] StoreError),
     #[error("{path}: {why}")]
     Format { path: PathBuf, why: String },
+    /// A value that does not serialise to JSON (never expected: every field is plain data).
+    #[error("{what} does not serialise: {source}")]
+    Serialise {
+        what: &'static str,
+        #[source]
+        source: serde_json::Error,
+    },
     /// `augment_classifier` without `augment` (the command line's `--augment-classifier`).
     #[error("augment_classifier needs augment: there are no augmented copies to train on")]
     ClassifierWithoutCopies,
@@ -502,20 +509,24 @@ impl Map {
         s
     }
 
-    fn document_json(&self) -> String {
-        serde_json::to_string(&self.document).unwrap_or_default()
+    fn document_json(&self) -> Result<String, MapError> {
+        serde_json::to_string(&self.document).map_err(|source| MapError::Serialise {
+            what: "the map document",
+            source,
+        })
     }
 
     /// The file's bytes (what [`Map::save`] writes).
-    pub fn to_bytes(&self) -> Vec<u8> {
-        self.to_store()
-            .to_bytes(DOCUMENT_KEY, &self.document_json())
+    pub fn to_bytes(&self) -> Result<Vec<u8>, MapError> {
+        Ok(self
+            .to_store()
+            .to_bytes(DOCUMENT_KEY, &self.document_json()?)?)
     }
 
     /// Writes the map atomically (temporary file, then rename).
     pub fn save(&self, path: &Path) -> Result<(), MapError> {
         self.to_store()
-            .write(path, DOCUMENT_KEY, &self.document_json())?;
+            .write(path, DOCUMENT_KEY, &self.document_json()?)?;
         Ok(())
     }
 
@@ -692,7 +703,7 @@ impl Map {
         s += &format!(
             "descriptor: {} {} ({} values, panorama {}x{})\n",
             c.descriptor.name(),
-            serde_json::to_string(&c.descriptor.descriptor).unwrap_or_default(),
+            serde_json::to_string(&c.descriptor.descriptor).unwrap_or_else(|e| e.to_string()),
             d.length,
             c.descriptor.panorama.rows,
             c.descriptor.panorama.columns

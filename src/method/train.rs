@@ -157,8 +157,8 @@ pub fn load_training(
                         why: format!(
                             "made with another descriptor configuration than {} ({} vs {}): one map needs one descriptor",
                             from.display(),
-                            serde_json::to_string(&c).unwrap_or_default(),
-                            serde_json::to_string(first).unwrap_or_default()
+                            serde_json::to_string(&c).unwrap_or_else(|e| e.to_string()),
+                            serde_json::to_string(first).unwrap_or_else(|e| e.to_string())
                         ),
                     })
                 }

@@ -35,6 +35,13 @@ pub enum DescribeError {
     },
     #[error("{log}: calibration: {why}")]
     Calibration { log: PathBuf, why: String },
+    /// A value that does not serialise to JSON (never expected: every field is plain data).
+    #[error("{what} does not serialise: {source}")]
+    Serialise {
+        what: &'static str,
+        #[source]
+        source: serde_json::Error,
+    },
 }
 
 /// Frames decoded at once: enough to keep every core busy, few enough to bound memory.
@@ -207,7 +214,10 @@ pub fn describe_log(
     let info = log.info()?.clone();
     let describer = Describer::new(config, &info, log_path)?;
     progress.set_length(info.frames as u64);
-    let config_json = serde_json::to_string(config).unwrap_or_default();
+    let config_json = serde_json::to_string(config).map_err(|source| DescribeError::Serialise {
+        what: "the descriptor configuration",
+        source,
+    })?;
     let mut writer = outputs.mcap.as_deref().map(LogWriter::create).transpose()?;
     let mut observer = outputs.observer;
     let mut rows: Vec<f32> = Vec::new();

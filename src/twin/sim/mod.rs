@@ -35,6 +35,13 @@ pub enum SimError {
     },
     #[error("{0}")]
     Params(String),
+    /// A value that does not serialise to JSON (never expected: every field is plain data).
+    #[error("{what} does not serialise: {source}")]
+    Serialise {
+        what: &'static str,
+        #[source]
+        source: serde_json::Error,
+    },
 }
 
 /// Which world to render.
@@ -640,11 +647,17 @@ pub fn simulate(
     )?;
     write(
         images.join(Calibration::FILE_NAME),
-        serde_json::to_string_pretty(&calibration).unwrap_or_default(),
+        serde_json::to_string_pretty(&calibration).map_err(|source| SimError::Serialise {
+            what: "the calibration",
+            source,
+        })?,
     )?;
     write(
         root.join(SequenceFacts::FILE_NAME),
-        serde_json::to_string_pretty(&scene.facts).unwrap_or_default(),
+        serde_json::to_string_pretty(&scene.facts).map_err(|source| SimError::Serialise {
+            what: "the sequence facts",
+            source,
+        })?,
     )?;
 
     if output.exists() {
