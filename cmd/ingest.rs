@@ -276,12 +276,7 @@ fn write_rrd(log_path: &std::path::Path, rrd: &std::path::Path) -> Result<()> {
     let rec = Recorder::create(rrd, "omniloc_ingest")?;
     rec.log_trajectory(&poses, &rooms)?;
     for frame in log.frames()? {
-        let f = frame?;
-        rec.set_frame(f.index);
-        if f.truth {
-            rec.log_pose("world/robot", &f.pose, &f.room)?;
-        }
-        rec.log_jpeg("camera/omni", &f.jpeg)?;
+        omniloc::viz::record_frame(&rec, &frame?)?;
     }
     rec.finish()?;
     Ok(())

@@ -94,7 +94,7 @@ pub fn run(a: Args) -> Result<()> {
                     .flat_map(move |p| p.iter().map(move |ring| (r.room.clone(), ring.clone())))
             })
             .collect();
-        rec.log_outlines("world/plan", &outlines)?;
+        omniloc::viz::record_plan(&rec, &outlines)?;
         let rooms: Vec<String> = poses
             .iter()
             .map(|p| plan.room_at(p.x, p.y).unwrap_or("").to_string())

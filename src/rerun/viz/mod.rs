@@ -3,6 +3,7 @@
 //! | entity | what |
 //! |---|---|
 //! | `world/trajectory` | ground-truth positions, coloured by room (static) |
+//! | `world/plan` | a floor plan's room outlines, labelled by room (static; `omniloc rooms --rrd`) |
 //! | `world/robot` | the current pose (on the `frame` timeline) |
 //! | `camera/omni` | the omnidirectional JPEG |
 //! | `camera/panorama` | the unwarped panorama |
@@ -22,7 +23,8 @@
 pub mod record;
 
 pub use record::{
-    record_estimate, record_map, record_map_overview, record_tracked, DescribeRecording,
+    record_estimate, record_frame, record_map, record_map_overview, record_plan, record_tracked,
+    DescribeRecording,
 };
 
 use std::path::{Path, PathBuf};

@@ -7,7 +7,7 @@ use crate::cold::Pose2;
 use crate::descriptor::{DescribeObserver, ObserverError};
 use crate::image::Panorama;
 use crate::localize::Estimate;
-use crate::log::DescriptorRecord;
+use crate::log::{DescriptorRecord, Frame};
 use crate::map::Map;
 use crate::track::Belief;
 
@@ -87,6 +87,21 @@ pub fn record_map(rec: &Recorder, map: &Map) -> Result<(), VizError> {
         .map(|z| map.zones.names[*z].clone())
         .collect();
     rec.log_places("world/map", &map.poses, &labels, 0.04, false)
+}
+
+/// One frame of a log as ingested: the robot's pose (where the frame has ground truth) and the
+/// omnidirectional JPEG.
+pub fn record_frame(rec: &Recorder, f: &Frame) -> Result<(), VizError> {
+    rec.set_frame(f.index);
+    if f.truth {
+        rec.log_pose("world/robot", &f.pose, &f.room)?;
+    }
+    rec.log_jpeg("camera/omni", &f.jpeg)
+}
+
+/// A floor plan's room outlines (rings of (x, y) in metres), each labelled and coloured by room.
+pub fn record_plan(rec: &Recorder, outlines: &[(String, Vec<[f64; 2]>)]) -> Result<(), VizError> {
+    rec.log_outlines("world/plan", outlines)
 }
 
 /// One estimate at `frame`: truth and estimate arrows, the error between them, error and
