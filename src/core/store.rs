@@ -240,7 +240,12 @@ impl Store {
             path: path.into(),
             why,
         };
-        let bytes = std::fs::read(path).map_err(|e| bad(e.to_string()))?;
+        let file = std::fs::File::open(path).map_err(|e| bad(e.to_string()))?;
+        // Mapped, not read: each array is copied out once, so loading a map holds its arrays,
+        // not the file and the arrays.
+        // SAFETY: the file is opened read-only and omniloc never rewrites a map in place (atomic
+        // renames); the checksum below catches a file changed under the mapping.
+        let bytes = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| bad(e.to_string()))?;
         let parsed = SafeTensors::deserialize(&bytes)
             .map_err(|e| bad(format!("not {kind} (no valid safetensors header: {e})")))?;
         let (_, meta) = SafeTensors::read_metadata(&bytes)
