@@ -14,7 +14,7 @@ use omniloc::sim::{Condition, ProfileName, SimParams};
 use omniloc::Log;
 use rayon::prelude::*;
 
-use crate::bench_common::{label, peak_rss_mb, render_and_ingest};
+use crate::bench_common::{label, peak_rss_mb, rendered};
 use crate::describe::DescriptorArgs;
 
 #[derive(clap::Args)]
@@ -207,28 +207,6 @@ fn track_sets(dir: &Path, n: usize, a: &mut Args) -> Result<crate::bench_track::
     omniloc::sim::splice::kidnap(&out.tests[0], &other, &kidnap)?;
     out.kidnap = Some(kidnap);
     Ok(out)
-}
-
-/// Renders and ingests one sequence of the built-in lab into `dir`.
-fn rendered(
-    dir: &Path,
-    name: &str,
-    profile: ProfileName,
-    condition: Condition,
-    seed: u64,
-    path_seed: u64,
-    frames: usize,
-) -> Result<PathBuf> {
-    let params = SimParams {
-        condition,
-        profile,
-        seed,
-        path_seed,
-        frames: Some(frames.max(2)),
-        force: true,
-        ..SimParams::default()
-    };
-    render_and_ingest(dir, name, params)
 }
 
 pub fn run(mut a: Args) -> Result<()> {

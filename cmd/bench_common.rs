@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::Result;
 use omniloc::ingest::{ingest, IngestParams};
 use omniloc::localize::{localize_log, Estimate, LocalizeParams, Method};
-use omniloc::sim::{simulate, SimParams};
+use omniloc::sim::{simulate, Condition, ProfileName, SimParams};
 use omniloc::{build_map, Map, MapParams};
 
 /// Renders `params` into `dir/name` (with a progress bar) and ingests it as `dir/name.mcap`.
@@ -26,6 +26,28 @@ pub fn render_and_ingest(dir: &Path, name: &str, params: SimParams) -> Result<Pa
         &omniloc::progress::Silent,
     )?;
     Ok(log)
+}
+
+/// Renders and ingests one sequence of the built-in lab into `dir`.
+pub fn rendered(
+    dir: &Path,
+    name: &str,
+    profile: ProfileName,
+    condition: Condition,
+    seed: u64,
+    path_seed: u64,
+    frames: usize,
+) -> Result<PathBuf> {
+    let params = SimParams {
+        condition,
+        profile,
+        seed,
+        path_seed,
+        frames: Some(frames.max(2)),
+        force: true,
+        ..SimParams::default()
+    };
+    render_and_ingest(dir, name, params)
 }
 
 /// The default map (room zones, LDA, retrieval, HOG) of `train`, saved as `dir/bench.omap`.

@@ -15,16 +15,9 @@ use omniloc::track::Appearance;
 use crate::bench_common::{default_map, peak_rss_mb, tiled};
 
 /// The nearest of `rows` to `q`, every image compared (what a search without an index does).
-fn exact_nearest(map: &omniloc::Map, rows: &[usize], q: &[f32]) -> usize {
-    let mut best = (0usize, f32::INFINITY);
-    for &i in rows {
-        let row = map.descriptors.row(i);
-        let d = omniloc::search::squared_distance(row.as_slice().unwrap_or(&[]), q);
-        if d < best.1 {
-            best = (i, d);
-        }
-    }
-    best.0
+fn exact_nearest(map: &omniloc::Map, rows: &[usize], q: &[f32]) -> Option<usize> {
+    omniloc::fine::retrieval::retrieve(map.descriptors.view(), &map.poses, rows, q)
+        .map(|f| f.map_image)
 }
 
 pub fn run(train: &Path, test: &Path, thin: f64, sizes: &[usize], queries: usize) -> Result<()> {
@@ -143,9 +136,9 @@ pub fn run(train: &Path, test: &Path, thin: f64, sizes: &[usize], queries: usize
             for q in &queries {
                 let z = zone_of(q);
                 let found = big.retrieve_in_zone(z, &q.raw).map(|f| f.map_image);
-                hier_hits += usize::from(found == Some(exact_nearest(&big, &big.members[z], &q.raw)));
+                hier_hits += usize::from(found == exact_nearest(&big, &big.members[z], &q.raw));
                 let found = big.search().global.nearest(big.descriptors.view(), &q.raw, 1);
-                global_hits += usize::from(found.first().map(|f| f.0) == Some(exact_nearest(&big, &all, &q.raw)));
+                global_hits += usize::from(found.first().map(|f| f.0) == exact_nearest(&big, &all, &q.raw));
             }
             let n = queries.len().max(1) as f64;
             Ok(format!(

@@ -3,30 +3,17 @@
 //! test tour under the added recording's light and one under another, and whether taking the
 //! recording out again gives back the first map's bytes.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
 use anyhow::Result;
 use omniloc::localize::Method;
 use omniloc::report::pooled;
-use omniloc::sim::{Condition, ProfileName, SimParams};
+use omniloc::sim::{Condition, ProfileName};
 use omniloc::update::{update_map, UpdateParams};
 use omniloc::{build_map, Map, MapParams};
 
-use crate::bench_common::{localize_all, render_and_ingest};
-
-fn tour(dir: &Path, name: &str, condition: Condition, seed: u64, frames: usize) -> Result<PathBuf> {
-    let params = SimParams {
-        condition,
-        profile: ProfileName::Cold,
-        seed,
-        path_seed: seed,
-        frames: Some(frames.max(2)),
-        force: true,
-        ..SimParams::default()
-    };
-    render_and_ingest(dir, name, params)
-}
+use crate::bench_common::{localize_all, rendered};
 
 fn hit(map: &Map, path: &Path, test: &Path) -> Result<f64> {
     let (estimates, _) =
@@ -57,17 +44,37 @@ pub fn run(dir: &Path, recordings: usize, frames: usize, thin: f64, repeats: usi
         } else {
             conditions[r % 3]
         };
-        logs.push(tour(
+        let seed = 100 + r as u64;
+        let name = format!("map-{r:02}");
+        logs.push(rendered(
             dir,
-            &format!("map-{r:02}"),
+            &name,
+            ProfileName::Cold,
             condition,
-            100 + r as u64,
+            seed,
+            seed,
             frames,
         )?);
     }
     let added = logs.pop().expect("the recording to add");
-    let test_added = tour(dir, "test-sunny", Condition::Sunny, 900, frames)?;
-    let test_other = tour(dir, "test-night", Condition::Night, 901, frames)?;
+    let test_added = rendered(
+        dir,
+        "test-sunny",
+        ProfileName::Cold,
+        Condition::Sunny,
+        900,
+        900,
+        frames,
+    )?;
+    let test_other = rendered(
+        dir,
+        "test-night",
+        ProfileName::Cold,
+        Condition::Night,
+        901,
+        901,
+        frames,
+    )?;
     let params = MapParams {
         thin_metres: thin,
         ..MapParams::default()

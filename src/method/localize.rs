@@ -32,6 +32,7 @@ use crate::map::Map;
 use crate::odometry::{Motion, OdometryTrack};
 pub use crate::query::Query;
 use crate::rough::argmax;
+use crate::search::squared_distance as sq;
 use crate::track::{track, Appearance, Belief, Step, TrackMode, TrackParams};
 
 #[derive(Debug, thiserror::Error)]
@@ -181,18 +182,6 @@ pub struct Located {
     pub fine_us: f64,
 }
 
-use crate::search::squared_distance as sq;
-
-/// The map image `found` (index, squared distance) as a fine estimate.
-fn estimate_at(map: &Map, (i, d): (usize, f32)) -> crate::fine::FineEstimate {
-    crate::fine::FineEstimate {
-        x: map.poses[i].x,
-        y: map.poses[i].y,
-        map_image: i,
-        distance: f64::from(d).sqrt(),
-    }
-}
-
 /// Candidates an indexed search looks through for the margin's second place.
 const MARGIN_CANDIDATES: usize = 64;
 
@@ -208,18 +197,17 @@ fn margin(
 ) -> Option<f64> {
     let d1 = f64::from(sq(map.descriptors.row(matched).as_slice()?, raw)).sqrt();
     let here = map.poses[matched];
-    if let Some(found) = indexed {
-        let d2 = found
+    let d2 = match indexed {
+        Some(found) => found
             .iter()
             .find(|(i, _)| map.poses[*i].distance(&here) > 1.0)
-            .map(|(_, d)| f64::from(*d).sqrt())?;
-        return Some(((d2 - d1) / d2.max(1e-12)).clamp(0.0, 1.0));
-    }
-    let d2 = searched
-        .iter()
-        .filter(|&&i| map.poses[i].distance(&here) > 1.0)
-        .map(|&i| f64::from(sq(map.descriptors.row(i).as_slice().unwrap_or(&[]), raw)).sqrt())
-        .fold(f64::INFINITY, f64::min);
+            .map_or(f64::INFINITY, |(_, d)| f64::from(*d).sqrt()),
+        None => searched
+            .iter()
+            .filter(|&&i| map.poses[i].distance(&here) > 1.0)
+            .map(|&i| f64::from(sq(map.descriptors.row(i).as_slice().unwrap_or(&[]), raw)).sqrt())
+            .fold(f64::INFINITY, f64::min),
+    };
     d2.is_finite()
         .then(|| ((d2 - d1) / d2.max(1e-12)).clamp(0.0, 1.0))
 }
@@ -267,7 +255,10 @@ pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, String> {
                 .then(|| searcher.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES));
             let regressed = method == Method::Hierarchical && map.regressors.get(zone).is_some();
             let fine = match (&found, regressed) {
-                (Some(found), false) => estimate_at(map, *found.first().ok_or("an empty zone")?),
+                (Some(found), false) => {
+                    let (i, d) = *found.first().ok_or("an empty zone")?;
+                    crate::fine::FineEstimate::matched(&map.poses, i, d)
+                }
                 _ if method == Method::Hierarchical => map.fine_in_zone(zone, &q.raw, &x),
                 _ => map.retrieve_in_zone(zone, &q.raw).ok_or("an empty zone")?,
             };
@@ -295,7 +286,8 @@ pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, String> {
             let global = &map.search().global;
             let (fine, m) = if global.is_approximate() {
                 let found = global.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES);
-                let fine = estimate_at(map, *found.first().ok_or("an empty map")?);
+                let (i, d) = *found.first().ok_or("an empty map")?;
+                let fine = crate::fine::FineEstimate::matched(&map.poses, i, d);
                 let m = margin(map, &q.raw, fine.map_image, &[], Some(&found));
                 (fine, m)
             } else {
@@ -619,18 +611,11 @@ pub fn localize_log(
         ));
     }
     let info = log.info()?.clone();
-    if let Some(theirs) = map.document.sources.iter().find_map(|s| s.calibration) {
-        if !info.calibration.same_camera(&theirs) {
-            let why = format!(
-                "another camera than the map's: {}, the map's {}",
-                info.calibration.describe(),
-                theirs.describe()
-            );
-            if !params.allow_other_camera {
-                return Err(input(format!("{why}; --allow-other-camera goes on anyway")));
-            }
-            warnings.push(format!("{}: {why}", log_path.display()));
+    if let Some(why) = map.other_camera(&info.calibration) {
+        if !params.allow_other_camera {
+            return Err(input(format!("{why}; --allow-other-camera goes on anyway")));
         }
+        warnings.push(format!("{}: {why}", log_path.display()));
     }
     let describer = Describer::new(config, &info, log_path)?;
     let mut stream = log.frames()?.take(limit);

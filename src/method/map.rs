@@ -419,11 +419,19 @@ impl Map {
             );
         }
         let (i, d) = *searcher.nearest(self.descriptors.view(), raw, 1).first()?;
-        Some(FineEstimate {
-            x: self.poses[i].x,
-            y: self.poses[i].y,
-            map_image: i,
-            distance: f64::from(d).sqrt(),
+        Some(FineEstimate::matched(&self.poses, i, d))
+    }
+
+    /// What differs, when `calibration` is another camera than the one the map's image logs
+    /// were taken with (its descriptors compare less well with the map's).
+    pub fn other_camera(&self, calibration: &crate::cold::Calibration) -> Option<String> {
+        let theirs = self.document.sources.iter().find_map(|s| s.calibration)?;
+        (!calibration.same_camera(&theirs)).then(|| {
+            format!(
+                "another camera than the map's: {}, the map's {}",
+                calibration.describe(),
+                theirs.describe()
+            )
         })
     }
 

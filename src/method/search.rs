@@ -56,12 +56,14 @@ struct InvertedFile {
     length: usize,
     /// lists x length
     centroids: Vec<f32>,
-    /// Map image indices of each list, ascending.
-    lists: Vec<Vec<u32>>,
-    /// The lists' descriptors, list after list (a copy, so a probe reads one contiguous run of
-    /// memory instead of rows scattered over the map), and where each list starts in it.
+    /// The lists' map image indices (each ascending) and descriptors, list after list (a copy, so
+    /// a probe reads one contiguous run of memory instead of rows scattered over the map), and
+    /// where each list starts in them.
+    ids: Vec<u32>,
     vectors: Vec<f32>,
     starts: Vec<usize>,
+    /// Lists probed per query: as many as hold about [`CANDIDATES`] images.
+    probes: usize,
 }
 
 impl InvertedFile {
@@ -113,7 +115,10 @@ impl InvertedFile {
         }
         let assigned: Vec<usize> = rows
             .par_iter()
-            .map(|&i| nearest(&centroids, descriptors.row(i).as_slice().unwrap_or(&row(i))))
+            .map(|&i| match descriptors.row(i).as_slice() {
+                Some(r) => nearest(&centroids, r),
+                None => nearest(&centroids, &row(i)),
+            })
             .collect();
         let mut members = vec![Vec::new(); lists];
         for (&i, &c) in rows.iter().zip(&assigned) {
@@ -128,12 +133,17 @@ impl InvertedFile {
             }
         }
         starts.push(vectors.len() / length.max(1));
+        let per_list = n.div_ceil(lists).max(1);
         InvertedFile {
             length,
             centroids,
-            lists: members,
+            ids: members.concat(),
             vectors,
             starts,
+            probes: CANDIDATES
+                .div_ceil(per_list)
+                .clamp(MIN_PROBES, (lists / 4).max(MIN_PROBES))
+                .min(lists),
         }
     }
 
@@ -145,20 +155,14 @@ impl InvertedFile {
             .enumerate()
             .map(|(c, centroid)| (squared_distance(centroid, query), c))
             .collect();
-        let lists = order.len();
-        let per_list = (self.vectors.len() / self.length.max(1))
-            .div_ceil(lists.max(1))
-            .max(1);
-        let probes = CANDIDATES
-            .div_ceil(per_list)
-            .clamp(MIN_PROBES, (lists / 4).max(MIN_PROBES))
-            .min(lists);
+        let probes = self.probes;
         order.select_nth_unstable_by(probes - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         order.truncate(probes);
         order.sort_by_key(|o| o.1);
         order.into_iter().flat_map(move |(_, c)| {
-            let run = &self.vectors[self.starts[c] * self.length..self.starts[c + 1] * self.length];
-            self.lists[c]
+            let (from, to) = (self.starts[c], self.starts[c + 1]);
+            let run = &self.vectors[from * self.length..to * self.length];
+            self.ids[from..to]
                 .iter()
                 .copied()
                 .zip(run.chunks_exact(self.length))
@@ -274,6 +278,7 @@ mod tests {
         );
         // Built twice, the same lists.
         let again = Searcher::build(d.view(), &all);
-        assert_eq!(again.index.unwrap().lists, ivf.index.unwrap().lists);
+        let (a, b) = (again.index.unwrap(), ivf.index.unwrap());
+        assert_eq!((a.ids, a.starts), (b.ids, b.starts));
     }
 }

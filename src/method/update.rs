@@ -129,7 +129,6 @@ fn refuse_inputs(
     kept_sources: &[usize],
     params: &UpdateParams,
 ) -> Result<(), UpdateError> {
-    let theirs = map.document.sources.iter().find_map(|s| s.calibration);
     let mut seen: Vec<(String, PathBuf)> = Vec::new();
     for path in &params.add {
         let sha = crate::fsio::sha256_file(path).map_err(|e| UpdateError::Refused {
@@ -157,17 +156,15 @@ fn refuse_inputs(
         seen.push((sha, path.clone()));
         let log = crate::log::Log::open(path).map_err(TrainError::from)?;
         if log.has_topic(crate::log::IMAGE_TOPIC) && !params.allow_other_camera {
-            if let (Some(theirs), Ok(info)) = (theirs, log.info()) {
-                if !info.calibration.same_camera(&theirs) {
-                    return Err(UpdateError::Refused {
-                        path: path.clone(),
-                        why: format!(
-                            "another camera than the map's: {}, the map's {}",
-                            info.calibration.describe(),
-                            theirs.describe()
-                        ),
-                    });
-                }
+            if let Some(why) = log
+                .info()
+                .ok()
+                .and_then(|info| map.other_camera(&info.calibration))
+            {
+                return Err(UpdateError::Refused {
+                    path: path.clone(),
+                    why,
+                });
             }
         }
     }

@@ -72,3 +72,15 @@ pub struct FineEstimate {
     /// Descriptor distance to the matched image (retrieval), NaN for regression.
     pub distance: f64,
 }
+
+impl FineEstimate {
+    /// Retrieval's answer: map image `image`, at squared descriptor distance `squared`.
+    pub fn matched(poses: &[crate::cold::Pose2], image: usize, squared: f32) -> FineEstimate {
+        FineEstimate {
+            x: poses[image].x,
+            y: poses[image].y,
+            map_image: image,
+            distance: f64::from(squared).sqrt(),
+        }
+    }
+}

@@ -23,10 +23,5 @@ pub fn retrieve(
             best = Some((i, d));
         }
     }
-    best.map(|(i, d)| FineEstimate {
-        x: poses[i].x,
-        y: poses[i].y,
-        map_image: i,
-        distance: f64::from(d).sqrt(),
-    })
+    best.map(|(i, d)| FineEstimate::matched(poses, i, d))
 }
