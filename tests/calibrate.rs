@@ -1,12 +1,11 @@
 //! `omniloc calibrate` and `ingest` without a calibration: the mirror ring found in rendered
 //! sequences with known rings, and the same localization as with the true one.
 
-mod common;
 
 use std::fs;
 use std::path::Path;
 
-use common::*;
+use crate::common::*;
 use omniloc::cold::Calibration;
 use omniloc::sim::{Condition, SimParams};
 use omniloc::Log;

@@ -1,11 +1,10 @@
 //! Damaged logs are refused, never read as good data: bit flips anywhere in a log, and truncations,
 //! either fail naming the file or (damage in bytes nothing reads) give the clean run's output.
 
-mod common;
 
 use std::fs;
 
-use common::*;
+use crate::common::*;
 use omniloc::rng::Rng;
 
 #[test]

@@ -1,11 +1,10 @@
 //! Unwarp, HOG, gist and CNN descriptors on rendered images; the describe command's outputs.
 
-mod common;
 
 use std::fs;
 use std::process::Command;
 
-use common::*;
+use crate::common::*;
 use omniloc::cold::{Calibration, Pose2};
 use omniloc::descriptor::{
     cnn::tiny_network, CnnParams, DescriptorConfig, DescriptorKind, GistParams, HogParams,

@@ -1,11 +1,10 @@
 //! `omniloc demo` and `omniloc eval` on the sample logs.
 
-mod common;
 
 use std::fs;
 use std::process::Command;
 
-use common::*;
+use crate::common::*;
 
 #[test]
 fn the_demo_runs_the_whole_method_and_writes_its_recording() {

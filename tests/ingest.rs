@@ -1,12 +1,11 @@
 //! COLD folder -> MCAP log -> frames, on rendered images; bad input; external readers.
 
-mod common;
 
 use std::fs;
 use std::path::Path;
 use std::process::Command;
 
-use common::*;
+use crate::common::*;
 use omniloc::cold::{read_places, ImageName};
 use omniloc::ingest::{ingest, IngestError, IngestParams};
 use omniloc::sim::Condition;

@@ -1,13 +1,12 @@
 //! `omniloc localize` and `omniloc report` on the rendered sample logs: methods, headings,
 //! confidence, outputs that real readers open, and refusals.
 
-mod common;
 
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::*;
+use crate::common::*;
 use omniloc::localize::Estimate;
 use omniloc::sim::Condition;
 use omniloc::{Log, Map};

@@ -1,13 +1,12 @@
 //! `omniloc map`: building, inspecting, reproducing and refusing maps, on the rendered sample logs.
 
-mod common;
 
 use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::*;
+use crate::common::*;
 use omniloc::descriptor::describe_records;
 use omniloc::eval::map_quality;
 use omniloc::log::{DescriptorRecord, LogWriter};

@@ -5,12 +5,11 @@
 //! scripts/efficientnet_lite0_reference.py). Runs where the package, onnx and scikit-image are
 //! installed (.ci/run installs them), else skips saying so.
 
-mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::*;
+use crate::common::*;
 use omniloc::descriptor::CnnParams;
 use omniloc::image::{Panorama, PanoramaSize};
 

@@ -3,12 +3,11 @@
 //! gives the frames, poses and rooms of the COLD folder; the estimates go back to ROS; damaged
 //! recordings are refused in one line naming file, topic and message.
 
-mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::{ok, python_with, refused, render, run_ok, run_omniloc, s, small_sim};
+use crate::common::{ok, python_with, refused, render, run_ok, run_omniloc, s, small_sim};
 use omniloc::recording::plan::FloorPlan;
 use omniloc::sim::Condition;
 use omniloc::{Frame, Log};
@@ -351,7 +350,7 @@ with AnyReader([Path(sys.argv[1])], default_typestore=get_typestore(Stores.ROS2_
             assert!(vx > 0.0 && vy > 0.0 && vx < 100.0, "{r:?}");
         }
         // rerun reads it too: the MCAP checks clean and converts to ROS messages it decodes.
-        if let Some(rerun) = common::rerun_cli() {
+        if let Some(rerun) = crate::common::rerun_cli() {
             let check = run_ok(Command::new(&rerun).args(["mcap", "check"]).arg(&ros));
             assert!(
                 check.contains("/omniloc/pose") && !check.contains("error"),

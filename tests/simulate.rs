@@ -1,10 +1,9 @@
 //! The rendered twin: determinism, illumination, dynamic objects, worlds around real trajectories.
 
-mod common;
 
 use std::fs;
 
-use common::*;
+use crate::common::*;
 use omniloc::cold::{read_places, Calibration, Pose2};
 use omniloc::sim::world::Kind;
 use omniloc::sim::{build_scene, Condition, Lab, ProfileName, Renderer, Scene, SimParams};

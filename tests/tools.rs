@@ -1,12 +1,11 @@
 //! The checker probes: a checker counts only when it can do the job, so a machine with a bare
 //! python or another rerun skips the external checks instead of failing them.
 
-mod common;
 
 use std::path::PathBuf;
 use std::process::Command;
 
-use common::{probe_python, probe_rerun, Probe, RERUN_VERSION};
+use crate::common::{probe_python, probe_rerun, Probe, RERUN_VERSION};
 
 #[test]
 fn a_python_without_the_module_is_absent() {

@@ -2,12 +2,11 @@
 //! carries the odometry's error measured from its training log, a kidnapped robot is found again,
 //! logs without odometry are handled as asked, and the outputs are deterministic.
 
-mod common;
 
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use common::*;
+use crate::common::*;
 use omniloc::localize::Estimate;
 use omniloc::track::TrackMode;
 use omniloc::{Log, Map};
