@@ -189,7 +189,7 @@ fn track_sets(dir: &Path, n: usize, a: &mut Args) -> Result<crate::bench_track::
         ingest(
             &[folder],
             &log,
-            &IngestParams::default(),
+            &IngestParams::default().check()?,
             &omniloc::progress::Silent,
         )?;
         out.drift_doubled.push(log);
@@ -258,7 +258,7 @@ pub fn run(mut a: Args) -> Result<()> {
             ..Default::default()
         }
         .check()
-        .map_err(|e| anyhow::anyhow!("--{e}"))?;
+        .map_err(crate::flags::flag_error)?;
         let track_sets = match a.render {
             Some(n) => track_sets(sets, n, &mut a)?,
             None => crate::bench_track::TrackSets {
@@ -704,7 +704,7 @@ fn maps(
     let mut first_map = None;
     for (name, log, p) in runs {
         let start = Instant::now();
-        let map = build_map(&[log], &p, &omniloc::progress::silent)?;
+        let map = build_map(&[log], &p.clone().check()?, &omniloc::progress::silent)?;
         let seconds = start.elapsed().as_secs_f64();
         if p.rough == RoughKind::Nearest {
             nearest_seconds = seconds;

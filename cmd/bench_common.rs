@@ -22,7 +22,7 @@ pub fn render_and_ingest(dir: &Path, name: &str, params: SimParams) -> Result<Pa
     ingest(
         &[folder],
         &log,
-        &IngestParams::default(),
+        &IngestParams::default().check()?,
         &omniloc::progress::Silent,
     )?;
     Ok(log)
@@ -56,7 +56,8 @@ pub fn default_map(train: &Path, thin: f64, dir: &Path) -> Result<(Map, PathBuf)
     let params = MapParams {
         thin_metres: thin,
         ..MapParams::default()
-    };
+    }
+    .check()?;
     let map = build_map(&[train.to_path_buf()], &params, &omniloc::progress::silent)?;
     map.save(&map_path)?;
     Ok((map, map_path))
@@ -96,7 +97,8 @@ pub fn localize_all(
         allow_other_camera: false,
         track: None,
         read: Default::default(),
-    };
+    }
+    .check()?;
     let mut all = Vec::new();
     let start = Instant::now();
     for t in tests {

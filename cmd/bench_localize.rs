@@ -159,7 +159,7 @@ pub fn run(
         omniloc::ingest::ingest(
             &folders,
             &log,
-            &omniloc::ingest::IngestParams::default(),
+            &omniloc::ingest::IngestParams::default().check()?,
             &omniloc::progress::Silent,
         )?;
         for f in &folders {
@@ -171,7 +171,8 @@ pub fn run(
             &MapParams {
                 thin_metres: 1.0,
                 ..map.document.config.clone()
-            },
+            }
+            .check()?,
             &omniloc::progress::silent,
         )?;
         small.save(&small_map_path)?;
@@ -189,7 +190,8 @@ pub fn run(
                 allow_other_camera: false,
                 track: None,
                 read: Default::default(),
-            },
+            }
+            .check()?,
             &omniloc::progress::Silent,
             &mut |_| {
                 count += 1;

@@ -83,7 +83,8 @@ pub fn run(train: &Path, test: &Path, thin: f64, sizes: &[usize], queries: usize
                     .map_err(anyhow::Error::msg)?,
             ),
             read: Default::default(),
-        };
+        }
+        .check()?;
         let mut frame_us = Vec::new();
         one.install(|| {
             omniloc::localize::localize_log(

@@ -33,9 +33,10 @@ fn run_log(
         min_confidence: None,
         limit: None,
         allow_other_camera: false,
-        track: Some(track.clone()),
+        track: Some(track.clone().check()?),
         read: Default::default(),
-    };
+    }
+    .check()?;
     let (mut single, mut tracked) = (Vec::new(), Vec::new());
     localize_log(
         map,

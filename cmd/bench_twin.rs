@@ -110,7 +110,8 @@ pub fn run(cold: &Path, sets: &Path, thin: f64, profile: ProfileName) -> Result<
         thin_metres: thin,
         seed: 1,
         keep_panoramas: false,
-    };
+    }
+    .check()?;
     let map = build_map(&[train_log], &params, &omniloc::progress::silent)
         .context("building the map of the training tour")?;
     let mut representative = Vec::new();

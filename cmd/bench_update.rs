@@ -78,7 +78,8 @@ pub fn run(dir: &Path, recordings: usize, frames: usize, thin: f64, repeats: usi
     let params = MapParams {
         thin_metres: thin,
         ..MapParams::default()
-    };
+    }
+    .check()?;
     let silent = &omniloc::progress::silent;
     let first = build_map(&logs, &params, silent)?;
     let first_path = dir.join("first.omap");
@@ -87,7 +88,8 @@ pub fn run(dir: &Path, recordings: usize, frames: usize, thin: f64, repeats: usi
         add: vec![added.clone()],
         date: "2026-01-01".into(),
         ..Default::default()
-    };
+    }
+    .check()?;
     let (update_s, (updated, _)) = best_of(repeats, || {
         Ok(update_map(&Map::load(&first_path)?, &update, silent)?)
     })?;
@@ -102,7 +104,8 @@ pub fn run(dir: &Path, recordings: usize, frames: usize, thin: f64, repeats: usi
         remove: vec![added.display().to_string()],
         date: "2026-01-01".into(),
         ..Default::default()
-    };
+    }
+    .check()?;
     let (remove_s, (removed, _)) = best_of(repeats, || {
         Ok(update_map(&Map::load(&updated_path)?, &removal, silent)?)
     })?;

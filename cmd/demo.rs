@@ -63,7 +63,7 @@ pub fn run(a: Args) -> Result<()> {
             a.logs.display()
         );
     }
-    let params = MapParams::default();
+    let params = MapParams::default().check()?;
     let map = build_map(&train[..1], &params, &crate::progress::boxed)?;
     let temp = tempfile::tempdir()?;
     let map_path = temp.path().join("demo.omap");
@@ -86,9 +86,10 @@ pub fn run(a: Args) -> Result<()> {
         min_confidence: None,
         limit: None,
         allow_other_camera: false,
-        track: Some(TrackParams::default()),
+        track: Some(TrackParams::default().check()?),
         read: Default::default(),
-    };
+    }
+    .check()?;
     let mut all: Vec<Estimate> = Vec::new();
     let mut offset = 0usize;
     let mut conditions = Vec::new();
@@ -118,8 +119,9 @@ pub fn run(a: Args) -> Result<()> {
         method: Method::VisualCompass,
         limit: Some(a.compass_frames),
         track: None,
-        ..hierarchical.clone()
-    };
+        ..(*hierarchical).clone()
+    }
+    .check()?;
     let mut compass_ms = Vec::new();
     for t in &tests {
         let mut total = Vec::new();

@@ -288,7 +288,7 @@ fn describe_one(
     let report = describe_log(input, config, outputs, a.read.options(), &bar)?;
     bar.finish_and_clear();
     for w in &report.warnings {
-        eprintln!("warning: {w}");
+        eprintln!("warning: {}", crate::flags::with_flags(w));
     }
     let skipped = if report.skipped_chunks > 0 {
         format!(

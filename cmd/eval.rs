@@ -139,7 +139,7 @@ pub fn run(a: Args) -> Result<()> {
     let (results, _, warnings) = run_grid(&grid, &a.output, shard, &bar)?;
     bar.finish_and_clear();
     for w in &warnings {
-        eprintln!("warning: {w}");
+        eprintln!("warning: {}", crate::flags::with_flags(w));
     }
     if shard != omniloc::batch::Shard::WHOLE {
         let mine = (0..configs)

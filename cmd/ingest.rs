@@ -218,7 +218,7 @@ fn run_recording(a: &Args, calibration: Option<Calibration>) -> Result<()> {
     let report = ingest_recording(path, &a.output, &params, &bar)?;
     bar.finish_and_clear();
     for r in &report.reasons {
-        println!("{r}");
+        println!("{}", crate::flags::with_flags(r));
     }
     if let Some(ring) = &report.estimated_ring {
         println!(

@@ -76,9 +76,9 @@ pub fn run(a: Args) -> Result<()> {
                 "camera_topic": s.camera.name,
                 "truth": s.truth,
                 "odometry_topic": s.odometry.as_ref().map(|t| &t.name),
-                "reasons": s.reasons,
+                "reasons": s.reasons.iter().map(|r| crate::flags::with_flags(r)).collect::<Vec<_>>(),
             }),
-            Err(e) => serde_json::json!({ "error": e.to_string() }),
+            Err(e) => serde_json::json!({ "error": crate::flags::with_flags(&e.to_string()) }),
         };
         println!(
             "{}",
@@ -128,10 +128,13 @@ pub fn run(a: Args) -> Result<()> {
         Ok(s) => {
             println!("ingest takes:");
             for r in &s.reasons {
-                println!("  {r}");
+                println!("  {}", crate::flags::with_flags(r));
             }
         }
-        Err(e) => println!("ingest cannot choose: {e}"),
+        Err(e) => println!(
+            "ingest cannot choose: {}",
+            crate::flags::with_flags(&e.to_string())
+        ),
     }
     Ok(())
 }

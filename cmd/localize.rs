@@ -180,11 +180,6 @@ fn already_done(out: &Path, map_sha: &str, input: &Path) -> bool {
 }
 
 fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
-    if let Some(p) = a.min_confidence {
-        if !(0.0..=1.0).contains(&p) {
-            bail!("--min-confidence {p}: a probability between 0 and 1");
-        }
-    }
     let map = Map::load(&a.map)?;
     let track = a
         .track
@@ -197,8 +192,7 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
                 seed: a.seed,
             }
             .check()
-            // The parameters are named as their flags: the flag is the message's first word.
-            .map_err(|e| anyhow::anyhow!("--{e}"))
+            .map_err(crate::flags::flag_error)
         })
         .transpose()?;
     let params = LocalizeParams {
@@ -208,7 +202,9 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
         allow_other_camera: a.allow_other_camera,
         track: track.clone(),
         read: a.read.options(),
-    };
+    }
+    .check()
+    .map_err(crate::flags::flag_error)?;
     let mut writer = match a.format {
         OutputFormat::Omniloc => Output::Omniloc(LogWriter::create(output)?),
         OutputFormat::Ros2 => {
@@ -290,7 +286,7 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
         offset += frames_here;
         bar.finish_and_clear();
         for w in &summary.warnings {
-            eprintln!("warning: {w}");
+            eprintln!("warning: {}", crate::flags::with_flags(w));
         }
         if first_info.is_none() {
             first_info = summary.info;

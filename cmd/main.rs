@@ -13,6 +13,7 @@ mod calibrate;
 mod demo;
 mod describe;
 mod eval;
+mod flags;
 mod fleet;
 mod ingest;
 mod inspect;
@@ -102,7 +103,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", flags::with_flags(&format!("{e:#}")));
             // What a scheduler should do: 65 the input is bad (do not retry), 75 retry.
             let failure = match e.downcast_ref::<batch::BatchFailed>() {
                 Some(b) => b.failure,

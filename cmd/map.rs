@@ -146,7 +146,7 @@ fn build(a: BuildArgs) -> Result<()> {
     // The library names what is wrong with a value; here it gets the flag that sets it.
     let params = params.check().map_err(|e| match e {
         omniloc::map::MapError::Train(omniloc::train::TrainError::Thin(_)) => {
-            anyhow::anyhow!("--{e}")
+            crate::flags::flag_error(e)
         }
         omniloc::map::MapError::ClassifierWithoutCopies => {
             anyhow::anyhow!(
@@ -225,14 +225,15 @@ fn update(a: UpdateArgs) -> Result<()> {
             Some(d) => d.clone(),
             None => today()?,
         },
-    };
-    let (map, summary) = omniloc::update::update_map(&map, &params, &crate::progress::boxed)
-        .map_err(|e| match &e {
-            omniloc::update::UpdateError::Params(why) if why.starts_with("date") => {
-                anyhow::anyhow!("--date: {why}")
-            }
-            _ => anyhow::Error::new(e),
-        })?;
+    }
+    .check()
+    .map_err(|e| match &e {
+        omniloc::update::UpdateError::Params(why) if why.starts_with("date") => {
+            anyhow::anyhow!("--date: {why}")
+        }
+        _ => anyhow::Error::new(e),
+    })?;
+    let (map, summary) = omniloc::update::update_map(&map, &params, &crate::progress::boxed)?;
     map.save(&a.output)?;
     let d = &map.document;
     let changed = if summary.changed_zones.is_empty() {

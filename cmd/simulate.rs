@@ -2,7 +2,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 use omniloc::recording::bag_writer::{cold_folder_to_bag, BagFormat};
-use omniloc::sim::{simulate, Condition, Lab, ProfileName, SimParams};
+use omniloc::sim::{simulate, Condition, Lab, ProfileName, SimError, SimParams, SimParamsError};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -121,7 +121,18 @@ pub fn run(a: Args) -> Result<()> {
         force: a.force,
         camera: a.camera,
     }
-    .check()?;
+    .check()
+    .map_err(|e| {
+        let flag = match e {
+            SimParamsError::Size(..) => "--size",
+            SimParamsError::JpegQuality(_) => "--quality",
+            SimParamsError::NoFrames => "--frames",
+            SimParamsError::Ring(_) => "--center/--radii",
+            SimParamsError::OdometryDrift(_) => "--odometry-drift",
+            SimParamsError::NoTrajectory => "--trajectory",
+        };
+        anyhow::anyhow!("{flag}: {e}")
+    })?;
     let bag = match a.format {
         SimFormat::Cold => None,
         SimFormat::Ros2 => Some(BagFormat::Ros2),
@@ -144,7 +155,10 @@ pub fn run(a: Args) -> Result<()> {
         None => a.output.clone(),
     };
     let bar = crate::progress::bar("render");
-    let report = simulate(&params, &folder, &bar)?;
+    let report = simulate(&params, &folder, &bar).map_err(|e| match e {
+        SimError::Exists(path) => anyhow::anyhow!("{} exists; --force replaces it", path.display()),
+        other => other.into(),
+    })?;
     bar.finish_and_clear();
     if let Some(format) = bag {
         let written = cold_folder_to_bag(&folder, &a.output, format)?;

@@ -9,7 +9,7 @@
 // order): core, then the twin and the method, then rerun output. This crate puts their modules
 // back under one name, so `omniloc::log`, `omniloc::map`, ... read as one library.
 pub use omniloc_core::{
-    batch, cold, fsio, image, ingest, log, odometry, progress, recording, rng, store,
+    batch, cold, fsio, image, ingest, log, odometry, params, progress, recording, rng, store,
 };
 pub use omniloc_method::{
     compass, descriptor, eval, experiment, fine, localize, map, net, plot, query, report, rough,
@@ -21,6 +21,7 @@ pub use omniloc_twin::sim;
 pub use cold::{Calibration, ColdTime, Pose2};
 pub use log::{Frame, Log, LogInfo, ReadOptions};
 pub use map::{build_map, Map, MapParams};
+pub use params::Checked;
 
 /// Every error omniloc's library returns, by stage.
 #[derive(Debug, thiserror::Error)]

@@ -1,7 +1,6 @@
 //! `omniloc calibrate` and `ingest` without a calibration: the mirror ring found in rendered
 //! sequences with known rings, and the same localization as with the true one.
 
-
 use std::fs;
 use std::path::Path;
 

@@ -1,7 +1,6 @@
 //! Damaged logs are refused, never read as good data: bit flips anywhere in a log, and truncations,
 //! either fail naming the file or (damage in bytes nothing reads) give the clean run's output.
 
-
 use std::fs;
 
 use crate::common::*;

@@ -1,6 +1,5 @@
 //! Unwarp, HOG, gist and CNN descriptors on rendered images; the describe command's outputs.
 
-
 use std::fs;
 use std::process::Command;
 
@@ -19,7 +18,7 @@ fn rendered_panorama(heading: f64, size: PanoramaSize) -> Panorama {
 }
 
 fn rendered_panorama_at(x: f64, y: f64, heading: f64, size: PanoramaSize) -> Panorama {
-    let scene = build_scene(&small_sim(4, Condition::Cloudy, 0, 0)).unwrap();
+    let scene = build_scene(&small_sim(4, Condition::Cloudy, 0, 0).check().unwrap()).unwrap();
     let calib = Calibration::centred(640, 480);
     let f = Renderer::new(&scene, calib, Condition::Cloudy, 5).render_clean(
         &Pose2 { x, y, heading },
@@ -174,10 +173,14 @@ fn bad_models_and_calibrations_get_clear_errors() {
     calib.outer_radius = 300.0;
     assert!(Unwarper::new(&calib, size)
         .unwrap_err()
+        .to_string()
         .contains("beyond the image"));
     calib = Calibration::centred(640, 480);
     calib.center_y = -5.0;
-    assert!(Unwarper::new(&calib, size).unwrap_err().contains("outside"));
+    assert!(Unwarper::new(&calib, size)
+        .unwrap_err()
+        .to_string()
+        .contains("outside"));
     assert!(DescriptorConfig::new(
         size,
         DescriptorKind::Hog(HogParams {

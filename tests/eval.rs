@@ -1,6 +1,5 @@
 //! `omniloc demo` and `omniloc eval` on the sample logs.
 
-
 use std::fs;
 use std::process::Command;
 

@@ -1,6 +1,5 @@
 //! COLD folder -> MCAP log -> frames, on rendered images; bad input; external readers.
 
-
 use std::fs;
 use std::path::Path;
 use std::process::Command;
@@ -45,7 +44,8 @@ fn try_ingest(
         &IngestParams {
             skip_bad,
             ..Default::default()
-        },
+        }
+        .check()?,
         &omniloc::progress::Silent,
     )
 }
@@ -475,7 +475,9 @@ fn labels_match_by_nearest_time_when_names_differ() {
         &IngestParams {
             match_tolerance_s: 0.005,
             ..Default::default()
-        },
+        }
+        .check()
+        .unwrap(),
         &omniloc::progress::Silent,
     )
     .unwrap_err()

@@ -1,7 +1,6 @@
 //! `omniloc localize` and `omniloc report` on the rendered sample logs: methods, headings,
 //! confidence, outputs that real readers open, and refusals.
 
-
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;

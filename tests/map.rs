@@ -1,6 +1,5 @@
 //! `omniloc map`: building, inspecting, reproducing and refusing maps, on the rendered sample logs.
 
-
 use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};

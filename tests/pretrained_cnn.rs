@@ -5,7 +5,6 @@
 //! scripts/efficientnet_lite0_reference.py). Runs where the package, onnx and scikit-image are
 //! installed (.ci/run installs them), else skips saying so.
 
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

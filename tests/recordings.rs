@@ -3,7 +3,6 @@
 //! gives the frames, poses and rooms of the COLD folder; the estimates go back to ROS; damaged
 //! recordings are refused in one line naming file, topic and message.
 
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

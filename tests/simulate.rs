@@ -1,6 +1,5 @@
 //! The rendered twin: determinism, illumination, dynamic objects, worlds around real trajectories.
 
-
 use std::fs;
 
 use crate::common::*;
@@ -17,10 +16,14 @@ fn luminance(rgb: &[[f32; 3]]) -> Vec<f32> {
 /// The built-in lab under the clean profile: the renderer's physics without what the calibrated
 /// profile changes between recordings.
 fn builtin_scene() -> Scene {
-    build_scene(&SimParams {
-        profile: ProfileName::Clean,
-        ..small_sim(20, Condition::Cloudy, 0, 0)
-    })
+    build_scene(
+        &SimParams {
+            profile: ProfileName::Clean,
+            ..small_sim(20, Condition::Cloudy, 0, 0)
+        }
+        .check()
+        .unwrap(),
+    )
     .unwrap()
 }
 
@@ -191,7 +194,7 @@ fn a_world_grown_around_real_seq2_keeps_every_pose_and_label() {
         ..small_sim(1, Condition::Cloudy, 0, 0)
     };
     let p = SimParams { frames: None, ..p };
-    let scene = build_scene(&p).unwrap();
+    let scene = build_scene(&p.clone().check().unwrap()).unwrap();
     let real = read_places(&lst).unwrap();
     assert_eq!(scene.shots.len(), real.len());
     // The robot stands on open floor of its labelled room at every pose.
@@ -217,7 +220,7 @@ fn a_world_grown_around_real_seq2_keeps_every_pose_and_label() {
     omniloc::ingest::ingest(
         &[out],
         &log,
-        &Default::default(),
+        &omniloc::ingest::IngestParams::default().check().unwrap(),
         &omniloc::progress::Silent,
     )
     .unwrap();
@@ -317,10 +320,14 @@ fn another_path_seed_does_not_retrace_the_training_tour() {
 #[test]
 fn the_cold_profile_moves_furniture_between_recordings_and_exposes_the_night() {
     let cold = |seed: u64| {
-        build_scene(&SimParams {
-            profile: ProfileName::Cold,
-            ..small_sim(20, Condition::Cloudy, seed, 0)
-        })
+        build_scene(
+            &SimParams {
+                profile: ProfileName::Cold,
+                ..small_sim(20, Condition::Cloudy, seed, 0)
+            }
+            .check()
+            .unwrap(),
+        )
         .unwrap()
     };
     let (a, b) = (cold(11), cold(12));
@@ -352,10 +359,14 @@ fn the_cold_profile_moves_furniture_between_recordings_and_exposes_the_night() {
 
     // Auto-exposure: the JPEG of a night frame is far brighter than the clean renderer's.
     let mean_of = |profile: ProfileName, condition: Condition| {
-        let scene = build_scene(&SimParams {
-            profile,
-            ..small_sim(20, condition, 3, 0)
-        })
+        let scene = build_scene(
+            &SimParams {
+                profile,
+                ..small_sim(20, condition, 3, 0)
+            }
+            .check()
+            .unwrap(),
+        )
         .unwrap();
         let r = Renderer::new(&scene, Calibration::centred(320, 240), condition, 3);
         let jpeg = r.render_jpeg(5, 90);

@@ -1,7 +1,6 @@
 //! The checker probes: a checker counts only when it can do the job, so a machine with a bare
 //! python or another rerun skips the external checks instead of failing them.
 
-
 use std::path::PathBuf;
 use std::process::Command;
 

@@ -2,7 +2,6 @@
 //! carries the odometry's error measured from its training log, a kidnapped robot is found again,
 //! logs without odometry are handled as asked, and the outputs are deterministic.
 
-
 use std::fs;
 use std::path::{Path, PathBuf};
 

@@ -24,6 +24,7 @@ use omniloc::localize::{
     localize_log, localize_queries, query_of_image, Estimate, LocalizeParams, Method, Query,
     StepTimes,
 };
+use omniloc::params::Checked;
 use omniloc::track::{TrackMode, TrackParams};
 use omniloc::{Calibration, Log, Map, MapParams};
 
@@ -376,23 +377,18 @@ fn localize_params(
     min_confidence: Option<f64>,
     limit: Option<usize>,
     allow_other_camera: bool,
-    track: Option<TrackParams>,
-) -> PyResult<LocalizeParams> {
-    if let Some(p) = min_confidence {
-        if !(0.0..=1.0).contains(&p) {
-            return Err(input(format!(
-                "min_confidence {p}: a probability between 0 and 1"
-            )));
-        }
-    }
-    Ok(LocalizeParams {
+    track: Option<Checked<TrackParams>>,
+) -> PyResult<Checked<LocalizeParams>> {
+    LocalizeParams {
         method: method(method_name)?,
         min_confidence,
         limit,
         allow_other_camera,
         track,
         read: omniloc::ReadOptions::default(),
-    })
+    }
+    .check()
+    .map_err(input)
 }
 
 /// A map's descriptors (N, D) and poses (N, 3).
@@ -474,7 +470,9 @@ impl NativeMap {
             retune,
             allow_other_camera,
             date,
-        };
+        }
+        .check()
+        .map_err(map_error)?;
         let (map, _) = py.detach(|| {
             omniloc::update::update_map(&self.map, &params, &omniloc::progress::silent)
                 .map_err(map_error)
@@ -647,7 +645,7 @@ fn track_params(
     particles: Option<usize>,
     temperature: Option<f64>,
     seed: u64,
-) -> PyResult<TrackParams> {
+) -> PyResult<Checked<TrackParams>> {
     let mode: TrackMode = match mode {
         "causal" => TrackMode::Causal,
         "smoothed" => TrackMode::Smoothed,

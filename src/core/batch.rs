@@ -24,7 +24,7 @@ pub enum BatchError {
         second: PathBuf,
         output: PathBuf,
     },
-    #[error("no inputs: give them on the command line or in --manifest")]
+    #[error("no inputs: give them as arguments or in a `manifest`")]
     NoInputs,
 }
 

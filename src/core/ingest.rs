@@ -12,6 +12,7 @@ use crate::cold::{
 use crate::image::check_jpeg;
 use crate::image::ring::{estimate_jpegs, spread, RingEstimate, RING_FRAMES};
 use crate::log::{Log, LogError, LogInfo, LogWriter, FORMAT_VERSION};
+use crate::params::{Checked, Validate};
 
 #[derive(Debug, thiserror::Error)]
 pub enum IngestError {
@@ -61,7 +62,15 @@ impl Default for IngestParams {
 }
 
 impl IngestParams {
-    pub fn check(self) -> Result<Self, IngestError> {
+    /// These values, checked (see [`Validate::validate`] for what is refused).
+    pub fn check(self) -> Result<Checked<Self>, IngestError> {
+        Checked::new(self)
+    }
+}
+
+impl Validate for IngestParams {
+    type Error = IngestError;
+    fn validate(&self) -> Result<(), IngestError> {
         if !(self.match_tolerance_s >= 0.0 && self.match_tolerance_s < 10.0) {
             return Err(IngestError::Params(format!(
                 "match tolerance {} s must be in [0, 10)",
@@ -72,7 +81,7 @@ impl IngestParams {
             c.validate()
                 .map_err(|why| IngestError::Params(format!("calibration: {why}")))?;
         }
-        Ok(self)
+        Ok(())
     }
 }
 
@@ -221,7 +230,7 @@ fn read_facts(folder: &SequenceFolder) -> Result<SequenceFacts, IngestError> {
 pub fn ingest(
     folders: &[PathBuf],
     output: &Path,
-    params: &IngestParams,
+    params: &Checked<IngestParams>,
     progress: &dyn Progress,
 ) -> Result<IngestReport, IngestError> {
     let start = Instant::now();
@@ -306,7 +315,7 @@ pub fn ingest(
         let checked = std::fs::read(&f.path)
             .map_err(|e| e.to_string())
             .and_then(|bytes| {
-                let info = check_jpeg(&bytes)?;
+                let info = check_jpeg(&bytes).map_err(|e| e.to_string())?;
                 if calibration.width == 0 {
                     // Calibration from flags: the image size comes from the first image.
                     calibration = calibration.with_image_size(info.width, info.height);
@@ -376,7 +385,7 @@ pub fn ingest(
 /// `places.lst` needed) or of an image log, from at most [`RING_FRAMES`] frames evenly spread. The
 /// error names the source and says which flags to give instead.
 pub fn estimate_ring(source: &Path) -> Result<RingEstimate, IngestError> {
-    let flags = "give the ring with --center CX,CY --radii INNER,OUTER (or a calibration file)";
+    let flags = "give the ring with `center` CX,CY `radii` INNER,OUTER (or a calibration file)";
     let failed = |why: String| IngestError::Folder {
         path: source.into(),
         why: format!("{why}; {flags}"),
@@ -407,7 +416,7 @@ pub fn estimate_ring(source: &Path) -> Result<RingEstimate, IngestError> {
         }
         estimate_jpegs(jpegs)
     };
-    ring.map_err(failed)
+    ring.map_err(|e| failed(e.to_string()))
 }
 
 /// Two consecutive frames' JPEGs and the true heading change between them (rad).

@@ -1,8 +1,8 @@
 //! omniloc's core: what every stage reads and writes. COLD folders ([`cold`]) and robot
 //! recordings ([`recording`]) come in through [`ingest`] as MCAP logs ([`log`]); images are
 //! decoded and unwarped ([`image`]); odometry ([`odometry`]), arrays on disk ([`store`]), the
-//! random numbers ([`rng`]), files written atomically ([`fsio`]), progress ([`progress`]) and
-//! the unit of work of batch commands ([`batch`]).
+//! random numbers ([`rng`]), checked parameters ([`params`]), files written atomically
+//! ([`fsio`]), progress ([`progress`]) and the unit of work of batch commands ([`batch`]).
 //!
 //! Nothing here knows of descriptors, maps, the twin or rerun: those crates build on this one.
 
@@ -13,6 +13,7 @@ pub mod image;
 pub mod ingest;
 pub mod log;
 pub mod odometry;
+pub mod params;
 pub mod progress;
 pub mod recording;
 pub mod rng;

@@ -571,7 +571,7 @@ impl SkippedChunk {
             None => "its messages".to_string(),
         };
         format!(
-            "{}: chunk {} at byte {} (log time {:.3} to {:.3} s): {}; skipped with {what} (--skip-bad)",
+            "{}: chunk {} at byte {} (log time {:.3} to {:.3} s): {}; skipped with {what} (`skip_bad`)",
             path.display(),
             self.number,
             self.offset,
@@ -926,7 +926,7 @@ fn verify_summary_crc(map: &[u8], footer: &mcap::records::Footer) -> Result<(), 
     let (saved, computed) = (footer.summary_crc, crc32fast::hash(&map[start..crc_end]));
     if computed != saved {
         return Err(format!(
-            "summary section at byte {start}: CRC mismatch (saved {saved:#010x}, computed {computed:#010x}); the chunk index is damaged, so --skip-bad cannot find the good chunks"
+            "summary section at byte {start}: CRC mismatch (saved {saved:#010x}, computed {computed:#010x}); the chunk index is damaged, so `skip_bad` cannot find the good chunks"
         ));
     }
     Ok(())
@@ -1123,7 +1123,7 @@ impl Iterator for RecordReader {
                     return Some(Err(LogError::Mcap {
                         path: self.path.clone(),
                         why: format!(
-                            "{place}after record {}: {e} (truncated or corrupt log? --skip-bad reads the good chunks)",
+                            "{place}after record {}: {e} (truncated or corrupt log? `skip_bad` reads the good chunks)",
                             self.record
                         ),
                     }));

@@ -291,7 +291,7 @@ pub fn run_grid(
                 &cached
             };
             let start = Instant::now();
-            let map = build_map(inputs, &params, &crate::progress::silent)?;
+            let map = build_map(inputs, &params.check()?, &crate::progress::silent)?;
             let build_seconds = start.elapsed().as_secs_f64();
             let result = RunResult {
                 key: k.clone(),
@@ -337,7 +337,7 @@ pub fn run_grid(
                 seed: grid.seed,
                 keep_panoramas: true,
             };
-            let map = build_map(&train, &params, &crate::progress::silent)?;
+            let map = build_map(&train, &params.check()?, &crate::progress::silent)?;
             let map_path = cache.join("compass.omap");
             map.save(&map_path)?;
             let mut both = Vec::new();
@@ -349,7 +349,9 @@ pub fn run_grid(
                     allow_other_camera: true,
                     track: None,
                     read: Default::default(),
-                };
+                }
+                .check()
+                .map_err(crate::localize::LocalizeError::from)?;
                 let mut scores = Vec::new();
                 for (t, c) in grid.test.iter().zip(&conditions) {
                     let mut es = Vec::new();

@@ -5,7 +5,9 @@
 //! plots in [`plot`]). Built on the core's formats; rerun output is a layer above.
 
 pub(crate) use omniloc_core::Frame;
-pub(crate) use omniloc_core::{batch, cold, fsio, image, log, odometry, progress, rng, store};
+pub(crate) use omniloc_core::{
+    batch, cold, fsio, image, log, odometry, params, progress, rng, store,
+};
 
 pub mod compass;
 pub mod descriptor;

@@ -24,12 +24,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::cold::{wrap_angle, Pose2};
 use crate::compass;
-use crate::descriptor::{DescribeError, Describer, DescriptorConfig};
+use crate::descriptor::{DescribeError, Describer, DescriptorConfig, FrameError};
 use crate::fine::retrieval::retrieve;
 use crate::image::{decode_rgb, Panorama};
 use crate::log::{JsonTime, Log, LogError, LogInfo, ReadOptions};
 use crate::map::Map;
 use crate::odometry::{Motion, OdometryTrack};
+use crate::params::{Checked, Validate};
 pub use crate::query::Query;
 use crate::rough::argmax;
 use crate::search::squared_distance as sq;
@@ -41,17 +42,30 @@ pub enum LocalizeError {
     Log(#[from] LogError),
     #[error(transparent)]
     Describe(#[from] DescribeError),
+    /// A frame that could not be described.
     #[error("{log}: frame {index} ({image}): {why}")]
     Frame {
         log: PathBuf,
         index: usize,
         image: String,
-        why: String,
+        #[source]
+        why: FrameError,
+    },
+    /// A frame that found no place in the map.
+    #[error("{log}: frame {index} ({image}): {why}")]
+    Locate {
+        log: PathBuf,
+        index: usize,
+        image: String,
+        #[source]
+        why: LocateError,
     },
     #[error("{log}: {why}")]
     Input { log: PathBuf, why: String },
     #[error("{map}: {why}")]
     Map { map: PathBuf, why: String },
+    #[error(transparent)]
+    Params(#[from] LocalizeParamsError),
     /// The consumer of the estimates (a file being written, a recording) failed.
     #[error(transparent)]
     Sink(Box<dyn std::error::Error + Send + Sync>),
@@ -221,8 +235,21 @@ fn heading_from_signature(map: &Map, q: &Query, matched: usize) -> Option<f64> {
     ))
 }
 
+/// Why a query found no place.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum LocateError {
+    #[error("zone {0} of the map is empty")]
+    EmptyZone(usize),
+    #[error("an empty map")]
+    EmptyMap,
+    #[error("the map has no panoramas (built without them, or from descriptor logs)")]
+    NoPanoramas,
+    #[error("the visual compass needs images, not descriptors")]
+    NoQueryImage,
+}
+
 /// One query through one method.
-pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, String> {
+pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, LocateError> {
     let t0 = Instant::now();
     let x = map.standardiser.apply(&q.raw);
     let probabilities = map.rough.probabilities(&q.raw, &x);
@@ -256,11 +283,13 @@ pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, String> {
             let regressed = method == Method::Hierarchical && map.regressors.get(zone).is_some();
             let fine = match (&found, regressed) {
                 (Some(found), false) => {
-                    let (i, d) = *found.first().ok_or("an empty zone")?;
+                    let (i, d) = *found.first().ok_or(LocateError::EmptyZone(zone))?;
                     crate::fine::FineEstimate::matched(&map.poses, i, d)
                 }
                 _ if method == Method::Hierarchical => map.fine_in_zone(zone, &q.raw, &x),
-                _ => map.retrieve_in_zone(zone, &q.raw).ok_or("an empty zone")?,
+                _ => map
+                    .retrieve_in_zone(zone, &q.raw)
+                    .ok_or(LocateError::EmptyZone(zone))?,
             };
             let m = if fine.distance.is_nan() {
                 None
@@ -286,14 +315,14 @@ pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, String> {
             let global = &map.search().global;
             let (fine, m) = if global.is_approximate() {
                 let found = global.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES);
-                let (i, d) = *found.first().ok_or("an empty map")?;
+                let (i, d) = *found.first().ok_or(LocateError::EmptyMap)?;
                 let fine = crate::fine::FineEstimate::matched(&map.poses, i, d);
                 let m = margin(map, &q.raw, fine.map_image, &[], Some(&found));
                 (fine, m)
             } else {
                 let all: Vec<usize> = (0..map.poses.len()).collect();
                 let fine = retrieve(map.descriptors.view(), &map.poses, &all, &q.raw)
-                    .ok_or("an empty map")?;
+                    .ok_or(LocateError::EmptyMap)?;
                 let m = margin(map, &q.raw, fine.map_image, &all, None);
                 (fine, m)
             };
@@ -308,14 +337,9 @@ pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, String> {
             )
         }
         Method::VisualCompass => {
-            let edges = map.edges.as_ref().ok_or(
-                "the map has no panoramas (built with --no-panoramas or from descriptor logs)",
-            )?;
-            let query = q
-                .edges
-                .as_ref()
-                .ok_or("the visual compass needs images, not descriptors")?;
-            let (i, shift, _) = compass::best_match(query, edges).ok_or("an empty map")?;
+            let edges = map.edges.as_ref().ok_or(LocateError::NoPanoramas)?;
+            let query = q.edges.as_ref().ok_or(LocateError::NoQueryImage)?;
+            let (i, shift, _) = compass::best_match(query, edges).ok_or(LocateError::EmptyMap)?;
             let heading = wrap_angle(map.poses[i].heading + compass::shift_to_radians(shift));
             (
                 map.zones.assignment[i],
@@ -349,11 +373,36 @@ pub struct LocalizeParams {
     pub limit: Option<usize>,
     /// Go on (with a warning) when the log's camera differs from the map's.
     pub allow_other_camera: bool,
-    /// Also track the recording as a sequence (checked parameters): after the single-image
-    /// estimates of a log, its tracked estimates.
-    pub track: Option<TrackParams>,
-    /// How the log is read (`--skip-bad`).
+    /// Also track the recording as a sequence: after the single-image estimates of a log, its
+    /// tracked estimates.
+    pub track: Option<Checked<TrackParams>>,
+    /// How the log is read (damaged chunks skipped or not).
     pub read: ReadOptions,
+}
+
+/// What is wrong with a [`LocalizeParams`] value (named as the field; the command line's flag
+/// has the same name, with dashes).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LocalizeParamsError {
+    #[error("min_confidence {0}: a probability between 0 and 1")]
+    MinConfidence(f64),
+}
+
+impl LocalizeParams {
+    /// These values, checked (see [`Validate::validate`] for what is refused).
+    pub fn check(self) -> Result<Checked<Self>, LocalizeParamsError> {
+        Checked::new(self)
+    }
+}
+
+impl Validate for LocalizeParams {
+    type Error = LocalizeParamsError;
+    fn validate(&self) -> Result<(), LocalizeParamsError> {
+        match self.min_confidence {
+            Some(p) if !(0.0..=1.0).contains(&p) => Err(LocalizeParamsError::MinConfidence(p)),
+            _ => Ok(()),
+        }
+    }
 }
 
 /// What [`localize_log`] saw.
@@ -390,7 +439,7 @@ fn estimate_of(
     log_path: &Path,
     p: Prepared,
 ) -> Result<WithQuery, LocalizeError> {
-    let located = locate(map, params.method, &p.query).map_err(|why| LocalizeError::Frame {
+    let located = locate(map, params.method, &p.query).map_err(|why| LocalizeError::Locate {
         log: log_path.into(),
         index: p.index,
         image: p.image_name.clone(),
@@ -446,15 +495,12 @@ fn estimate_of(
 pub fn query_of_image(
     describer: &Describer,
     rgb: &image::RgbImage,
-) -> Result<(Query, Panorama, StepTimes), String> {
+) -> Result<(Query, Panorama, StepTimes), FrameError> {
     let t = Instant::now();
     let pano = describer.unwarp(rgb)?;
     let unwarp = t.elapsed().as_secs_f64() * 1e6;
     let t = Instant::now();
-    let raw = describer
-        .descriptor
-        .describe(&pano)
-        .map_err(|e| e.to_string())?;
+    let raw = describer.descriptor.describe(&pano)?;
     let edges = compass::edge_image(&pano);
     let signature = compass::signature(&edges);
     let descriptor = t.elapsed().as_secs_f64() * 1e6;
@@ -526,7 +572,7 @@ pub fn localize_log(
     map: &Map,
     map_path: &Path,
     log_path: &Path,
-    params: &LocalizeParams,
+    params: &Checked<LocalizeParams>,
     progress: &dyn Progress,
     sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
 ) -> Result<LocalizeSummary, LocalizeError> {
@@ -541,7 +587,7 @@ pub fn localize_log(
     if params.method == Method::VisualCompass && map.edges.is_none() {
         return Err(LocalizeError::Map {
             map: map_path.into(),
-            why: "the visual compass needs the map's panoramas: build it without --no-panoramas, from image logs".into(),
+            why: "the visual compass needs the map's panoramas: build it from image logs, keeping them".into(),
         });
     }
     let estimate = |p: Prepared| estimate_of(map, params, log_path, p);
@@ -613,7 +659,7 @@ pub fn localize_log(
     let info = log.info()?.clone();
     if let Some(why) = map.other_camera(&info.calibration) {
         if !params.allow_other_camera {
-            return Err(input(format!("{why}; --allow-other-camera goes on anyway")));
+            return Err(input(format!("{why}; `allow_other_camera` goes on anyway")));
         }
         warnings.push(format!("{}: {why}", log_path.display()));
     }
@@ -627,14 +673,14 @@ pub fn localize_log(
         let done: Vec<Result<(WithQuery, Panorama), LocalizeError>> = batch
             .into_par_iter()
             .map(|f| {
-                let bad = |why: String| LocalizeError::Frame {
+                let bad = |why: FrameError| LocalizeError::Frame {
                     log: log_path.into(),
                     index: f.index,
                     image: f.image_name.clone(),
                     why,
                 };
                 let t = Instant::now();
-                let rgb = decode_rgb(&f.jpeg).map_err(bad)?;
+                let rgb = decode_rgb(&f.jpeg).map_err(|e| bad(e.into()))?;
                 let decode = t.elapsed().as_secs_f64() * 1e6;
                 let (query, pano, mut micros) = query_of_image(&describer, &rgb).map_err(bad)?;
                 micros.decode = decode;
@@ -710,7 +756,7 @@ fn track_log(
         (None, _) if params.strict => {
             return Err(LocalizeError::Input {
                 log: log_path.into(),
-                why: format!("no odometry ({}) to track with: --track strict refuses; without strict it tracks with {WIDE_MODEL}", crate::log::ODOMETRY_TOPIC),
+                why: format!("no odometry ({}) to track with: strict tracking refuses; without strict it tracks with {WIDE_MODEL}", crate::log::ODOMETRY_TOPIC),
             })
         }
         (None, _) => warnings.push(format!(
@@ -721,7 +767,7 @@ fn track_log(
         (Some(_), None) if params.strict => {
             return Err(LocalizeError::Map {
                 map: map_path.into(),
-                why: "no odometry noise estimate (its training logs had no odometry): --track strict refuses; build the map from logs with odometry".into(),
+                why: "no odometry noise estimate (its training logs had no odometry): strict tracking refuses; build the map from logs with odometry".into(),
             })
         }
         (Some(_), None) => warnings.push(format!(

@@ -30,6 +30,7 @@ use crate::fine::retrieval::retrieve;
 use crate::fine::{FineError, FineEstimate, FineKind};
 use crate::image::augment::AugmentParams;
 use crate::odometry::{Motion, OdometryNoise};
+use crate::params::{Checked, Validate};
 use crate::rough::{
     fit_rough, load_model, refit_rough, FittedRough, RoughData, RoughError, RoughKind, RoughReport,
     Standardiser,
@@ -114,7 +115,15 @@ impl Default for MapParams {
 }
 
 impl MapParams {
-    pub fn check(self) -> Result<Self, MapError> {
+    /// These values, checked (see [`Validate::validate`] for what is refused).
+    pub fn check(self) -> Result<Checked<Self>, MapError> {
+        Checked::new(self)
+    }
+}
+
+impl Validate for MapParams {
+    type Error = MapError;
+    fn validate(&self) -> Result<(), MapError> {
         TrainingParams {
             thin_metres: self.thin_metres,
             augment: self.augment.clone(),
@@ -124,7 +133,7 @@ impl MapParams {
         if self.augment_classifier && self.augment.is_none() {
             return Err(MapError::ClassifierWithoutCopies);
         }
-        Ok(self)
+        Ok(())
     }
 }
 
@@ -215,10 +224,9 @@ fn majority_rooms(zones: &Zones, rooms: &[String]) -> Vec<(String, f64)> {
 /// Builds a map from training logs (image logs or descriptor logs).
 pub fn build_map(
     logs: &[PathBuf],
-    params: &MapParams,
+    params: &Checked<MapParams>,
     bar: &crate::progress::ProgressFactory,
 ) -> Result<Map, MapError> {
-    let params = params.clone().check()?;
     let training = load_training(
         logs,
         &params.descriptor,
@@ -226,16 +234,17 @@ pub fn build_map(
             thin_metres: params.thin_metres,
             augment: params.augment.clone(),
             seed: params.seed,
-        },
+        }
+        .check()?,
         bar,
     )?;
-    fit_map(training, params, bar)
+    fit_map(training, params.clone(), bar)
 }
 
 /// The map of an already loaded training set.
 pub fn fit_map(
     ts: TrainingSet,
-    params: MapParams,
+    params: Checked<MapParams>,
     bar: &crate::progress::ProgressFactory,
 ) -> Result<Map, MapError> {
     fit_map_keeping(ts, params, None, bar)
@@ -244,10 +253,11 @@ pub fn fit_map(
 /// [`fit_map`], taking what `kept` holds instead of fitting it.
 pub(crate) fn fit_map_keeping(
     ts: TrainingSet,
-    mut params: MapParams,
+    params: Checked<MapParams>,
     kept: Option<Kept>,
     bar: &crate::progress::ProgressFactory,
 ) -> Result<Map, MapError> {
+    let mut params = params.into_inner();
     params.descriptor = ts.config.clone();
     let (zones, standardiser, kept_rough, mut kept_regressors) = match kept {
         Some(k) => (k.zones, k.standardiser, k.rough, k.regressors),

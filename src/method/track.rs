@@ -40,6 +40,7 @@ use crate::cold::{wrap_angle, Pose2};
 use crate::compass;
 use crate::map::Map;
 use crate::odometry::{Motion, OdometryNoise};
+use crate::params::{Checked, Validate};
 use crate::query::Query;
 use crate::rng::Rng;
 
@@ -151,14 +152,22 @@ pub enum TrackParamsError {
 }
 
 impl TrackParams {
-    pub fn check(self) -> Result<Self, TrackParamsError> {
+    /// These values, checked (see [`Validate::validate`] for what is refused).
+    pub fn check(self) -> Result<Checked<Self>, TrackParamsError> {
+        Checked::new(self)
+    }
+}
+
+impl Validate for TrackParams {
+    type Error = TrackParamsError;
+    fn validate(&self) -> Result<(), TrackParamsError> {
         if !(50..=200_000).contains(&self.particles) {
             return Err(TrackParamsError::Particles(self.particles));
         }
         if !(self.temperature.is_finite() && self.temperature > 0.0 && self.temperature <= 100.0) {
             return Err(TrackParamsError::Temperature(self.temperature));
         }
-        Ok(self)
+        Ok(())
     }
 }
 
@@ -947,7 +956,7 @@ pub fn track(
     map: &Map,
     appearance: &Appearance,
     noise: Option<&OdometryNoise>,
-    params: &TrackParams,
+    params: &Checked<TrackParams>,
     observations: &[Observation],
     steps: &[Step],
 ) -> Vec<Tracked> {

@@ -17,6 +17,7 @@ use crate::image::augment::{augment, AugmentParams};
 use crate::image::Panorama;
 use crate::log::{Log, LogError};
 use crate::odometry::{step_pairs, Motion, OdometryNoise, OdometryTrack};
+use crate::params::{Checked, Validate};
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
@@ -45,11 +46,19 @@ pub struct TrainingParams {
 }
 
 impl TrainingParams {
-    pub fn check(self) -> Result<Self, TrainError> {
+    /// These values, checked (see [`Validate::validate`] for what is refused).
+    pub fn check(self) -> Result<Checked<Self>, TrainError> {
+        Checked::new(self)
+    }
+}
+
+impl Validate for TrainingParams {
+    type Error = TrainError;
+    fn validate(&self) -> Result<(), TrainError> {
         if !(self.thin_metres >= 0.0 && self.thin_metres.is_finite()) {
             return Err(TrainError::Thin(self.thin_metres));
         }
-        Ok(self)
+        Ok(())
     }
 }
 
@@ -137,7 +146,7 @@ struct Kept {
 pub fn load_training(
     logs: &[PathBuf],
     flags_config: &DescriptorConfig,
-    params: &TrainingParams,
+    params: &Checked<TrainingParams>,
     bar: &crate::progress::ProgressFactory,
 ) -> Result<TrainingSet, TrainError> {
     if logs.is_empty() {
@@ -173,7 +182,7 @@ pub fn load_training(
         if let Some(log) = opened.iter().find(|l| l.descriptor_config().is_ok()) {
             return Err(TrainError::Input {
                 path: log.path().into(),
-                why: "a descriptor log has no images to augment: give the image log instead, or drop --augment".into(),
+                why: "a descriptor log has no images to augment: give the image log instead, or no `augment`".into(),
             });
         }
     }
@@ -301,7 +310,7 @@ pub fn load_training(
         if count == 0 {
             return Err(TrainError::Input {
                 path: log.path().into(),
-                why: "no images with ground truth: an empty training log, or a recording without poses (ingest's --pose-topic, --pose-tf, --max-pose-gap)".into(),
+                why: "no images with ground truth: an empty training log, or a recording ingested without poses (`pose_topic`, `pose_tf`, `max_pose_gap`)".into(),
             });
         }
         sources.push(Source {

@@ -20,6 +20,7 @@ use ndarray::{Array2, Axis};
 
 use crate::fine::FineKind;
 use crate::map::{fit_map_keeping, Kept, Map, MapError};
+use crate::params::{Checked, Validate};
 use crate::rough::{argmax, Standardiser};
 use crate::train::{blocks_along, load_training, TrainError, TrainingParams, TrainingSet};
 use crate::zones::{fit_zones, room_zones, ZoneMethod, Zones};
@@ -53,7 +54,15 @@ pub struct UpdateParams {
 }
 
 impl UpdateParams {
-    pub fn check(self) -> Result<Self, UpdateError> {
+    /// These values, checked (see [`Validate::validate`] for what is refused).
+    pub fn check(self) -> Result<Checked<Self>, UpdateError> {
+        Checked::new(self)
+    }
+}
+
+impl Validate for UpdateParams {
+    type Error = UpdateError;
+    fn validate(&self) -> Result<(), UpdateError> {
         if self.add.is_empty() && self.remove.is_empty() {
             return Err(UpdateError::Params(
                 "nothing to change: give recordings to add or sources to remove".into(),
@@ -73,7 +82,7 @@ impl UpdateParams {
                 self.date
             )));
         }
-        Ok(self)
+        Ok(())
     }
 }
 
@@ -253,10 +262,9 @@ fn append(mut old: TrainingSet, new: TrainingSet) -> Result<TrainingSet, UpdateE
 /// Adds and removes recordings (see the module's documentation): a new map, `map` unchanged.
 pub fn update_map(
     map: &Map,
-    params: &UpdateParams,
+    params: &Checked<UpdateParams>,
     bar: &crate::progress::ProgressFactory,
 ) -> Result<(Map, UpdateSummary), UpdateError> {
-    let params = params.clone().check()?;
     let config = map.document.config.clone();
     if config.augment.is_some() {
         return Err(UpdateError::Params(
@@ -297,7 +305,8 @@ pub fn update_map(
                 thin_metres: config.thin_metres,
                 augment: None,
                 seed: config.seed,
-            },
+            }
+            .check()?,
             bar,
         )?;
         if new.config != config.descriptor {
@@ -392,7 +401,7 @@ pub fn update_map(
     };
     let mut map = fit_map_keeping(
         ts,
-        config,
+        config.check()?,
         Some(Kept {
             zones,
             standardiser,

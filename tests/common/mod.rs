@@ -29,7 +29,12 @@ pub fn small_sim(frames: usize, condition: Condition, seed: u64, path_seed: u64)
 /// Renders a small COLD folder into `dir/name`.
 pub fn render(dir: &Path, name: &str, params: &SimParams) -> PathBuf {
     let out = dir.join(name);
-    simulate(params, &out, &omniloc::progress::Silent).expect("simulate");
+    simulate(
+        &params.clone().check().expect("checked params"),
+        &out,
+        &omniloc::progress::Silent,
+    )
+    .expect("simulate");
     out
 }
 
@@ -40,7 +45,7 @@ pub fn rendered_log(dir: &Path, name: &str, params: &SimParams) -> PathBuf {
     ingest(
         &[folder],
         &log,
-        &IngestParams::default(),
+        &IngestParams::default().check().unwrap(),
         &omniloc::progress::Silent,
     )
     .expect("ingest");

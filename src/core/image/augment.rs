@@ -79,7 +79,7 @@ impl FromStr for AugmentParams {
         };
         if copies == 0 {
             return Err(format!(
-                "augmentation {s:?}: zero copies (leave --augment out for none)"
+                "augmentation {s:?}: zero copies (for none, leave augmentation out)"
             ));
         }
         let mut effects = Vec::new();

@@ -2,6 +2,8 @@
 
 use image::RgbImage;
 
+use super::ImageError;
+
 /// What the JPEG headers say.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct JpegInfo {
@@ -16,7 +18,11 @@ pub struct JpegInfo {
 /// Written by hand because no crate checks structure without decoding: a full decode costs ~3 ms per
 /// 640x480 image, ten times the file read, and ingest should run near disk speed. Truncated files
 /// (no EOI) and broken headers are caught here; `ingest --decode-check` decodes fully as well.
-pub fn check_jpeg(bytes: &[u8]) -> Result<JpegInfo, String> {
+pub fn check_jpeg(bytes: &[u8]) -> Result<JpegInfo, ImageError> {
+    jpeg_structure(bytes).map_err(ImageError::Jpeg)
+}
+
+fn jpeg_structure(bytes: &[u8]) -> Result<JpegInfo, String> {
     if bytes.len() < 4 || bytes[0] != 0xFF || bytes[1] != 0xD8 {
         return Err("not a JPEG (no start-of-image marker)".into());
     }
@@ -108,16 +114,16 @@ pub fn check_jpeg(bytes: &[u8]) -> Result<JpegInfo, String> {
 }
 
 /// Decodes a colour JPEG; grey, 12-bit or otherwise unusual images are refused with the reason.
-pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, String> {
+pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, ImageError> {
     let header = check_jpeg(bytes)?;
     if header.precision != 8 {
-        return Err(format!(
+        return Err(ImageError::Unsupported(format!(
             "{}-bit JPEG; omniloc reads 8-bit colour images",
             header.precision
-        ));
+        )));
     }
     if header.components != 3 {
-        return Err(format!(
+        return Err(ImageError::Unsupported(format!(
             "{} colour component(s) ({}); omniloc expects the colour omnidirectional camera (3)",
             header.components,
             if header.components == 1 {
@@ -125,16 +131,16 @@ pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, String> {
             } else {
                 "not RGB"
             }
-        ));
+        )));
     }
     let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Jpeg)
-        .map_err(|e| format!("JPEG decode failed: {e}"))?;
+        .map_err(|e| ImageError::Unsupported(format!("JPEG decode failed: {e}")))?;
     match img {
         image::DynamicImage::ImageRgb8(rgb) => Ok(rgb),
-        other => Err(format!(
+        other => Err(ImageError::Unsupported(format!(
             "decoded as {:?}, expected 8-bit RGB",
             other.color()
-        )),
+        ))),
     }
 }
 
@@ -176,6 +182,8 @@ mod tests {
             .encode_image(&img)
             .unwrap();
         assert!(check_jpeg(&out).is_ok());
-        assert!(decode_rgb(&out).unwrap_err().contains("grey"));
+        assert!(
+            matches!(decode_rgb(&out), Err(ImageError::Unsupported(why)) if why.contains("grey"))
+        );
     }
 }

@@ -15,6 +15,8 @@
 
 use image::RgbImage;
 
+use super::ImageError;
+
 /// Per-pixel sums of luma over frames.
 #[derive(Debug, Clone)]
 pub struct RingStats {
@@ -63,9 +65,9 @@ pub fn spread(count: usize, max: usize) -> Vec<usize> {
 
 /// The ring of a sequence's JPEGs (at most [`RING_FRAMES`] of them, evenly spread, should be
 /// given). Images that do not decode are skipped and counted in the error if too few are left.
-pub fn estimate_jpegs(jpegs: Vec<Vec<u8>>) -> Result<RingEstimate, String> {
+pub fn estimate_jpegs(jpegs: Vec<Vec<u8>>) -> Result<RingEstimate, ImageError> {
     use rayon::prelude::*;
-    type Partial = Result<(Option<RingStats>, usize), String>;
+    type Partial = Result<(Option<RingStats>, usize), ImageError>;
     let add = |acc: Partial, j: &Vec<u8>| -> Partial {
         let (mut stats, mut bad) = acc?;
         match super::decode_rgb(j) {
@@ -93,12 +95,12 @@ pub fn estimate_jpegs(jpegs: Vec<Vec<u8>>) -> Result<RingEstimate, String> {
             Ok((stats, ba + bb))
         },
     )?;
-    let stats = stats.ok_or(format!("no image decodes ({bad} tried)"))?;
+    let stats = stats.ok_or_else(|| ImageError::Ring(format!("no image decodes ({bad} tried)")))?;
     if stats.frames < 2 {
-        return Err(format!(
+        return Err(ImageError::Ring(format!(
             "{} image(s) decode: the ring needs several frames of a moving robot",
             stats.frames
-        ));
+        )));
     }
     stats.estimate()
 }
@@ -148,15 +150,15 @@ impl RingStats {
     }
 
     /// Adds one frame; refuses another size than the first.
-    pub fn add(&mut self, image: &RgbImage) -> Result<(), String> {
+    pub fn add(&mut self, image: &RgbImage) -> Result<(), ImageError> {
         if (image.width(), image.height()) != (self.width, self.height) {
-            return Err(format!(
+            return Err(ImageError::Ring(format!(
                 "image is {}x{}, the others {}x{}",
                 image.width(),
                 image.height(),
                 self.width,
                 self.height
-            ));
+            )));
         }
         for (k, p) in image.pixels().enumerate() {
             let y = 0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2]);
@@ -168,12 +170,12 @@ impl RingStats {
     }
 
     /// Adds another's sums (of images of the same size).
-    pub fn merge(&mut self, other: &RingStats) -> Result<(), String> {
+    pub fn merge(&mut self, other: &RingStats) -> Result<(), ImageError> {
         if (other.width, other.height) != (self.width, self.height) {
-            return Err(format!(
+            return Err(ImageError::Ring(format!(
                 "images of {}x{} and {}x{}",
                 self.width, self.height, other.width, other.height
-            ));
+            )));
         }
         for (a, b) in self.sum.iter_mut().zip(&other.sum) {
             *a += b;
@@ -186,9 +188,9 @@ impl RingStats {
     }
 
     /// Finds the ring; the error says why none was found.
-    pub fn estimate(&self) -> Result<RingEstimate, String> {
+    pub fn estimate(&self) -> Result<RingEstimate, ImageError> {
         if self.frames == 0 {
-            return Err("no images".into());
+            return Err(ImageError::Ring("no images".into()));
         }
         let n = self.frames as f64;
         let mean: Vec<f32> = self.sum.iter().map(|s| (s / n) as f32).collect();
@@ -224,7 +226,9 @@ impl RingStats {
                 Err(why) => last_why = format!("in the {feature} image: {why}"),
             }
         }
-        Err(format!("no mirror ring found ({last_why})"))
+        Err(ImageError::Ring(format!(
+            "no mirror ring found ({last_why})"
+        )))
     }
 }
 
@@ -581,11 +585,12 @@ mod tests {
                 .unwrap();
         }
         // Every pixel varies alike: no ring in the deviation, none in the flat mean.
-        let why = stats.estimate().unwrap_err();
+        let why = stats.estimate().unwrap_err().to_string();
         assert!(why.contains("no mirror ring found"), "{why}");
         assert!(stats
             .add(&RgbImage::new(32, 32))
             .unwrap_err()
+            .to_string()
             .contains("32x32"));
     }
 }

@@ -10,6 +10,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::cold::{Calibration, CameraModel};
 
+use super::ImageError;
+
 /// Panorama size in pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PanoramaSize {
@@ -185,13 +187,13 @@ pub struct Unwarper {
 
 impl Unwarper {
     /// Fails if the calibration does not fit its own image or the panorama is empty.
-    pub fn new(calib: &Calibration, size: PanoramaSize) -> Result<Self, String> {
-        calib.validate()?;
+    pub fn new(calib: &Calibration, size: PanoramaSize) -> Result<Self, ImageError> {
+        calib.validate().map_err(ImageError::Geometry)?;
         if size.rows < 4 || size.columns < 8 || size.rows > 4096 || size.columns > 16384 {
-            return Err(format!(
+            return Err(ImageError::Geometry(format!(
                 "panorama size {}x{} must be 4..4096 rows and 8..16384 columns",
                 size.rows, size.columns
-            ));
+            )));
         }
         let (w, h) = (calib.width as i64, calib.height as i64);
         let mut taps = Vec::with_capacity(size.rows * size.columns);
@@ -244,24 +246,23 @@ impl Unwarper {
 
     /// Unwarps a decoded colour image to grey (Rec. 601 luma), checking its size against the
     /// calibration.
-    pub fn unwarp(&self, image: &RgbImage) -> Result<Panorama, String> {
+    pub fn unwarp(&self, image: &RgbImage) -> Result<Panorama, ImageError> {
         self.unwarp_keeping(image, false)
     }
 
     /// Unwarps to grey and keeps the colour planes too (for a CNN trained on colour).
-    pub fn unwarp_with_color(&self, image: &RgbImage) -> Result<Panorama, String> {
+    pub fn unwarp_with_color(&self, image: &RgbImage) -> Result<Panorama, ImageError> {
         self.unwarp_keeping(image, true)
     }
 
-    fn unwarp_keeping(&self, image: &RgbImage, keep_color: bool) -> Result<Panorama, String> {
+    fn unwarp_keeping(&self, image: &RgbImage, keep_color: bool) -> Result<Panorama, ImageError> {
         if image.width() != self.width || image.height() != self.height {
-            return Err(format!(
-                "image is {}x{}, the calibration is for {}x{}",
-                image.width(),
-                image.height(),
-                self.width,
-                self.height
-            ));
+            return Err(ImageError::Size {
+                width: image.width(),
+                height: image.height(),
+                expected_width: self.width,
+                expected_height: self.height,
+            });
         }
         // One pass over the taps, sampling the three channels where the panorama looks; the grey
         // is the luma of the sampled colour (sampling is linear: the sampled luma up to rounding,
@@ -371,9 +372,13 @@ mod tests {
             },
         )
         .unwrap();
-        assert!(u
-            .unwarp(&RgbImage::new(65, 48))
-            .unwrap_err()
-            .contains("65x48"));
+        assert!(matches!(
+            u.unwarp(&RgbImage::new(65, 48)),
+            Err(ImageError::Size {
+                width: 65,
+                height: 48,
+                ..
+            })
+        ));
     }
 }

@@ -15,6 +15,7 @@ use crate::cold::{Calibration, ColdTime, OdometrySample, SequenceFacts};
 use crate::image::check_jpeg;
 use crate::image::ring::{estimate_jpegs, spread, RingEstimate, RING_FRAMES};
 use crate::log::{LogInfo, LogWriter, RecordingSource, TruthSource, FORMAT_VERSION};
+use crate::params::{Checked, Validate};
 
 /// How to read a recording (unchecked; see [`RecordingParams::check`]).
 #[derive(Debug, Clone)]
@@ -64,7 +65,15 @@ impl Default for RecordingParams {
 }
 
 impl RecordingParams {
-    pub fn check(self) -> Result<Self, RecordingError> {
+    /// These values, checked (see [`Validate::validate`] for what is refused).
+    pub fn check(self) -> Result<Checked<Self>, RecordingError> {
+        Checked::new(self)
+    }
+}
+
+impl Validate for RecordingParams {
+    type Error = RecordingError;
+    fn validate(&self) -> Result<(), RecordingError> {
         if !(self.max_pose_gap_s > 0.0 && self.max_pose_gap_s <= 60.0) {
             return Err(RecordingError::Params(format!(
                 "largest pose gap {} s must be in (0, 60]",
@@ -87,7 +96,7 @@ impl RecordingParams {
             c.validate()
                 .map_err(|why| RecordingError::Params(format!("calibration: {why}")))?;
         }
-        Ok(self)
+        Ok(())
     }
 }
 
@@ -201,7 +210,7 @@ pub fn choose_topics(
     let (camera, camera_kind, why_camera) = pick(
         Role::Camera,
         &params.camera_topic,
-        "--camera-topic",
+        "`camera_topic`",
         "camera",
         &[Role::Camera],
     )?
@@ -241,7 +250,7 @@ pub fn choose_topics(
         match pick(
             Role::Pose,
             &params.pose_topic,
-            "--pose-topic (or --pose-tf PARENT:CHILD)",
+            "`pose_topic` (or `pose_tf` PARENT:CHILD)",
             "ground truth",
             &[Role::Pose, Role::Odometry],
         )? {
@@ -256,7 +265,7 @@ pub fn choose_topics(
             }
             None => {
                 reasons.push(
-                    "ground truth: none (no pose topic; --pose-topic or --pose-tf give one): frames localize without truth and cannot build a map".into(),
+                    "ground truth: none (no pose topic; `pose_topic` or `pose_tf` give one): frames localize without truth and cannot build a map".into(),
                 );
                 (TruthSource::None, None)
             }
@@ -265,7 +274,7 @@ pub fn choose_topics(
     let odometry = match pick(
         Role::Odometry,
         &params.odom_topic,
-        "--odom-topic",
+        "`odom_topic`",
         "odometry",
         &[Role::Odometry, Role::Pose],
     )? {
@@ -428,7 +437,7 @@ fn estimate_from_images(rec: &Recording, sel: &Selection) -> Result<RingEstimate
     estimate_jpegs(jpegs).map_err(|why| RecordingError::Topics {
         path: rec.path.clone(),
         why: format!(
-            "the mirror ring could not be estimated from {}: {why}; give it with --center CX,CY --radii INNER,OUTER (or --calibration)",
+            "the mirror ring could not be estimated from {}: {why}; give it with `center` CX,CY `radii` INNER,OUTER (or `calibration`)",
             sel.camera.name
         ),
     })
@@ -438,7 +447,7 @@ fn estimate_from_images(rec: &Recording, sel: &Selection) -> Result<RingEstimate
 pub fn ingest_recording(
     path: &Path,
     output: &Path,
-    params: &RecordingParams,
+    params: &Checked<RecordingParams>,
     progress: &dyn Progress,
 ) -> Result<RecordingReport, RecordingError> {
     let start = Instant::now();
@@ -520,7 +529,7 @@ pub fn ingest_recording(
         };
         let converted = image.and_then(|(t, image)| {
             let (jpeg, reencoded) = to_jpeg(image)?;
-            let info = check_jpeg(&jpeg)?;
+            let info = check_jpeg(&jpeg).map_err(|e| e.to_string())?;
             Ok((t, jpeg, reencoded, info))
         });
         let (t, jpeg, reencoded, info) = match converted {

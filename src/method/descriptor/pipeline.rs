@@ -10,7 +10,7 @@ use rayon::prelude::*;
 
 use super::{Descriptor, DescriptorConfig, DescriptorError};
 use crate::fsio::{write_atomic, AtomicOutput, OutputError};
-use crate::image::{decode_rgb, Panorama, Unwarper};
+use crate::image::{decode_rgb, ImageError, Panorama, Unwarper};
 use crate::log::{
     DescriptorRecord, Frame, Log, LogError, LogInfo, LogWriter, ReadOptions, DESCRIPTOR_METADATA,
 };
@@ -31,10 +31,15 @@ pub enum DescribeError {
         log: PathBuf,
         index: usize,
         image: String,
-        why: String,
+        #[source]
+        why: FrameError,
     },
     #[error("{log}: calibration: {why}")]
-    Calibration { log: PathBuf, why: String },
+    Calibration {
+        log: PathBuf,
+        #[source]
+        why: ImageError,
+    },
     /// A value that does not serialise to JSON (never expected: every field is plain data).
     #[error("{what} does not serialise: {source}")]
     Serialise {
@@ -42,6 +47,15 @@ pub enum DescribeError {
         #[source]
         source: serde_json::Error,
     },
+}
+
+/// Why one image gave no descriptor.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    #[error(transparent)]
+    Image(#[from] ImageError),
+    #[error(transparent)]
+    Descriptor(#[from] DescriptorError),
 }
 
 /// Frames decoded at once: enough to keep every core busy, few enough to bound memory.
@@ -93,7 +107,7 @@ impl Describer {
     }
 
     /// Unwarps a decoded image, keeping its colour when the descriptor reads colour.
-    pub fn unwarp(&self, rgb: &image::RgbImage) -> Result<Panorama, String> {
+    pub fn unwarp(&self, rgb: &image::RgbImage) -> Result<Panorama, ImageError> {
         if self.config.reads_color() {
             self.unwarper.unwarp_with_color(rgb)
         } else {
@@ -102,10 +116,10 @@ impl Describer {
     }
 
     /// One image: decode, unwarp, describe.
-    pub fn describe_jpeg(&self, jpeg: &[u8]) -> Result<(Panorama, Vec<f32>), String> {
+    pub fn describe_jpeg(&self, jpeg: &[u8]) -> Result<(Panorama, Vec<f32>), FrameError> {
         let rgb = decode_rgb(jpeg)?;
         let pano = self.unwarp(&rgb)?;
-        let values = self.descriptor.describe(&pano).map_err(|e| e.to_string())?;
+        let values = self.descriptor.describe(&pano)?;
         Ok((pano, values))
     }
 
@@ -122,7 +136,7 @@ impl Describer {
             if batch.is_empty() {
                 return Ok(());
             }
-            let done: Vec<Result<(Panorama, Vec<f32>), String>> = batch
+            let done: Vec<Result<(Panorama, Vec<f32>), FrameError>> = batch
                 .par_iter()
                 .map(|f| self.describe_jpeg(&f.jpeg))
                 .collect();

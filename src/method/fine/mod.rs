@@ -15,7 +15,7 @@ use crate::store::StoreError;
 
 #[derive(Debug, thiserror::Error)]
 pub enum FineError {
-    #[error("zone {zone} has {images} training images; regression needs at least {needed} (use --fine retrieval, fewer zones or a longer training log)")]
+    #[error("zone {zone} has {images} training images; regression needs at least {needed} (`fine` retrieval, fewer zones or a longer training log)")]
     ZoneTooSmall {
         zone: String,
         images: usize,

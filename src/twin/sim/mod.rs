@@ -22,6 +22,7 @@ use render::{
 use world::{builtin_lab_laid_out, grown_world, Layout, PathPoint, World};
 
 use crate::cold::{self, Calibration, ColdTime, ImageName, OdometrySample, Pose2, SequenceFacts};
+use crate::params::{Checked, Validate};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -33,8 +34,14 @@ pub enum SimError {
         #[source]
         source: std::io::Error,
     },
+    /// Trajectories the twin cannot grow a world around.
     #[error("{0}")]
     Params(String),
+    #[error(transparent)]
+    Values(#[from] SimParamsError),
+    /// The output is there and replacing it was not asked for (`SimParams::force`).
+    #[error("{} exists; remove it or replace it (force)", .0.display())]
+    Exists(PathBuf),
     /// A value that does not serialise to JSON (never expected: every field is plain data).
     #[error("{what} does not serialise: {source}")]
     Serialise {
@@ -42,6 +49,23 @@ pub enum SimError {
         #[source]
         source: serde_json::Error,
     },
+}
+
+/// What is wrong with a [`SimParams`] value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimParamsError {
+    #[error("image size {0}x{1}: 64..4096 on each side")]
+    Size(u32, u32),
+    #[error("JPEG quality {0}: 10..100")]
+    JpegQuality(u8),
+    #[error("0 frames renders nothing")]
+    NoFrames,
+    #[error("mirror ring: {0}")]
+    Ring(String),
+    #[error("odometry drift {0}: 0..20 (1 is the twin's robot)")]
+    OdometryDrift(f64),
+    #[error("no trajectory given")]
+    NoTrajectory,
 }
 
 /// Which world to render.
@@ -104,37 +128,9 @@ impl Default for SimParams {
 }
 
 impl SimParams {
-    pub fn check(self) -> Result<Self, SimError> {
-        if self.width < 64 || self.height < 64 || self.width > 4096 || self.height > 4096 {
-            return Err(SimError::Params(format!(
-                "image size {}x{} must be 64..4096 on each side",
-                self.width, self.height
-            )));
-        }
-        if !(10..=100).contains(&self.jpeg_quality) {
-            return Err(SimError::Params(format!(
-                "JPEG quality {} must be 10..100",
-                self.jpeg_quality
-            )));
-        }
-        if self.frames == Some(0) {
-            return Err(SimError::Params("--frames 0 renders nothing".into()));
-        }
-        self.calibration()
-            .validate()
-            .map_err(|why| SimError::Params(format!("--center/--radii: {why}")))?;
-        if !(0.0..=20.0).contains(&self.odometry_drift) {
-            return Err(SimError::Params(format!(
-                "odometry drift {} must be 0..20 (1 is the twin's robot)",
-                self.odometry_drift
-            )));
-        }
-        if let Lab::Trajectories(t) = &self.lab {
-            if t.is_empty() {
-                return Err(SimError::Params("no trajectory given".into()));
-            }
-        }
-        Ok(self)
+    /// These values, checked (see [`Validate::validate`] for what is refused).
+    pub fn check(self) -> Result<Checked<Self>, SimParamsError> {
+        Checked::new(self)
     }
 
     /// The camera the sequence is rendered with, as written beside its images.
@@ -187,6 +183,33 @@ impl SimParams {
     }
 }
 
+impl Validate for SimParams {
+    type Error = SimParamsError;
+    fn validate(&self) -> Result<(), SimParamsError> {
+        if self.width < 64 || self.height < 64 || self.width > 4096 || self.height > 4096 {
+            return Err(SimParamsError::Size(self.width, self.height));
+        }
+        if !(10..=100).contains(&self.jpeg_quality) {
+            return Err(SimParamsError::JpegQuality(self.jpeg_quality));
+        }
+        if self.frames == Some(0) {
+            return Err(SimParamsError::NoFrames);
+        }
+        self.calibration()
+            .validate()
+            .map_err(SimParamsError::Ring)?;
+        if !(0.0..=20.0).contains(&self.odometry_drift) {
+            return Err(SimParamsError::OdometryDrift(self.odometry_drift));
+        }
+        if let Lab::Trajectories(t) = &self.lab {
+            if t.is_empty() {
+                return Err(SimParamsError::NoTrajectory);
+            }
+        }
+        Ok(())
+    }
+}
+
 /// One frame to render: when, where, and in which room.
 #[derive(Debug, Clone)]
 pub struct Shot {
@@ -210,7 +233,7 @@ pub struct Scene {
 /// Sim time of the first frame: July 2006, when COLD was recorded.
 const START_SECONDS: u64 = 1_152_900_000;
 
-pub fn build_scene(params: &SimParams) -> Result<Scene, SimError> {
+pub fn build_scene(params: &Checked<SimParams>) -> Result<Scene, SimError> {
     let profile = params.profile.profile();
     let layout = (profile.rearranged > 0.0).then_some(Layout {
         seed: params.seed,
@@ -565,7 +588,7 @@ pub struct SimReport {
 
 /// Renders the sequence into `output` (a COLD sequence folder), atomically.
 pub fn simulate(
-    params: &SimParams,
+    params: &Checked<SimParams>,
     output: &Path,
     progress: &dyn Progress,
 ) -> Result<SimReport, SimError> {
@@ -575,10 +598,7 @@ pub fn simulate(
         move |source| SimError::Io { path, source }
     };
     if output.exists() && !params.force {
-        return Err(SimError::Params(format!(
-            "{} exists; remove it or pass --force",
-            output.display()
-        )));
+        return Err(SimError::Exists(output.to_path_buf()));
     }
     let scene = build_scene(params)?;
     let calibration = params.calibration();
