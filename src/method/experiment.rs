@@ -16,7 +16,7 @@ use crate::descriptor::{describe_log, DescribeOutputs, DescriptorConfig};
 use crate::fine::FineKind;
 use crate::fsio::write_atomic;
 use crate::image::augment::AugmentParams;
-use crate::localize::{localize_log, LocalizeParams, Method};
+use crate::localize::{localize_log, Estimate, LocalizeParams, Method};
 use crate::log::{DescriptorRecord, Log};
 use crate::map::{build_map, MapError, MapParams};
 use crate::rough::RoughKind;
@@ -214,18 +214,7 @@ pub fn run_grid(
         })?;
     }
     claim_folder(grid, out)?;
-    let mut warnings = Vec::new();
-    let lab = |p: &str| {
-        Log::open(Path::new(p))
-            .ok()
-            .and_then(|l| l.info().ok().map(|i| i.facts.lab.clone()))
-    };
-    let train_labs: Vec<Option<String>> = grid.train.iter().map(|t| lab(t)).collect();
-    for t in &grid.test {
-        if !train_labs.contains(&lab(t)) {
-            warnings.push(format!("{t}: another lab than the training logs ({:?}): its rooms cannot match the map's zones", lab(t).unwrap_or_default()));
-        }
-    }
+    let warnings = other_labs(grid);
     let train: Vec<PathBuf> = grid.train.iter().map(PathBuf::from).collect();
     let conditions: Vec<String> = grid
         .test
@@ -236,29 +225,15 @@ pub fn run_grid(
     progress.set_length((grid.descriptors.len() * (per_descriptor + 1) + 1) as u64);
     let mut results = Vec::new();
     for (d, config) in grid.descriptors.iter().enumerate() {
-        let keys: Vec<(ZoneMethod, RoughKind, FineKind, String)> = grid
-            .zones
+        let keys = shard_keys(grid, d, config, shard);
+        let todo = keys
             .iter()
-            .flat_map(|z| {
-                grid.rough
-                    .iter()
-                    .flat_map(move |r| grid.fine.iter().map(move |f| (*z, *r, *f)))
-            })
-            .map(|(z, r, f)| (z, r, f, key(config, z, r, f)))
-            .enumerate()
-            // The grid's index of a configuration: descriptor-major, as the tables list them.
-            .filter(|(i, _)| (d * per_descriptor + i) % shard.count == shard.index)
-            .map(|(_, k)| k)
-            .collect();
-        let todo: Vec<&(ZoneMethod, RoughKind, FineKind, String)> = keys
-            .iter()
-            .filter(|k| !runs.join(format!("{}.json", k.3)).exists())
-            .collect();
+            .any(|k| !runs.join(format!("{}.json", k.3)).exists());
         // Each descriptor is computed once per image, into descriptor logs in cache/ that every
         // shard (and `describe_grid`, run first) shares.
         let mut cached = Vec::new();
         let mut tests = Vec::new();
-        if !todo.is_empty() {
+        if todo {
             let (train_cache, test_cache) = describe_into_cache(grid, config, &cache)?;
             cached = train_cache;
             for p in &test_cache {
@@ -269,54 +244,31 @@ pub fn run_grid(
         progress.inc(1);
         for (z, r, f, k) in &keys {
             let path = runs.join(format!("{k}.json"));
-            if let Some(done) = read_json::<RunResult>(&path)? {
-                results.push(done);
-                progress.inc(1);
-                continue;
-            }
-            let params = MapParams {
-                descriptor: config.clone(),
-                zones: *z,
-                rough: *r,
-                fine: *f,
-                augment: grid.augment.clone().filter(|_| *f == FineKind::Regression),
-                augment_classifier: false,
-                thin_metres: grid.thin_metres,
-                seed: grid.seed,
-                keep_panoramas: false,
+            let result = match read_json::<RunResult>(&path)? {
+                Some(done) => done,
+                None => {
+                    let params = MapParams {
+                        descriptor: config.clone(),
+                        zones: *z,
+                        rough: *r,
+                        fine: *f,
+                        augment: grid.augment.clone().filter(|_| *f == FineKind::Regression),
+                        augment_classifier: false,
+                        thin_metres: grid.thin_metres,
+                        seed: grid.seed,
+                        keep_panoramas: false,
+                    };
+                    // Augmented copies are made from the images, so those maps read the image logs.
+                    let inputs = if params.augment.is_some() {
+                        &train
+                    } else {
+                        &cached
+                    };
+                    let result = run_configuration(grid, k, params, inputs, &conditions, &tests)?;
+                    write_atomic(&path, to_json("a run's result", &result)?.as_bytes())?;
+                    result
+                }
             };
-            let inputs = if params.augment.is_some() {
-                &train
-            } else {
-                &cached
-            };
-            let start = Instant::now();
-            let map = build_map(inputs, &params.check()?, &crate::progress::silent)?;
-            let build_seconds = start.elapsed().as_secs_f64();
-            let result = RunResult {
-                key: k.clone(),
-                descriptor: config.name().to_string(),
-                zones: *z,
-                rough: *r,
-                fine: *f,
-                zone_count: map.zones.len(),
-                silhouettes: map.document.silhouettes.clone(),
-                cv_accuracy: map.document.rough.cv_accuracy,
-                build_seconds,
-                tests: grid
-                    .test
-                    .iter()
-                    .zip(&conditions)
-                    .zip(&tests)
-                    .map(|((t, c), recs)| score(&map, t, c, recs))
-                    .collect(),
-            };
-            write_atomic(
-                &path,
-                serde_json::to_string_pretty(&result)
-                    .unwrap_or_default()
-                    .as_bytes(),
-            )?;
             results.push(result);
             progress.inc(1);
         }
@@ -326,77 +278,10 @@ pub fn run_grid(
         Some(c) => Some(c),
         // The compass baseline is one job: the first shard's.
         None if grid.compass_frames > 0 && shard.index == 0 => {
-            let params = MapParams {
-                descriptor: grid.descriptors[0].clone(),
-                zones: ZoneMethod::Rooms,
-                rough: grid.rough[0],
-                fine: FineKind::Retrieval,
-                augment: None,
-                augment_classifier: false,
-                thin_metres: grid.thin_metres,
-                seed: grid.seed,
-                keep_panoramas: true,
-            };
-            let map = build_map(&train, &params.check()?, &crate::progress::silent)?;
-            let map_path = cache.join("compass.omap");
-            map.save(&map_path)?;
-            let mut both = Vec::new();
-            for method in [Method::VisualCompass, Method::Hierarchical] {
-                let lp = LocalizeParams {
-                    method,
-                    min_confidence: None,
-                    limit: Some(grid.compass_frames),
-                    allow_other_camera: true,
-                    track: None,
-                    read: Default::default(),
-                }
-                .check()
-                .map_err(crate::localize::LocalizeError::from)?;
-                let mut scores = Vec::new();
-                for (t, c) in grid.test.iter().zip(&conditions) {
-                    let mut es = Vec::new();
-                    localize_log(
-                        &map,
-                        &map_path,
-                        Path::new(t),
-                        &lp,
-                        &crate::progress::Silent,
-                        &mut |s| {
-                            es.push(s.estimate);
-                            Ok(())
-                        },
-                    )?;
-                    let n = es.len().max(1) as f64;
-                    scores.push(TestScore {
-                        test: t.clone(),
-                        condition: c.clone(),
-                        images: es.len(),
-                        rough_hit_ratio: 100.0
-                            * es.iter()
-                                .filter(|e| e.true_zone.as_ref() == Some(&e.zone))
-                                .count() as f64
-                            / n,
-                        hit_ratio: 100.0
-                            * es.iter()
-                                .filter(|e| e.room.as_ref() == Some(&e.landed_room))
-                                .count() as f64
-                            / n,
-                        mean_error_cm: es.iter().filter_map(|e| e.error_cm).sum::<f64>() / n,
-                        rough_ms: es.iter().map(|e| e.micros.rough).sum::<f64>() / n / 1000.0,
-                        fine_ms: es.iter().map(|e| e.micros.total).sum::<f64>() / n / 1000.0,
-                        zone_error_cm: BTreeMap::new(),
-                    });
-                }
-                both.push(CompassResult {
-                    method,
-                    tests: scores,
-                });
-            }
+            let both = compass_baseline(grid, &train, &cache, &conditions)?;
             write_atomic(
                 &compass_path,
-                serde_json::to_string_pretty(&both)
-                    .unwrap_or_default()
-                    .as_bytes(),
+                to_json("the compass results", &both)?.as_bytes(),
             )?;
             Some(both)
         }
@@ -404,6 +289,164 @@ pub fn run_grid(
     };
     progress.inc(1);
     Ok((results, compass, warnings))
+}
+
+fn to_json(what: &'static str, value: &impl Serialize) -> Result<String, ExperimentError> {
+    serde_json::to_string_pretty(value)
+        .map_err(|source| ExperimentError::Serialise { what, source })
+}
+
+/// A warning for each test log of another lab than the training logs.
+fn other_labs(grid: &Grid) -> Vec<String> {
+    let lab = |p: &str| {
+        Log::open(Path::new(p))
+            .ok()
+            .and_then(|l| l.info().ok().map(|i| i.facts.lab.clone()))
+    };
+    let train_labs: Vec<Option<String>> = grid.train.iter().map(|t| lab(t)).collect();
+    grid.test
+        .iter()
+        .filter(|t| !train_labs.contains(&lab(t)))
+        .map(|t| format!("{t}: another lab than the training logs ({:?}): its rooms cannot match the map's zones", lab(t).unwrap_or_default()))
+        .collect()
+}
+
+/// The configurations of descriptor `d` that `shard` runs, with their keys.
+fn shard_keys(
+    grid: &Grid,
+    d: usize,
+    config: &DescriptorConfig,
+    shard: Shard,
+) -> Vec<(ZoneMethod, RoughKind, FineKind, String)> {
+    let per_descriptor = grid.zones.len() * grid.rough.len() * grid.fine.len();
+    grid.zones
+        .iter()
+        .flat_map(|z| {
+            grid.rough
+                .iter()
+                .flat_map(move |r| grid.fine.iter().map(move |f| (*z, *r, *f)))
+        })
+        .map(|(z, r, f)| (z, r, f, key(config, z, r, f)))
+        .enumerate()
+        // The grid's index of a configuration: descriptor-major, as the tables list them.
+        .filter(|(i, _)| (d * per_descriptor + i) % shard.count == shard.index)
+        .map(|(_, k)| k)
+        .collect()
+}
+
+/// One configuration: its map built from `inputs` and scored on every test log's descriptors.
+fn run_configuration(
+    grid: &Grid,
+    key: &str,
+    params: MapParams,
+    inputs: &[PathBuf],
+    conditions: &[String],
+    tests: &[Vec<DescriptorRecord>],
+) -> Result<RunResult, ExperimentError> {
+    let (zones, rough, fine) = (params.zones, params.rough, params.fine);
+    let descriptor = params.descriptor.name().to_string();
+    let start = Instant::now();
+    let map = build_map(inputs, &params.check()?, &crate::progress::silent)?;
+    let build_seconds = start.elapsed().as_secs_f64();
+    Ok(RunResult {
+        key: key.to_string(),
+        descriptor,
+        zones,
+        rough,
+        fine,
+        zone_count: map.zones.len(),
+        silhouettes: map.document.silhouettes.clone(),
+        cv_accuracy: map.document.rough.cv_accuracy,
+        build_seconds,
+        tests: grid
+            .test
+            .iter()
+            .zip(conditions)
+            .zip(tests)
+            .map(|((t, c), recs)| score(&map, t, c, recs))
+            .collect(),
+    })
+}
+
+/// The visual compass against the hierarchy, on the first frames of each test log, through a
+/// map of the first descriptor and rough step that keeps its panoramas.
+fn compass_baseline(
+    grid: &Grid,
+    train: &[PathBuf],
+    cache: &Path,
+    conditions: &[String],
+) -> Result<Vec<CompassResult>, ExperimentError> {
+    let params = MapParams {
+        descriptor: grid.descriptors[0].clone(),
+        zones: ZoneMethod::Rooms,
+        rough: grid.rough[0],
+        fine: FineKind::Retrieval,
+        augment: None,
+        augment_classifier: false,
+        thin_metres: grid.thin_metres,
+        seed: grid.seed,
+        keep_panoramas: true,
+    };
+    let map = build_map(train, &params.check()?, &crate::progress::silent)?;
+    let map_path = cache.join("compass.omap");
+    map.save(&map_path)?;
+    let mut both = Vec::new();
+    for method in [Method::VisualCompass, Method::Hierarchical] {
+        let lp = LocalizeParams {
+            method,
+            min_confidence: None,
+            limit: Some(grid.compass_frames),
+            allow_other_camera: true,
+            track: None,
+            read: Default::default(),
+        }
+        .check()
+        .map_err(crate::localize::LocalizeError::from)?;
+        let mut scores = Vec::new();
+        for (t, c) in grid.test.iter().zip(conditions) {
+            let mut es = Vec::new();
+            localize_log(
+                &map,
+                &map_path,
+                Path::new(t),
+                &lp,
+                &crate::progress::Silent,
+                &mut |s| {
+                    es.push(s.estimate);
+                    Ok(())
+                },
+            )?;
+            scores.push(compass_score(t, c, &es));
+        }
+        both.push(CompassResult {
+            method,
+            tests: scores,
+        });
+    }
+    Ok(both)
+}
+
+fn compass_score(test: &str, condition: &str, es: &[Estimate]) -> TestScore {
+    let n = es.len().max(1) as f64;
+    TestScore {
+        test: test.to_string(),
+        condition: condition.to_string(),
+        images: es.len(),
+        rough_hit_ratio: 100.0
+            * es.iter()
+                .filter(|e| e.true_zone.as_ref() == Some(&e.zone))
+                .count() as f64
+            / n,
+        hit_ratio: 100.0
+            * es.iter()
+                .filter(|e| e.room.as_ref() == Some(&e.landed_room))
+                .count() as f64
+            / n,
+        mean_error_cm: es.iter().filter_map(|e| e.error_cm).sum::<f64>() / n,
+        rough_ms: es.iter().map(|e| e.micros.rough).sum::<f64>() / n / 1000.0,
+        fine_ms: es.iter().map(|e| e.micros.total).sum::<f64>() / n / 1000.0,
+        zone_error_cm: BTreeMap::new(),
+    }
 }
 
 /// The descriptor logs of the grid's training and test logs under `config`, in `cache`: reused
@@ -548,128 +591,155 @@ pub fn write_tables(
     out: &Path,
     results: &[RunResult],
 ) -> Result<Vec<PathBuf>, ExperimentError> {
+    let tables = Tables::new(grid, results);
+    let mut files = tables.rough();
+    files.extend(tables.fine());
+    files.extend(tables.spectral());
+    if let Some(both) = read_json::<Vec<CompassResult>>(&out.join("runs/compass.json"))? {
+        files.extend(tables.compass(&both));
+    }
+    files.push(("summary.md", tables.summary()));
     let mut written = Vec::new();
-    let mut put = |name: &str, text: String| -> Result<(), ExperimentError> {
+    for (name, text) in files {
         let p = out.join(name);
         write_atomic(&p, text.as_bytes())?;
         written.push(p);
-        Ok(())
-    };
-    let conditions: Vec<String> = results
-        .first()
-        .map(|r| r.tests.iter().map(|t| t.condition.clone()).collect())
-        .unwrap_or_default();
-    let (z0, r0, f0) = (grid.zones[0], grid.rough[0], grid.fine[0]);
-    let find = |d: &str, z: ZoneMethod, r: RoughKind, f: FineKind| {
-        results
-            .iter()
-            .find(|x| x.descriptor == d && x.zones == z && x.rough == r && x.fine == f)
-    };
-    let descriptors: Vec<&str> = grid.descriptors.iter().map(|d| d.name()).collect();
-    // Table 1: rough step.
-    let mut t1 = Table {
-        head: vec!["classifier".into(), "descriptor".into()],
-        rows: vec![],
-    };
-    t1.head
-        .extend(conditions.iter().map(|c| format!("{c} hit %")));
-    t1.head.extend(conditions.iter().map(|c| format!("{c} ms")));
-    for r in &grid.rough {
-        for d in &descriptors {
-            if let Some(x) = find(d, z0, *r, f0) {
-                let mut row = vec![r.to_string(), d.to_string()];
-                row.extend(x.tests.iter().map(|t| format!("{:.1}", t.rough_hit_ratio)));
-                row.extend(x.tests.iter().map(|t| format!("{:.3}", t.rough_ms)));
-                t1.rows.push(row);
-            }
+    }
+    Ok(written)
+}
+
+/// The grid's results, read for its tables: each method below gives its files' names and text.
+struct Tables<'a> {
+    grid: &'a Grid,
+    results: &'a [RunResult],
+    conditions: Vec<String>,
+    descriptors: Vec<&'static str>,
+    /// The first zoning, rough step and fine step: the rows of one table vary one of them.
+    z0: ZoneMethod,
+    r0: RoughKind,
+    f0: FineKind,
+}
+
+type Files = Vec<(&'static str, String)>;
+
+impl<'a> Tables<'a> {
+    fn new(grid: &'a Grid, results: &'a [RunResult]) -> Self {
+        Self {
+            grid,
+            results,
+            conditions: results
+                .first()
+                .map(|r| r.tests.iter().map(|t| t.condition.clone()).collect())
+                .unwrap_or_default(),
+            descriptors: grid.descriptors.iter().map(|d| d.name()).collect(),
+            z0: grid.zones[0],
+            r0: grid.rough[0],
+            f0: grid.fine[0],
         }
     }
-    put(
-        "table1_rough.md",
-        t1.markdown(
-            &format!("Table 1: rough step, zone hit ratio and time per image ({z0} zones, {f0})"),
-            grid,
-        ),
-    )?;
-    put("table1_rough.csv", t1.csv())?;
-    // Table 2: fine step; Table 3: error per zone.
-    let mut t2 = Table {
-        head: vec!["fine".into(), "descriptor".into()],
-        rows: vec![],
-    };
-    t2.head
-        .extend(conditions.iter().map(|c| format!("{c} error cm")));
-    t2.head
-        .extend(conditions.iter().map(|c| format!("{c} hit %")));
-    t2.head.extend(conditions.iter().map(|c| format!("{c} ms")));
-    let mut t3 = Table {
-        head: vec!["fine".into(), "descriptor".into(), "zone".into()],
-        rows: vec![],
-    };
-    t3.head
-        .extend(conditions.iter().map(|c| format!("{c} error cm")));
-    for f in &grid.fine {
-        for d in &descriptors {
-            if let Some(x) = find(d, z0, r0, *f) {
-                let mut row = vec![f.to_string(), d.to_string()];
-                row.extend(x.tests.iter().map(|t| format!("{:.0}", t.mean_error_cm)));
-                row.extend(x.tests.iter().map(|t| format!("{:.1}", t.hit_ratio)));
-                row.extend(x.tests.iter().map(|t| format!("{:.3}", t.fine_ms)));
-                t2.rows.push(row);
-                let zones: std::collections::BTreeSet<&String> = x
-                    .tests
-                    .iter()
-                    .flat_map(|t| t.zone_error_cm.keys())
-                    .collect();
-                for z in zones {
-                    let mut row = vec![f.to_string(), d.to_string(), z.clone()];
-                    row.extend(x.tests.iter().map(|t| {
-                        t.zone_error_cm
-                            .get(z)
-                            .map_or("-".into(), |e| format!("{e:.0}"))
-                    }));
-                    t3.rows.push(row);
+
+    fn find(&self, d: &str, z: ZoneMethod, r: RoughKind, f: FineKind) -> Option<&'a RunResult> {
+        self.results
+            .iter()
+            .find(|x| x.descriptor == d && x.zones == z && x.rough == r && x.fine == f)
+    }
+
+    /// `head`, then one column per test condition for each of `per_condition`.
+    fn table(&self, head: &[&str], per_condition: &[&str]) -> Table {
+        let mut head: Vec<String> = head.iter().map(|h| h.to_string()).collect();
+        for what in per_condition {
+            head.extend(self.conditions.iter().map(|c| format!("{c} {what}")));
+        }
+        Table { head, rows: vec![] }
+    }
+
+    /// Table 1: the rough step's zone hit ratio and time, per classifier and descriptor.
+    fn rough(&self) -> Files {
+        let (z0, f0) = (self.z0, self.f0);
+        let mut t1 = self.table(&["classifier", "descriptor"], &["hit %", "ms"]);
+        for r in &self.grid.rough {
+            for d in &self.descriptors {
+                if let Some(x) = self.find(d, z0, *r, f0) {
+                    let mut row = vec![r.to_string(), d.to_string()];
+                    row.extend(x.tests.iter().map(|t| format!("{:.1}", t.rough_hit_ratio)));
+                    row.extend(x.tests.iter().map(|t| format!("{:.3}", t.rough_ms)));
+                    t1.rows.push(row);
                 }
             }
         }
+        let title =
+            format!("Table 1: rough step, zone hit ratio and time per image ({z0} zones, {f0})");
+        vec![
+            ("table1_rough.md", t1.markdown(&title, self.grid)),
+            ("table1_rough.csv", t1.csv()),
+        ]
     }
-    put(
-        "table2_fine.md",
-        t2.markdown(
-            &format!(
-                "Table 2: fine step, mean position error and time per image ({z0} zones, {r0})"
-            ),
-            grid,
-        ),
-    )?;
-    put("table2_fine.csv", t2.csv())?;
-    put(
-        "table3_zone_error.md",
-        t3.markdown(
-            &format!("Table 3: mean position error per zone ({z0} zones, {r0})"),
-            grid,
-        ),
-    )?;
-    put("table3_zone_error.csv", t3.csv())?;
-    // Zones by spectral clustering against their number.
-    let spectral: Vec<&RunResult> = results
-        .iter()
-        .filter(|x| matches!(x.zones, ZoneMethod::Spectral { .. }) && x.rough == r0 && x.fine == f0)
-        .collect();
-    if !spectral.is_empty() {
-        let mut ts = Table {
-            head: vec!["descriptor".into(), "zones".into(), "silhouette".into()],
-            rows: vec![],
-        };
-        ts.head
-            .extend(conditions.iter().map(|c| format!("{c} rough hit %")));
-        ts.head
-            .extend(conditions.iter().map(|c| format!("{c} error cm")));
+
+    /// Table 2: the fine step's error, hit ratio and time; Table 3: its error per zone.
+    fn fine(&self) -> Files {
+        let (z0, r0) = (self.z0, self.r0);
+        let mut t2 = self.table(&["fine", "descriptor"], &["error cm", "hit %", "ms"]);
+        let mut t3 = self.table(&["fine", "descriptor", "zone"], &["error cm"]);
+        for f in &self.grid.fine {
+            for d in &self.descriptors {
+                if let Some(x) = self.find(d, z0, r0, *f) {
+                    let mut row = vec![f.to_string(), d.to_string()];
+                    row.extend(x.tests.iter().map(|t| format!("{:.0}", t.mean_error_cm)));
+                    row.extend(x.tests.iter().map(|t| format!("{:.1}", t.hit_ratio)));
+                    row.extend(x.tests.iter().map(|t| format!("{:.3}", t.fine_ms)));
+                    t2.rows.push(row);
+                    let zones: std::collections::BTreeSet<&String> = x
+                        .tests
+                        .iter()
+                        .flat_map(|t| t.zone_error_cm.keys())
+                        .collect();
+                    for z in zones {
+                        let mut row = vec![f.to_string(), d.to_string(), z.clone()];
+                        row.extend(x.tests.iter().map(|t| {
+                            t.zone_error_cm
+                                .get(z)
+                                .map_or("-".into(), |e| format!("{e:.0}"))
+                        }));
+                        t3.rows.push(row);
+                    }
+                }
+            }
+        }
+        let title2 = format!(
+            "Table 2: fine step, mean position error and time per image ({z0} zones, {r0})"
+        );
+        let title3 = format!("Table 3: mean position error per zone ({z0} zones, {r0})");
+        vec![
+            ("table2_fine.md", t2.markdown(&title2, self.grid)),
+            ("table2_fine.csv", t2.csv()),
+            ("table3_zone_error.md", t3.markdown(&title3, self.grid)),
+            ("table3_zone_error.csv", t3.csv()),
+        ]
+    }
+
+    /// Zones by spectral clustering against their number: a table and three plots (none
+    /// without spectral zones in the grid).
+    fn spectral(&self) -> Files {
+        let (r0, f0) = (self.r0, self.f0);
+        let spectral: Vec<&RunResult> = self
+            .results
+            .iter()
+            .filter(|x| {
+                matches!(x.zones, ZoneMethod::Spectral { .. }) && x.rough == r0 && x.fine == f0
+            })
+            .collect();
+        if spectral.is_empty() {
+            return Vec::new();
+        }
+        let mut ts = self.table(
+            &["descriptor", "zones", "silhouette"],
+            &["rough hit %", "error cm"],
+        );
         ts.head.push("ms per image".into());
         let mut sil = Vec::new();
         let mut hit = Vec::new();
         let mut err = Vec::new();
-        for d in &descriptors {
+        for d in &self.descriptors {
             let mut rows: Vec<&&RunResult> =
                 spectral.iter().filter(|x| x.descriptor == *d).collect();
             rows.sort_by_key(|x| x.zone_count);
@@ -698,7 +768,7 @@ pub fn write_tables(
                     .map(|x| (x.zone_count as f64, s_of(x)))
                     .collect::<Vec<_>>(),
             ));
-            for (i, c) in conditions.iter().enumerate() {
+            for (i, c) in self.conditions.iter().enumerate() {
                 hit.push((
                     format!("{d} {c}"),
                     rows.iter()
@@ -713,54 +783,46 @@ pub fn write_tables(
                 ));
             }
         }
-        put(
-            "table_spectral.md",
-            ts.markdown(
-                &format!("Zones by spectral clustering against their number ({r0}, {f0})"),
-                grid,
+        let title = format!("Zones by spectral clustering against their number ({r0}, {f0})");
+        let chart = crate::plot::line_chart;
+        vec![
+            ("table_spectral.md", ts.markdown(&title, self.grid)),
+            ("table_spectral.csv", ts.csv()),
+            (
+                "fig_silhouette.svg",
+                chart(
+                    "Mean silhouette against the number of zones",
+                    "zones",
+                    "silhouette",
+                    &sil,
+                ),
             ),
-        )?;
-        put("table_spectral.csv", ts.csv())?;
-        put(
-            "fig_silhouette.svg",
-            crate::plot::line_chart(
-                "Mean silhouette against the number of zones",
-                "zones",
-                "silhouette",
-                &sil,
+            (
+                "fig_spectral_hit.svg",
+                chart(
+                    &format!("Rough hit ratio against the number of zones ({r0})"),
+                    "zones",
+                    "rough hit %",
+                    &hit,
+                ),
             ),
-        )?;
-        put(
-            "fig_spectral_hit.svg",
-            crate::plot::line_chart(
-                &format!("Rough hit ratio against the number of zones ({r0})"),
-                "zones",
-                "rough hit %",
-                &hit,
+            (
+                "fig_spectral_error.svg",
+                chart(
+                    &format!("Mean error against the number of zones ({r0}, {f0})"),
+                    "zones",
+                    "mean error (cm)",
+                    &err,
+                ),
             ),
-        )?;
-        put(
-            "fig_spectral_error.svg",
-            crate::plot::line_chart(
-                &format!("Mean error against the number of zones ({r0}, {f0})"),
-                "zones",
-                "mean error (cm)",
-                &err,
-            ),
-        )?;
+        ]
     }
-    // Table 4: the visual compass.
-    if let Some(both) = read_json::<Vec<CompassResult>>(&out.join("runs/compass.json"))? {
-        let mut t4 = Table {
-            head: vec!["method".into()],
-            rows: vec![],
-        };
-        t4.head
-            .extend(conditions.iter().map(|c| format!("{c} error cm")));
-        t4.head
-            .extend(conditions.iter().map(|c| format!("{c} hit %")));
+
+    /// Table 4: the visual compass against the hierarchy.
+    fn compass(&self, both: &[CompassResult]) -> Files {
+        let mut t4 = self.table(&["method"], &["error cm", "hit %"]);
         t4.head.push("ms per image".into());
-        for c in &both {
+        for c in both {
             let mut row = vec![c.method.to_string()];
             row.extend(c.tests.iter().map(|t| format!("{:.0}", t.mean_error_cm)));
             row.extend(c.tests.iter().map(|t| format!("{:.1}", t.hit_ratio)));
@@ -768,49 +830,52 @@ pub fn write_tables(
             row.push(format!("{ms:.2}"));
             t4.rows.push(row);
         }
-        put(
-            "table4_compass.md",
-            t4.markdown(&format!("Table 4: the visual compass against the hierarchy (first {} frames of each test log; ms: decode to pose)", grid.compass_frames), grid),
-        )?;
-        put("table4_compass.csv", t4.csv())?;
+        let title = format!("Table 4: the visual compass against the hierarchy (first {} frames of each test log; ms: decode to pose)", self.grid.compass_frames);
+        vec![
+            ("table4_compass.md", t4.markdown(&title, self.grid)),
+            ("table4_compass.csv", t4.csv()),
+        ]
     }
-    // Summary: the best configuration per condition.
-    let mut s = format!("# omniloc eval: summary\n\n{}", header(grid));
-    s += "| condition | best configuration | final hit % | rough hit % | mean error cm |\n|---|---|---|---|---|\n";
-    let mut reading = Vec::new();
-    for (i, c) in conditions.iter().enumerate() {
-        let best = results.iter().max_by(|a, b| {
-            (a.tests[i].hit_ratio, -a.tests[i].mean_error_cm)
-                .partial_cmp(&(b.tests[i].hit_ratio, -b.tests[i].mean_error_cm))
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-        if let Some(b) = best {
-            let t = &b.tests[i];
-            s += &format!(
-                "| {c} | {} | {:.1} | {:.1} | {:.0} |\n",
-                b.key, t.hit_ratio, t.rough_hit_ratio, t.mean_error_cm
-            );
-            reading.push(format!(
-                "under {c} light {} put {:.1} % of the images in their room ({:.0} cm mean error)",
-                b.key, t.hit_ratio, t.mean_error_cm
-            ));
+
+    /// The summary: the best configuration per condition, and the weakest.
+    fn summary(&self) -> String {
+        let results = self.results;
+        let mut s = format!("# omniloc eval: summary\n\n{}", header(self.grid));
+        s += "| condition | best configuration | final hit % | rough hit % | mean error cm |\n|---|---|---|---|---|\n";
+        let mut reading = Vec::new();
+        for (i, c) in self.conditions.iter().enumerate() {
+            let best = results.iter().max_by(|a, b| {
+                (a.tests[i].hit_ratio, -a.tests[i].mean_error_cm)
+                    .partial_cmp(&(b.tests[i].hit_ratio, -b.tests[i].mean_error_cm))
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            });
+            if let Some(b) = best {
+                let t = &b.tests[i];
+                s += &format!(
+                    "| {c} | {} | {:.1} | {:.1} | {:.0} |\n",
+                    b.key, t.hit_ratio, t.rough_hit_ratio, t.mean_error_cm
+                );
+                reading.push(format!(
+                    "under {c} light {} put {:.1} % of the images in their room ({:.0} cm mean error)",
+                    b.key, t.hit_ratio, t.mean_error_cm
+                ));
+            }
         }
+        let worst = results
+            .iter()
+            .flat_map(|r| r.tests.iter().map(move |t| (r, t)))
+            .min_by(|a, b| {
+                a.1.hit_ratio
+                    .partial_cmp(&b.1.hit_ratio)
+                    .unwrap_or(std::cmp::Ordering::Equal)
+            });
+        s += &format!(
+            "\n{} configurations were built and scored on {} test logs. The best configurations: {}.{} The tables beside this file give the rough step (table 1), the fine step (tables 2 and 3), the zones by spectral clustering (table_spectral, fig_*.svg) and the visual compass (table 4).\n",
+            results.len(),
+            self.conditions.len(),
+            reading.join("; "),
+            worst.map_or(String::new(), |(r, t)| format!(" The weakest was {} under {} light ({:.1} %).", r.key, t.condition, t.hit_ratio))
+        );
+        s
     }
-    let worst = results
-        .iter()
-        .flat_map(|r| r.tests.iter().map(move |t| (r, t)))
-        .min_by(|a, b| {
-            a.1.hit_ratio
-                .partial_cmp(&b.1.hit_ratio)
-                .unwrap_or(std::cmp::Ordering::Equal)
-        });
-    s += &format!(
-        "\n{} configurations were built and scored on {} test logs. The best configurations: {}.{} The tables beside this file give the rough step (table 1), the fine step (tables 2 and 3), the zones by spectral clustering (table_spectral, fig_*.svg) and the visual compass (table 4).\n",
-        results.len(),
-        conditions.len(),
-        reading.join("; "),
-        worst.map_or(String::new(), |(r, t)| format!(" The weakest was {} under {} light ({:.1} %).", r.key, t.condition, t.hit_ratio))
-    );
-    put("summary.md", s)?;
-    Ok(written)
 }

@@ -156,8 +156,61 @@ pub fn load_training(
         .iter()
         .map(|p| Log::open(p))
         .collect::<Result<_, _>>()?;
+    let config = common_config(&opened, flags_config, params)?;
+    let mut gathered = Gathered::default();
+    let mut sources = Vec::new();
+    for (si, log) in opened.iter().enumerate() {
+        sources.push(gathered.read(log, si as u32, &config, params, bar)?);
+    }
+    let Gathered {
+        kept,
+        source_of,
+        odometry_pairs,
+        odometry_source,
+    } = gathered;
+    let n = kept.len();
+    let length = kept[0].values.len();
+    let (augmented, augmented_of) = match &params.augment {
+        Some(aug) => augment_all(&kept, &config, aug, params.seed, bar)?,
+        None => (Array2::<f32>::zeros((0, length)), Vec::new()),
+    };
+    let descriptors = Array2::from_shape_vec(
+        (n, length),
+        kept.iter().flat_map(|k| k.values.iter().copied()).collect(),
+    )
+    .map_err(|e| TrainError::Params(e.to_string()))?;
+    let edges = kept
+        .iter()
+        .map(|k| k.edges.clone())
+        .collect::<Option<Vec<_>>>()
+        .map(|e| e.concat());
+    Ok(TrainingSet {
+        config,
+        edges,
+        descriptors,
+        poses: kept.iter().map(|k| k.pose).collect(),
+        rooms: kept.iter().map(|k| k.room.clone()).collect(),
+        names: kept.iter().map(|k| k.name.clone()).collect(),
+        block: blocks_along(&source_of),
+        source: source_of,
+        augmented,
+        augmented_of,
+        sources,
+        odometry_noise: OdometryNoise::fit(&odometry_pairs),
+        odometry_steps: odometry_pairs,
+        odometry_source,
+    })
+}
+
+/// The one descriptor configuration of a training set: that of its descriptor logs (which must
+/// agree), else `flags_config`; descriptor logs cannot be augmented.
+fn common_config(
+    opened: &[Log],
+    flags_config: &DescriptorConfig,
+    params: &TrainingParams,
+) -> Result<DescriptorConfig, TrainError> {
     let mut config: Option<(DescriptorConfig, PathBuf)> = None;
-    for log in &opened {
+    for log in opened {
         if let Some(c) = descriptor_log_config(log)? {
             match &config {
                 Some((first, from)) if *first != c => {
@@ -177,7 +230,6 @@ pub fn load_training(
         }
     }
     let descriptor_logs = config.is_some();
-    let config = config.map(|c| c.0).unwrap_or_else(|| flags_config.clone());
     if descriptor_logs && params.augment.is_some() {
         if let Some(log) = opened.iter().find(|l| l.descriptor_config().is_ok()) {
             return Err(TrainError::Input {
@@ -186,13 +238,104 @@ pub fn load_training(
             });
         }
     }
-    let keep_panoramas = params.augment.is_some();
-    let mut kept: Vec<Kept> = Vec::new();
-    let mut source_of: Vec<u32> = Vec::new();
-    let mut sources = Vec::new();
-    let mut odometry_pairs = Vec::new();
-    let mut odometry_source = Vec::new();
-    for (si, log) in opened.iter().enumerate() {
+    Ok(config.map(|c| c.0).unwrap_or_else(|| flags_config.clone()))
+}
+
+/// What the training logs give, gathered log by log.
+#[derive(Default)]
+struct Gathered {
+    kept: Vec<Kept>,
+    /// The source of each kept image.
+    source_of: Vec<u32>,
+    odometry_pairs: Vec<(Motion, Motion)>,
+    odometry_source: Vec<u32>,
+}
+
+/// One log's frames with ground truth as they are read: thinned along its path, checked
+/// against the images before them.
+struct Thinning<'a> {
+    gathered: &'a mut Gathered,
+    path: &'a std::path::Path,
+    source: u32,
+    thin_metres: f64,
+    keep_panoramas: bool,
+    last: Option<Pose2>,
+    frames: usize,
+    truths: Vec<(u64, Pose2)>,
+}
+
+/// One frame with ground truth, from a descriptor log (no panorama) or an image log.
+struct Offered {
+    time_ns: u64,
+    values: Vec<f32>,
+    pose: Pose2,
+    room: String,
+    name: String,
+    panorama: Option<Panorama>,
+    index: usize,
+}
+
+impl Thinning<'_> {
+    fn offer(&mut self, f: Offered) -> Result<(), TrainError> {
+        self.frames += 1;
+        self.truths.push((f.time_ns, f.pose));
+        let (values, index, name) = (&f.values, f.index, &f.name);
+        if let Some(first) = self
+            .gathered
+            .kept
+            .first()
+            .filter(|k| k.values.len() != values.len())
+        {
+            return Err(TrainError::Input {
+                path: self.path.into(),
+                why: format!(
+                    "record {index} ({name}): {} values where earlier records have {}",
+                    values.len(),
+                    first.values.len()
+                ),
+            });
+        }
+        if let Some(bad) = values.iter().position(|v| !v.is_finite()) {
+            return Err(TrainError::Input {
+                path: self.path.into(),
+                why: format!(
+                    "record {index} ({name}): descriptor value {bad} is {}",
+                    values[bad]
+                ),
+            });
+        }
+        if self
+            .last
+            .is_none_or(|l| l.distance(&f.pose) >= self.thin_metres)
+        {
+            self.last = Some(f.pose);
+            let edges = f.panorama.as_ref().map(crate::compass::edge_image);
+            let keep_panoramas = self.keep_panoramas;
+            self.gathered.kept.push(Kept {
+                values: f.values,
+                pose: f.pose,
+                room: f.room,
+                name: f.name,
+                panorama: f.panorama.filter(|_| keep_panoramas),
+                edges,
+            });
+            self.gathered.source_of.push(self.source);
+        }
+        Ok(())
+    }
+}
+
+impl Gathered {
+    /// Reads one training log (describing it if it is an image log) into the set: its kept
+    /// images, its odometry steps against truth, and the source the map records for it.
+    fn read(
+        &mut self,
+        log: &Log,
+        si: u32,
+        config: &DescriptorConfig,
+        params: &TrainingParams,
+        bar: &crate::progress::ProgressFactory,
+    ) -> Result<Source, TrainError> {
         let path = log.path().to_path_buf();
         if !log.has_topic(crate::log::IMAGE_TOPIC) && !log.has_topic(crate::log::DESCRIPTOR_TOPIC) {
             return Err(TrainError::Input {
@@ -201,108 +344,34 @@ pub fn load_training(
             });
         }
         let info = log.info().ok().cloned();
-        let mut last: Option<Pose2> = None;
-        let mut frames = 0usize;
-        let mut truths: Vec<(u64, Pose2)> = Vec::new();
-        let before = kept.len();
-        let mut keep = |time_ns: u64,
-                        values: Vec<f32>,
-                        pose: Pose2,
-                        room: String,
-                        name: String,
-                        pano: Option<Panorama>,
-                        index: usize| {
-            frames += 1;
-            truths.push((time_ns, pose));
-            if let Some(first) = kept.first().filter(|k| k.values.len() != values.len()) {
-                return Err(TrainError::Input {
-                    path: path.clone(),
-                    why: format!(
-                        "record {index} ({name}): {} values where earlier records have {}",
-                        values.len(),
-                        first.values.len()
-                    ),
-                });
-            }
-            if let Some(bad) = values.iter().position(|v| !v.is_finite()) {
-                return Err(TrainError::Input {
-                    path: path.clone(),
-                    why: format!(
-                        "record {index} ({name}): descriptor value {bad} is {}",
-                        values[bad]
-                    ),
-                });
-            }
-            if last.is_none_or(|l| l.distance(&pose) >= params.thin_metres) {
-                last = Some(pose);
-                let edges = pano.as_ref().map(crate::compass::edge_image);
-                kept.push(Kept {
-                    values,
-                    pose,
-                    room,
-                    name,
-                    panorama: pano.filter(|_| keep_panoramas),
-                    edges,
-                });
-                source_of.push(si as u32);
-            }
-            Ok(())
+        let before = self.kept.len();
+        let mut thinning = Thinning {
+            gathered: self,
+            path: &path,
+            source: si,
+            thin_metres: params.thin_metres,
+            keep_panoramas: params.augment.is_some(),
+            last: None,
+            frames: 0,
+            truths: Vec::new(),
         };
         let kind = if log.descriptor_config().is_ok() {
-            for (index, r) in log.descriptors()?.enumerate() {
-                let r = r?;
-                // Images without ground truth localize, but have no place in a map.
-                if !r.truth {
-                    continue;
-                }
-                keep(
-                    r.timestamp.nanos(),
-                    r.values,
-                    r.pose,
-                    r.room,
-                    r.image_name,
-                    None,
-                    index,
-                )?;
-            }
+            thinning.read_descriptors(log)?;
             "descriptors"
         } else {
-            let info = log.info()?;
-            let describer = Describer::new(&config, info, &path)?;
-            let progress = bar(&format!("describe {}", si + 1));
-            progress.set_length(info.frames as u64);
-            let mut err = None;
-            describer.for_each(log, progress.as_ref(), |frame, pano, values| {
-                if err.is_none() && frame.truth {
-                    if let Err(e) = keep(
-                        frame.time.nanos(),
-                        values,
-                        frame.pose,
-                        frame.room,
-                        frame.image_name,
-                        Some(pano),
-                        frame.index,
-                    ) {
-                        err = Some(e);
-                    }
-                }
-                Ok(())
-            })?;
-            progress.finish();
-            if let Some(e) = err {
-                return Err(e);
-            }
+            thinning.read_images(log, config, si, bar)?;
             "images"
         };
-        let count = kept.len() - before;
+        let (frames, truths) = (thinning.frames, std::mem::take(&mut thinning.truths));
+        let count = self.kept.len() - before;
         let odometry_steps = if log.has_topic(crate::log::ODOMETRY_TOPIC) {
             let samples: Vec<_> = log.odometry()?.collect::<Result<_, _>>()?;
             let pairs = OdometryTrack::new(samples)
                 .map(|t| step_pairs(&t, &truths))
                 .unwrap_or_default();
             let n = pairs.len();
-            odometry_pairs.extend(pairs);
-            odometry_source.extend(std::iter::repeat_n(si as u32, n));
+            self.odometry_pairs.extend(pairs);
+            self.odometry_source.extend(std::iter::repeat_n(si, n));
             n
         } else {
             0
@@ -313,7 +382,7 @@ pub fn load_training(
                 why: "no images with ground truth: an empty training log, or a recording ingested without poses (`pose_topic`, `pose_tf`, `max_pose_gap`)".into(),
             });
         }
-        sources.push(Source {
+        Ok(Source {
             name: log.path().display().to_string(),
             sha256: crate::fsio::sha256_file(log.path()).map_err(|e| TrainError::Input {
                 path: log.path().into(),
@@ -333,66 +402,97 @@ pub fn load_training(
             calibration: info.map(|i| i.calibration).filter(|_| kind == "images"),
             odometry_steps,
             added: None,
-        });
+        })
     }
-    let n = kept.len();
-    let length = kept[0].values.len();
-    let block = blocks_along(&source_of);
-    let mut augmented_of = Vec::new();
-    let mut augmented = Array2::<f32>::zeros((0, length));
-    if let Some(aug) = &params.augment {
-        let describer_descriptor = config.build().map_err(DescribeError::from)?;
-        let jobs: Vec<(usize, usize)> = (0..n)
-            .flat_map(|i| (0..aug.copies).map(move |c| (i, c)))
-            .collect();
-        let progress = bar("augment");
-        progress.set_length(jobs.len() as u64);
-        let rows: Vec<Vec<f32>> = jobs
-            .par_iter()
-            .map(|&(i, c)| {
-                let pano = kept[i]
-                    .panorama
-                    .as_ref()
-                    .expect("image logs keep panoramas when augmenting");
-                let copy = augment(pano, aug, params.seed, i as u64, c as u64);
-                let v = describer_descriptor
-                    .describe(&copy)
-                    .map_err(DescribeError::from);
-                progress.inc(1);
-                v
-            })
-            .collect::<Result<_, _>>()?;
+}
+
+impl Thinning<'_> {
+    fn read_descriptors(&mut self, log: &Log) -> Result<(), TrainError> {
+        for (index, r) in log.descriptors()?.enumerate() {
+            let r = r?;
+            // Images without ground truth localize, but have no place in a map.
+            if !r.truth {
+                continue;
+            }
+            self.offer(Offered {
+                time_ns: r.timestamp.nanos(),
+                values: r.values,
+                pose: r.pose,
+                room: r.room,
+                name: r.image_name,
+                panorama: None,
+                index,
+            })?;
+        }
+        Ok(())
+    }
+
+    fn read_images(
+        &mut self,
+        log: &Log,
+        config: &DescriptorConfig,
+        si: u32,
+        bar: &crate::progress::ProgressFactory,
+    ) -> Result<(), TrainError> {
+        let info = log.info()?;
+        let describer = Describer::new(config, info, self.path)?;
+        let progress = bar(&format!("describe {}", si + 1));
+        progress.set_length(info.frames as u64);
+        let mut err = None;
+        describer.for_each(log, progress.as_ref(), |frame, pano, values| {
+            if err.is_none() && frame.truth {
+                let offered = Offered {
+                    time_ns: frame.time.nanos(),
+                    values,
+                    pose: frame.pose,
+                    room: frame.room,
+                    name: frame.image_name,
+                    panorama: Some(pano),
+                    index: frame.index,
+                };
+                if let Err(e) = self.offer(offered) {
+                    err = Some(e);
+                }
+            }
+            Ok(())
+        })?;
         progress.finish();
-        augmented = Array2::from_shape_vec((rows.len(), length), rows.concat())
-            .map_err(|e| TrainError::Params(e.to_string()))?;
-        augmented_of = jobs.iter().map(|j| j.0).collect();
+        err.map_or(Ok(()), Err)
     }
-    let descriptors = Array2::from_shape_vec(
-        (n, length),
-        kept.iter().flat_map(|k| k.values.iter().copied()).collect(),
-    )
-    .map_err(|e| TrainError::Params(e.to_string()))?;
-    let edges = kept
-        .iter()
-        .map(|k| k.edges.clone())
-        .collect::<Option<Vec<_>>>()
-        .map(|e| e.concat());
-    Ok(TrainingSet {
-        config,
-        edges,
-        descriptors,
-        poses: kept.iter().map(|k| k.pose).collect(),
-        rooms: kept.iter().map(|k| k.room.clone()).collect(),
-        names: kept.iter().map(|k| k.name.clone()).collect(),
-        source: source_of,
-        block,
-        augmented,
-        augmented_of,
-        sources,
-        odometry_noise: OdometryNoise::fit(&odometry_pairs),
-        odometry_steps: odometry_pairs,
-        odometry_source,
-    })
+}
+
+/// The augmented copies of every kept image, described, and the image each was made from.
+fn augment_all(
+    kept: &[Kept],
+    config: &DescriptorConfig,
+    aug: &AugmentParams,
+    seed: u64,
+    bar: &crate::progress::ProgressFactory,
+) -> Result<(Array2<f32>, Vec<usize>), TrainError> {
+    let length = kept[0].values.len();
+    let descriptor = config.build().map_err(DescribeError::from)?;
+    let jobs: Vec<(usize, usize)> = (0..kept.len())
+        .flat_map(|i| (0..aug.copies).map(move |c| (i, c)))
+        .collect();
+    let progress = bar("augment");
+    progress.set_length(jobs.len() as u64);
+    let rows: Vec<Vec<f32>> = jobs
+        .par_iter()
+        .map(|&(i, c)| {
+            let pano = kept[i]
+                .panorama
+                .as_ref()
+                .expect("image logs keep panoramas when augmenting");
+            let copy = augment(pano, aug, seed, i as u64, c as u64);
+            let v = descriptor.describe(&copy).map_err(DescribeError::from);
+            progress.inc(1);
+            v
+        })
+        .collect::<Result<_, _>>()?;
+    progress.finish();
+    let augmented = Array2::from_shape_vec((rows.len(), length), rows.concat())
+        .map_err(|e| TrainError::Params(e.to_string()))?;
+    Ok((augmented, jobs.iter().map(|j| j.0).collect()))
 }
 
 /// The cross-validation block of each training image, given the source of each in order:

@@ -206,7 +206,8 @@ impl FloorPlan {
             })
             .collect();
         let v = serde_json::json!({ "type": "FeatureCollection", "features": features });
-        serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
+        // A Value always prints: `{:#}` is to_string_pretty without its impossible error.
+        format!("{v:#}\n")
     }
 }
 

@@ -17,7 +17,7 @@ pub use profile::{Profile, ProfileName};
 pub use render::Condition;
 use render::{
     bloom, box_blur, dark_rooms, dynamic_objects, expose, render_panorama, ring_mean,
-    rotation_blur, sun_direction, tilt, to_omni, Day, OmniLookup,
+    rotation_blur, sun_direction, tilt, to_omni, Day, OmniLookup, Viewpoint,
 };
 use world::{builtin_lab_laid_out, grown_world, Layout, PathPoint, World};
 
@@ -465,14 +465,17 @@ impl<'a> Renderer<'a> {
             sun_bands: self.sun_bands.as_deref(),
             dark_rooms: &self.dark_rooms,
         };
+        let view = Viewpoint {
+            pose: *pose,
+            tilt: tilt(self.scene.profile.tilt_degrees, self.seed, t),
+            dynamic: &dynamic,
+        };
         let mut pano = render_panorama(
             &self.scene.world,
             &self.calibration,
-            pose,
             self.condition,
             &day,
-            tilt(self.scene.profile.tilt_degrees, self.seed, t),
-            &dynamic,
+            &view,
             self.rows,
             self.columns,
         );

@@ -656,16 +656,22 @@ fn illumination(
     e
 }
 
-/// Renders the panorama seen from `pose` (rows span the calibration's elevation range).
-#[allow(clippy::too_many_arguments, reason = "issue 22 breaks it into steps")]
+/// Where and when a panorama is seen from: the robot's pose, the mirror's tilt, and what moves
+/// in the world at that moment.
+pub struct Viewpoint<'a> {
+    pub pose: Pose2,
+    /// The mirror's tilt (rad) about the x and y axes.
+    pub tilt: [f64; 2],
+    pub dynamic: &'a [Dynamic],
+}
+
+/// Renders the panorama seen from `view` (rows span the calibration's elevation range).
 pub fn render_panorama(
     world: &World,
     calib: &Calibration,
-    pose: &Pose2,
     condition: Condition,
     day: &Day,
-    tilt: [f64; 2],
-    dynamic: &[Dynamic],
+    view: &Viewpoint,
     rows: usize,
     columns: usize,
 ) -> RenderedPanorama {
@@ -673,20 +679,18 @@ pub fn render_panorama(
     if condition == Condition::Night {
         light.ambient = day.profile.night_ambient;
     }
+    let shading = Shading {
+        world,
+        light,
+        day,
+        dynamic: view.dynamic,
+    };
+    let pose = &view.pose;
     let mut rgb = vec![[0.0f32; 3]; rows * columns];
     let mut dyn_mask = vec![false; rows * columns];
-    let elevations: Vec<f64> = (0..rows)
-        .map(|j| {
-            let t = (j as f64 + 0.5) / rows as f64;
-            let elev = calib.elevation_outer_deg
-                + t * (calib.elevation_inner_deg - calib.elevation_outer_deg);
-            elev.to_radians()
-        })
-        .collect();
-    let level: Vec<f64> = elevations.iter().map(|e| e.tan()).collect();
-    let tilted = tilt != [0.0; 2];
-    let mut tans = level;
-    let hc = CAMERA_HEIGHT;
+    let elevations = row_elevations(calib, rows);
+    let tilted = view.tilt != [0.0; 2];
+    let mut tans: Vec<f64> = elevations.iter().map(|e| e.tan()).collect();
     let mut hits = Vec::with_capacity(16);
     let mut all: Vec<Hit> = Vec::with_capacity(32);
     for c in 0..columns {
@@ -695,15 +699,87 @@ pub fn render_panorama(
         if tilted {
             // A tilted mirror looks higher on one side and lower on the other.
             let (sin, cos) = (2.0 * std::f64::consts::PI * c as f64 / columns as f64).sin_cos();
-            let offset = tilt[0] * cos + tilt[1] * sin;
+            let offset = view.tilt[0] * cos + view.tilt[1] * sin;
             for (t, e) in tans.iter_mut().zip(&elevations) {
                 *t = (e + offset).tan();
             }
         }
-        cast(world, pose.x, pose.y, dx, dy, &mut hits);
+        shading.column_hits(pose, dx, dy, &mut hits, &mut all);
+        let here_room = world.cell_at(pose.x, pose.y).room;
+        for (j, &t) in tans.iter().enumerate() {
+            // How far along the ray the floor (looking down) or the ceiling (up) is met.
+            let d_fc = if t < 0.0 {
+                CAMERA_HEIGHT / -t
+            } else if t > 0.0 {
+                (f64::from(CEILING) - CAMERA_HEIGHT) / t
+            } else {
+                f64::INFINITY
+            };
+            let mut out = None;
+            let mut fc_room = here_room;
+            for h in &all {
+                if d_fc <= h.near {
+                    break;
+                }
+                fc_room = h.room;
+                if let Some(seen) = shading.surface(h, pose, dx, dy, t) {
+                    out = Some(seen);
+                    break;
+                }
+            }
+            rgb[j * columns + c] = match out {
+                Some((color, dynamic)) => {
+                    dyn_mask[j * columns + c] = dynamic;
+                    color
+                }
+                None => shading.floor_or_ceiling(pose, dx, dy, d_fc, t, fc_room),
+            };
+        }
+    }
+    let gamma = shading.light.gamma;
+    if gamma != 1.0 {
+        for p in &mut rgb {
+            for v in p.iter_mut() {
+                *v = v.max(0.0).powf(gamma);
+            }
+        }
+    }
+    RenderedPanorama {
+        rows,
+        columns,
+        rgb,
+        dynamic: dyn_mask,
+    }
+}
+
+/// The elevation (rad) of each panorama row's centre, from the outer ring edge inwards.
+fn row_elevations(calib: &Calibration, rows: usize) -> Vec<f64> {
+    (0..rows)
+        .map(|j| {
+            let t = (j as f64 + 0.5) / rows as f64;
+            let elev = calib.elevation_outer_deg
+                + t * (calib.elevation_inner_deg - calib.elevation_outer_deg);
+            elev.to_radians()
+        })
+        .collect()
+}
+
+/// What colours a ray: the world, its light now, the day's profile and what moves.
+struct Shading<'a> {
+    world: &'a World,
+    light: Light,
+    day: &'a Day<'a>,
+    dynamic: &'a [Dynamic],
+}
+
+impl Shading<'_> {
+    /// Every face the ray from `pose` along (dx, dy) crosses, walls, furniture and moving
+    /// objects alike, nearest first, into `all` (`hits` is the walls' scratch space).
+    fn column_hits(&self, pose: &Pose2, dx: f64, dy: f64, hits: &mut Vec<Hit>, all: &mut Vec<Hit>) {
+        cast(self.world, pose.x, pose.y, dx, dy, hits);
         all.clear();
-        all.extend_from_slice(&hits);
-        for (k, d) in dynamic.iter().enumerate() {
+        all.extend_from_slice(hits);
+        for (k, d) in self.dynamic.iter().enumerate() {
             // Ray-circle intersection for the upright cylinder.
             let (fx, fy) = (pose.x - d.x, pose.y - d.y);
             let b = fx * dx + fy * dy;
@@ -716,7 +792,7 @@ pub fn render_panorama(
             let (near, far) = (-b - s, -b + s);
             if near > 0.05 {
                 let ang = (fy + near * dy).atan2(fx + near * dx);
-                let room = world.cell_at(d.x, d.y).room;
+                let room = self.world.cell_at(d.x, d.y).room;
                 all.push(Hit {
                     near,
                     far,
@@ -728,181 +804,159 @@ pub fn render_panorama(
             }
         }
         all.sort_by(|a, b| a.near.total_cmp(&b.near));
-        let here_room = world.cell_at(pose.x, pose.y).room;
-        for (j, &t) in tans.iter().enumerate() {
-            let d_fc = if t < 0.0 {
-                hc / -t
-            } else if t > 0.0 {
-                (f64::from(CEILING) - hc) / t
+    }
+
+    /// The colour where a ray of slope `t` meets hit `h` (its front, or its top when looking
+    /// down onto it), and whether that is a moving object; None when the ray passes over it.
+    fn surface(&self, h: &Hit, pose: &Pose2, dx: f64, dy: f64, t: f64) -> Option<([f32; 3], bool)> {
+        let (world, light, day, dynamic) = (self.world, &self.light, self.day, self.dynamic);
+        let hc = CAMERA_HEIGHT;
+        let z0 = hc + h.near * t;
+        let (top_h, top_d) = match h.kind {
+            HitKind::Wall { .. } => (f64::from(CEILING), f64::NAN),
+            HitKind::Furniture { cell } => {
+                (f64::from(cell.height), (hc - f64::from(cell.height)) / -t)
+            }
+            HitKind::Dynamic(k) => (
+                f64::from(dynamic[k].height),
+                (hc - f64::from(dynamic[k].height)) / -t,
+            ),
+        };
+        let (front, top) = if z0 <= top_h {
+            (true, false)
+        } else if t < 0.0 && top_d <= h.far {
+            (false, true)
+        } else {
+            (false, false)
+        };
+        if !front && !top {
+            return None;
+        }
+        let dist = if front { h.near } else { top_d };
+        let (px, py, pz) = (
+            pose.x + dx * dist,
+            pose.y + dy * dist,
+            if front { z0 } else { top_h },
+        );
+        let room = world.rooms.get(h.room as usize);
+        let style = room.map_or(Style::Generic, |r| r.style);
+        let keep = day.profile.room_tint;
+        let tint = room.map_or([1.0; 3], |r| {
+            if keep == 1.0 {
+                r.tint
             } else {
-                f64::INFINITY
-            };
-            let mut out: Option<([f32; 3], bool)> = None;
-            let mut fc_room = here_room;
-            for h in &all {
-                if d_fc <= h.near {
-                    break;
-                }
-                fc_room = h.room;
-                let z0 = hc + h.near * t;
-                let (top_h, top_d) = match h.kind {
-                    HitKind::Wall { .. } => (f64::from(CEILING), f64::NAN),
-                    HitKind::Furniture { cell } => {
-                        (f64::from(cell.height), (hc - f64::from(cell.height)) / -t)
-                    }
-                    HitKind::Dynamic(k) => (
-                        f64::from(dynamic[k].height),
-                        (hc - f64::from(dynamic[k].height)) / -t,
-                    ),
-                };
-                let (front, top) = if z0 <= top_h {
-                    (true, false)
-                } else if t < 0.0 && top_d <= h.far {
-                    (false, true)
-                } else {
-                    (false, false)
-                };
-                if !front && !top {
-                    continue;
-                }
-                let dist = if front { h.near } else { top_d };
-                let (px, py, pz) = (
-                    pose.x + dx * dist,
-                    pose.y + dy * dist,
-                    if front { z0 } else { top_h },
-                );
-                let room = world.rooms.get(h.room as usize);
-                let style = room.map_or(Style::Generic, |r| r.style);
-                let keep = day.profile.room_tint;
-                let tint = room.map_or([1.0; 3], |r| {
-                    if keep == 1.0 {
-                        r.tint
-                    } else {
-                        r.tint.map(|t| 1.0 + (t - 1.0) * keep)
-                    }
-                });
-                let shade = if front && h.x_face { 0.88 } else { 1.0 };
-                // Light a face from the floor cell just in front of it (whose room and lamps apply).
-                let back = if front { 0.03 } else { 0.0 };
-                let e = illumination(
-                    world,
-                    &light,
-                    day,
-                    h.room,
-                    px - dx * back,
-                    py - dy * back,
-                    pz,
-                    top,
-                );
-                let color = match h.kind {
-                    HitKind::Wall { window, .. } => {
-                        let u = h.u;
-                        let frame = wrap01((u / 0.65) as f32) < 0.07 || !(0.94..2.26).contains(&pz);
-                        if window && (0.9..2.3).contains(&pz) && !frame {
-                            // The view outside: sky above, a darker band of trees and buildings below.
-                            let outside = if pz
-                                > 1.5 + 0.3 * f64::from(value_noise(u as f32 * 1.5, 0.0, 21))
-                            {
-                                1.0
-                            } else {
-                                0.55
-                            };
-                            mul(light.window, outside)
-                        } else {
-                            mul(
-                                tinted(wall_albedo(day, &light, style, h.room, u, pz as f32), tint),
-                                e * shade,
-                            )
-                        }
-                    }
-                    HitKind::Furniture { cell } => {
-                        let u = if front { h.u } else { px + py };
-                        mul(
-                            furniture_albedo(cell.furniture, u, pz as f32, top),
-                            e * shade,
-                        )
-                    }
-                    HitKind::Dynamic(k) => {
-                        dyn_mask[j * columns + c] = true;
-                        mul(dynamic_albedo(&dynamic[k], pz as f32, top), e)
-                    }
-                };
-                out = Some((color, true));
-                break;
+                r.tint.map(|t| 1.0 + (t - 1.0) * keep)
             }
-            let color = match out {
-                Some((c, _)) => c,
-                None => {
-                    let (px, py) = (pose.x + dx * d_fc, pose.y + dy * d_fc);
-                    let cell = world.cell_at(px, py);
-                    let room_id = if cell.kind == Kind::Free {
-                        cell.room
-                    } else {
-                        fc_room
-                    };
-                    let room = world.rooms.get(room_id as usize);
-                    let style = room.map_or(Style::Generic, |r| r.style);
-                    if t < 0.0 {
-                        let e = illumination(world, &light, day, room_id, px, py, 0.0, true);
-                        let k = day.profile.style_contrast;
-                        let floor = if k == 1.0 {
-                            floor_albedo(style, px, py)
+        });
+        let shade = if front && h.x_face { 0.88 } else { 1.0 };
+        // Light a face from the floor cell just in front of it (whose room and lamps apply).
+        let back = if front { 0.03 } else { 0.0 };
+        let e = illumination(
+            world,
+            light,
+            day,
+            h.room,
+            px - dx * back,
+            py - dy * back,
+            pz,
+            top,
+        );
+        let color = match h.kind {
+            HitKind::Wall { window, .. } => {
+                let u = h.u;
+                let frame = wrap01((u / 0.65) as f32) < 0.07 || !(0.94..2.26).contains(&pz);
+                if window && (0.9..2.3).contains(&pz) && !frame {
+                    // The view outside: sky above, a darker band of trees and buildings below.
+                    let outside =
+                        if pz > 1.5 + 0.3 * f64::from(value_noise(u as f32 * 1.5, 0.0, 21)) {
+                            1.0
                         } else {
-                            let common = mul(
-                                BUILDING_FLOOR,
-                                0.9 + 0.1 * value_noise(px as f32 * 5.0, py as f32 * 5.0, 3),
-                            );
-                            blend(common, floor_albedo(style, px, py), k)
+                            0.55
                         };
-                        mul(floor, e)
-                    } else {
-                        let lamp = room.is_some_and(|r| {
-                            r.lamps
-                                .iter()
-                                .any(|l| (px - l[0]).abs() < 0.6 && (py - l[1]).abs() < 0.17)
-                        });
-                        if lamp && day.lamps_on(room_id) {
-                            [light.lamp_glow; 3]
-                        } else {
-                            let grid = wrap01((px / 0.6) as f32) < 0.03
-                                || wrap01((py / 0.6) as f32) < 0.03;
-                            let e = illumination(
-                                world,
-                                &light,
-                                day,
-                                room_id,
-                                px,
-                                py,
-                                f64::from(CEILING),
-                                false,
-                            );
-                            mul(
-                                if grid {
-                                    [0.62, 0.62, 0.62]
-                                } else {
-                                    [0.86, 0.86, 0.84]
-                                },
-                                e,
-                            )
-                        }
-                    }
+                    mul(light.window, outside)
+                } else {
+                    mul(
+                        tinted(wall_albedo(day, light, style, h.room, u, pz as f32), tint),
+                        e * shade,
+                    )
                 }
-            };
-            rgb[j * columns + c] = color;
-        }
-    }
-    if light.gamma != 1.0 {
-        for p in &mut rgb {
-            for v in p.iter_mut() {
-                *v = v.max(0.0).powf(light.gamma);
             }
-        }
+            HitKind::Furniture { cell } => {
+                let u = if front { h.u } else { px + py };
+                mul(
+                    furniture_albedo(cell.furniture, u, pz as f32, top),
+                    e * shade,
+                )
+            }
+            HitKind::Dynamic(k) => {
+                return Some((mul(dynamic_albedo(&dynamic[k], pz as f32, top), e), true));
+            }
+        };
+        Some((color, false))
     }
-    RenderedPanorama {
-        rows,
-        columns,
-        rgb,
-        dynamic: dyn_mask,
+
+    /// The floor (looking down) or the ceiling with its lamps and tile grid, `d_fc` along the
+    /// ray; `fc_room` is the room of the last face passed, for points inside furniture or walls.
+    fn floor_or_ceiling(
+        &self,
+        pose: &Pose2,
+        dx: f64,
+        dy: f64,
+        d_fc: f64,
+        t: f64,
+        fc_room: u8,
+    ) -> [f32; 3] {
+        let (world, light, day) = (self.world, &self.light, self.day);
+        let (px, py) = (pose.x + dx * d_fc, pose.y + dy * d_fc);
+        let cell = world.cell_at(px, py);
+        let room_id = if cell.kind == Kind::Free {
+            cell.room
+        } else {
+            fc_room
+        };
+        let room = world.rooms.get(room_id as usize);
+        let style = room.map_or(Style::Generic, |r| r.style);
+        if t < 0.0 {
+            let e = illumination(world, light, day, room_id, px, py, 0.0, true);
+            let k = day.profile.style_contrast;
+            let floor = if k == 1.0 {
+                floor_albedo(style, px, py)
+            } else {
+                let common = mul(
+                    BUILDING_FLOOR,
+                    0.9 + 0.1 * value_noise(px as f32 * 5.0, py as f32 * 5.0, 3),
+                );
+                blend(common, floor_albedo(style, px, py), k)
+            };
+            return mul(floor, e);
+        }
+        let lamp = room.is_some_and(|r| {
+            r.lamps
+                .iter()
+                .any(|l| (px - l[0]).abs() < 0.6 && (py - l[1]).abs() < 0.17)
+        });
+        if lamp && day.lamps_on(room_id) {
+            return [light.lamp_glow; 3];
+        }
+        let grid = wrap01((px / 0.6) as f32) < 0.03 || wrap01((py / 0.6) as f32) < 0.03;
+        let e = illumination(
+            world,
+            light,
+            day,
+            room_id,
+            px,
+            py,
+            f64::from(CEILING),
+            false,
+        );
+        mul(
+            if grid {
+                [0.62, 0.62, 0.62]
+            } else {
+                [0.86, 0.86, 0.84]
+            },
+            e,
+        )
     }
 }
 
