@@ -289,7 +289,7 @@ pub fn update_map(
             "that takes out every source: nothing would be left of the map".into(),
         ));
     }
-    refuse_inputs(map, &kept_sources, &params)?;
+    refuse_inputs(map, &kept_sources, params)?;
 
     let old_rows: Vec<usize> = (0..map.poses.len())
         .filter(|&i| kept_sources.contains(&(map.source[i] as usize)))
