@@ -9,7 +9,7 @@ use anyhow::Result;
 use omniloc::image::decode_rgb;
 use omniloc::localize::{localize_log, locate, LocalizeParams, Method, Query};
 use omniloc::report::reports;
-use omniloc::{build_map, Log, MapParams};
+use omniloc::{build_map, Log, Map, MapParams};
 
 pub fn run(
     train: &Path,
@@ -26,6 +26,24 @@ pub fn run(
         map.document.images,
         tests.iter().map(|t| label(t)).collect::<Vec<_>>().join(", ")
     );
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    methods(&map, &map_path, tests, compass_frames, &one)?;
+    search_against_map_size(&map, &tests[0], &one)?;
+    if let Some(n) = long_log {
+        long_recording(&map, n, temp.path())?;
+    }
+    Ok(())
+}
+
+/// Every method on the test logs: quality, time per image on one thread and on all, and the
+/// time against JPEG decoding (the floor), global NN and the compass.
+fn methods(
+    map: &Map,
+    map_path: &Path,
+    tests: &[PathBuf],
+    compass_frames: usize,
+    one: &rayon::ThreadPool,
+) -> Result<()> {
     // The floor: decoding the JPEG, measured on the same images.
     let jpegs: Vec<Vec<u8>> = Log::open(&tests[0])?
         .frames()?
@@ -37,7 +55,6 @@ pub fn run(
         let _ = decode_rgb(j);
     }
     let decode_ms = t.elapsed().as_secs_f64() * 1000.0 / jpegs.len().max(1) as f64;
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     println!(
         "{:<24} {:>9} {:>9} {:>9} {:>10} {:>12} {:>12} {:>9} {:>11} {:>10}",
         "method",
@@ -54,21 +71,18 @@ pub fn run(
     let mut rows = Vec::new();
     for method in Method::ALL {
         let limit = (method == Method::VisualCompass).then_some(compass_frames);
-        let (_, one_ms) = one.install(|| localize_all(&map, &map_path, tests, method, limit))?;
-        let (est, all_ms) = localize_all(&map, &map_path, tests, method, limit)?;
+        let (_, one_ms) = one.install(|| localize_all(map, map_path, tests, method, limit))?;
+        let (est, all_ms) = localize_all(map, map_path, tests, method, limit)?;
         let mut pooled = est.clone();
         pooled.iter_mut().for_each(|e| e.source_log = "all".into());
         let r = reports(&pooled).remove(0);
         rows.push((method, r, one_ms, all_ms));
     }
-    let global = rows
-        .iter()
-        .find(|r| r.0 == Method::GlobalNn)
-        .map_or(f64::NAN, |r| r.2);
-    let compass = rows
-        .iter()
-        .find(|r| r.0 == Method::VisualCompass)
-        .map_or(f64::NAN, |r| r.2);
+    let one_thread_ms = |m: Method| rows.iter().find(|r| r.0 == m).map_or(f64::NAN, |r| r.2);
+    let (global, compass) = (
+        one_thread_ms(Method::GlobalNn),
+        one_thread_ms(Method::VisualCompass),
+    );
     let o = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1}"));
     for (method, r, one_ms, all_ms) in &rows {
         println!(
@@ -86,11 +100,15 @@ pub fn run(
         );
     }
     println!("floor: JPEG decode {decode_ms:.3} ms/image (HOG needs no FFT); the method's MATLAB pipeline took 710 ms/image, the compass 1,150 s");
-    // Query time against map size: the map's images tiled (perturbed copies of the same rendered
-    // images, positions offset per copy) to about 500, 5,000 and 50,000; only the search, with the
-    // descriptors precomputed.
+    Ok(())
+}
+
+/// Query time against map size: the map's images tiled (perturbed copies of the same rendered
+/// images, positions offset per copy) to about 500, 5,000 and 50,000; only the search, with the
+/// descriptors precomputed.
+fn search_against_map_size(map: &Map, test: &Path, one: &rayon::ThreadPool) -> Result<()> {
     let queries: Vec<Query> =
-        omniloc::descriptor::describe_records(&tests[0], &map.document.config.descriptor)?
+        omniloc::descriptor::describe_records(test, &map.document.config.descriptor)?
             .into_iter()
             .take(40)
             .map(|r| Query {
@@ -108,7 +126,7 @@ pub fn run(
         "map images", "hierarchical ms", "global-nn ms", "ratio"
     );
     for target in [500usize, 5_000, 50_000] {
-        let big = tiled(&map, target.div_ceil(map.poses.len()));
+        let big = tiled(map, target.div_ceil(map.poses.len()));
         big.search();
         let time = |m: Method| {
             let t = Instant::now();
@@ -126,84 +144,92 @@ pub fn run(
             g / h
         );
     }
-    if let Some(n) = long_log {
-        let dir = temp.path();
-        // One tour covers the lab once (about 2,100 frames); a long recording is several tours on
-        // other paths, ingested into one log.
-        let mut folders = Vec::new();
-        let mut rendered = 0usize;
-        let bar = crate::progress::bar("render");
-        bar.set_length(n as u64);
-        while rendered < n {
-            let folder = dir.join(format!("long-{}", folders.len()));
-            let sim = omniloc::sim::SimParams {
-                frames: Some(n - rendered),
-                width: 320,
-                height: 240,
-                seed: 9 + folders.len() as u64,
-                path_seed: 4 + folders.len() as u64,
-                ..omniloc::sim::SimParams::default()
-            }
-            .check()?;
-            omniloc::sim::simulate(&sim, &folder, &omniloc::progress::Silent)?;
-            let got = std::fs::read_dir(folder.join("omni_cam"))
-                .map(|d| d.count())
-                .unwrap_or(0)
-                .saturating_sub(1);
-            rendered += got.max(1);
-            bar.set_position(rendered as u64);
-            folders.push(folder);
-        }
-        bar.finish_and_clear();
-        let log = dir.join("long.mcap");
-        omniloc::ingest::ingest(
-            &folders,
-            &log,
-            &omniloc::ingest::IngestParams::default().check()?,
-            &omniloc::progress::Silent,
-        )?;
-        for f in &folders {
-            std::fs::remove_dir_all(f)?;
-        }
-        let small_map_path = dir.join("small.omap");
-        let small = build_map(
-            std::slice::from_ref(&log),
-            &MapParams {
-                thin_metres: 1.0,
-                ..map.document.config.clone()
-            }
-            .check()?,
-            &omniloc::progress::silent,
-        )?;
-        small.save(&small_map_path)?;
-        let before = crate::bench_common::peak_rss_mb();
-        let mut count = 0usize;
-        let start = Instant::now();
-        localize_log(
-            &small,
-            &small_map_path,
-            &log,
-            &LocalizeParams {
-                method: Method::Hierarchical,
-                min_confidence: None,
-                limit: None,
-                allow_other_camera: false,
-                track: None,
-                read: Default::default(),
-            }
-            .check()?,
-            &omniloc::progress::Silent,
-            &mut |_| {
-                count += 1;
-                Ok(())
-            },
-        )?;
-        println!(
-            "\nlong log: {count} frames localized in {:.1} s; peak resident memory {:.0} MB before, {:.0} MB after",
-            start.elapsed().as_secs_f64(),
-            before,
-            crate::bench_common::peak_rss_mb()
-        );
-    }
     Ok(())
+}
+
+/// A long recording (several tours in one log, `frames` in all) localized against a map of it
+/// thinned to 1 m: time and peak memory, which must not grow with the log.
+fn long_recording(map: &Map, frames: usize, dir: &Path) -> Result<()> {
+    let log = render_long_log(frames, dir)?;
+    let small_map_path = dir.join("small.omap");
+    let small = build_map(
+        std::slice::from_ref(&log),
+        &MapParams {
+            thin_metres: 1.0,
+            ..map.document.config.clone()
+        }
+        .check()?,
+        &omniloc::progress::silent,
+    )?;
+    small.save(&small_map_path)?;
+    let before = crate::bench_common::peak_rss_mb();
+    let mut count = 0usize;
+    let start = Instant::now();
+    localize_log(
+        &small,
+        &small_map_path,
+        &log,
+        &LocalizeParams {
+            method: Method::Hierarchical,
+            min_confidence: None,
+            limit: None,
+            allow_other_camera: false,
+            track: None,
+            read: Default::default(),
+        }
+        .check()?,
+        &omniloc::progress::Silent,
+        &mut |_| {
+            count += 1;
+            Ok(())
+        },
+    )?;
+    println!(
+        "\nlong log: {count} frames localized in {:.1} s; peak resident memory {:.0} MB before, {:.0} MB after",
+        start.elapsed().as_secs_f64(),
+        before,
+        crate::bench_common::peak_rss_mb()
+    );
+    Ok(())
+}
+
+/// One tour covers the lab once (about 2,100 frames); a long recording is several tours on
+/// other paths, ingested into one log.
+fn render_long_log(n: usize, dir: &Path) -> Result<PathBuf> {
+    let mut folders = Vec::new();
+    let mut rendered = 0usize;
+    let bar = crate::progress::bar("render");
+    bar.set_length(n as u64);
+    while rendered < n {
+        let folder = dir.join(format!("long-{}", folders.len()));
+        let sim = omniloc::sim::SimParams {
+            frames: Some(n - rendered),
+            width: 320,
+            height: 240,
+            seed: 9 + folders.len() as u64,
+            path_seed: 4 + folders.len() as u64,
+            ..omniloc::sim::SimParams::default()
+        }
+        .check()?;
+        omniloc::sim::simulate(&sim, &folder, &omniloc::progress::Silent)?;
+        let got = std::fs::read_dir(folder.join("omni_cam"))
+            .map(|d| d.count())
+            .unwrap_or(0)
+            .saturating_sub(1);
+        rendered += got.max(1);
+        bar.set_position(rendered as u64);
+        folders.push(folder);
+    }
+    bar.finish_and_clear();
+    let log = dir.join("long.mcap");
+    omniloc::ingest::ingest(
+        &folders,
+        &log,
+        &omniloc::ingest::IngestParams::default().check()?,
+        &omniloc::progress::Silent,
+    )?;
+    for f in &folders {
+        std::fs::remove_dir_all(f)?;
+    }
+    Ok(log)
 }

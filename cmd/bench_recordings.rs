@@ -87,7 +87,7 @@ pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<
                         path: bag.clone(),
                         topic: m.topic.name.clone(),
                         index: m.index,
-                        why,
+                        why: why.0,
                     }
                 })?;
                 decoded += 1;

@@ -78,9 +78,6 @@ pub fn run(a: Args) -> Result<()> {
         d.rough.hyper,
         d.rough.cv_accuracy * 100.0
     );
-    let rec =
-        Recorder::create_with_layout(&a.rrd, "omniloc_demo", omniloc::viz::localize_blueprint())?;
-    record_map(&rec, &map)?;
     let hierarchical = LocalizeParams {
         method: Method::Hierarchical,
         min_confidence: None,
@@ -90,31 +87,7 @@ pub fn run(a: Args) -> Result<()> {
         read: Default::default(),
     }
     .check()?;
-    let mut all: Vec<Estimate> = Vec::new();
-    let mut offset = 0usize;
-    let mut conditions = Vec::new();
-    for t in &tests {
-        let condition = Log::open(t)?
-            .info()
-            .map(|i| i.facts.condition.clone())
-            .unwrap_or_default();
-        conditions.push(condition);
-        let bar = crate::progress::bar("localize");
-        bar.set_message("then tracking");
-        let mut frames = 0usize;
-        localize_log(&map, &map_path, t, &hierarchical, &bar, &mut |s| {
-            frames = frames.max(s.frame + 1);
-            match s.belief {
-                Some(b) => record_tracked(&rec, offset + s.frame, &s.estimate, b)?,
-                None => record_estimate(&rec, offset + s.frame, &s.estimate, s.panorama)?,
-            }
-            all.push(s.estimate);
-            Ok(())
-        })?;
-        offset += frames;
-        bar.finish_and_clear();
-    }
-    rec.finish()?;
+    let (all, conditions) = localize_and_record(&a.rrd, &map, &map_path, &tests, &hierarchical)?;
     let compass = LocalizeParams {
         method: Method::VisualCompass,
         limit: Some(a.compass_frames),
@@ -122,68 +95,15 @@ pub fn run(a: Args) -> Result<()> {
         ..(*hierarchical).clone()
     }
     .check()?;
-    let mut compass_ms = Vec::new();
-    for t in &tests {
-        let mut total = Vec::new();
-        localize_log(
-            &map,
-            &map_path,
-            t,
-            &compass,
-            &omniloc::progress::Silent,
-            &mut |s| {
-                total.push(s.estimate.micros.total / 1000.0);
-                Ok(())
-            },
-        )?;
-        compass_ms.push(total.iter().sum::<f64>() / total.len().max(1) as f64);
-    }
+    let compass_ms = compass_times(&map, &map_path, &tests, &compass)?;
     let single: Vec<Estimate> = all.iter().filter(|e| e.track.is_none()).cloned().collect();
     let tracked: Vec<Estimate> = all.iter().filter(|e| e.track.is_some()).cloned().collect();
-    let reps = reports(&single);
-    let tracked_reps = reports(&tracked);
-    println!(
-        "\n{:<10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>9} {:>11} | {:>9} {:>11} | {:>10} {:>10}",
-        "test",
-        "rough %",
-        "hit %",
-        "mean cm",
-        "median cm",
-        "head deg",
-        "ms/image",
-        "x compass",
-        "paper %",
-        "paper cm",
-        "tracked %",
-        "tracked cm"
-    );
-    let o = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1}"));
-    for (((r, cond), cms), tr) in reps
-        .iter()
-        .zip(&conditions)
-        .zip(&compass_ms)
-        .zip(&tracked_reps)
-    {
-        let p = published(cond);
-        println!(
-            "{:<10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>9.2} {:>10.0}x | {:>9} {:>11} | {:>10} {:>10}",
-            cond,
-            o(r.rough_hit_ratio),
-            o(r.hit_ratio),
-            o(r.mean_error_cm),
-            o(r.median_error_cm),
-            o(r.median_heading_error_deg),
-            r.ms_per_image.total,
-            cms / r.ms_per_image.total.max(1e-9),
-            o(p.map(|p| p.0)),
-            o(p.map(|p| p.1)),
-            o(tr.hit_ratio),
-            o(tr.median_error_cm)
-        );
-    }
-    println!(
-        "(ms/image: decode to pose on one thread per frame; x compass: the visual compass's time per image on {} frames per log over the hierarchy's; paper: the method on real COLD Freiburg, SVM + gist rough hit and full-pipeline mean error; tracked: `localize --track`, the same images with the log's odometry, hit and median error)",
-        a.compass_frames
+    print_table(
+        &single,
+        &tracked,
+        &conditions,
+        &compass_ms,
+        a.compass_frames,
     );
     let pairs: Vec<(Pose2, Pose2)> = single
         .iter()
@@ -211,4 +131,125 @@ pub fn run(a: Args) -> Result<()> {
         tests.iter().map(|t| t.display().to_string()).collect::<Vec<_>>().join(" ")
     );
     Ok(())
+}
+
+/// Every test log localized image by image and tracked, into one rerun recording at `rrd` (the
+/// logs one after another on its frame timeline); the estimates, and each log's condition.
+fn localize_and_record(
+    rrd: &Path,
+    map: &omniloc::Map,
+    map_path: &Path,
+    tests: &[PathBuf],
+    params: &omniloc::Checked<LocalizeParams>,
+) -> Result<(Vec<Estimate>, Vec<String>)> {
+    let rec =
+        Recorder::create_with_layout(rrd, "omniloc_demo", omniloc::viz::localize_blueprint())?;
+    record_map(&rec, map)?;
+    let mut all: Vec<Estimate> = Vec::new();
+    let mut offset = 0usize;
+    let mut conditions = Vec::new();
+    for t in tests {
+        let condition = Log::open(t)?
+            .info()
+            .map(|i| i.facts.condition.clone())
+            .unwrap_or_default();
+        conditions.push(condition);
+        let bar = crate::progress::bar("localize");
+        bar.set_message("then tracking");
+        let mut frames = 0usize;
+        localize_log(map, map_path, t, params, &bar, &mut |s| {
+            frames = frames.max(s.frame + 1);
+            match s.belief {
+                Some(b) => record_tracked(&rec, offset + s.frame, &s.estimate, b)?,
+                None => record_estimate(&rec, offset + s.frame, &s.estimate, s.panorama)?,
+            }
+            all.push(s.estimate);
+            Ok(())
+        })?;
+        offset += frames;
+        bar.finish_and_clear();
+    }
+    rec.finish()?;
+    Ok((all, conditions))
+}
+
+/// The visual compass's mean time per image (ms) on each test log's first frames.
+fn compass_times(
+    map: &omniloc::Map,
+    map_path: &Path,
+    tests: &[PathBuf],
+    compass: &omniloc::Checked<LocalizeParams>,
+) -> Result<Vec<f64>> {
+    let mut compass_ms = Vec::new();
+    for t in tests {
+        let mut total = Vec::new();
+        localize_log(
+            map,
+            map_path,
+            t,
+            compass,
+            &omniloc::progress::Silent,
+            &mut |s| {
+                total.push(s.estimate.micros.total / 1000.0);
+                Ok(())
+            },
+        )?;
+        compass_ms.push(total.iter().sum::<f64>() / total.len().max(1) as f64);
+    }
+    Ok(compass_ms)
+}
+
+/// The demo's table: per test log, single-image figures beside the compass's time, the method's
+/// published figures and the tracked ones.
+fn print_table(
+    single: &[Estimate],
+    tracked: &[Estimate],
+    conditions: &[String],
+    compass_ms: &[f64],
+    compass_frames: usize,
+) {
+    let reps = reports(single);
+    let tracked_reps = reports(tracked);
+    println!(
+        "\n{:<10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>9} {:>11} | {:>9} {:>11} | {:>10} {:>10}",
+        "test",
+        "rough %",
+        "hit %",
+        "mean cm",
+        "median cm",
+        "head deg",
+        "ms/image",
+        "x compass",
+        "paper %",
+        "paper cm",
+        "tracked %",
+        "tracked cm"
+    );
+    let o = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1}"));
+    for (((r, cond), cms), tr) in reps
+        .iter()
+        .zip(conditions)
+        .zip(compass_ms)
+        .zip(&tracked_reps)
+    {
+        let p = published(cond);
+        println!(
+            "{:<10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>9.2} {:>10.0}x | {:>9} {:>11} | {:>10} {:>10}",
+            cond,
+            o(r.rough_hit_ratio),
+            o(r.hit_ratio),
+            o(r.mean_error_cm),
+            o(r.median_error_cm),
+            o(r.median_heading_error_deg),
+            r.ms_per_image.total,
+            cms / r.ms_per_image.total.max(1e-9),
+            o(p.map(|p| p.0)),
+            o(p.map(|p| p.1)),
+            o(tr.hit_ratio),
+            o(tr.median_error_cm)
+        );
+    }
+    println!(
+        "(ms/image: decode to pose on one thread per frame; x compass: the visual compass's time per image on {compass_frames} frames per log over the hierarchy's; paper: the method on real COLD Freiburg, SVM + gist rough hit and full-pipeline mean error; tracked: `localize --track`, the same images with the log's odometry, hit and median error)",
+    );
 }

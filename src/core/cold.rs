@@ -37,6 +37,16 @@ pub enum ColdError {
     BadFile { path: PathBuf, why: String },
 }
 
+/// Why an image name is not COLD's `t<sec>.<usec>_x<m>_y<m>_a<rad>.jpeg`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct NameError(pub String);
+
+/// What is wrong with a calibration: a ring outside its image, a value that is not finite.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct CalibrationError(pub String);
+
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> ColdError + '_ {
     move |source| ColdError::Io {
         path: path.to_path_buf(),
@@ -105,7 +115,11 @@ pub struct ImageName {
 
 impl ImageName {
     /// Parses `t1152886489.631946_x0.200554_y0.000158_a0.000639.jpeg` (any `.jpg`/`.jpeg` case).
-    pub fn parse(name: &str) -> Result<Self, String> {
+    pub fn parse(name: &str) -> Result<Self, NameError> {
+        Self::parse_fields(name).map_err(NameError)
+    }
+
+    fn parse_fields(name: &str) -> Result<Self, String> {
         let stem = name
             .strip_suffix(".jpeg")
             .or_else(|| name.strip_suffix(".jpg"))
@@ -442,7 +456,11 @@ impl Calibration {
     }
 
     /// Checks that the ring lies inside the image; names what is wrong.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), CalibrationError> {
+        self.ring_fits().map_err(CalibrationError)
+    }
+
+    fn ring_fits(&self) -> Result<(), String> {
         let finite = [
             self.center_x,
             self.center_y,
@@ -504,7 +522,7 @@ impl Calibration {
         })?;
         calib.validate().map_err(|why| ColdError::BadFile {
             path: path.into(),
-            why,
+            why: why.to_string(),
         })?;
         Ok(calib)
     }
@@ -695,9 +713,9 @@ mod tests {
         let mut c = Calibration::centred(640, 480);
         assert!(c.validate().is_ok());
         c.outer_radius = 400.0;
-        assert!(c.validate().unwrap_err().contains("beyond"));
+        assert!(c.validate().unwrap_err().0.contains("beyond"));
         c = Calibration::centred(640, 480);
         c.center_x = 700.0;
-        assert!(c.validate().unwrap_err().contains("outside"));
+        assert!(c.validate().unwrap_err().0.contains("outside"));
     }
 }

@@ -319,7 +319,7 @@ pub fn ingest(
                 if calibration.width == 0 {
                     // Calibration from flags: the image size comes from the first image.
                     calibration = calibration.with_image_size(info.width, info.height);
-                    calibration.validate()?;
+                    calibration.validate().map_err(|e| e.0)?;
                 }
                 if (info.width, info.height) != (calibration.width, calibration.height) {
                     return Err(format!(

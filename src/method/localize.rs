@@ -581,35 +581,95 @@ pub fn localize_log(
         log: log_path.into(),
         why,
     };
-    let config: &DescriptorConfig = &map.document.config.descriptor;
     let mut warnings: Vec<String> = Vec::new();
-    let limit = params.limit.unwrap_or(usize::MAX);
     if params.method == Method::VisualCompass && map.edges.is_none() {
         return Err(LocalizeError::Map {
             map: map_path.into(),
             why: "the visual compass needs the map's panoramas: build it from image logs, keeping them".into(),
         });
     }
-    let estimate = |p: Prepared| estimate_of(map, params, log_path, p);
-    let mut kept: Vec<(Estimate, Query)> = Vec::new();
-    let mut frames = 0usize;
-    if log.has_topic(crate::log::DESCRIPTOR_TOPIC) {
-        let json = log.descriptor_config()?;
+    let run = SingleImages {
+        map,
+        params,
+        log_path,
+        log: &log,
+        progress,
+    };
+    let (frames, kept, info) = if log.has_topic(crate::log::DESCRIPTOR_TOPIC) {
+        let (frames, kept) = run.from_descriptors(sink)?;
+        (frames, kept, log.info().ok().cloned())
+    } else {
+        if !log.has_topic(crate::log::IMAGE_TOPIC) {
+            return Err(input(
+                "no images and no descriptors: nothing to localize".into(),
+            ));
+        }
+        let info = log.info()?.clone();
+        if let Some(why) = map.other_camera(&info.calibration) {
+            if !params.allow_other_camera {
+                return Err(input(format!("{why}; `allow_other_camera` goes on anyway")));
+            }
+            warnings.push(format!("{}: {why}", log_path.display()));
+        }
+        let (frames, kept) = run.from_images(&info, sink)?;
+        (frames, kept, Some(info))
+    };
+    if params.track.is_some() {
+        track_log(map, map_path, &log, params, kept, sink, &mut warnings)?;
+    }
+    warnings.splice(0..0, log.read_warnings());
+    Ok(LocalizeSummary {
+        frames,
+        info,
+        warnings,
+        skipped_chunks: log.skipped_chunks().len(),
+    })
+}
+
+/// Single-image localization of one log, frame by frame into the sink; each gives the number
+/// of frames and, when the log is tracked afterwards, the estimates with their queries.
+struct SingleImages<'a> {
+    map: &'a Map,
+    params: &'a Checked<LocalizeParams>,
+    log_path: &'a Path,
+    log: &'a Log,
+    progress: &'a dyn Progress,
+}
+
+type Localized = (usize, Vec<(Estimate, Query)>);
+
+impl SingleImages<'_> {
+    fn input(&self, why: String) -> LocalizeError {
+        LocalizeError::Input {
+            log: self.log_path.into(),
+            why,
+        }
+    }
+
+    /// A descriptor log of the map's descriptor configuration.
+    fn from_descriptors(
+        &self,
+        sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
+    ) -> Result<Localized, LocalizeError> {
+        let (map, params) = (self.map, self.params);
+        let config: &DescriptorConfig = &map.document.config.descriptor;
+        let json = self.log.descriptor_config()?;
         let theirs: DescriptorConfig = serde_json::from_str(json)
-            .map_err(|e| input(format!("descriptor configuration: {e}")))?;
+            .map_err(|e| self.input(format!("descriptor configuration: {e}")))?;
         if &theirs != config {
-            return Err(input(format!(
+            return Err(self.input(format!(
                 "made with another descriptor configuration than the map ({} vs {}): describe the image log again, or give it instead",
                 serde_json::to_string(&theirs).unwrap_or_else(|e| e.to_string()),
                 serde_json::to_string(config).unwrap_or_else(|e| e.to_string())
             )));
         }
         if params.method == Method::VisualCompass {
-            return Err(input(
-                "a descriptor log has no images for the visual compass".into(),
-            ));
+            return Err(self.input("a descriptor log has no images for the visual compass".into()));
         }
-        for (index, r) in log.descriptors()?.take(limit).enumerate() {
+        let limit = params.limit.unwrap_or(usize::MAX);
+        let mut kept = Vec::new();
+        let mut frames = 0usize;
+        for (index, r) in self.log.descriptors()?.take(limit).enumerate() {
             let r = r?;
             let p = Prepared {
                 index,
@@ -624,7 +684,7 @@ pub fn localize_log(
                 },
                 micros: StepTimes::default(),
             };
-            let (e, q) = estimate(p)?;
+            let (e, q) = estimate_of(map, params, self.log_path, p)?;
             if let Some(q) = q {
                 kept.push((e.clone(), q));
             }
@@ -634,96 +694,78 @@ pub fn localize_log(
                 panorama: None,
                 belief: None,
             })?;
-            progress.inc(1);
+            self.progress.inc(1);
             frames += 1;
         }
         if frames == 0 {
-            return Err(input("no descriptors: an empty log".into()));
+            return Err(self.input("no descriptors: an empty log".into()));
         }
-        if params.track.is_some() {
-            track_log(map, map_path, &log, params, kept, sink, &mut warnings)?;
-        }
-        warnings.splice(0..0, log.read_warnings());
-        return Ok(LocalizeSummary {
-            frames,
-            info: log.info().ok().cloned(),
-            warnings,
-            skipped_chunks: log.skipped_chunks().len(),
-        });
+        Ok((frames, kept))
     }
-    if !log.has_topic(crate::log::IMAGE_TOPIC) {
-        return Err(input(
-            "no images and no descriptors: nothing to localize".into(),
-        ));
-    }
-    let info = log.info()?.clone();
-    if let Some(why) = map.other_camera(&info.calibration) {
-        if !params.allow_other_camera {
-            return Err(input(format!("{why}; `allow_other_camera` goes on anyway")));
-        }
-        warnings.push(format!("{}: {why}", log_path.display()));
-    }
-    let describer = Describer::new(config, &info, log_path)?;
-    let mut stream = log.frames()?.take(limit);
-    loop {
-        let batch: Vec<crate::Frame> = stream.by_ref().take(BATCH).collect::<Result<_, _>>()?;
-        if batch.is_empty() {
-            break;
-        }
-        let done: Vec<Result<(WithQuery, Panorama), LocalizeError>> = batch
-            .into_par_iter()
-            .map(|f| {
-                let bad = |why: FrameError| LocalizeError::Frame {
-                    log: log_path.into(),
-                    index: f.index,
-                    image: f.image_name.clone(),
-                    why,
-                };
-                let t = Instant::now();
-                let rgb = decode_rgb(&f.jpeg).map_err(|e| bad(e.into()))?;
-                let decode = t.elapsed().as_secs_f64() * 1e6;
-                let (query, pano, mut micros) = query_of_image(&describer, &rgb).map_err(bad)?;
-                micros.decode = decode;
-                let p = Prepared {
-                    index: f.index,
-                    time: f.time.into(),
-                    image_name: f.image_name,
-                    truth: f.truth.then_some(f.pose),
-                    room: f.room,
-                    query,
-                    micros,
-                };
-                Ok((estimate(p)?, pano))
-            })
-            .collect();
-        for r in done {
-            let ((e, q), pano) = r?;
-            if let Some(q) = q {
-                kept.push((e.clone(), q));
+
+    /// An image log: decoded, unwarped and described in parallel batches, estimates in order.
+    fn from_images(
+        &self,
+        info: &LogInfo,
+        sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
+    ) -> Result<Localized, LocalizeError> {
+        let (map, params, log_path) = (self.map, self.params, self.log_path);
+        let describer = Describer::new(&map.document.config.descriptor, info, log_path)?;
+        let mut stream = self.log.frames()?.take(params.limit.unwrap_or(usize::MAX));
+        let mut kept = Vec::new();
+        let mut frames = 0usize;
+        loop {
+            let batch: Vec<crate::Frame> = stream.by_ref().take(BATCH).collect::<Result<_, _>>()?;
+            if batch.is_empty() {
+                break;
             }
-            sink(Sighting {
-                frame: frames,
-                estimate: e,
-                panorama: Some(&pano),
-                belief: None,
-            })?;
-            progress.inc(1);
-            frames += 1;
+            let done: Vec<Result<(WithQuery, Panorama), LocalizeError>> = batch
+                .into_par_iter()
+                .map(|f| {
+                    let bad = |why: FrameError| LocalizeError::Frame {
+                        log: log_path.into(),
+                        index: f.index,
+                        image: f.image_name.clone(),
+                        why,
+                    };
+                    let t = Instant::now();
+                    let rgb = decode_rgb(&f.jpeg).map_err(|e| bad(e.into()))?;
+                    let decode = t.elapsed().as_secs_f64() * 1e6;
+                    let (query, pano, mut micros) =
+                        query_of_image(&describer, &rgb).map_err(bad)?;
+                    micros.decode = decode;
+                    let p = Prepared {
+                        index: f.index,
+                        time: f.time.into(),
+                        image_name: f.image_name,
+                        truth: f.truth.then_some(f.pose),
+                        room: f.room,
+                        query,
+                        micros,
+                    };
+                    Ok((estimate_of(map, params, log_path, p)?, pano))
+                })
+                .collect();
+            for r in done {
+                let ((e, q), pano) = r?;
+                if let Some(q) = q {
+                    kept.push((e.clone(), q));
+                }
+                sink(Sighting {
+                    frame: frames,
+                    estimate: e,
+                    panorama: Some(&pano),
+                    belief: None,
+                })?;
+                self.progress.inc(1);
+                frames += 1;
+            }
         }
+        if frames == 0 {
+            return Err(self.input("no images: an empty log".into()));
+        }
+        Ok((frames, kept))
     }
-    if frames == 0 {
-        return Err(input("no images: an empty log".into()));
-    }
-    if params.track.is_some() {
-        track_log(map, map_path, &log, params, kept, sink, &mut warnings)?;
-    }
-    warnings.splice(0..0, log.read_warnings());
-    Ok(LocalizeSummary {
-        frames,
-        info: Some(info),
-        warnings,
-        skipped_chunks: log.skipped_chunks().len(),
-    })
 }
 
 /// The wide model used without odometry, in words (for the warnings).

@@ -188,7 +188,7 @@ pub struct Unwarper {
 impl Unwarper {
     /// Fails if the calibration does not fit its own image or the panorama is empty.
     pub fn new(calib: &Calibration, size: PanoramaSize) -> Result<Self, ImageError> {
-        calib.validate().map_err(ImageError::Geometry)?;
+        calib.validate().map_err(|e| ImageError::Geometry(e.0))?;
         if size.rows < 4 || size.columns < 8 || size.rows > 4096 || size.columns > 16384 {
             return Err(ImageError::Geometry(format!(
                 "panorama size {}x{} must be 4..4096 rows and 8..16384 columns",

@@ -346,7 +346,7 @@ fn read_motion(rec: &Recording, sel: &Selection) -> Result<Motion, RecordingErro
         let kind = Kind::of(&msg.topic.message_type)
             .ok_or_else(|| message_error(rec, &msg.topic.name, msg.index, "unknown type".into()))?;
         let decoded = decode(kind, &msg.topic.encoding, msg.data)
-            .map_err(|why| message_error(rec, &msg.topic.name, msg.index, why))?;
+            .map_err(|why| message_error(rec, &msg.topic.name, msg.index, why.0))?;
         let is_truth = sel
             .pose
             .as_ref()
@@ -398,7 +398,7 @@ fn read_motion(rec: &Recording, sel: &Selection) -> Result<Motion, RecordingErro
             m.tf.check_connects(parent, child)
                 .map_err(|why| RecordingError::Topics {
                     path: rec.path.clone(),
-                    why,
+                    why: why.0,
                 })?;
             parent.clone()
         }
@@ -525,7 +525,7 @@ pub fn ingest_recording(
                 stamp_ns, image, ..
             }) => Ok((message_time(stamp_ns, msg.log_time), image)),
             Ok(_) => Err("not an image".to_string()),
-            Err(why) => Err(why),
+            Err(why) => Err(why.0),
         };
         let converted = image.and_then(|(t, image)| {
             let (jpeg, reencoded) = to_jpeg(image)?;

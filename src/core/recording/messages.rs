@@ -144,8 +144,17 @@ impl Kind {
     }
 }
 
+/// A message that does not decode as its schema and encoding say, and what is wrong with it.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct MessageError(pub String);
+
 /// Decodes one message of `kind`, serialised as `encoding`. The error says what is wrong.
-pub fn decode(kind: Kind, encoding: &Encoding, data: &[u8]) -> Result<Decoded, String> {
+pub fn decode(kind: Kind, encoding: &Encoding, data: &[u8]) -> Result<Decoded, MessageError> {
+    decode_as(kind, encoding, data).map_err(MessageError)
+}
+
+fn decode_as(kind: Kind, encoding: &Encoding, data: &[u8]) -> Result<Decoded, String> {
     match (encoding, kind.is_foxglove()) {
         (Encoding::Cdr, false) => decode_cdr(kind, data),
         (Encoding::Ros1, false) => decode_ros1(kind, data),
@@ -1098,7 +1107,9 @@ mod tests {
         m.extend(3u32.to_le_bytes());
         m.extend(b"map");
         m.extend(1.0f64.to_le_bytes());
-        let why = decode(Kind::PoseStamped, &Encoding::Ros1, &m).unwrap_err();
+        let why = decode(Kind::PoseStamped, &Encoding::Ros1, &m)
+            .unwrap_err()
+            .0;
         assert!(why.contains("truncated"), "{why}");
     }
 

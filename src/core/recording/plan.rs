@@ -9,6 +9,11 @@ use std::path::{Path, PathBuf};
 use serde_json::Value;
 
 use super::RecordingError;
+
+/// Rooms of a floor plan whose floors overlap, named.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct PlanError(pub String);
 use crate::cold::Pose2;
 
 /// One room: its label and its polygons, each an outer ring and holes.
@@ -94,7 +99,7 @@ impl FloorPlan {
             path: path.into(),
             rooms,
         };
-        plan.check_overlaps().map_err(bad)?;
+        plan.check_overlaps().map_err(|e| bad(e.0))?;
         Ok(plan)
     }
 
@@ -129,7 +134,11 @@ impl FloorPlan {
 
     /// Rooms may share walls but not floor: a vertex strictly inside another room's polygon, or
     /// two edges that cross, is an overlap.
-    pub fn check_overlaps(&self) -> Result<(), String> {
+    pub fn check_overlaps(&self) -> Result<(), PlanError> {
+        self.overlap().map_err(PlanError)
+    }
+
+    fn overlap(&self) -> Result<(), String> {
         for (i, a) in self.rooms.iter().enumerate() {
             for b in &self.rooms[i + 1..] {
                 for pa in &a.polygons {

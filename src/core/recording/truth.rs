@@ -14,6 +14,11 @@ pub struct PoseTrack {
     samples: Vec<(u64, Pose3)>,
 }
 
+/// Two frames the transforms never connect, and what the parent frame does reach.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct TfError(pub String);
+
 /// Why no pose is had at a time.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Miss {
@@ -190,7 +195,11 @@ impl TfTree {
     }
 
     /// Whether `parent` and `child` are connected at all; the error lists what `parent` reaches.
-    pub fn check_connects(&self, parent: &str, child: &str) -> Result<(), String> {
+    pub fn check_connects(&self, parent: &str, child: &str) -> Result<(), TfError> {
+        self.connection(parent, child).map_err(TfError)
+    }
+
+    fn connection(&self, parent: &str, child: &str) -> Result<(), String> {
         let reach = self.component(parent);
         if reach.contains(child) {
             return Ok(());
@@ -306,7 +315,7 @@ mod tests {
             "{p:?}"
         );
         assert!((p.heading - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
-        let why = tf.check_connects("map", "scan").unwrap_err();
+        let why = tf.check_connects("map", "scan").unwrap_err().0;
         assert!(
             why.contains("does not connect") && why.contains("laser"),
             "{why}"
@@ -314,6 +323,7 @@ mod tests {
         assert!(tf
             .check_connects("map", "camera")
             .unwrap_err()
+            .0
             .contains("\"camera\""));
         let back = planar(&tf.lookup("base_link", "map", 200, 1000).unwrap());
         assert!((back.heading + std::f64::consts::FRAC_PI_2).abs() < 1e-9);

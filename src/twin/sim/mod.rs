@@ -197,7 +197,7 @@ impl Validate for SimParams {
         }
         self.calibration()
             .validate()
-            .map_err(SimParamsError::Ring)?;
+            .map_err(|e| SimParamsError::Ring(e.0))?;
         if !(0.0..=20.0).contains(&self.odometry_drift) {
             return Err(SimParamsError::OdometryDrift(self.odometry_drift));
         }
