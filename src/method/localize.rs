@@ -596,7 +596,7 @@ pub fn localize_log(
         progress,
     };
     let (frames, kept, info) = if log.has_topic(crate::log::DESCRIPTOR_TOPIC) {
-        let (frames, kept) = run.from_descriptors(sink)?;
+        let (frames, kept) = run.of_descriptor_log(sink)?;
         (frames, kept, log.info().ok().cloned())
     } else {
         if !log.has_topic(crate::log::IMAGE_TOPIC) {
@@ -611,7 +611,7 @@ pub fn localize_log(
             }
             warnings.push(format!("{}: {why}", log_path.display()));
         }
-        let (frames, kept) = run.from_images(&info, sink)?;
+        let (frames, kept) = run.of_image_log(&info, sink)?;
         (frames, kept, Some(info))
     };
     if params.track.is_some() {
@@ -647,7 +647,7 @@ impl SingleImages<'_> {
     }
 
     /// A descriptor log of the map's descriptor configuration.
-    fn from_descriptors(
+    fn of_descriptor_log(
         &self,
         sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
     ) -> Result<Localized, LocalizeError> {
@@ -704,7 +704,7 @@ impl SingleImages<'_> {
     }
 
     /// An image log: decoded, unwarped and described in parallel batches, estimates in order.
-    fn from_images(
+    fn of_image_log(
         &self,
         info: &LogInfo,
         sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
