@@ -577,10 +577,6 @@ pub fn localize_log(
     sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
 ) -> Result<LocalizeSummary, LocalizeError> {
     let log = Log::open_with(log_path, params.read)?;
-    let input = |why: String| LocalizeError::Input {
-        log: log_path.into(),
-        why,
-    };
     let mut warnings: Vec<String> = Vec::new();
     if params.method == Method::VisualCompass && map.edges.is_none() {
         return Err(LocalizeError::Map {
@@ -600,14 +596,12 @@ pub fn localize_log(
         (frames, kept, log.info().ok().cloned())
     } else {
         if !log.has_topic(crate::log::IMAGE_TOPIC) {
-            return Err(input(
-                "no images and no descriptors: nothing to localize".into(),
-            ));
+            return Err(run.input("no images and no descriptors: nothing to localize".into()));
         }
         let info = log.info()?.clone();
         if let Some(why) = map.other_camera(&info.calibration) {
             if !params.allow_other_camera {
-                return Err(input(format!("{why}; `allow_other_camera` goes on anyway")));
+                return Err(run.input(format!("{why}; `allow_other_camera` goes on anyway")));
             }
             warnings.push(format!("{}: {why}", log_path.display()));
         }
@@ -644,6 +638,29 @@ impl SingleImages<'_> {
             log: self.log_path.into(),
             why,
         }
+    }
+
+    /// One frame's estimate into the sink (as frame `frames`), kept with its query for tracking.
+    fn deliver(
+        &self,
+        (estimate, query): WithQuery,
+        panorama: Option<&Panorama>,
+        kept: &mut Vec<(Estimate, Query)>,
+        frames: &mut usize,
+        sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
+    ) -> Result<(), LocalizeError> {
+        if let Some(q) = query {
+            kept.push((estimate.clone(), q));
+        }
+        sink(Sighting {
+            frame: *frames,
+            estimate,
+            panorama,
+            belief: None,
+        })?;
+        self.progress.inc(1);
+        *frames += 1;
+        Ok(())
     }
 
     /// A descriptor log of the map's descriptor configuration.
@@ -684,18 +701,8 @@ impl SingleImages<'_> {
                 },
                 micros: StepTimes::default(),
             };
-            let (e, q) = estimate_of(map, params, self.log_path, p)?;
-            if let Some(q) = q {
-                kept.push((e.clone(), q));
-            }
-            sink(Sighting {
-                frame: frames,
-                estimate: e,
-                panorama: None,
-                belief: None,
-            })?;
-            self.progress.inc(1);
-            frames += 1;
+            let estimated = estimate_of(map, params, self.log_path, p)?;
+            self.deliver(estimated, None, &mut kept, &mut frames, sink)?;
         }
         if frames == 0 {
             return Err(self.input("no descriptors: an empty log".into()));
@@ -747,18 +754,8 @@ impl SingleImages<'_> {
                 })
                 .collect();
             for r in done {
-                let ((e, q), pano) = r?;
-                if let Some(q) = q {
-                    kept.push((e.clone(), q));
-                }
-                sink(Sighting {
-                    frame: frames,
-                    estimate: e,
-                    panorama: Some(&pano),
-                    belief: None,
-                })?;
-                self.progress.inc(1);
-                frames += 1;
+                let (estimated, pano) = r?;
+                self.deliver(estimated, Some(&pano), &mut kept, &mut frames, sink)?;
             }
         }
         if frames == 0 {
