@@ -6,12 +6,17 @@
 pub fn flag_error(e: impl std::fmt::Display) -> anyhow::Error {
     let message = e.to_string();
     let (name, rest) = message.split_at(message.find(' ').unwrap_or(message.len()));
-    anyhow::anyhow!("--{}{rest}", name.replace('_', "-"))
+    anyhow::anyhow!("{}{rest}", flag(name))
+}
+
+/// The command line's flag of a library parameter.
+fn flag(name: &str) -> String {
+    format!("--{}", name.replace('_', "-"))
 }
 
 /// A library message with its parameters (`name`) written as this command line's flags.
 pub fn with_flags(message: &str) -> String {
-    omniloc::params::name_parameters(message, |name| format!("--{}", name.replace('_', "-")))
+    omniloc::params::name_parameters(message, flag)
 }
 
 #[cfg(test)]
