@@ -107,6 +107,9 @@ pub struct Args {
     /// --scale: queries timed (from the first --test log).
     #[arg(long, default_value_t = 200)]
     scale_queries: usize,
+    /// --scale: the tiled map's copies: near twins of its places, or other places.
+    #[arg(long, value_enum, default_value = "perturbed")]
+    scale_copies: crate::bench_common::Copies,
     /// --update: frames of each rendered recording.
     #[arg(long, default_value_t = 150)]
     update_frames: usize,
@@ -243,7 +246,14 @@ pub fn run(mut a: Args) -> Result<()> {
     }
     if let Some(sizes) = &a.scale {
         let test = a.test.first().cloned().unwrap_or_else(|| a.train.clone());
-        return crate::bench_scale::run(&a.train, &test, a.thin, sizes, a.scale_queries);
+        return crate::bench_scale::run(
+            &a.train,
+            &test,
+            a.thin,
+            sizes,
+            a.scale_queries,
+            a.scale_copies,
+        );
     }
     if let Some(n) = a.update {
         return crate::bench_update::run(sets, n, a.update_frames, a.thin, a.repeats.max(1));

@@ -121,11 +121,38 @@ pub fn localize_all(
 /// The map with its images repeated `factor` times, each copy offset by 100 m (so copies are
 /// distinct places) and its descriptors perturbed slightly (so searches cannot stop early).
 pub fn tiled(map: &Map, factor: usize) -> Map {
+    tiled_with(map, factor, Copies::Perturbed)
+}
+
+/// What the copies of a tiled map look like.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Copies {
+    /// The map's images with a little noise: every place has `factor` near twins, 100 m apart
+    /// (the hardest case for a search that must find the nearest twin).
+    Perturbed,
+    /// Each copy's descriptor values shuffled by its own permutation (and the same noise): other
+    /// places with the same statistics, as a larger building's would be.
+    Permuted,
+}
+
+pub fn tiled_with(map: &Map, factor: usize, copies: Copies) -> Map {
     let n = map.poses.len();
     let len = map.descriptors.ncols();
     let mut rng = omniloc::rng::Rng::new(7);
+    let permutations: Vec<Vec<usize>> = (0..factor)
+        .map(|c| {
+            let mut order: Vec<usize> = (0..len).collect();
+            if c > 0 && copies == Copies::Permuted {
+                let mut shuffle = omniloc::rng::Rng::new(1000 + c as u64);
+                for i in (1..len).rev() {
+                    order.swap(i, (shuffle.next_u64() % (i as u64 + 1)) as usize);
+                }
+            }
+            order
+        })
+        .collect();
     let descriptors = ndarray::Array2::from_shape_fn((n * factor, len), |(i, j)| {
-        map.descriptors[[i % n, j]]
+        map.descriptors[[i % n, permutations[i / n][j]]]
             + if i >= n {
                 0.002 * rng.normal() as f32
             } else {

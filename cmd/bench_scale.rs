@@ -1,5 +1,5 @@
-//! `omniloc bench --scale`: search against map size. The map of --train tiled (perturbed copies
-//! of its images, each copy 100 m away) to about 500, 5,000, 50,000 and 500,000 images; per query,
+//! `omniloc bench --scale`: search against map size. The map of --train tiled (copies of its
+//! images, each copy 100 m away: near twins, or with `--scale-copies permuted` other places) to about 500, 5,000, 50,000 and 500,000 images; per query,
 //! one thread: the hierarchy's search, global NN and the tracker's observation, through the
 //! map's searchers (an index from 4,096 images of a set on) beside an exact scan of the same
 //! sets, with recall@1 of the indexed search against the exact one; the index's build time, the
@@ -12,7 +12,7 @@ use anyhow::Result;
 use omniloc::localize::{locate, Method, Query};
 use omniloc::track::Appearance;
 
-use crate::bench_common::{default_map, peak_rss_mb, tiled};
+use crate::bench_common::{default_map, peak_rss_mb, tiled_with, Copies};
 
 /// The nearest of `rows` to `q`, every image compared (what a search without an index does).
 fn exact_nearest(map: &omniloc::Map, rows: &[usize], q: &[f32]) -> Option<usize> {
@@ -20,7 +20,14 @@ fn exact_nearest(map: &omniloc::Map, rows: &[usize], q: &[f32]) -> Option<usize>
         .map(|f| f.map_image)
 }
 
-pub fn run(train: &Path, test: &Path, thin: f64, sizes: &[usize], queries: usize) -> Result<()> {
+pub fn run(
+    train: &Path,
+    test: &Path,
+    thin: f64,
+    sizes: &[usize],
+    queries: usize,
+    copies: Copies,
+) -> Result<()> {
     let temp = tempfile::tempdir()?;
     let (map, _) = default_map(train, thin, temp.path())?;
     let queries: Vec<Query> =
@@ -35,8 +42,9 @@ pub fn run(train: &Path, test: &Path, thin: f64, sizes: &[usize], queries: usize
             .collect();
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     println!(
-        "search against map size: {} tiled, {} queries of {}, one thread; an index (IVF, about {} candidates a query) for sets of {}+ images",
+        "search against map size: {} tiled ({} copies), {} queries of {}, one thread; an index (IVF, about {} candidates a query) for sets of {}+ images",
         map.poses.len(),
+        format!("{copies:?}").to_lowercase(),
         queries.len(),
         test.display(),
         omniloc::search::CANDIDATES,
@@ -59,7 +67,7 @@ pub fn run(train: &Path, test: &Path, thin: f64, sizes: &[usize], queries: usize
         "peak MB"
     );
     for &target in sizes {
-        let big = tiled(&map, target.div_ceil(map.poses.len()));
+        let big = tiled_with(&map, target.div_ceil(map.poses.len()), copies);
         let t = Instant::now();
         big.search();
         let index_s = t.elapsed().as_secs_f64();

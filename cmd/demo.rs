@@ -142,8 +142,11 @@ fn localize_and_record(
     tests: &[PathBuf],
     params: &omniloc::Checked<LocalizeParams>,
 ) -> Result<(Vec<Estimate>, Vec<String>)> {
-    let rec =
-        Recorder::create_with_layout(rrd, "omniloc_demo", omniloc::viz::localize_blueprint())?;
+    let rec = Recorder::create_with_layout(
+        rrd,
+        "omniloc_demo",
+        omniloc::viz::localize_blueprint(&map.poses),
+    )?;
     record_map(&rec, map)?;
     let mut all: Vec<Estimate> = Vec::new();
     let mut offset = 0usize;

@@ -213,7 +213,7 @@ fn run_recording(a: &Args, calibration: Option<Calibration>) -> Result<()> {
         skip_bad: a.skip_bad,
     }
     .check()
-    .map_err(|e| anyhow::anyhow!("{e} (--max-pose-gap, --pose-topic/--pose-tf, --calibration)"))?;
+    .map_err(|e| anyhow::anyhow!(crate::flags::with_flags(&e.to_string())))?;
     let bar = crate::progress::bar("ingest");
     let report = ingest_recording(path, &a.output, &params, &bar)?;
     bar.finish_and_clear();

@@ -13,6 +13,7 @@ use omniloc::report::{pooled_json, render, reports, ESTIMATES_SUFFIX};
 use omniloc::track::{TrackParams, TrackSpec};
 use omniloc::viz::Recorder;
 use omniloc::viz::{record_estimate, record_map, record_tracked};
+use omniloc::params::Checked;
 use omniloc::Map;
 
 #[derive(clap::Args)]
@@ -181,48 +182,17 @@ fn already_done(out: &Path, map_sha: &str, input: &Path) -> bool {
 
 fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
     let map = Map::load(&a.map)?;
-    let track = a
-        .track
-        .map(|spec| {
-            TrackParams {
-                mode: spec.mode,
-                strict: spec.strict,
-                particles: a.particles,
-                temperature: a.temperature,
-                seed: a.seed,
-            }
-            .check()
-            .map_err(crate::flags::flag_error)
-        })
-        .transpose()?;
-    let params = LocalizeParams {
-        method: a.method,
-        min_confidence: a.min_confidence,
-        limit: a.limit,
-        allow_other_camera: a.allow_other_camera,
-        track: track.clone(),
-        read: a.read.options(),
-    }
-    .check()
-    .map_err(crate::flags::flag_error)?;
-    let mut writer = match a.format {
-        OutputFormat::Omniloc => Output::Omniloc(LogWriter::create(output)?),
-        OutputFormat::Ros2 => {
-            let frame = match &a.frame_id {
-                Some(f) => f.clone(),
-                None => omniloc::Log::open(&logs[0])
-                    .ok()
-                    .and_then(|l| l.info().ok().and_then(|i| i.recording.clone()))
-                    .map_or_else(|| "map".to_string(), |r| r.pose_frame),
-            };
-            Output::Ros2(Ros2PoseWriter::create(output, &frame)?)
-        }
-    };
+    let (params, track) = localize_params(a)?;
+    let mut writer = open_output(a, logs, output)?;
     let recorder = a
         .rrd
         .as_deref()
         .map(|p| {
-            Recorder::create_with_layout(p, "omniloc_localize", omniloc::viz::localize_blueprint())
+            Recorder::create_with_layout(
+                p,
+                "omniloc_localize",
+                omniloc::viz::localize_blueprint(&map.poses),
+            )
         })
         .transpose()?;
     if let Some(rec) = &recorder {
@@ -247,7 +217,8 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
             frames_here = frames_here.max(s.frame + 1);
             match &mut writer {
                 Output::Omniloc(w) => {
-                    let json = serde_json::to_vec(&e).unwrap_or_default();
+                    let json = serde_json::to_vec(&e)
+                        .map_err(|why| omniloc::localize::LocalizeError::Sink(why.into()))?;
                     w.write_estimate(e.timestamp, &json, &e.pose(), e.truth.as_ref())?;
                 }
                 // With tracking, ROS gets the tracked estimates only: one pose per image.
@@ -300,41 +271,7 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
             logs[0].display()
         );
     };
-    let meta = BTreeMap::from([
-        ("map".to_string(), a.map.display().to_string()),
-        (
-            "map_sha256".to_string(),
-            omniloc::fsio::sha256_file(&a.map)
-                .with_context(|| format!("{}: cannot read the map", a.map.display()))?,
-        ),
-        ("method".to_string(), a.method.to_string()),
-        (
-            "track".to_string(),
-            track.as_ref().map_or("none".to_string(), |t| {
-                format!(
-                    "{}{} particles {} temperature {} seed {}",
-                    t.mode,
-                    if t.strict { " strict" } else { "" },
-                    t.particles,
-                    t.temperature,
-                    t.seed
-                )
-            }),
-        ),
-        (
-            "logs".to_string(),
-            serde_json::to_string(
-                &logs
-                    .iter()
-                    .map(|l| l.display().to_string())
-                    .collect::<Vec<_>>(),
-            )?,
-        ),
-        (
-            "omniloc_version".to_string(),
-            env!("CARGO_PKG_VERSION").to_string(),
-        ),
-    ]);
+    let meta = estimates_metadata(a, logs, track.as_ref())?;
     match writer {
         Output::Omniloc(mut w) => {
             w.write_metadata(ESTIMATES_METADATA, meta)?;
@@ -355,22 +292,101 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
         rec.finish()?;
     }
     print!("{}", render(&reports(&all)));
+    let tracked = track
+        .as_ref()
+        .map_or(String::new(), |t| format!(", then tracked ({})", t.mode));
+    let skipped = if skipped_chunks > 0 {
+        format!("; skipped {skipped_chunks} damaged chunk(s)")
+    } else {
+        String::new()
+    };
     println!(
-        "localized {} images with {}{} in {:.2} s ({:.2} ms/image wall, {} threads){} -> {}",
-        offset,
+        "localized {offset} images with {}{tracked} in {seconds:.2} s ({:.2} ms/image wall, {} threads){skipped} -> {}",
         a.method,
-        track
-            .as_ref()
-            .map_or(String::new(), |t| format!(", then tracked ({})", t.mode)),
-        seconds,
         seconds * 1000.0 / offset.max(1) as f64,
         rayon::current_num_threads(),
-        if skipped_chunks > 0 {
-            format!("; skipped {skipped_chunks} damaged chunk(s)")
-        } else {
-            String::new()
-        },
         output.display()
     );
     Ok(())
+}
+
+/// The flags as checked localization and tracking parameters.
+fn localize_params(a: &Args) -> Result<(Checked<LocalizeParams>, Option<Checked<TrackParams>>)> {
+    let track = a
+        .track
+        .map(|spec| {
+            TrackParams {
+                mode: spec.mode,
+                strict: spec.strict,
+                particles: a.particles,
+                temperature: a.temperature,
+                seed: a.seed,
+            }
+            .check()
+            .map_err(crate::flags::flag_error)
+        })
+        .transpose()?;
+    let params = LocalizeParams {
+        method: a.method,
+        min_confidence: a.min_confidence,
+        limit: a.limit,
+        allow_other_camera: a.allow_other_camera,
+        track: track.clone(),
+        read: a.read.options(),
+    }
+    .check()
+    .map_err(crate::flags::flag_error)?;
+    Ok((params, track))
+}
+
+/// The writer `--format` asks for; a ROS 2 output's frame is `--frame-id`, else the pose frame
+/// the first log's recording was ingested with, else "map".
+fn open_output(a: &Args, logs: &[PathBuf], output: &Path) -> Result<Output> {
+    Ok(match a.format {
+        OutputFormat::Omniloc => Output::Omniloc(LogWriter::create(output)?),
+        OutputFormat::Ros2 => {
+            let frame = match &a.frame_id {
+                Some(f) => f.clone(),
+                None => omniloc::Log::open(&logs[0])
+                    .ok()
+                    .and_then(|l| l.info().ok().and_then(|i| i.recording.clone()))
+                    .map_or_else(|| "map".to_string(), |r| r.pose_frame),
+            };
+            Output::Ros2(Ros2PoseWriter::create(output, &frame)?)
+        }
+    })
+}
+
+/// What the estimates log records of its run (`omniloc report` and `--skip-existing` read it).
+fn estimates_metadata(
+    a: &Args,
+    logs: &[PathBuf],
+    track: Option<&Checked<TrackParams>>,
+) -> Result<BTreeMap<String, String>> {
+    let track = track.map_or("none".to_string(), |t| {
+        format!(
+            "{}{} particles {} temperature {} seed {}",
+            t.mode,
+            if t.strict { " strict" } else { "" },
+            t.particles,
+            t.temperature,
+            t.seed
+        )
+    });
+    let logs: Vec<String> = logs.iter().map(|l| l.display().to_string()).collect();
+    Ok(BTreeMap::from([
+        ("map".to_string(), a.map.display().to_string()),
+        (
+            "map_sha256".to_string(),
+            omniloc::fsio::sha256_file(&a.map)
+                .with_context(|| format!("{}: cannot read the map", a.map.display()))?,
+        ),
+        ("method".to_string(), a.method.to_string()),
+        ("track".to_string(), track),
+        ("logs".to_string(), serde_json::to_string(&logs)?),
+        (
+            "omniloc_version".to_string(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        ),
+    ]))
 }

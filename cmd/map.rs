@@ -228,9 +228,7 @@ fn update(a: UpdateArgs) -> Result<()> {
     }
     .check()
     .map_err(|e| match &e {
-        omniloc::update::UpdateError::Params(why) if why.starts_with("date") => {
-            anyhow::anyhow!("--date: {why}")
-        }
+        omniloc::update::UpdateError::Date(_) => anyhow::anyhow!("--date: {e}"),
         _ => anyhow::Error::new(e),
     })?;
     let (map, summary) = omniloc::update::update_map(&map, &params, &crate::progress::boxed)?;

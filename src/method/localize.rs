@@ -25,7 +25,6 @@ use serde::{Deserialize, Serialize};
 use crate::cold::{wrap_angle, Pose2};
 use crate::compass;
 use crate::descriptor::{DescribeError, Describer, DescriptorConfig, FrameError};
-use crate::fine::retrieval::retrieve;
 use crate::image::{decode_rgb, Panorama};
 use crate::log::{JsonTime, Log, LogError, LogInfo, ReadOptions};
 use crate::map::Map;
@@ -33,7 +32,7 @@ use crate::odometry::{Motion, OdometryTrack};
 use crate::params::{Checked, Validate};
 pub use crate::query::Query;
 use crate::rough::argmax;
-use crate::search::squared_distance as sq;
+use crate::search::{squared_distance as sq, Searcher};
 use crate::track::{track, Appearance, Belief, Step, TrackMode, TrackParams};
 
 #[derive(Debug, thiserror::Error)]
@@ -196,32 +195,39 @@ pub struct Located {
     pub fine_us: f64,
 }
 
-/// Candidates an indexed search looks through for the margin's second place.
-const MARGIN_CANDIDATES: usize = 64;
+/// Images one retrieval finds, nearest first: the margin's second place is almost always among
+/// them (images within 1 m are few), which spares it a search of its own.
+const MARGIN_CANDIDATES: usize = 16;
 
-/// The retrieval margin of `matched` for `raw` among the images searched (see [`Estimate::margin`]).
-/// Through an index (`indexed`: its nearest candidates), the second place is the nearest of them
-/// more than 1 m away.
+/// The retrieval margin of `matched` for `raw` among the images `searcher` searches (see
+/// [`Estimate::margin`]): the second place is the nearest of them more than 1 m away. `found`:
+/// the search's [`MARGIN_CANDIDATES`] nearest, when `matched` came from it.
 fn margin(
     map: &Map,
+    searcher: &Searcher,
     raw: &[f32],
     matched: usize,
-    searched: &[usize],
-    indexed: Option<&[(usize, f32)]>,
+    found: Option<&[(usize, f32)]>,
 ) -> Option<f64> {
     let d1 = f64::from(sq(map.descriptors.row(matched).as_slice()?, raw)).sqrt();
     let here = map.poses[matched];
-    let d2 = match indexed {
-        Some(found) => found
-            .iter()
-            .find(|(i, _)| map.poses[*i].distance(&here) > 1.0)
-            .map_or(f64::INFINITY, |(_, d)| f64::from(*d).sqrt()),
-        None => searched
-            .iter()
-            .filter(|&&i| map.poses[i].distance(&here) > 1.0)
-            .map(|&i| f64::from(sq(map.descriptors.row(i).as_slice().unwrap_or(&[]), raw)).sqrt())
-            .fold(f64::INFINITY, f64::min),
+    let far = |i: usize| map.poses[i].distance(&here) > 1.0;
+    let search_far = || {
+        searcher
+            .nearest_where(map.descriptors.view(), raw, 1, far)
+            .first()
+            .map(|f| f.1)
     };
+    let second = match found {
+        Some(found) => match found.iter().find(|(i, _)| far(*i)) {
+            Some(&(_, d)) => Some(d),
+            // Fewer than asked for: the search found every image, and none is far.
+            None if found.len() < MARGIN_CANDIDATES => None,
+            None => search_far(),
+        },
+        None => search_far(),
+    };
+    let d2 = second.map_or(f64::INFINITY, |d| f64::from(d).sqrt());
     d2.is_finite()
         .then(|| ((d2 - d1) / d2.max(1e-12)).clamp(0.0, 1.0))
 }
@@ -274,33 +280,22 @@ pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, LocateErr
                     })
                     .unwrap_or(0)
             };
-            // Through an index, one search gives the retrieval's answer and the margin's
-            // candidates.
             let searcher = &map.search().zones[zone];
-            let found = searcher
-                .is_approximate()
-                .then(|| searcher.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES));
             let regressed = method == Method::Hierarchical && map.regressors.get(zone).is_some();
-            let fine = match (&found, regressed) {
-                (Some(found), false) => {
-                    let (i, d) = *found.first().ok_or(LocateError::EmptyZone(zone))?;
-                    crate::fine::FineEstimate::matched(&map.poses, i, d)
+            let found = (!regressed)
+                .then(|| searcher.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES));
+            let fine = match found.as_deref().map(|f| f.first()) {
+                Some(Some(&(i, d))) => crate::fine::FineEstimate::matched(&map.poses, i, d),
+                Some(None) if method == Method::NearestRepresentative => {
+                    return Err(LocateError::EmptyZone(zone))
                 }
-                _ if method == Method::Hierarchical => map.fine_in_zone(zone, &q.raw, &x),
-                _ => map
-                    .retrieve_in_zone(zone, &q.raw)
-                    .ok_or(LocateError::EmptyZone(zone))?,
+                // Regression, or an empty zone (an estimate of no place).
+                _ => map.fine_in_zone(zone, &q.raw, &x),
             };
             let m = if fine.distance.is_nan() {
                 None
             } else {
-                margin(
-                    map,
-                    &q.raw,
-                    fine.map_image,
-                    &map.members[zone],
-                    found.as_deref(),
-                )
+                margin(map, searcher, &q.raw, fine.map_image, found.as_deref())
             };
             (
                 zone,
@@ -313,19 +308,10 @@ pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, LocateErr
         }
         Method::GlobalNn => {
             let global = &map.search().global;
-            let (fine, m) = if global.is_approximate() {
-                let found = global.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES);
-                let (i, d) = *found.first().ok_or(LocateError::EmptyMap)?;
-                let fine = crate::fine::FineEstimate::matched(&map.poses, i, d);
-                let m = margin(map, &q.raw, fine.map_image, &[], Some(&found));
-                (fine, m)
-            } else {
-                let all: Vec<usize> = (0..map.poses.len()).collect();
-                let fine = retrieve(map.descriptors.view(), &map.poses, &all, &q.raw)
-                    .ok_or(LocateError::EmptyMap)?;
-                let m = margin(map, &q.raw, fine.map_image, &all, None);
-                (fine, m)
-            };
+            let found = global.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES);
+            let (i, d) = *found.first().ok_or(LocateError::EmptyMap)?;
+            let fine = crate::fine::FineEstimate::matched(&map.poses, i, d);
+            let m = margin(map, global, &q.raw, i, Some(&found));
             let zone = map.zones.assignment[fine.map_image];
             (
                 zone,
@@ -548,6 +534,8 @@ pub fn localize_queries(
             ),
         });
     }
+    // Built before the first query, so its timings are its own.
+    map.search();
     queries
         .into_par_iter()
         .enumerate()
@@ -584,6 +572,8 @@ pub fn localize_log(
             why: "the visual compass needs the map's panoramas: build it from image logs, keeping them".into(),
         });
     }
+    // The searchers are built before the first image, so its timings are its own.
+    map.search();
     let run = SingleImages {
         map,
         params,

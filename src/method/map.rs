@@ -26,7 +26,6 @@ use crate::cold::Pose2;
 use crate::compass;
 use crate::descriptor::DescriptorConfig;
 use crate::fine::regression::{ZoneRegressionReport, ZoneRegressor, ZoneRows};
-use crate::fine::retrieval::retrieve;
 use crate::fine::{FineError, FineEstimate, FineKind};
 use crate::image::augment::AugmentParams;
 use crate::odometry::{Motion, OdometryNoise};
@@ -403,15 +402,16 @@ pub(crate) fn fit_map_keeping(
 }
 
 impl Map {
-    /// The searchers of the zones and of the whole map: an index for sets of
-    /// [`crate::search::APPROXIMATE_FROM`] images or more, exact below. Built when a map is
-    /// loaded or fitted; a map put together by hand builds them at its first search, which
-    /// should then come before any parallel loop over queries.
+    /// Builds the searchers now (a fitted map is searched next; a loaded one may only be read,
+    /// as by `map info`, so it builds them at its first search).
     fn with_search(self) -> Self {
         self.search();
         self
     }
 
+    /// The searchers of the zones and of the whole map: an index for sets of
+    /// [`crate::search::APPROXIMATE_FROM`] images or more, exact below; built at the first
+    /// call (safe inside a parallel loop: other threads wait for the one build).
     pub fn search(&self) -> &MapSearch {
         self.search
             .get_or_init(|| MapSearch::build(self.descriptors.view(), &self.members))
@@ -420,14 +420,6 @@ impl Map {
     /// The zone's map image nearest `raw` (through the zone's index when it has one).
     pub fn retrieve_in_zone(&self, zone: usize, raw: &[f32]) -> Option<FineEstimate> {
         let searcher = self.search().zones.get(zone)?;
-        if !searcher.is_approximate() {
-            return retrieve(
-                self.descriptors.view(),
-                &self.poses,
-                &self.members[zone],
-                raw,
-            );
-        }
         let (i, d) = *searcher.nearest(self.descriptors.view(), raw, 1).first()?;
         Some(FineEstimate::matched(&self.poses, i, d))
     }
@@ -702,8 +694,7 @@ impl Map {
             members,
             regressors,
             document,
-        }
-        .with_search())
+        })
     }
 
     /// A readable summary (`omniloc map info`).

@@ -1,33 +1,53 @@
 //! Nearest map images of a descriptor, at a cost that does not grow with the map.
 //!
-//! A set of map images (a zone, or the whole map) below [`APPROXIMATE_FROM`] images is searched
-//! exactly, every image compared, as before. A larger set gets an inverted-file index (IVF, as in
-//! FAISS's `IndexIVFFlat`): a coarse k-means of the set into about sqrt(n) lists; a query is
-//! compared with the lists' centroids, then with every image of the nearest lists (about [`CANDIDATES`] images).
-//! The index is built when a map is first searched (not stored: the map's bytes do not depend
-//! on it), deterministically: centroids start at evenly spaced images and move by a fixed number
-//! of Lloyd iterations, with no random numbers, so the same map gives the same answers.
+//! Every set of map images a query is searched in (a zone, or the whole map) keeps its images'
+//! descriptors projected on the map's 32 principal axes, and each image's distance from that
+//! subspace (a quarter of the descriptors' memory at 256 values, where the index used to keep a
+//! whole copy). Both give a lower bound of an image's true distance from a query (the projection
+//! cannot lengthen a difference, and the parts off the subspace differ by at least the
+//! difference of their lengths), which costs an eighth of the true distance at 256 values. A
+//! search bounds every candidate, takes the true distance of the few with the lowest bounds,
+//! and then only of those whose bound could still beat the k-th best: the answer is the exact
+//! nearest of the candidates, the same as comparing every one of them in full, at a fraction of
+//! the full distances. (Batching queries into one matrix product, the other way to speed up an
+//! exact scan, still pays every full distance; omniloc's queries also come one frame at a time.)
+//!
+//! Below [`APPROXIMATE_FROM`] images every image of the set is a candidate (exact search).
+//! A larger set gets an inverted file (IVF, as in FAISS's `IndexIVFFlat`) in the projected
+//! space: a coarse k-means of the set into about sqrt(n) lists; a query's candidates are the
+//! images of the lists whose centroids are nearest (about [`CANDIDATES`] images).
+//!
+//! Searchers are not stored in the map (its bytes do not depend on them): they are built at a
+//! map's first search, deterministically: the principal axes come from a fixed sample, the
+//! centroids start at evenly spaced images and move by a fixed number of Lloyd iterations, with
+//! no random numbers, and the work split over threads is joined in order. Plain threads, not
+//! rayon's: a first search inside a rayon loop must not steal another query's work while it
+//! builds (that query would wait on the same build).
 //!
 //! Why not a graph index: hnsw_rs (the pure-Rust HNSW) draws each node's level from an
 //! OS-seeded generator, so two builds of one map give two graphs and, now and then, two
-//! answers; omniloc promises the same estimates for the same inputs. IVF is deterministic, its
-//! recall is set by one number (the probes), and its lists are contiguous scans (the index keeps
-//! a copy of its images' descriptors in list order: memory for speed).
+//! answers; omniloc promises the same estimates for the same inputs. IVF is deterministic and
+//! its recall is set by one number (the probes).
 
 use ndarray::ArrayView2;
-use rayon::prelude::*;
 
 /// Sets of at least this many images are searched through an index.
-pub const APPROXIMATE_FROM: usize = 4096;
+pub const APPROXIMATE_FROM: usize = 2048;
 /// Images a query is compared with through an index, about: the lists probed are as many as
 /// hold this many images (at least [`MIN_PROBES`], at most a quarter of the lists). A fixed
 /// number of lists would scan sqrt(n) times it: too few images of a zone's small lists (recall
 /// 0.93 at 500,000 tiled images with 12) or too many of the whole map's large ones.
 pub const CANDIDATES: usize = 8192;
 pub const MIN_PROBES: usize = 12;
+/// Principal axes a set's descriptors are projected on for the lower bounds.
+pub const PROJECTED_LENGTH: usize = 32;
+/// Images the principal axes are fitted on, evenly spaced over the set.
+const AXES_SAMPLE: usize = 4096;
 const LLOYD_ITERATIONS: usize = 8;
 /// Images the centroids are fitted on, per list (FAISS's rule of thumb is 30 to 256).
 const TRAINING_PER_LIST: usize = 64;
+/// Candidates whose true distance is taken before any is skipped, at least.
+const FIRST_ROUND: usize = 16;
 
 /// Squared Euclidean distance of two descriptors, the one every search of omniloc uses; summed
 /// in eight lanes so the compiler can use SIMD (a single running sum of floats must be added in
@@ -50,144 +70,337 @@ pub fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
     lanes.iter().sum::<f32>() + tail
 }
 
-/// An inverted file over some of a map's images.
+/// Dot product in eight lanes (see [`squared_distance`]).
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut lanes = [0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f32 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            lanes[l] += x[l] * y[l];
+        }
+    }
+    lanes.iter().sum::<f32>() + tail
+}
+
+/// `f` over `0..n` in contiguous pieces on plain threads, the pieces' results in order (so the
+/// result does not depend on the number of threads).
+fn in_pieces<T: Send>(n: usize, f: impl Fn(std::ops::Range<usize>) -> Vec<T> + Sync) -> Vec<T> {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |t| t.get())
+        .clamp(1, 8)
+        .min(n.div_ceil(1024).max(1));
+    if threads == 1 {
+        return f(0..n);
+    }
+    let f = &f;
+    std::thread::scope(|s| {
+        let pieces: Vec<_> = (0..threads)
+            .map(|t| s.spawn(move || f(t * n / threads..(t + 1) * n / threads)))
+            .collect();
+        pieces
+            .into_iter()
+            .flat_map(|p| p.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect()
+    })
+}
+
+fn row_of<'a>(descriptors: &ArrayView2<'a, f32>, i: usize) -> std::borrow::Cow<'a, [f32]> {
+    let row = descriptors.index_axis_move(ndarray::Axis(0), i);
+    match row.to_slice() {
+        Some(r) => std::borrow::Cow::Borrowed(r),
+        None => std::borrow::Cow::Owned(row.to_vec()),
+    }
+}
+
+/// A map's mean and principal axes.
 #[derive(Debug, Clone)]
-struct InvertedFile {
+struct Projection {
     length: usize,
-    /// lists x length
+    mean: Vec<f32>,
+    /// axes x length, orthonormal rows (at most [`PROJECTED_LENGTH`])
+    axes: Vec<f32>,
+}
+
+impl Projection {
+    /// Fitted on evenly spaced images of `rows`: through the length x length covariance, or,
+    /// with fewer images than values (a long CNN layer), through the images' m x m Gram matrix,
+    /// whose eigenvectors carried back give the same axes at the smaller cost.
+    fn fit(descriptors: &ArrayView2<f32>, rows: &[usize]) -> Projection {
+        let length = descriptors.ncols();
+        let m = rows.len().min(AXES_SAMPLE);
+        let sample: Vec<usize> = (0..m).map(|t| rows[t * rows.len() / m]).collect();
+        let mut mean = vec![0f64; length];
+        for &i in &sample {
+            for (s, x) in mean.iter_mut().zip(descriptors.row(i)) {
+                *s += f64::from(*x);
+            }
+        }
+        mean.iter_mut().for_each(|s| *s /= m.max(1) as f64);
+        let centred = ndarray::Array2::from_shape_fn((m, length), |(r, j)| {
+            f64::from(descriptors[[sample[r], j]]) - mean[j]
+        });
+        let through_gram = m < length;
+        let product = if through_gram {
+            centred.dot(&centred.t())
+        } else {
+            centred.t().dot(&centred)
+        };
+        let size = product.nrows();
+        let eigen = faer::Mat::<f64>::from_fn(size, size, |i, j| product[[i, j]])
+            .self_adjoint_eigen(faer::Side::Lower);
+        // Eigenvalues ascend: the principal axes are the last columns. Axes of (numerically)
+        // no variance are left out: carried back from the Gram matrix they would not be unit
+        // vectors. Any orthonormal rows keep the bounds true, so without a decomposition the
+        // first coordinates serve.
+        let mut axes = Vec::new();
+        match eigen {
+            Ok(e) => {
+                let (u, s) = (e.U(), e.S());
+                let top = if size > 0 { s[size - 1].max(0.0) } else { 0.0 };
+                for a in 0..PROJECTED_LENGTH.min(size) {
+                    let col = size - 1 - a;
+                    let value = s[col];
+                    if !(value > 1e-9 * top && value > 0.0) {
+                        break;
+                    }
+                    if through_gram {
+                        let norm = value.sqrt();
+                        axes.extend((0..length).map(|j| {
+                            ((0..m).map(|r| centred[[r, j]] * u[(r, col)]).sum::<f64>() / norm)
+                                as f32
+                        }));
+                    } else {
+                        axes.extend((0..length).map(|j| u[(j, col)] as f32));
+                    }
+                }
+            }
+            Err(_) => {
+                for a in 0..PROJECTED_LENGTH.min(length) {
+                    axes.extend((0..length).map(|j| f32::from(u8::from(j == a))));
+                }
+            }
+        }
+        Projection {
+            length,
+            mean: mean.iter().map(|&v| v as f32).collect(),
+            axes,
+        }
+    }
+
+    /// `rows` on the axes (rows x projected length) and their distances from the subspace.
+    fn project(&self, descriptors: &ArrayView2<f32>, rows: &[usize]) -> (Vec<f32>, Vec<f32>) {
+        let width = self.projected_length();
+        let pieces: Vec<(Vec<f32>, f32)> = in_pieces(rows.len(), |r| {
+            r.map(|t| {
+                let mut out = vec![0f32; width];
+                let (off, _) = self.apply(&row_of(descriptors, rows[t]), &mut out);
+                (out, off)
+            })
+            .collect()
+        });
+        (
+            pieces.iter().flat_map(|p| p.0.iter().copied()).collect(),
+            pieces.iter().map(|p| p.1).collect(),
+        )
+    }
+
+    fn projected_length(&self) -> usize {
+        self.axes.len() / self.length.max(1)
+    }
+
+    /// `v` on the axes (into `out`), its distance from their subspace, and its squared
+    /// distance from the mean.
+    fn apply(&self, v: &[f32], out: &mut [f32]) -> (f32, f32) {
+        let centred: Vec<f32> = v.iter().zip(&self.mean).map(|(x, m)| x - m).collect();
+        let whole: f64 = centred.iter().map(|c| f64::from(*c) * f64::from(*c)).sum();
+        let mut on_axes = 0f64;
+        for (o, axis) in out.iter_mut().zip(self.axes.chunks_exact(self.length)) {
+            *o = dot(axis, &centred);
+            on_axes += f64::from(*o) * f64::from(*o);
+        }
+        ((whole - on_axes).max(0.0).sqrt() as f32, whole as f32)
+    }
+}
+
+/// The coarse lists of an inverted file, in the projected space.
+#[derive(Debug, Clone)]
+struct Lists {
+    /// lists x projected length
     centroids: Vec<f32>,
-    /// The lists' map image indices (each ascending) and descriptors, list after list (a copy, so
-    /// a probe reads one contiguous run of memory instead of rows scattered over the map), and
-    /// where each list starts in them.
-    ids: Vec<u32>,
-    vectors: Vec<f32>,
+    /// Where each list starts in the searcher's order, and where the last ends.
     starts: Vec<usize>,
     /// Lists probed per query: as many as hold about [`CANDIDATES`] images.
     probes: usize,
 }
 
-impl InvertedFile {
-    fn build(descriptors: ArrayView2<f32>, rows: &[usize]) -> InvertedFile {
-        let length = descriptors.ncols();
-        let n = rows.len();
+fn nearest_centroid(centroids: &[f32], width: usize, v: &[f32]) -> usize {
+    let mut best = (0usize, f32::INFINITY);
+    for (c, centroid) in centroids.chunks_exact(width).enumerate() {
+        let d = squared_distance(centroid, v);
+        if d < best.1 {
+            best = (c, d);
+        }
+    }
+    best.0
+}
+
+impl Lists {
+    /// Lists of `projected` (n x width), and the order that puts each list's images together
+    /// (ascending within a list).
+    fn build(projected: &[f32], width: usize) -> (Lists, Vec<usize>) {
+        let n = projected.len() / width;
         let lists = ((n as f64).sqrt().round() as usize).clamp(2, 4096);
-        let row = |i: usize| descriptors.row(i).to_vec();
+        let at = |i: usize| &projected[i * width..(i + 1) * width];
         // Fitted on evenly spaced images (the whole set when it is small enough).
         let training_n = (lists * TRAINING_PER_LIST).min(n);
-        let training: Vec<Vec<f32>> = (0..training_n)
-            .map(|t| row(rows[t * n / training_n]))
-            .collect();
+        let training: Vec<usize> = (0..training_n).map(|t| t * n / training_n).collect();
         let mut centroids: Vec<f32> = (0..lists)
-            .flat_map(|c| training[c * training_n / lists].clone())
+            .flat_map(|c| at(training[c * training_n / lists]).to_vec())
             .collect();
-        let nearest = |centroids: &[f32], v: &[f32]| -> usize {
-            let mut best = (0usize, f32::INFINITY);
-            for (c, centroid) in centroids.chunks_exact(length).enumerate() {
-                let d = squared_distance(centroid, v);
-                if d < best.1 {
-                    best = (c, d);
-                }
-            }
-            best.0
-        };
         for _ in 0..LLOYD_ITERATIONS {
-            let assigned: Vec<usize> = training
-                .par_iter()
-                .map(|v| nearest(&centroids, v))
-                .collect();
-            let mut sums = vec![0f64; lists * length];
+            let assigned = in_pieces(training_n, |r| {
+                r.map(|t| nearest_centroid(&centroids, width, at(training[t])))
+                    .collect()
+            });
+            let mut sums = vec![0f64; lists * width];
             let mut counts = vec![0usize; lists];
-            for (v, &c) in training.iter().zip(&assigned) {
+            for (&i, &c) in training.iter().zip(&assigned) {
                 counts[c] += 1;
-                for (s, x) in sums[c * length..(c + 1) * length].iter_mut().zip(v) {
+                for (s, x) in sums[c * width..(c + 1) * width].iter_mut().zip(at(i)) {
                     *s += f64::from(*x);
                 }
             }
             for c in 0..lists {
                 // An emptied list keeps its centroid (it may catch images of the full set).
                 if counts[c] > 0 {
-                    for j in 0..length {
-                        centroids[c * length + j] =
-                            (sums[c * length + j] / counts[c] as f64) as f32;
+                    for j in 0..width {
+                        centroids[c * width + j] = (sums[c * width + j] / counts[c] as f64) as f32;
                     }
                 }
             }
         }
-        let assigned: Vec<usize> = rows
-            .par_iter()
-            .map(|&i| match descriptors.row(i).as_slice() {
-                Some(r) => nearest(&centroids, r),
-                None => nearest(&centroids, &row(i)),
-            })
-            .collect();
+        let assigned = in_pieces(n, |r| {
+            r.map(|i| nearest_centroid(&centroids, width, at(i)))
+                .collect()
+        });
         let mut members = vec![Vec::new(); lists];
-        for (&i, &c) in rows.iter().zip(&assigned) {
-            members[c].push(i as u32);
+        for (i, &c) in assigned.iter().enumerate() {
+            members[c].push(i);
         }
-        let mut vectors = Vec::with_capacity(n * length);
         let mut starts = Vec::with_capacity(lists + 1);
+        let mut order = Vec::with_capacity(n);
         for list in &members {
-            starts.push(vectors.len() / length.max(1));
-            for &i in list {
-                vectors.extend(descriptors.row(i as usize).iter().copied());
-            }
+            starts.push(order.len());
+            order.extend_from_slice(list);
         }
-        starts.push(vectors.len() / length.max(1));
+        starts.push(order.len());
         let per_list = n.div_ceil(lists).max(1);
-        InvertedFile {
-            length,
-            centroids,
-            ids: members.concat(),
-            vectors,
-            starts,
-            probes: CANDIDATES
-                .div_ceil(per_list)
-                .clamp(MIN_PROBES, (lists / 4).max(MIN_PROBES))
-                .min(lists),
-        }
+        let probes = CANDIDATES
+            .div_ceil(per_list)
+            .clamp(MIN_PROBES, (lists / 4).max(MIN_PROBES))
+            .min(lists);
+        (
+            Lists {
+                centroids,
+                starts,
+                probes,
+            },
+            order,
+        )
     }
 
-    /// The images of the lists nearest `query`, with their descriptors.
-    fn candidates(&self, query: &[f32]) -> impl Iterator<Item = (u32, &[f32])> + '_ {
+    /// The ranges of the searcher's order held by the lists nearest `projected_query`, nearest
+    /// first.
+    fn probed(&self, projected_query: &[f32]) -> Vec<std::ops::Range<usize>> {
+        let width = projected_query.len();
         let mut order: Vec<(f32, usize)> = self
             .centroids
-            .chunks_exact(self.length)
+            .chunks_exact(width)
             .enumerate()
-            .map(|(c, centroid)| (squared_distance(centroid, query), c))
+            .map(|(c, centroid)| (squared_distance(centroid, projected_query), c))
             .collect();
-        let probes = self.probes;
+        let probes = self.probes.min(order.len());
+        if probes == 0 {
+            return Vec::new();
+        }
         order.select_nth_unstable_by(probes - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         order.truncate(probes);
-        order.sort_by_key(|o| o.1);
-        order.into_iter().flat_map(move |(_, c)| {
-            let (from, to) = (self.starts[c], self.starts[c + 1]);
-            let run = &self.vectors[from * self.length..to * self.length];
-            self.ids[from..to]
-                .iter()
-                .copied()
-                .zip(run.chunks_exact(self.length))
-        })
+        // Nearest first: the first list's images set the bar the others' bounds must pass.
+        order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        order
+            .into_iter()
+            .map(|(_, c)| self.starts[c]..self.starts[c + 1])
+            .collect()
     }
 }
 
 /// The nearest images of one set of map images (a zone, or the whole map).
 #[derive(Debug, Clone)]
 pub struct Searcher {
-    rows: Vec<u32>,
-    index: Option<InvertedFile>,
+    /// The set's map images, in search order (ascending; through an index, list after list).
+    ids: Vec<u32>,
+    projection: Projection,
+    /// Each image on the principal axes (n x projected length, in search order), and its
+    /// distance from their subspace.
+    projected: Vec<f32>,
+    off_axes: Vec<f32>,
+    lists: Option<Lists>,
+    /// Through an index, the images' descriptors too, in search order: a probe's true distances
+    /// then read runs of memory instead of rows scattered over a large map (memory for speed).
+    vectors: Option<Vec<f32>>,
 }
 
 impl Searcher {
+    /// The searcher of `rows`, on their own principal axes.
     pub fn build(descriptors: ArrayView2<f32>, rows: &[usize]) -> Searcher {
+        let projection = Projection::fit(&descriptors, rows);
+        let (projected, off_axes) = projection.project(&descriptors, rows);
+        Searcher::assemble(&descriptors, projection, rows, projected, off_axes)
+    }
+
+    /// The searcher of `rows`, given them projected (in the order of `rows`).
+    fn assemble(
+        descriptors: &ArrayView2<f32>,
+        projection: Projection,
+        rows: &[usize],
+        projected: Vec<f32>,
+        off_axes: Vec<f32>,
+    ) -> Searcher {
+        let width = projection.projected_length();
+        let (lists, order) = if rows.len() >= APPROXIMATE_FROM && width > 0 {
+            let (lists, order) = Lists::build(&projected, width);
+            (Some(lists), order)
+        } else {
+            (None, (0..rows.len()).collect())
+        };
+        let vectors = lists.is_some().then(|| {
+            order
+                .iter()
+                .flat_map(|&t| descriptors.row(rows[t]).to_vec())
+                .collect()
+        });
         Searcher {
-            rows: rows.iter().map(|&r| r as u32).collect(),
-            index: (rows.len() >= APPROXIMATE_FROM).then(|| InvertedFile::build(descriptors, rows)),
+            vectors,
+            ids: order.iter().map(|&t| rows[t] as u32).collect(),
+            projected: order
+                .iter()
+                .flat_map(|&t| projected[t * width..(t + 1) * width].iter().copied())
+                .collect(),
+            off_axes: order.iter().map(|&t| off_axes[t]).collect(),
+            projection,
+            lists,
         }
     }
 
-    /// Searched through an index (not every image compared).
+    /// Searched through an index (not every image a candidate).
     pub fn is_approximate(&self) -> bool {
-        self.index.is_some()
+        self.lists.is_some()
     }
 
     /// The `k` nearest images to `query`, as (map image, squared distance), nearest first (ties:
@@ -198,21 +411,94 @@ impl Searcher {
         query: &[f32],
         k: usize,
     ) -> Vec<(usize, f32)> {
-        let mut best: Vec<(f32, u32)> = Vec::with_capacity(k + 1);
-        let mut consider = |i: u32, row: &[f32]| {
-            let d = squared_distance(row, query);
-            let worse = best.len() == k && best.last().is_some_and(|w| (d, i) >= *w);
-            if !worse {
-                let at = best.partition_point(|b| (b.0, b.1) < (d, i));
-                best.insert(at, (d, i));
-                best.truncate(k);
-            }
+        self.nearest_where(descriptors, query, k, |_| true)
+    }
+
+    /// [`Searcher::nearest`] among the images `keep` accepts.
+    pub fn nearest_where(
+        &self,
+        descriptors: ArrayView2<f32>,
+        query: &[f32],
+        k: usize,
+        keep: impl Fn(usize) -> bool,
+    ) -> Vec<(usize, f32)> {
+        let (width, length) = (self.projection.projected_length(), self.projection.length);
+        if k == 0 || self.ids.is_empty() || query.len() != length {
+            return Vec::new();
+        }
+        let mut projected_query = vec![0f32; width];
+        let (query_off, query_whole) = self.projection.apply(query, &mut projected_query);
+        let bound_of = |p: usize| {
+            let on = squared_distance(
+                &self.projected[p * width..(p + 1) * width],
+                &projected_query,
+            );
+            let off = self.off_axes[p] - query_off;
+            on + off * off
         };
-        match &self.index {
-            Some(ivf) => ivf.candidates(query).for_each(|(i, row)| consider(i, row)),
+        // The bounds are rounded as the distances are: a candidate is skipped only when its
+        // bound exceeds the k-th best by more than that rounding could explain.
+        let slack = 1e-5 * query_whole + f32::MIN_POSITIVE;
+        let mut best: Vec<(f32, u32)> = Vec::with_capacity(k + 1);
+        let consider = |best: &mut Vec<(f32, u32)>, (bound, p): (f32, u32)| {
+            let full = best.len() == k;
+            if full
+                && best
+                    .last()
+                    .is_some_and(|w| bound > w.0 * (1.0 + 1e-4) + slack)
+            {
+                return;
+            }
+            let i = self.ids[p as usize];
+            if !keep(i as usize) {
+                return;
+            }
+            let d = match &self.vectors {
+                Some(v) => {
+                    squared_distance(&v[p as usize * length..(p as usize + 1) * length], query)
+                }
+                None => squared_distance(&row_of(&descriptors, i as usize), query),
+            };
+            if full && best.last().is_some_and(|w| (d, i) >= *w) {
+                return;
+            }
+            let at = best.partition_point(|b| *b < (d, i));
+            best.insert(at, (d, i));
+            best.truncate(k);
+        };
+        match &self.lists {
+            // Through an index, list after list from the nearest: no bound is worth sorting
+            // for, the first list sets the bar.
+            Some(lists) => {
+                for range in lists.probed(&projected_query) {
+                    for p in range {
+                        consider(&mut best, (bound_of(p), p as u32));
+                    }
+                }
+            }
+            // Exactly: the lowest bounds first, in rounds that grow until k images are found;
+            // then every other image whose bound could still beat the k-th.
             None => {
-                for &i in &self.rows {
-                    consider(i, descriptors.row(i as usize).as_slice().unwrap_or(&[]));
+                let mut candidates: Vec<(f32, u32)> = (0..self.ids.len())
+                    .map(|p| (bound_of(p), p as u32))
+                    .collect();
+                let by_bound =
+                    |a: &(f32, u32), b: &(f32, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+                let (mut done, mut round) = (0, (2 * k).max(FIRST_ROUND));
+                while done < candidates.len() && best.len() < k {
+                    let end = (done + round).min(candidates.len());
+                    let rest = &mut candidates[done..];
+                    if end - done < rest.len() {
+                        rest.select_nth_unstable_by(end - done - 1, by_bound);
+                    }
+                    for &c in &candidates[done..end] {
+                        consider(&mut best, c);
+                    }
+                    done = end;
+                    round *= 4;
+                }
+                for &c in &candidates[done..] {
+                    consider(&mut best, c);
                 }
             }
         }
@@ -228,14 +514,30 @@ pub struct MapSearch {
 }
 
 impl MapSearch {
+    /// One projection for the whole map (one decomposition, and every image projected once),
+    /// shared by its searchers.
     pub fn build(descriptors: ArrayView2<f32>, members: &[Vec<usize>]) -> MapSearch {
         let all: Vec<usize> = (0..descriptors.nrows()).collect();
+        let projection = Projection::fit(&descriptors, &all);
+        let width = projection.projected_length();
+        let (projected, off_axes) = projection.project(&descriptors, &all);
+        let zones = members
+            .iter()
+            .map(|m| {
+                Searcher::assemble(
+                    &descriptors,
+                    projection.clone(),
+                    m,
+                    m.iter()
+                        .flat_map(|&i| projected[i * width..(i + 1) * width].iter().copied())
+                        .collect(),
+                    m.iter().map(|&i| off_axes[i]).collect(),
+                )
+            })
+            .collect();
         MapSearch {
-            zones: members
-                .iter()
-                .map(|m| Searcher::build(descriptors, m))
-                .collect(),
-            global: Searcher::build(descriptors, &all),
+            zones,
+            global: Searcher::assemble(&descriptors, projection, &all, projected, off_axes),
         }
     }
 }
@@ -245,30 +547,84 @@ mod tests {
     use super::*;
     use ndarray::Array2;
 
-    #[test]
-    fn exact_below_the_threshold_and_close_above() {
-        let mut rng = crate::rng::Rng::new(3);
-        // Points along a path (as a robot's images are), with noise.
-        let n = APPROXIMATE_FROM + 500;
-        let d = Array2::from_shape_fn((n, 16), |(i, j)| {
+    /// Points along a path (as a robot's images are), with noise.
+    fn path(n: usize, length: usize, seed: u64) -> Array2<f32> {
+        let mut rng = crate::rng::Rng::new(seed);
+        Array2::from_shape_fn((n, length), |(i, j)| {
             ((i as f32) * 0.01 + j as f32).sin() + 0.05 * rng.normal() as f32
-        });
+        })
+    }
+
+    /// Every image of `rows` compared: the k nearest that `keep` accepts, ties to the lower index.
+    fn scan(
+        d: &Array2<f32>,
+        rows: &[usize],
+        q: &[f32],
+        k: usize,
+        keep: impl Fn(usize) -> bool,
+    ) -> Vec<(usize, f32)> {
+        let mut all: Vec<(f32, usize)> = rows
+            .iter()
+            .filter(|&&i| keep(i))
+            .map(|&i| (squared_distance(d.row(i).as_slice().unwrap(), q), i))
+            .collect();
+        all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        all.into_iter().take(k).map(|(d, i)| (i, d)).collect()
+    }
+
+    #[test]
+    fn below_the_threshold_the_bounds_give_the_scan_exactly() {
+        // 256 values as HOG gives, copies of some rows (ties), every other row of the set.
+        let mut d = path(3000, 256, 5);
+        for i in (0..3000).step_by(50) {
+            let copy = d.row(i).to_owned();
+            d.row_mut(i + 7).assign(&copy);
+        }
+        let rows: Vec<usize> = (0..3000).step_by(2).collect();
+        let searcher = Searcher::build(d.view(), &rows);
+        assert!(!searcher.is_approximate());
+        for q in (0..3000).step_by(37) {
+            let query: Vec<f32> = d.row(q).iter().map(|v| v + 0.003).collect();
+            for k in [1, 3, 64] {
+                assert_eq!(
+                    searcher.nearest(d.view(), &query, k),
+                    scan(&d, &rows, &query, k, |_| true),
+                    "query {q}, k {k}"
+                );
+            }
+            // As the margin asks: the nearest more than 40 images along the path away.
+            let far = |i: usize| i.abs_diff(q) > 40;
+            assert_eq!(
+                searcher.nearest_where(d.view(), &query, 1, far),
+                scan(&d, &rows, &query, 1, far),
+                "query {q}, far"
+            );
+            // A map image itself as the query: distance 0, and its copy ties.
+            let own = d.row(rows[q / 2]).to_vec();
+            assert_eq!(
+                searcher.nearest(d.view(), &own, 2),
+                scan(&d, &rows, &own, 2, |_| true)
+            );
+        }
+        assert!(
+            searcher.nearest(d.view(), &[0.0; 3], 1).is_empty(),
+            "a query of another length"
+        );
+    }
+
+    #[test]
+    fn above_the_threshold_an_index_close_to_the_scan() {
+        let n = APPROXIMATE_FROM + 500;
+        let d = path(n, 16, 3);
         let all: Vec<usize> = (0..n).collect();
-        let few: Vec<usize> = (0..1000).collect();
-        let exact = Searcher::build(d.view(), &few);
-        assert!(!exact.is_approximate());
         let ivf = Searcher::build(d.view(), &all);
         assert!(ivf.is_approximate());
         let mut hits = 0;
         for q in (0..n).step_by(97) {
             let query: Vec<f32> = d.row(q).iter().map(|v| v + 0.01).collect();
-            let scan = (0..n)
-                .map(|i| (squared_distance(d.row(i).as_slice().unwrap(), &query), i))
-                .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)))
-                .unwrap()
-                .1;
-            hits += usize::from(ivf.nearest(d.view(), &query, 1)[0].0 == scan);
-            let top = exact.nearest(d.view(), &query, 3);
+            let exact = scan(&d, &all, &query, 1, |_| true)[0].0;
+            hits += usize::from(ivf.nearest(d.view(), &query, 1)[0].0 == exact);
+            let top = ivf.nearest(d.view(), &query, 3);
             assert!(top.windows(2).all(|w| w[0].1 <= w[1].1), "{top:?}");
         }
         let total = n.div_ceil(97);
@@ -276,9 +632,9 @@ mod tests {
             hits as f64 >= 0.95 * total as f64,
             "recall@1 {hits}/{total}"
         );
-        // Built twice, the same lists.
+        // Built twice, the same lists and order.
         let again = Searcher::build(d.view(), &all);
-        let (a, b) = (again.index.unwrap(), ivf.index.unwrap());
-        assert_eq!((a.ids, a.starts), (b.ids, b.starts));
+        assert_eq!(again.ids, ivf.ids);
+        assert_eq!(again.lists.unwrap().starts, ivf.lists.unwrap().starts);
     }
 }

@@ -29,6 +29,8 @@ pub enum TrainError {
     Input { path: PathBuf, why: String },
     #[error("{0}")]
     Params(String),
+    #[error(transparent)]
+    Augment(#[from] crate::image::augment::AugmentError),
     /// The thinning distance (the command line's `--thin`).
     #[error("thin {0}: must be a distance in metres, 0 or more")]
     Thin(f64),
@@ -57,6 +59,9 @@ impl Validate for TrainingParams {
     fn validate(&self) -> Result<(), TrainError> {
         if !(self.thin_metres >= 0.0 && self.thin_metres.is_finite()) {
             return Err(TrainError::Thin(self.thin_metres));
+        }
+        if let Some(augment) = &self.augment {
+            augment.validate()?;
         }
         Ok(())
     }
@@ -149,6 +154,18 @@ pub fn load_training(
     params: &Checked<TrainingParams>,
     bar: &crate::progress::ProgressFactory,
 ) -> Result<TrainingSet, TrainError> {
+    load_training_hashed(logs, None, flags_config, params, bar)
+}
+
+/// [`load_training`], given the logs' SHA-256 where the caller has already read them whole
+/// (`map update`, which refuses a recording already in the map before describing it).
+pub(crate) fn load_training_hashed(
+    logs: &[PathBuf],
+    sha256: Option<&[String]>,
+    flags_config: &DescriptorConfig,
+    params: &Checked<TrainingParams>,
+    bar: &crate::progress::ProgressFactory,
+) -> Result<TrainingSet, TrainError> {
     if logs.is_empty() {
         return Err(TrainError::Params("no training logs given".into()));
     }
@@ -160,7 +177,8 @@ pub fn load_training(
     let mut gathered = Gathered::default();
     let mut sources = Vec::new();
     for (si, log) in opened.iter().enumerate() {
-        sources.push(gathered.read(log, si as u32, &config, params, bar)?);
+        let known = sha256.and_then(|h| h.get(si)).map(String::as_str);
+        sources.push(gathered.read(log, si as u32, known, &config, params, bar)?);
     }
     let Gathered {
         kept,
@@ -332,6 +350,7 @@ impl Gathered {
         &mut self,
         log: &Log,
         si: u32,
+        sha256: Option<&str>,
         config: &DescriptorConfig,
         params: &TrainingParams,
         bar: &crate::progress::ProgressFactory,
@@ -384,10 +403,13 @@ impl Gathered {
         }
         Ok(Source {
             name: log.path().display().to_string(),
-            sha256: crate::fsio::sha256_file(log.path()).map_err(|e| TrainError::Input {
-                path: log.path().into(),
-                why: e.to_string(),
-            })?,
+            sha256: match sha256 {
+                Some(known) => known.to_string(),
+                None => crate::fsio::sha256_file(log.path()).map_err(|e| TrainError::Input {
+                    path: log.path().into(),
+                    why: e.to_string(),
+                })?,
+            },
             kind: kind.to_string(),
             frames,
             kept: count,

@@ -22,7 +22,7 @@ use crate::fine::FineKind;
 use crate::map::{fit_map_keeping, Kept, Map, MapError};
 use crate::params::{Checked, Validate};
 use crate::rough::{argmax, Standardiser};
-use crate::train::{blocks_along, load_training, TrainError, TrainingParams, TrainingSet};
+use crate::train::{blocks_along, load_training_hashed, TrainError, TrainingParams, TrainingSet};
 use crate::zones::{fit_zones, room_zones, ZoneMethod, Zones};
 
 #[derive(Debug, thiserror::Error)]
@@ -33,8 +33,28 @@ pub enum UpdateError {
     Train(#[from] TrainError),
     #[error("{path}: {why}")]
     Refused { path: PathBuf, why: String },
-    #[error("{0}")]
-    Params(String),
+    #[error("nothing to change: give recordings to add or sources to remove")]
+    NothingToChange,
+    /// The day given as the added sources' date.
+    #[error("date {0:?}: expected YYYY-MM-DD")]
+    Date(String),
+    #[error("no source {which:?} in the map; it holds {held}")]
+    NoSuchSource { which: String, held: String },
+    #[error("{which:?} names {count} of the map's sources ({named}); give the whole name or a longer SHA-256 prefix")]
+    AmbiguousSource {
+        which: String,
+        count: usize,
+        named: String,
+    },
+    #[error("source {0:?} is named twice")]
+    NamedTwice(String),
+    #[error("that takes out every source: nothing would be left of the map")]
+    NothingLeft,
+    #[error("the map was built with augmented copies, which it does not store: build it again with the new recordings")]
+    Augmented,
+    /// The added rows do not have the map's descriptor length (refused earlier; kept for safety).
+    #[error("the added descriptors do not join the map's: {0}")]
+    Shape(String),
 }
 
 /// What to change in a map.
@@ -64,9 +84,7 @@ impl Validate for UpdateParams {
     type Error = UpdateError;
     fn validate(&self) -> Result<(), UpdateError> {
         if self.add.is_empty() && self.remove.is_empty() {
-            return Err(UpdateError::Params(
-                "nothing to change: give recordings to add or sources to remove".into(),
-            ));
+            return Err(UpdateError::NothingToChange);
         }
         let d = self.date.as_bytes();
         let digits = |r: std::ops::Range<usize>| d[r].iter().all(u8::is_ascii_digit);
@@ -77,10 +95,7 @@ impl Validate for UpdateParams {
             || !digits(5..7)
             || !digits(8..10)
         {
-            return Err(UpdateError::Params(format!(
-                "date {:?}: expected YYYY-MM-DD",
-                self.date
-            )));
+            return Err(UpdateError::Date(self.date.clone()));
         }
         Ok(())
     }
@@ -119,25 +134,25 @@ fn find_source(map: &Map, which: &str) -> Result<usize, UpdateError> {
         .collect();
     match hits.as_slice() {
         [one] => Ok(*one),
-        [] => Err(UpdateError::Params(format!(
-            "no source {which:?} in the map; it holds {}",
-            sources.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(", ")
-        ))),
-        _ => Err(UpdateError::Params(format!(
-            "{which:?} names {} of the map's sources ({}); give the whole name or a longer SHA-256 prefix",
-            hits.len(),
-            hits.iter().map(|&i| sources[i].name.as_str()).collect::<Vec<_>>().join(", ")
-        ))),
+        [] => Err(UpdateError::NoSuchSource {
+            which: which.to_string(),
+            held: sources.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(", "),
+        }),
+        _ => Err(UpdateError::AmbiguousSource {
+            which: which.to_string(),
+            count: hits.len(),
+            named: hits.iter().map(|&i| sources[i].name.as_str()).collect::<Vec<_>>().join(", "),
+        }),
     }
 }
 
 /// Refusals that need only the map and the files: a recording already in the map (or given
-/// twice), and, for image logs, another camera.
+/// twice), and, for image logs, another camera. Gives the added recordings' SHA-256.
 fn refuse_inputs(
     map: &Map,
     kept_sources: &[usize],
     params: &UpdateParams,
-) -> Result<(), UpdateError> {
+) -> Result<Vec<String>, UpdateError> {
     let mut seen: Vec<(String, PathBuf)> = Vec::new();
     for path in &params.add {
         let sha = crate::fsio::sha256_file(path).map_err(|e| UpdateError::Refused {
@@ -177,7 +192,7 @@ fn refuse_inputs(
             }
         }
     }
-    Ok(())
+    Ok(seen.into_iter().map(|(sha, _)| sha).collect())
 }
 
 /// The map's own training set, without the sources not in `kept_sources` (renumbered in order).
@@ -240,7 +255,7 @@ fn append(mut old: TrainingSet, new: TrainingSet) -> Result<TrainingSet, UpdateE
     let offset = old.sources.len() as u32;
     old.descriptors =
         ndarray::concatenate(Axis(0), &[old.descriptors.view(), new.descriptors.view()])
-            .map_err(|e| UpdateError::Params(e.to_string()))?;
+            .map_err(|e| UpdateError::Shape(e.to_string()))?;
     old.poses.extend(new.poses);
     old.rooms.extend(new.rooms);
     old.names.extend(new.names);
@@ -267,17 +282,13 @@ pub fn update_map(
 ) -> Result<(Map, UpdateSummary), UpdateError> {
     let config = map.document.config.clone();
     if config.augment.is_some() {
-        return Err(UpdateError::Params(
-            "the map was built with augmented copies, which it does not store: build it again with the new recordings".into(),
-        ));
+        return Err(UpdateError::Augmented);
     }
     let mut removed = Vec::new();
     for which in &params.remove {
         let i = find_source(map, which)?;
         if removed.contains(&i) {
-            return Err(UpdateError::Params(format!(
-                "source {which:?} is named twice"
-            )));
+            return Err(UpdateError::NamedTwice(which.clone()));
         }
         removed.push(i);
     }
@@ -285,11 +296,9 @@ pub fn update_map(
         .filter(|i| !removed.contains(i))
         .collect();
     if kept_sources.is_empty() && params.add.is_empty() {
-        return Err(UpdateError::Params(
-            "that takes out every source: nothing would be left of the map".into(),
-        ));
+        return Err(UpdateError::NothingLeft);
     }
-    refuse_inputs(map, &kept_sources, params)?;
+    let added_sha256 = refuse_inputs(map, &kept_sources, params)?;
 
     let old_rows: Vec<usize> = (0..map.poses.len())
         .filter(|&i| kept_sources.contains(&(map.source[i] as usize)))
@@ -298,8 +307,9 @@ pub fn update_map(
     let mut signatures = kept_signatures(map, &old_rows);
     let mut added_images = 0;
     if !params.add.is_empty() {
-        let mut new = load_training(
+        let mut new = load_training_hashed(
             &params.add,
+            Some(&added_sha256),
             &config.descriptor,
             &TrainingParams {
                 thin_metres: config.thin_metres,

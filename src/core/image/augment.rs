@@ -57,6 +57,28 @@ pub struct AugmentParams {
     pub copies: usize,
 }
 
+/// What is wrong with an [`AugmentParams`] filled in by hand (parsing refuses the same).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum AugmentError {
+    #[error("augmentation {0}: zero copies (for none, leave augmentation out)")]
+    NoCopies(String),
+    #[error("augmentation with no effects (known: rotation, occlusion, blur, noise, bright, dark)")]
+    NoEffects,
+}
+
+impl crate::params::Validate for AugmentParams {
+    type Error = AugmentError;
+    fn validate(&self) -> Result<(), AugmentError> {
+        if self.effects.is_empty() {
+            return Err(AugmentError::NoEffects);
+        }
+        if self.copies == 0 {
+            return Err(AugmentError::NoCopies(self.to_string()));
+        }
+        Ok(())
+    }
+}
+
 impl fmt::Display for AugmentParams {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let names: Vec<&str> = self.effects.iter().map(|e| e.name()).collect();
@@ -200,6 +222,24 @@ fn apply(p: &mut Panorama, effect: Effect, rng: &mut Rng) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::params::Validate;
+
+    #[test]
+    fn params_filled_in_by_hand_are_refused_as_parsing_refuses_them() {
+        let parsed: AugmentParams = "blur,noise:3".parse().unwrap();
+        assert_eq!(parsed.validate(), Ok(()));
+        let none = AugmentParams {
+            effects: vec![],
+            copies: 2,
+        };
+        assert_eq!(none.validate(), Err(AugmentError::NoEffects));
+        let zero = AugmentParams {
+            copies: 0,
+            ..parsed
+        };
+        assert!(matches!(zero.validate(), Err(AugmentError::NoCopies(s)) if s == "blur,noise:0"));
+        assert!("blur:0".parse::<AugmentParams>().is_err());
+    }
 
     fn ramp() -> Panorama {
         let mut p = Panorama::new(16, 64);

@@ -76,25 +76,25 @@ impl Validate for RecordingParams {
     fn validate(&self) -> Result<(), RecordingError> {
         if !(self.max_pose_gap_s > 0.0 && self.max_pose_gap_s <= 60.0) {
             return Err(RecordingError::Params(format!(
-                "largest pose gap {} s must be in (0, 60]",
+                "`max_pose_gap` {} s: the largest pose gap must be in (0, 60] s",
                 self.max_pose_gap_s
             )));
         }
         if self.pose_tf.is_some() && self.pose_topic.is_some() {
             return Err(RecordingError::Params(
-                "ground truth comes from a pose topic or from TF, not both".into(),
+                "`pose_topic` and `pose_tf`: ground truth comes from a pose topic or from TF, not both".into(),
             ));
         }
         if let Some((p, c)) = &self.pose_tf {
             if p.is_empty() || c.is_empty() || p == c {
                 return Err(RecordingError::Params(format!(
-                    "TF pose {p:?}:{c:?} needs two different frame names"
+                    "`pose_tf` {p:?}:{c:?}: a TF pose needs two different frame names"
                 )));
             }
         }
         if let Some(c) = self.calibration.filter(|c| c.width != 0) {
             c.validate()
-                .map_err(|why| RecordingError::Params(format!("calibration: {why}")))?;
+                .map_err(|why| RecordingError::Params(format!("`calibration`: {why}")))?;
         }
         Ok(())
     }
@@ -470,29 +470,7 @@ pub fn ingest_recording(
             plan.check_covers(&trajectory)?;
         }
     }
-    let mut report = RecordingReport {
-        source: RecordingSource {
-            recording: path.display().to_string(),
-            container: rec.container.describe().to_string(),
-            camera_topic: sel.camera.name.clone(),
-            truth: sel.truth.clone(),
-            pose_frame: motion.pose_frame.clone(),
-            odometry_topic: sel.odometry.as_ref().map(|t| t.name.clone()),
-            max_pose_gap_s: params.max_pose_gap_s,
-            rooms: params.rooms.as_ref().map(|p| p.display().to_string()),
-            images: 0,
-            frames_with_truth: 0,
-            frames_without_truth: 0,
-            frames_outside_rooms: 0,
-            images_reencoded: 0,
-        },
-        odometry: 0,
-        estimated_ring: None,
-        image_bytes: 0,
-        seconds: 0.0,
-        reasons: sel.reasons.clone(),
-        skipped: Vec::new(),
-    };
+    let mut report = RecordingReport::empty(path, &rec, &sel, &motion, params);
     let mut calibration = match params.calibration {
         Some(c) => c,
         None => {
@@ -519,20 +497,7 @@ pub fn ingest_recording(
         progress.inc(1);
         let index = msg.index;
         let bad = |why: String| message_error(&rec, &msg.topic.name, index, why);
-        let decoded = decode(sel.camera_kind, &msg.topic.encoding, msg.data);
-        let image = match decoded {
-            Ok(Decoded::Image {
-                stamp_ns, image, ..
-            }) => Ok((message_time(stamp_ns, msg.log_time), image)),
-            Ok(_) => Err("not an image".to_string()),
-            Err(why) => Err(why.0),
-        };
-        let converted = image.and_then(|(t, image)| {
-            let (jpeg, reencoded) = to_jpeg(image)?;
-            let info = check_jpeg(&jpeg).map_err(|e| e.to_string())?;
-            Ok((t, jpeg, reencoded, info))
-        });
-        let (t, jpeg, reencoded, info) = match converted {
+        let (t, jpeg, reencoded, info) = match camera_jpeg(sel.camera_kind, &msg) {
             Ok(v) => v,
             Err(why) if params.skip_bad => {
                 progress.println(&format!(
@@ -582,16 +547,13 @@ pub fn ingest_recording(
             Some(p) => {
                 let pose = planar(&p);
                 let room = match &plan {
-                    Some(plan) => match plan.room_near(pose.x, pose.y, NEAR_ROOM_M) {
-                        Some(r) => r.to_string(),
-                        None => {
-                            report.source.frames_outside_rooms += 1;
-                            String::new()
-                        }
-                    },
-                    None => String::new(),
+                    Some(plan) => plan.room_near(pose.x, pose.y, NEAR_ROOM_M).unwrap_or_else(|| {
+                        report.source.frames_outside_rooms += 1;
+                        ""
+                    }),
+                    None => "",
                 };
-                writer.write_frame(time, &name, &jpeg, &pose, &room)?;
+                writer.write_frame(time, &name, &jpeg, &pose, room)?;
                 truth_poses.push(pose);
                 report.source.frames_with_truth += 1;
             }
@@ -621,20 +583,84 @@ pub fn ingest_recording(
     if let (Some(plan), TruthSource::Tf { .. }) = (&plan, &sel.truth) {
         plan.check_covers(&truth_poses)?;
     }
+    writer.finish(&log_info(path, &rec, params, calibration, &report))?;
+    report.seconds = start.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+impl RecordingReport {
+    /// The report before any image is read: the choices made, no counts yet.
+    fn empty(
+        path: &Path,
+        rec: &Recording,
+        sel: &Selection,
+        motion: &Motion,
+        params: &RecordingParams,
+    ) -> Self {
+        Self {
+            source: RecordingSource {
+                recording: path.display().to_string(),
+                container: rec.container.describe().to_string(),
+                camera_topic: sel.camera.name.clone(),
+                truth: sel.truth.clone(),
+                pose_frame: motion.pose_frame.clone(),
+                odometry_topic: sel.odometry.as_ref().map(|t| t.name.clone()),
+                max_pose_gap_s: params.max_pose_gap_s,
+                rooms: params.rooms.as_ref().map(|p| p.display().to_string()),
+                images: 0,
+                frames_with_truth: 0,
+                frames_without_truth: 0,
+                frames_outside_rooms: 0,
+                images_reencoded: 0,
+            },
+            odometry: 0,
+            estimated_ring: None,
+            image_bytes: 0,
+            seconds: 0.0,
+            reasons: sel.reasons.clone(),
+            skipped: Vec::new(),
+        }
+    }
+}
+
+/// A camera message as the log stores it: (time in ns, JPEG bytes, whether it had to be
+/// encoded, the JPEG's size). The error says what is wrong with the message.
+fn camera_jpeg(
+    kind: Kind,
+    msg: &super::Message,
+) -> Result<(u64, Vec<u8>, bool, crate::image::JpegInfo), String> {
+    let (t, image) = match decode(kind, &msg.topic.encoding, msg.data).map_err(|why| why.0)? {
+        Decoded::Image {
+            stamp_ns, image, ..
+        } => (message_time(stamp_ns, msg.log_time), image),
+        _ => return Err("not an image".to_string()),
+    };
+    let (jpeg, reencoded) = to_jpeg(image)?;
+    let info = check_jpeg(&jpeg).map_err(|e| e.to_string())?;
+    Ok((t, jpeg, reencoded, info))
+}
+
+/// The finished log's header: the sequence's facts, the camera and where the frames came from.
+fn log_info(
+    path: &Path,
+    rec: &Recording,
+    params: &RecordingParams,
+    calibration: Calibration,
+    report: &RecordingReport,
+) -> LogInfo {
     let stem = path
         .file_stem()
         .map(|s| s.to_string_lossy().to_string())
         .unwrap_or_default();
-    let facts = SequenceFacts {
-        lab: params.lab.clone().unwrap_or_default(),
-        part: params.part.clone().unwrap_or_default(),
-        condition: params.condition.clone().unwrap_or_default(),
-        sequence: stem,
-        source: format!("recording ({})", rec.container.describe()),
-    };
-    let info = LogInfo {
+    LogInfo {
         format_version: FORMAT_VERSION,
-        facts,
+        facts: SequenceFacts {
+            lab: params.lab.clone().unwrap_or_default(),
+            part: params.part.clone().unwrap_or_default(),
+            condition: params.condition.clone().unwrap_or_default(),
+            sequence: stem,
+            source: format!("recording ({})", rec.container.describe()),
+        },
         calibration,
         frames: report.source.images,
         source_folders: vec![path.display().to_string()],
@@ -643,10 +669,7 @@ pub fn ingest_recording(
             .as_ref()
             .map(|r| format!("estimated from the images: {}", r.describe())),
         recording: Some(report.source.clone()),
-    };
-    writer.finish(&info)?;
-    report.seconds = start.elapsed().as_secs_f64();
-    Ok(report)
+    }
 }
 
 fn truth_samples_timed(track: &PoseTrack) -> Vec<(u64, crate::cold::Pose2)> {

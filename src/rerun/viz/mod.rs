@@ -78,18 +78,34 @@ pub struct Recorder {
     out: AtomicOutput,
 }
 
+/// A blueprint and the 3-D eye its map view opens with.
+pub struct Layout {
+    blueprint: rerun::blueprint::Blueprint,
+    /// The map view's blueprint path and its eye.
+    eye: Option<(rerun::EntityPath, EyeControls3D)>,
+}
+
+use rerun::external::re_sdk_types::blueprint::archetypes::EyeControls3D;
+
 /// The layout a localization run opens with: the map with truth and estimates large on the left,
-/// error and confidence plots under it; the query panorama and the zone per frame on the right.
-pub fn localize_blueprint() -> rerun::blueprint::Blueprint {
+/// seen from straight above `places` (the map's positions), error and confidence plots under it;
+/// the query panorama and the zone per frame on the right.
+pub fn localize_blueprint(places: &[Pose2]) -> Layout {
     use rerun::blueprint::{
-        Horizontal, Spatial2DView, Spatial3DView, TextLogView, TimeSeriesView, Vertical,
+        ContainerLike, Horizontal, Spatial2DView, Spatial3DView, TextLogView, TimeSeriesView,
+        Vertical,
     };
-    rerun::blueprint::Blueprint::new(
+    let map_view: ContainerLike = Spatial3DView::new("map, truth and estimate")
+        .with_origin("/world")
+        .into();
+    let eye = match (&map_view, top_down_eye(places)) {
+        (ContainerLike::View(v), Some(eye)) => Some((v.blueprint_path(), eye)),
+        _ => None,
+    };
+    let blueprint = rerun::blueprint::Blueprint::new(
         Horizontal::new([
             Vertical::new([
-                Spatial3DView::new("map, truth and estimate")
-                    .with_origin("/world")
-                    .into(),
+                map_view,
                 Horizontal::new([
                     TimeSeriesView::new("error (cm)")
                         .with_origin("/plots/error_cm")
@@ -113,7 +129,94 @@ pub fn localize_blueprint() -> rerun::blueprint::Blueprint {
             .into(),
         ])
         .with_column_shares([3.0, 2.0]),
+    );
+    Layout { blueprint, eye }
+}
+
+/// An eye straight above the middle of `places`, high enough to see them all, north up: the
+/// plan reads as a floor plan instead of a perspective of a flat world.
+fn top_down_eye(places: &[Pose2]) -> Option<EyeControls3D> {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in places {
+        lo = [lo[0].min(p.x), lo[1].min(p.y)];
+        hi = [hi[0].max(p.x), hi[1].max(p.y)];
+    }
+    if !(lo[0].is_finite() && hi[0].is_finite()) {
+        return None;
+    }
+    let centre = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+    // At this height the plan fills about three quarters of the view's width (seen in rerun's
+    // web viewer at the localization layout's proportions).
+    let height = 0.8 * (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1.0);
+    Some(
+        EyeControls3D::new()
+            .with_position([centre[0] as f32, centre[1] as f32, height as f32])
+            .with_look_target([centre[0] as f32, centre[1] as f32, 0.0])
+            .with_eye_up([0.0, 1.0, 0.0]),
     )
+}
+
+/// Sends `layout` to `rec` as the blueprint to open with. rerun's Rust blueprint builder keeps a
+/// view's properties (the 3-D eye among them) to itself, so the blueprint's messages are taken
+/// from a stream in memory and the eye is added to the same blueprint store before they go out.
+fn send_layout(
+    rec: &rerun::RecordingStream,
+    application: &'static str,
+    layout: Layout,
+) -> Result<(), String> {
+    use rerun::external::re_log_types::{BlueprintActivationCommand, LogMsg};
+    let (capture, taken) = rerun::RecordingStreamBuilder::new(application)
+        .memory()
+        .map_err(|e| e.to_string())?;
+    layout
+        .blueprint
+        .send(
+            &capture,
+            rerun::blueprint::BlueprintActivation {
+                make_active: true,
+                make_default: true,
+            },
+        )
+        .map_err(|e| e.to_string())?;
+    capture.flush_blocking().map_err(|e| e.to_string())?;
+    let mut messages: Vec<LogMsg> = taken
+        .take()
+        .into_iter()
+        .filter(|m| {
+            !matches!(m, LogMsg::BlueprintActivationCommand(_))
+                && m.store_id().kind() == rerun::StoreKind::Blueprint
+        })
+        .collect();
+    let Some(blueprint_id) = messages.first().map(|m| m.store_id().clone()) else {
+        return Err("the blueprint gave no messages".into());
+    };
+    if let Some((view, eye)) = layout.eye {
+        let (extra, extra_taken) = rerun::RecordingStreamBuilder::new(application)
+            .recording_id(blueprint_id.recording_id().clone())
+            .blueprint()
+            .memory()
+            .map_err(|e| e.to_string())?;
+        extra.set_time_sequence("blueprint", 0);
+        extra
+            .log(format!("{view}/EyeControls3D"), &eye)
+            .map_err(|e| e.to_string())?;
+        extra.flush_blocking().map_err(|e| e.to_string())?;
+        messages.extend(
+            extra_taken
+                .take()
+                .into_iter()
+                .filter(|m| !matches!(m, LogMsg::SetStoreInfo(_))),
+        );
+    }
+    rec.send_blueprint(
+        messages,
+        BlueprintActivationCommand {
+            blueprint_id,
+            make_active: true,
+            make_default: true,
+        },
+    );
+    Ok(())
 }
 
 impl Recorder {
@@ -121,32 +224,31 @@ impl Recorder {
         Self::create_with(path, application, None)
     }
 
-    /// A recording that opens with `blueprint` as its layout.
+    /// A recording that opens with `layout`.
     pub fn create_with_layout(
         path: &Path,
         application: &'static str,
-        blueprint: rerun::blueprint::Blueprint,
+        layout: Layout,
     ) -> Result<Self, VizError> {
-        Self::create_with(path, application, Some(blueprint))
+        Self::create_with(path, application, Some(layout))
     }
 
     fn create_with(
         path: &Path,
         application: &'static str,
-        blueprint: Option<rerun::blueprint::Blueprint>,
+        layout: Option<Layout>,
     ) -> Result<Self, VizError> {
         let err = |why: String| VizError {
             path: path.into(),
             why,
         };
         let out = AtomicOutput::create(path).map_err(|e| err(e.to_string()))?;
-        let mut builder = rerun::RecordingStreamBuilder::new(application);
-        if let Some(b) = blueprint {
-            builder = builder.with_blueprint(b);
-        }
-        let rec = builder
+        let rec = rerun::RecordingStreamBuilder::new(application)
             .save(out.temp_path())
             .map_err(|e| err(e.to_string()))?;
+        if let Some(layout) = layout {
+            send_layout(&rec, application, layout).map_err(|why| err(format!("layout: {why}")))?;
+        }
         Ok(Self { rec, out })
     }
 
@@ -440,5 +542,66 @@ impl Recorder {
             path: e.path.clone(),
             why: e.source.to_string(),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rerun::external::re_log_types::LogMsg;
+
+    #[test]
+    fn the_map_view_opens_from_above_in_the_blueprint_it_belongs_to() {
+        let (rec, taken) = rerun::RecordingStreamBuilder::new("omniloc_test")
+            .memory()
+            .unwrap();
+        let places = [
+            Pose2 {
+                x: -2.0,
+                y: 1.0,
+                heading: 0.0,
+            },
+            Pose2 {
+                x: 10.0,
+                y: 3.0,
+                heading: 0.0,
+            },
+        ];
+        send_layout(&rec, "omniloc_test", localize_blueprint(&places)).unwrap();
+        rec.flush_blocking().unwrap();
+        let messages = taken.take();
+        let activated = messages
+            .iter()
+            .find_map(|m| match m {
+                LogMsg::BlueprintActivationCommand(c) => Some(c.blueprint_id.clone()),
+                _ => None,
+            })
+            .expect("the blueprint is activated");
+        let eye = messages
+            .iter()
+            .filter_map(|m| match m {
+                LogMsg::ArrowMsg(store, arrow) => Some((store, arrow)),
+                _ => None,
+            })
+            .filter_map(|(store, arrow)| {
+                let chunk = rerun::log::Chunk::from_arrow_msg(arrow).ok()?;
+                chunk
+                    .entity_path()
+                    .to_string()
+                    .ends_with("/EyeControls3D")
+                    .then(|| (store.clone(), chunk.entity_path().to_string()))
+            })
+            .collect::<Vec<_>>();
+        assert_eq!(eye.len(), 1, "one eye: {eye:?}");
+        assert_eq!(eye[0].0, activated, "in the activated blueprint");
+        assert!(
+            eye[0].1.starts_with("/view/"),
+            "under the map view: {}",
+            eye[0].1
+        );
+        // Straight above the middle of the places.
+        let eye = top_down_eye(&places).unwrap();
+        assert!(eye.position.is_some() && eye.look_target.is_some());
+        assert!(top_down_eye(&[]).is_none());
     }
 }
