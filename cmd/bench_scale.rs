@@ -10,6 +10,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use omniloc::localize::{locate, Method, Query};
+use omniloc::search::SearchKind;
 use omniloc::track::Appearance;
 
 use crate::bench_common::{default_map, peak_rss_mb, tiled_with, Copies};
@@ -51,7 +52,7 @@ pub fn run(
         omniloc::search::APPROXIMATE_FROM
     );
     println!(
-        "{:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9}",
+        "{:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "images",
         "hier ms",
         "exact ms",
@@ -64,7 +65,9 @@ pub fn run(
         "index s",
         "load s",
         "map MB",
-        "peak MB"
+        "peak MB",
+        "hier(ex)",
+        "glob(ex)"
     );
     for &target in sizes {
         let big = tiled_with(&map, target.div_ceil(map.poses.len()), copies);
@@ -167,8 +170,21 @@ pub fn run(
                 peak_rss_mb()
             ))
         })?;
-        println!("{row}");
+        // What `localize --search exact` costs: the same map, every set searched exactly.
+        let big = big.with_search_kind(SearchKind::Exact);
+        let (hier_exact_kind, global_exact_kind) = one.install(|| {
+            big.search();
+            (
+                per_query(&|q| {
+                    std::hint::black_box(locate(&big, Method::Hierarchical, q).ok());
+                }),
+                per_query(&|q| {
+                    std::hint::black_box(locate(&big, Method::GlobalNn, q).ok());
+                }),
+            )
+        });
+        println!("{row} {hier_exact_kind:>9.3} {global_exact_kind:>9.3}");
     }
-    println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image; observe: the tracker's appearance observation (ms); frame ms: the whole tracker per frame, observation and particle filter");
+    println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image; observe: the tracker's appearance observation (ms); frame ms: the whole tracker per frame, observation and particle filter; hier(ex)/glob(ex) ms: hier and global under `localize --search exact` (every set searched exactly, with the bounds)");
     Ok(())
 }

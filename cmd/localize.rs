@@ -40,6 +40,12 @@ pub struct Args {
     /// panoramas at every shift (slow by nature: use --limit).
     #[arg(long, default_value = "hierarchical")]
     method: Method,
+    /// indexed: zones and maps of 2,048+ images through an inverted file, the nearest of about
+    /// 8,192 candidates (near-constant time per query; recall@1 1.00 against exact in `omniloc
+    /// bench --scale`); exact: every map image of the set compared (the same answers on smaller
+    /// maps; on 500,000 images about 8x the indexed time). Estimates are deterministic either way.
+    #[arg(long, default_value = "indexed", value_name = "indexed|exact")]
+    search: omniloc::search::SearchKind,
     /// Also write the report as JSON (keys hit_ratio, rough_hit_ratio, mean_error_cm, ...).
     #[arg(long, value_name = "REPORT.json")]
     json: Option<PathBuf>,
@@ -181,7 +187,7 @@ fn already_done(out: &Path, map_sha: &str, input: &Path) -> bool {
 }
 
 fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
-    let map = Map::load(&a.map)?;
+    let map = Map::load(&a.map)?.with_search_kind(a.search);
     let (params, track) = localize_params(a)?;
     let mut writer = open_output(a, logs, output)?;
     let recorder = a

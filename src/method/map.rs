@@ -34,7 +34,7 @@ use crate::rough::{
     fit_rough, load_model, refit_rough, FittedRough, RoughData, RoughError, RoughKind, RoughReport,
     Standardiser,
 };
-use crate::search::MapSearch;
+use crate::search::{MapSearch, SearchKind};
 use crate::store::{Store, StoreError};
 use crate::train::{load_training, Source, TrainError, TrainingParams, TrainingSet};
 use crate::zones::{fit_zones, ZoneError, ZoneMethod, Zones};
@@ -186,6 +186,8 @@ pub struct Map {
     pub odometry_source: Vec<u32>,
     /// The zones' and the whole map's searchers, built at the first search ([`Map::search`]).
     pub search: std::sync::OnceLock<MapSearch>,
+    /// How [`Map::search`] searches large sets (not stored: a choice of the reader).
+    pub search_kind: SearchKind,
 }
 
 /// What `map update` keeps of a map when it refits on a changed training set (see
@@ -397,6 +399,7 @@ pub(crate) fn fit_map_keeping(
         odometry_steps: ts.odometry_steps,
         odometry_source: ts.odometry_source,
         search: Default::default(),
+        search_kind: SearchKind::default(),
     }
     .with_search())
 }
@@ -410,11 +413,23 @@ impl Map {
     }
 
     /// The searchers of the zones and of the whole map: an index for sets of
-    /// [`crate::search::APPROXIMATE_FROM`] images or more, exact below; built at the first
-    /// call (safe inside a parallel loop: other threads wait for the one build).
+    /// [`crate::search::APPROXIMATE_FROM`] images or more, exact below (everywhere exact under
+    /// [`SearchKind::Exact`]); built at the first call (safe inside a parallel loop: other
+    /// threads wait for the one build).
     pub fn search(&self) -> &MapSearch {
-        self.search
-            .get_or_init(|| MapSearch::build(self.descriptors.view(), &self.members))
+        self.search.get_or_init(|| {
+            MapSearch::build(self.descriptors.view(), &self.members, self.search_kind)
+        })
+    }
+
+    /// The map, searched as `kind` says from now on (searchers already built for another kind
+    /// are dropped and built again at the next search).
+    pub fn with_search_kind(mut self, kind: SearchKind) -> Self {
+        if kind != self.search_kind {
+            self.search_kind = kind;
+            self.search = std::sync::OnceLock::new();
+        }
+        self
     }
 
     /// The zone's map image nearest `raw` (through the zone's index when it has one).
@@ -670,6 +685,7 @@ impl Map {
         };
         Ok(Map {
             search: Default::default(),
+            search_kind: SearchKind::default(),
             odometry_steps,
             odometry_source,
             edges,

@@ -49,6 +49,49 @@ const TRAINING_PER_LIST: usize = 64;
 /// Candidates whose true distance is taken before any is skipped, at least.
 const FIRST_ROUND: usize = 16;
 
+/// How a map's large sets are searched. Small sets (under [`APPROXIMATE_FROM`] images) are
+/// searched exactly either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SearchKind {
+    /// Through an inverted file: the nearest of about [`CANDIDATES`] images, a near-constant
+    /// cost per query (recall@1 1.00 against the exact search on the maps measured).
+    #[default]
+    Indexed,
+    /// Every image of the set a candidate: the exact nearest, at a cost that grows with the set
+    /// (the bounds still spare most full distances).
+    Exact,
+}
+
+impl SearchKind {
+    /// The smallest set searched through an index.
+    fn index_from(self) -> usize {
+        match self {
+            SearchKind::Indexed => APPROXIMATE_FROM,
+            SearchKind::Exact => usize::MAX,
+        }
+    }
+}
+
+impl std::fmt::Display for SearchKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            SearchKind::Indexed => "indexed",
+            SearchKind::Exact => "exact",
+        })
+    }
+}
+
+impl std::str::FromStr for SearchKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "indexed" => Ok(SearchKind::Indexed),
+            "exact" => Ok(SearchKind::Exact),
+            _ => Err(format!("search {s:?}: expected indexed or exact")),
+        }
+    }
+}
+
 /// Squared Euclidean distance of two descriptors, the one every search of omniloc uses; summed
 /// in eight lanes so the compiler can use SIMD (a single running sum of floats must be added in
 /// order, which keeps it scalar and about eight times slower).
@@ -361,7 +404,7 @@ impl Searcher {
     pub fn build(descriptors: ArrayView2<f32>, rows: &[usize]) -> Searcher {
         let projection = Projection::fit(&descriptors, rows);
         let (projected, off_axes) = projection.project(&descriptors, rows);
-        Searcher::assemble(&descriptors, projection, rows, projected, off_axes)
+        Searcher::assemble(&descriptors, projection, rows, projected, off_axes, APPROXIMATE_FROM)
     }
 
     /// The searcher of `rows`, given them projected (in the order of `rows`).
@@ -371,9 +414,10 @@ impl Searcher {
         rows: &[usize],
         projected: Vec<f32>,
         off_axes: Vec<f32>,
+        index_from: usize,
     ) -> Searcher {
         let width = projection.projected_length();
-        let (lists, order) = if rows.len() >= APPROXIMATE_FROM && width > 0 {
+        let (lists, order) = if rows.len() >= index_from && width > 0 {
             let (lists, order) = Lists::build(&projected, width);
             (Some(lists), order)
         } else {
@@ -516,7 +560,7 @@ pub struct MapSearch {
 impl MapSearch {
     /// One projection for the whole map (one decomposition, and every image projected once),
     /// shared by its searchers.
-    pub fn build(descriptors: ArrayView2<f32>, members: &[Vec<usize>]) -> MapSearch {
+    pub fn build(descriptors: ArrayView2<f32>, members: &[Vec<usize>], kind: SearchKind) -> MapSearch {
         let all: Vec<usize> = (0..descriptors.nrows()).collect();
         let projection = Projection::fit(&descriptors, &all);
         let width = projection.projected_length();
@@ -532,12 +576,20 @@ impl MapSearch {
                         .flat_map(|&i| projected[i * width..(i + 1) * width].iter().copied())
                         .collect(),
                     m.iter().map(|&i| off_axes[i]).collect(),
+                    kind.index_from(),
                 )
             })
             .collect();
         MapSearch {
             zones,
-            global: Searcher::assemble(&descriptors, projection, &all, projected, off_axes),
+            global: Searcher::assemble(
+                &descriptors,
+                projection,
+                &all,
+                projected,
+                off_axes,
+                kind.index_from(),
+            ),
         }
     }
 }
@@ -636,5 +688,32 @@ mod tests {
         let again = Searcher::build(d.view(), &all);
         assert_eq!(again.ids, ivf.ids);
         assert_eq!(again.lists.unwrap().starts, ivf.lists.unwrap().starts);
+    }
+
+    #[test]
+    fn the_exact_kind_searches_large_sets_without_an_index_and_gives_the_scan() {
+        let n = APPROXIMATE_FROM + 700;
+        let d = path(n, 64, 9);
+        let all: Vec<usize> = (0..n).collect();
+        let zones = vec![(0..n).step_by(2).collect::<Vec<_>>(), (1..n).step_by(2).collect()];
+        let indexed = MapSearch::build(d.view(), &[all.clone()], SearchKind::Indexed);
+        assert!(indexed.global.is_approximate() && indexed.zones[0].is_approximate());
+        let exact = MapSearch::build(d.view(), &zones, SearchKind::Exact);
+        assert!(!exact.global.is_approximate());
+        for q in (0..n).step_by(61) {
+            let query: Vec<f32> = d.row(q).iter().map(|v| v - 0.004).collect();
+            assert_eq!(
+                exact.global.nearest(d.view(), &query, 5),
+                scan(&d, &all, &query, 5, |_| true),
+                "query {q}"
+            );
+            assert_eq!(
+                exact.zones[1].nearest(d.view(), &query, 1),
+                scan(&d, &zones[1], &query, 1, |_| true),
+                "query {q}, odd zone"
+            );
+        }
+        assert_eq!("exact".parse::<SearchKind>(), Ok(SearchKind::Exact));
+        assert!("fast".parse::<SearchKind>().is_err());
     }
 }
