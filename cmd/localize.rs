@@ -6,6 +6,7 @@ use omniloc::cold::Pose2;
 use omniloc::fsio::write_atomic;
 use omniloc::localize::{localize_log, Estimate, LocalizeParams, Method, Sighting};
 use omniloc::log::{LogInfo, LogWriter, ESTIMATES_METADATA};
+use omniloc::params::Checked;
 use omniloc::recording::ros_out::{
     covariance_from_confidence, covariance_of_points, Ros2PoseWriter, RosPose,
 };
@@ -13,7 +14,6 @@ use omniloc::report::{pooled_json, render, reports, ESTIMATES_SUFFIX};
 use omniloc::track::{TrackParams, TrackSpec};
 use omniloc::viz::Recorder;
 use omniloc::viz::{record_estimate, record_map, record_tracked};
-use omniloc::params::Checked;
 use omniloc::Map;
 
 #[derive(clap::Args)]

@@ -404,7 +404,14 @@ impl Searcher {
     pub fn build(descriptors: ArrayView2<f32>, rows: &[usize]) -> Searcher {
         let projection = Projection::fit(&descriptors, rows);
         let (projected, off_axes) = projection.project(&descriptors, rows);
-        Searcher::assemble(&descriptors, projection, rows, projected, off_axes, APPROXIMATE_FROM)
+        Searcher::assemble(
+            &descriptors,
+            projection,
+            rows,
+            projected,
+            off_axes,
+            APPROXIMATE_FROM,
+        )
     }
 
     /// The searcher of `rows`, given them projected (in the order of `rows`).
@@ -560,7 +567,11 @@ pub struct MapSearch {
 impl MapSearch {
     /// One projection for the whole map (one decomposition, and every image projected once),
     /// shared by its searchers.
-    pub fn build(descriptors: ArrayView2<f32>, members: &[Vec<usize>], kind: SearchKind) -> MapSearch {
+    pub fn build(
+        descriptors: ArrayView2<f32>,
+        members: &[Vec<usize>],
+        kind: SearchKind,
+    ) -> MapSearch {
         let all: Vec<usize> = (0..descriptors.nrows()).collect();
         let projection = Projection::fit(&descriptors, &all);
         let width = projection.projected_length();
@@ -695,8 +706,11 @@ mod tests {
         let n = APPROXIMATE_FROM + 700;
         let d = path(n, 64, 9);
         let all: Vec<usize> = (0..n).collect();
-        let zones = vec![(0..n).step_by(2).collect::<Vec<_>>(), (1..n).step_by(2).collect()];
-        let indexed = MapSearch::build(d.view(), &[all.clone()], SearchKind::Indexed);
+        let zones = vec![
+            (0..n).step_by(2).collect::<Vec<_>>(),
+            (1..n).step_by(2).collect(),
+        ];
+        let indexed = MapSearch::build(d.view(), std::slice::from_ref(&all), SearchKind::Indexed);
         assert!(indexed.global.is_approximate() && indexed.zones[0].is_approximate());
         let exact = MapSearch::build(d.view(), &zones, SearchKind::Exact);
         assert!(!exact.global.is_approximate());

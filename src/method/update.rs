@@ -136,12 +136,20 @@ fn find_source(map: &Map, which: &str) -> Result<usize, UpdateError> {
         [one] => Ok(*one),
         [] => Err(UpdateError::NoSuchSource {
             which: which.to_string(),
-            held: sources.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(", "),
+            held: sources
+                .iter()
+                .map(|s| s.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
         }),
         _ => Err(UpdateError::AmbiguousSource {
             which: which.to_string(),
             count: hits.len(),
-            named: hits.iter().map(|&i| sources[i].name.as_str()).collect::<Vec<_>>().join(", "),
+            named: hits
+                .iter()
+                .map(|&i| sources[i].name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
         }),
     }
 }

@@ -62,7 +62,9 @@ pub struct AugmentParams {
 pub enum AugmentError {
     #[error("augmentation {0}: zero copies (for none, leave augmentation out)")]
     NoCopies(String),
-    #[error("augmentation with no effects (known: rotation, occlusion, blur, noise, bright, dark)")]
+    #[error(
+        "augmentation with no effects (known: rotation, occlusion, blur, noise, bright, dark)"
+    )]
     NoEffects,
 }
 
