@@ -311,9 +311,15 @@ class Map:
         return Map(_native.NativeMap.build([os.fspath(p) for p in logs], json.dumps(doc)))
 
     @staticmethod
-    def load(path: PathLike) -> "Map":
-        """Loads an ``.omap`` file (its checksum is verified). Raises `MapError`."""
-        return Map(_native.NativeMap.load(os.fspath(path)))
+    def load(path: PathLike, search: str = "indexed") -> "Map":
+        """Loads an ``.omap`` file (its checksum is verified). Raises `MapError`.
+
+        ``search`` is how zones and maps of 2,048 images or more are searched: ``"indexed"``
+        (an inverted file, near-constant time per query) or ``"exact"`` (every image compared;
+        5x the indexed time at 50,000 images, 10x at 500,000), as ``omniloc localize
+        --search``. Smaller sets are searched exactly either way. Raises `InputError` for
+        another value."""
+        return Map(_native.NativeMap.load(os.fspath(path), search))
 
     def save(self, path: PathLike) -> None:
         """Writes the map (to a temporary file renamed into place)."""

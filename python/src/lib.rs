@@ -437,8 +437,13 @@ impl NativeMap {
     }
 
     #[staticmethod]
-    fn load(py: Python<'_>, path: PathBuf) -> PyResult<NativeMap> {
-        let map = py.detach(|| Map::load(&path).map_err(map_error))?;
+    fn load(py: Python<'_>, path: PathBuf, search: &str) -> PyResult<NativeMap> {
+        let kind: omniloc::search::SearchKind = search.parse().map_err(input)?;
+        let map = py.detach(|| {
+            Map::load(&path)
+                .map(|m| m.with_search_kind(kind))
+                .map_err(map_error)
+        })?;
         Ok(NativeMap {
             map,
             path: std::sync::Mutex::new(Some(path)),

@@ -84,6 +84,17 @@ def test_localize_gives_the_command_lines_estimates_and_report(cli_map, tmp_path
         assert without_timings(omniloc.report(out)) == without_timings(report)
 
 
+def test_an_exact_search_is_the_command_lines_exact_search(cli_map, tmp_path):
+    out = tmp_path / "exact.mcap"
+    cli("localize", cli_map, NIGHT, "--search", "exact", "-o", out)
+    mine = omniloc.Map.load(cli_map, search="exact").localize(NIGHT)
+    assert_same_estimates(mine, omniloc.read_estimates(out))
+    # The sample map's zones are small: both kinds search them exactly, to the same estimates.
+    assert_same_estimates(mine, omniloc.Map.load(cli_map).localize(NIGHT))
+    with pytest.raises(omniloc.InputError, match="indexed or exact"):
+        omniloc.Map.load(cli_map, search="fast")
+
+
 def test_tracking_gives_the_command_lines_tracked_estimates(cli_map, tmp_path):
     m = omniloc.Map.load(cli_map)
     out = tmp_path / "tracked.mcap"
