@@ -1,9 +1,11 @@
 //! `omniloc bench --scale`: search against map size. The map of --train tiled (copies of its
-//! images, each copy 100 m away: near twins, or with `--scale-copies permuted` other places) to about 500, 5,000, 50,000 and 500,000 images; per query,
-//! one thread: the hierarchy's search, global NN and the tracker's observation, through the
-//! map's searchers (an index from 4,096 images of a set on) beside an exact scan of the same
+//! images, each copy 100 m away: near twins, or with `--scale-copies permuted` other places) to
+//! about 500, 5,000, 50,000 and 500,000 images; per query, one thread: the hierarchy's search,
+//! global NN and the tracker's observation, through the map's searchers (an index from
+//! [`omniloc::search::APPROXIMATE_FROM`] images of a set on) beside an exact scan of the same
 //! sets, with recall@1 of the indexed search against the exact one; the index's build time, the
-//! map's load time and size, and peak memory.
+//! map's load time and size, peak memory, and the hierarchy and global NN under
+//! `localize --search exact`.
 
 use std::path::Path;
 use std::time::Instant;
@@ -122,14 +124,18 @@ pub fn run(
             }
             t.elapsed().as_secs_f64() * 1000.0 / queries.len().max(1) as f64
         };
+        // The hierarchy's and global NN's time per query through the map's searchers.
+        let located = |map: &omniloc::Map| {
+            let by = |method: Method| {
+                per_query(&|q| {
+                    std::hint::black_box(locate(map, method, q).ok());
+                })
+            };
+            (by(Method::Hierarchical), by(Method::GlobalNn))
+        };
         let row = one.install(|| -> Result<String> {
             let appearance = Appearance::new(&big, omniloc::track::DEFAULT_TEMPERATURE);
-            let hier = per_query(&|q| {
-                std::hint::black_box(locate(&big, Method::Hierarchical, q).ok());
-            });
-            let global = per_query(&|q| {
-                std::hint::black_box(locate(&big, Method::GlobalNn, q).ok());
-            });
+            let (hier, global) = located(&big);
             let track = per_query(&|q| {
                 std::hint::black_box(appearance.observe(q));
             });
@@ -174,14 +180,7 @@ pub fn run(
         let big = big.with_search_kind(SearchKind::Exact);
         let (hier_exact_kind, global_exact_kind) = one.install(|| {
             big.search();
-            (
-                per_query(&|q| {
-                    std::hint::black_box(locate(&big, Method::Hierarchical, q).ok());
-                }),
-                per_query(&|q| {
-                    std::hint::black_box(locate(&big, Method::GlobalNn, q).ok());
-                }),
-            )
+            located(&big)
         });
         println!("{row} {hier_exact_kind:>9.3} {global_exact_kind:>9.3}");
     }

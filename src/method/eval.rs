@@ -96,6 +96,8 @@ pub fn map_quality(map: &crate::map::Map, test: &[DescriptorRecord]) -> MapQuali
         rough_us: f64,
         fine_us: f64,
     }
+    // The searchers are built before the first query, so its timings are its own.
+    map.search();
     let results: Vec<Scored> = test
         .par_iter()
         .filter_map(|q| {

@@ -400,18 +400,10 @@ pub(crate) fn fit_map_keeping(
         odometry_source: ts.odometry_source,
         search: Default::default(),
         search_kind: SearchKind::default(),
-    }
-    .with_search())
+    })
 }
 
 impl Map {
-    /// Builds the searchers now (a fitted map is searched next; a loaded one may only be read,
-    /// as by `map info`, so it builds them at its first search).
-    fn with_search(self) -> Self {
-        self.search();
-        self
-    }
-
     /// The searchers of the zones and of the whole map: an index for sets of
     /// [`crate::search::APPROXIMATE_FROM`] images or more, exact below (everywhere exact under
     /// [`SearchKind::Exact`]); built at the first call (safe inside a parallel loop: other

@@ -92,40 +92,31 @@ impl std::str::FromStr for SearchKind {
     }
 }
 
-/// Squared Euclidean distance of two descriptors, the one every search of omniloc uses; summed
-/// in eight lanes so the compiler can use SIMD (a single running sum of floats must be added in
-/// order, which keeps it scalar and about eight times slower).
+/// Squared Euclidean distance of two descriptors, the one every search of omniloc uses.
 pub fn squared_distance(a: &[f32], b: &[f32]) -> f32 {
-    let mut lanes = [0f32; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let tail: f32 = ca
-        .remainder()
-        .iter()
-        .zip(cb.remainder())
-        .map(|(x, y)| (x - y) * (x - y))
-        .sum();
-    for (x, y) in ca.zip(cb) {
-        for l in 0..8 {
-            let d = x[l] - y[l];
-            lanes[l] += d * d;
-        }
-    }
-    lanes.iter().sum::<f32>() + tail
+    sum_in_lanes(a, b, |x, y| (x - y) * (x - y))
 }
 
-/// Dot product in eight lanes (see [`squared_distance`]).
 fn dot(a: &[f32], b: &[f32]) -> f32 {
+    sum_in_lanes(a, b, |x, y| x * y)
+}
+
+/// The sum of `term` over the pairs of `a` and `b`, in eight lanes so the compiler can use SIMD
+/// (a single running sum of floats must be added in order, which keeps it scalar and about
+/// eight times slower).
+#[inline(always)]
+fn sum_in_lanes(a: &[f32], b: &[f32], term: impl Fn(f32, f32) -> f32) -> f32 {
     let mut lanes = [0f32; 8];
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
     let tail: f32 = ca
         .remainder()
         .iter()
         .zip(cb.remainder())
-        .map(|(x, y)| x * y)
+        .map(|(x, y)| term(*x, *y))
         .sum();
     for (x, y) in ca.zip(cb) {
         for l in 0..8 {
-            lanes[l] += x[l] * y[l];
+            lanes[l] += term(x[l], y[l]);
         }
     }
     lanes.iter().sum::<f32>() + tail

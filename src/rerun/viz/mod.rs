@@ -31,6 +31,7 @@ use std::path::{Path, PathBuf};
 
 use crate::cold::Pose2;
 use crate::fsio::AtomicOutput;
+use rerun::external::re_sdk_types::blueprint::archetypes::EyeControls3D;
 
 /// The timeline every per-image entity is logged on.
 pub const FRAME_TIMELINE: &str = "frame";
@@ -84,8 +85,6 @@ pub struct Layout {
     /// The map view's blueprint path and its eye.
     eye: Option<(rerun::EntityPath, EyeControls3D)>,
 }
-
-use rerun::external::re_sdk_types::blueprint::archetypes::EyeControls3D;
 
 /// The layout a localization run opens with: the map with truth and estimates large on the left,
 /// seen from straight above `places` (the map's positions), error and confidence plots under it;
