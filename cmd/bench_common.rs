@@ -72,11 +72,25 @@ pub fn label(p: &Path) -> String {
 
 /// Peak resident memory of this process so far (Linux), MB.
 pub fn peak_rss_mb() -> f64 {
+    status_mb("VmHWM:")
+}
+
+/// The process's resident memory that is not a file's pages: what it allocated (MB, Linux).
+pub fn heap_mb() -> f64 {
+    status_mb("RssAnon:")
+}
+
+/// Starts [`peak_rss_mb`] again from the resident memory now (Linux: `clear_refs` 5).
+pub fn reset_peak_rss() {
+    let _ = std::fs::write("/proc/self/clear_refs", "5");
+}
+
+fn status_mb(field: &str) -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
             s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
+                .find(|l| l.starts_with(field))
                 .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
         })
         .map_or(f64::NAN, |kb| kb / 1024.0)
@@ -152,7 +166,7 @@ pub fn tiled_with(map: &Map, factor: usize, copies: Copies) -> Map {
         })
         .collect();
     let descriptors = ndarray::Array2::from_shape_fn((n * factor, len), |(i, j)| {
-        map.descriptors[[i % n, permutations[i / n][j]]]
+        map.descriptors.row(i % n)[permutations[i / n][j]]
             + if i >= n {
                 0.002 * rng.normal() as f32
             } else {
@@ -190,7 +204,7 @@ pub fn tiled_with(map: &Map, factor: usize, copies: Copies) -> Map {
     document.zone_sizes = zones.sizes();
     Map {
         document,
-        descriptors,
+        descriptors: descriptors.into(),
         poses,
         source: vec![0; n * factor],
         block: vec![0; n * factor],

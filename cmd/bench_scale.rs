@@ -15,7 +15,7 @@ use omniloc::localize::{locate, Method, Query};
 use omniloc::search::SearchKind;
 use omniloc::track::Appearance;
 
-use crate::bench_common::{default_map, peak_rss_mb, tiled_with, Copies};
+use crate::bench_common::{default_map, heap_mb, peak_rss_mb, reset_peak_rss, tiled_with, Copies};
 
 /// The nearest of `rows` to `q`, every image compared (what a search without an index does).
 fn exact_nearest(map: &omniloc::Map, rows: &[usize], q: &[f32]) -> Option<usize> {
@@ -54,7 +54,7 @@ pub fn run(
         omniloc::search::APPROXIMATE_FROM
     );
     println!(
-        "{:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "{:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "images",
         "hier ms",
         "exact ms",
@@ -67,22 +67,28 @@ pub fn run(
         "index s",
         "load s",
         "map MB",
+        "load MB",
+        "held MB",
         "peak MB",
         "hier(ex)",
         "glob(ex)"
     );
     for &target in sizes {
-        let big = tiled_with(&map, target.div_ceil(map.poses.len()), copies);
+        // Timed as a user's run meets it: the map saved, then loaded (its descriptors read in
+        // place from the file), its searchers built at the first search.
+        let path = temp.path().join("scale.omap");
+        tiled_with(&map, target.div_ceil(map.poses.len()), copies).save(&path)?;
+        let map_mb = std::fs::metadata(&path)?.len() as f64 / 1e6;
+        reset_peak_rss();
+        let before = heap_mb();
+        let t = Instant::now();
+        let big = omniloc::Map::load(&path)?;
+        let load_s = t.elapsed().as_secs_f64();
+        let load_heap = heap_mb() - before;
         let t = Instant::now();
         big.search();
         let index_s = t.elapsed().as_secs_f64();
-        let path = temp.path().join("scale.omap");
-        big.save(&path)?;
-        let map_mb = std::fs::metadata(&path)?.len() as f64 / 1e6;
-        let t = Instant::now();
-        let loaded = omniloc::Map::load(&path)?;
-        let load_s = t.elapsed().as_secs_f64();
-        drop(loaded);
+        let held = heap_mb() - before;
         // The whole tracker per frame (observation and particle filter, 1,000 particles) on the
         // test tour, from the estimates' own timings.
         let params = omniloc::localize::LocalizeParams {
@@ -160,7 +166,7 @@ pub fn run(
             }
             let n = queries.len().max(1) as f64;
             Ok(format!(
-                "{:>9} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>8.3} {:>8.3} {:>9.2} {:>9.2} {:>9.1} {:>9.0}",
+                "{:>9} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>8.3} {:>8.3} {:>9.2} {:>9.2} {:>9.1} {:>9.0} {:>9.0} {:>9.0}",
                 big.poses.len(),
                 hier,
                 hier_exact,
@@ -173,6 +179,8 @@ pub fn run(
                 index_s,
                 load_s,
                 map_mb,
+                load_heap,
+                held,
                 peak_rss_mb()
             ))
         })?;
@@ -184,6 +192,6 @@ pub fn run(
         });
         println!("{row} {hier_exact_kind:>9.3} {global_exact_kind:>9.3}");
     }
-    println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image; observe: the tracker's appearance observation (ms); frame ms: the whole tracker per frame, observation and particle filter; hier(ex)/glob(ex) ms: hier and global under `localize --search exact` (every set searched exactly, with the bounds)");
+    println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image; observe: the tracker's appearance observation (ms); frame ms: the whole tracker per frame, observation and particle filter; index s: the searchers built at the loaded map's first search; load MB: the memory loading the map took (its heap; the descriptors are read in place from the file); held MB: the same after the searchers were built; peak MB: the process's most resident memory from the load on (the file's pages it read included); hier(ex)/glob(ex) ms: hier and global under `localize --search exact` (every set searched exactly, with the bounds)");
     Ok(())
 }

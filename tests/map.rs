@@ -193,6 +193,8 @@ fn a_descriptor_log_gives_the_map_its_image_log_gives() {
         Map::load(&from_images).unwrap(),
     );
     assert_eq!(a.descriptors, b.descriptors);
+    // A loaded map reads its descriptors in place from the file (memory-mapped).
+    assert!(a.descriptors.is_mapped() && b.descriptors.is_mapped());
     assert_eq!(a.document.rough, b.document.rough);
     assert_eq!(a.document.sources[0].kind, "descriptors");
     assert_eq!(b.document.sources[0].kind, "images");

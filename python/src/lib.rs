@@ -637,7 +637,7 @@ impl NativeMap {
             .map_err(|e| OmnilocError::new_err(e.to_string()))?;
         // The library's ndarray is not numpy's: the rows cross as one standard-layout buffer.
         let d = &self.map.descriptors;
-        let descriptors = Array2::from_shape_vec(d.dim(), d.iter().copied().collect())
+        let descriptors = Array2::from_shape_vec(d.dim(), d.as_slice().to_vec())
             .map_err(|e| OmnilocError::new_err(e.to_string()))?;
         Ok((descriptors.into_pyarray(py), poses.into_pyarray(py)))
     }

@@ -7,7 +7,9 @@
 //! the checksum is a 32-byte tensor, `checksum.sha256`, over the document and every other tensor.
 
 use std::collections::BTreeMap;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use sha2::{Digest, Sha256};
@@ -38,15 +40,97 @@ pub enum StoreError {
 struct Array {
     dtype: Dtype,
     shape: Vec<usize>,
-    bytes: Vec<u8>,
+    bytes: Bytes,
+}
+
+/// An array's bytes: its own, or where they lie in the file the store was read from.
+#[derive(Debug, Clone, PartialEq)]
+enum Bytes {
+    Owned(Vec<u8>),
+    InFile(Range<usize>),
 }
 
 /// Arrays by name (sorted, so the checksum and the bytes do not depend on insertion order).
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default)]
 pub struct Store {
     arrays: BTreeMap<String, Array>,
     /// Where it was read from, for errors.
     path: PathBuf,
+    /// The file it was read from, mapped: the arrays are read in place.
+    file: Option<Arc<memmap2::Mmap>>,
+}
+
+impl PartialEq for Store {
+    fn eq(&self, other: &Self) -> bool {
+        self.arrays.len() == other.arrays.len()
+            && self
+                .arrays
+                .iter()
+                .zip(&other.arrays)
+                .all(|((n, a), (m, b))| {
+                    n == m
+                        && a.dtype == b.dtype
+                        && a.shape == b.shape
+                        && self.data(a) == other.data(b)
+                })
+    }
+}
+
+/// f32 values that are either owned or read in place from a mapped file (a large map's
+/// descriptors, which loading then neither reads whole nor copies).
+#[derive(Clone)]
+pub struct SharedF32(Shared);
+
+#[derive(Clone)]
+enum Shared {
+    Owned(Arc<[f32]>),
+    InFile {
+        file: Arc<memmap2::Mmap>,
+        range: Range<usize>,
+    },
+}
+
+impl SharedF32 {
+    /// Read in place from a mapped file (not copied into memory).
+    pub fn is_mapped(&self) -> bool {
+        matches!(self.0, Shared::InFile { .. })
+    }
+}
+
+impl From<Vec<f32>> for SharedF32 {
+    fn from(values: Vec<f32>) -> Self {
+        SharedF32(Shared::Owned(values.into()))
+    }
+}
+
+impl std::ops::Deref for SharedF32 {
+    type Target = [f32];
+    fn deref(&self) -> &[f32] {
+        match &self.0 {
+            Shared::Owned(v) => v,
+            // The range was checked to cast when the value was made (aligned, whole floats).
+            Shared::InFile { file, range } => {
+                bytemuck::try_cast_slice(&file[range.clone()]).unwrap_or(&[])
+            }
+        }
+    }
+}
+
+impl PartialEq for SharedF32 {
+    fn eq(&self, other: &Self) -> bool {
+        self[..] == other[..]
+    }
+}
+
+impl std::fmt::Debug for SharedF32 {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "SharedF32 {{ {} values{} }}",
+            self.len(),
+            if self.is_mapped() { ", mapped" } else { "" }
+        )
+    }
 }
 
 fn to_bytes<T: Copy, const N: usize>(values: &[T], f: impl Fn(T) -> [u8; N]) -> Vec<u8> {
@@ -60,25 +144,40 @@ impl Store {
 
     pub fn put_f32(&mut self, name: &str, shape: &[usize], values: &[f32]) {
         debug_assert_eq!(shape.iter().product::<usize>(), values.len());
-        self.put(name, Dtype::F32, shape, to_bytes(values, f32::to_le_bytes));
+        self.put(
+            name,
+            Dtype::F32,
+            shape,
+            Bytes::Owned(to_bytes(values, f32::to_le_bytes)),
+        );
     }
 
     pub fn put_f64(&mut self, name: &str, shape: &[usize], values: &[f64]) {
         debug_assert_eq!(shape.iter().product::<usize>(), values.len());
-        self.put(name, Dtype::F64, shape, to_bytes(values, f64::to_le_bytes));
+        self.put(
+            name,
+            Dtype::F64,
+            shape,
+            Bytes::Owned(to_bytes(values, f64::to_le_bytes)),
+        );
     }
 
     pub fn put_u8(&mut self, name: &str, shape: &[usize], values: &[u8]) {
         debug_assert_eq!(shape.iter().product::<usize>(), values.len());
-        self.put(name, Dtype::U8, shape, values.to_vec());
+        self.put(name, Dtype::U8, shape, Bytes::Owned(values.to_vec()));
     }
 
     pub fn put_u32(&mut self, name: &str, shape: &[usize], values: &[u32]) {
         debug_assert_eq!(shape.iter().product::<usize>(), values.len());
-        self.put(name, Dtype::U32, shape, to_bytes(values, u32::to_le_bytes));
+        self.put(
+            name,
+            Dtype::U32,
+            shape,
+            Bytes::Owned(to_bytes(values, u32::to_le_bytes)),
+        );
     }
 
-    fn put(&mut self, name: &str, dtype: Dtype, shape: &[usize], bytes: Vec<u8>) {
+    fn put(&mut self, name: &str, dtype: Dtype, shape: &[usize], bytes: Bytes) {
         self.arrays.insert(
             name.to_string(),
             Array {
@@ -99,7 +198,16 @@ impl Store {
 
     /// Bytes of array data in all.
     pub fn data_bytes(&self) -> usize {
-        self.arrays.values().map(|a| a.bytes.len()).sum()
+        self.arrays.values().map(|a| self.data(a).len()).sum()
+    }
+
+    fn data<'a>(&'a self, a: &'a Array) -> &'a [u8] {
+        match (&a.bytes, &self.file) {
+            (Bytes::Owned(b), _) => b,
+            (Bytes::InFile(r), Some(file)) => &file[r.clone()],
+            // Never made: a store read from a file keeps the file.
+            (Bytes::InFile(_), None) => &[],
+        }
     }
 
     fn error(&self, name: &str, why: impl Into<String>) -> StoreError {
@@ -142,12 +250,35 @@ impl Store {
         shape: &[Option<usize>],
     ) -> Result<(Vec<usize>, Vec<f32>), StoreError> {
         let a = self.get(name, Dtype::F32, shape)?;
-        let v = a
-            .bytes
+        let v = self
+            .data(a)
             .chunks_exact(4)
             .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect();
         Ok((a.shape.clone(), v))
+    }
+
+    /// [`Store::f32`], read in place where the store was read from a file and the values lie
+    /// aligned in it (as safetensors writes them) on a little-endian machine; copied otherwise.
+    pub fn f32_shared(
+        &self,
+        name: &str,
+        shape: &[Option<usize>],
+    ) -> Result<(Vec<usize>, SharedF32), StoreError> {
+        let a = self.get(name, Dtype::F32, shape)?;
+        if let (Bytes::InFile(range), Some(file)) = (&a.bytes, &self.file) {
+            if cfg!(target_endian = "little")
+                && bytemuck::try_cast_slice::<u8, f32>(&file[range.clone()]).is_ok()
+            {
+                let shared = Shared::InFile {
+                    file: file.clone(),
+                    range: range.clone(),
+                };
+                return Ok((a.shape.clone(), SharedF32(shared)));
+            }
+        }
+        let (shape, values) = self.f32(name, shape)?;
+        Ok((shape, values.into()))
     }
 
     pub fn f64(
@@ -156,8 +287,8 @@ impl Store {
         shape: &[Option<usize>],
     ) -> Result<(Vec<usize>, Vec<f64>), StoreError> {
         let a = self.get(name, Dtype::F64, shape)?;
-        let v = a
-            .bytes
+        let v = self
+            .data(a)
             .chunks_exact(8)
             .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
             .collect();
@@ -170,7 +301,7 @@ impl Store {
         shape: &[Option<usize>],
     ) -> Result<(Vec<usize>, Vec<u8>), StoreError> {
         let a = self.get(name, Dtype::U8, shape)?;
-        Ok((a.shape.clone(), a.bytes.clone()))
+        Ok((a.shape.clone(), self.data(a).to_vec()))
     }
 
     pub fn u32(
@@ -179,8 +310,8 @@ impl Store {
         shape: &[Option<usize>],
     ) -> Result<(Vec<usize>, Vec<u32>), StoreError> {
         let a = self.get(name, Dtype::U32, shape)?;
-        let v = a
-            .bytes
+        let v = self
+            .data(a)
             .chunks_exact(4)
             .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect();
@@ -199,7 +330,7 @@ impl Store {
             h.update([0]);
             h.update(name.as_bytes());
             h.update(format!("{:?}{:?}", a.dtype, a.shape).as_bytes());
-            h.update(&a.bytes);
+            h.update(self.data(a));
         }
         h.finalize().into()
     }
@@ -214,7 +345,7 @@ impl Store {
         };
         for (name, a) in &self.arrays {
             if name != CHECKSUM {
-                let v = TensorView::new(a.dtype, a.shape.clone(), &a.bytes)
+                let v = TensorView::new(a.dtype, a.shape.clone(), self.data(a))
                     .map_err(|e| bad(name, e))?;
                 views.push((name.clone(), v));
             }
@@ -241,10 +372,12 @@ impl Store {
             why,
         };
         let file = std::fs::File::open(path).map_err(|e| bad(e.to_string()))?;
-        // Mapped, not read: each array is copied out once, so loading a map holds its arrays,
-        // not the file and the arrays.
-        // SAFETY: the file is opened read-only and omniloc never rewrites a map in place (atomic
-        // renames); the checksum below catches a file changed under the mapping.
+        // Mapped, not read: small arrays are copied out as they are decoded, large ones (a map's
+        // descriptors) may stay in the file ([`Store::f32_shared`]), so loading a map holds its
+        // arrays once at most, never the file and the arrays.
+        // SAFETY: the file is opened read-only and omniloc never rewrites a map in place (it
+        // writes a temporary file and renames it, so a mapped map keeps its old bytes); the
+        // checksum below catches a file changed before it was read.
         let bytes = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| bad(e.to_string()))?;
         let parsed = SafeTensors::deserialize(&bytes)
             .map_err(|e| bad(format!("not {kind} (no valid safetensors header: {e})")))?;
@@ -260,23 +393,37 @@ impl Store {
                     "not {kind} (safetensors without {document_key:?} metadata)"
                 ))
             })?;
-        let mut store = Store {
-            arrays: BTreeMap::new(),
+        // Where each array lies in the file: the store reads them there, through the mapping.
+        let base = bytes.as_ptr() as usize;
+        let arrays: BTreeMap<String, Array> = parsed
+            .tensors()
+            .into_iter()
+            .map(|(name, view)| {
+                let start = view.data().as_ptr() as usize - base;
+                let array = Array {
+                    dtype: view.dtype(),
+                    shape: view.shape().to_vec(),
+                    bytes: Bytes::InFile(start..start + view.data().len()),
+                };
+                (name, array)
+            })
+            .collect();
+        let store = Store {
+            arrays,
             path: path.into(),
+            file: Some(Arc::new(bytes)),
         };
-        for (name, view) in parsed.tensors() {
-            store.put(&name, view.dtype(), view.shape(), view.data().to_vec());
-        }
         let stored = store
             .arrays
             .get(CHECKSUM)
-            .map(|a| a.bytes.clone())
+            .map(|a| store.data(a).to_vec())
             .ok_or_else(|| bad(format!("no {CHECKSUM}: not written by omniloc")))?;
         if stored[..] != store.checksum(document_key, &document)[..] {
             return Err(bad(
                 "checksum mismatch: the file is damaged (truncated, bit-flipped or edited)".into(),
             ));
         }
+        let mut store = store;
         store.arrays.remove(CHECKSUM);
         Ok((store, document))
     }
@@ -304,6 +451,28 @@ mod tests {
         assert_eq!(r.u32("a", &[Some(3)]).unwrap().1, vec![7, 8, 9]);
         assert!(r.u32("a", &[Some(4)]).is_err());
         assert!(r.f32("a", &[None]).is_err());
+        // Read in place from the file, not copied; a store made in memory owns its values.
+        let (shape, shared) = r.f32_shared("b", &[Some(2), Some(2)]).unwrap();
+        assert_eq!(
+            (shape, &shared[..]),
+            (vec![2, 2], &[1.0, 2.0, 3.0, 4.0][..])
+        );
+        assert!(shared.is_mapped());
+        let (_, own) = s.f32_shared("b", &[None, None]).unwrap();
+        assert!(!own.is_mapped() && own == shared);
+        assert!(r.f32_shared("a", &[None]).is_err(), "u32 read as f32");
+        assert_eq!(r, {
+            let mut w = s.clone();
+            w.arrays.remove(CHECKSUM);
+            w
+        });
+        // Mapped values outlive the store, and a file renamed over theirs leaves them as read.
+        drop(r);
+        let mut other = Store::new();
+        other.put_f32("b", &[2, 2], &[9.0; 4]);
+        other.write(&p, "doc", "{}").unwrap();
+        assert_eq!(&shared[..], &[1.0, 2.0, 3.0, 4.0]);
+        s.write(&p, "doc", "{\"x\":1}").unwrap();
         let bytes = std::fs::read(&p).unwrap();
         assert_eq!(bytes, s.to_bytes("doc", "{\"x\":1}").unwrap());
         // Every single-byte flip in the data and every truncation is refused.

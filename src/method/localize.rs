@@ -209,7 +209,7 @@ fn margin(
     matched: usize,
     found: Option<&[(usize, f32)]>,
 ) -> Option<f64> {
-    let d1 = f64::from(sq(map.descriptors.row(matched).as_slice()?, raw)).sqrt();
+    let d1 = f64::from(sq(map.descriptors.row(matched), raw)).sqrt();
     let here = map.poses[matched];
     let far = |i: usize| map.poses[i].distance(&here) > 1.0;
     let search_far = || {

@@ -19,7 +19,7 @@
 
 use std::path::{Path, PathBuf};
 
-use ndarray::{Array2, Axis};
+use ndarray::{Array2, ArrayView2, Axis};
 use serde::{Deserialize, Serialize};
 
 use crate::cold::Pose2;
@@ -35,7 +35,7 @@ use crate::rough::{
     Standardiser,
 };
 use crate::search::{MapSearch, SearchKind};
-use crate::store::{Store, StoreError};
+use crate::store::{SharedF32, Store, StoreError};
 use crate::train::{load_training, Source, TrainError, TrainingParams, TrainingSet};
 use crate::zones::{fit_zones, ZoneError, ZoneMethod, Zones};
 
@@ -165,7 +165,7 @@ pub struct MapDocument {
 
 pub struct Map {
     pub document: MapDocument,
-    pub descriptors: Array2<f32>,
+    pub descriptors: Descriptors,
     pub poses: Vec<Pose2>,
     pub source: Vec<u32>,
     /// Cross-validation block of each training image (consecutive images along the path).
@@ -188,6 +188,81 @@ pub struct Map {
     pub search: std::sync::OnceLock<MapSearch>,
     /// How [`Map::search`] searches large sets (not stored: a choice of the reader).
     pub search_kind: SearchKind,
+}
+
+/// The map images' descriptors (images x length, row after row): the map's own, or, in a
+/// loaded map, read in place from its file (memory-mapped: a large map is neither read whole
+/// at load nor copied into memory; the pages a search touches are read as it touches them).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Descriptors {
+    images: usize,
+    length: usize,
+    values: SharedF32,
+}
+
+impl Descriptors {
+    /// `values` as `images` rows of `length`; `None` when their number is not the product.
+    pub fn new(images: usize, length: usize, values: SharedF32) -> Option<Self> {
+        (images.checked_mul(length) == Some(values.len())).then_some(Descriptors {
+            images,
+            length,
+            values,
+        })
+    }
+
+    pub fn view(&self) -> ArrayView2<'_, f32> {
+        ArrayView2::from_shape((self.images, self.length), &self.values)
+            .unwrap_or_else(|_| unreachable!("Descriptors::new checked the shape"))
+    }
+
+    /// Image `i`'s descriptor.
+    pub fn row(&self, i: usize) -> &[f32] {
+        &self.values[i * self.length..(i + 1) * self.length]
+    }
+
+    /// Every value, row after row.
+    pub fn as_slice(&self) -> &[f32] {
+        &self.values
+    }
+
+    pub fn nrows(&self) -> usize {
+        self.images
+    }
+
+    pub fn ncols(&self) -> usize {
+        self.length
+    }
+
+    pub fn dim(&self) -> (usize, usize) {
+        (self.images, self.length)
+    }
+
+    /// Read in place from a map file (not held in memory).
+    pub fn is_mapped(&self) -> bool {
+        self.values.is_mapped()
+    }
+}
+
+impl From<Array2<f32>> for Descriptors {
+    fn from(a: Array2<f32>) -> Self {
+        let (images, length) = a.dim();
+        let values = if a.is_standard_layout() {
+            // Row after row from its offset: taken as it is, without a copy, when it is the
+            // whole buffer.
+            let (mut raw, offset) = a.into_raw_vec_and_offset();
+            let start = offset.unwrap_or(0);
+            raw.truncate(start + images * length);
+            raw.drain(..start);
+            raw
+        } else {
+            a.iter().copied().collect()
+        };
+        Descriptors {
+            images,
+            length,
+            values: values.into(),
+        }
+    }
 }
 
 /// What `map update` keeps of a map when it refits on a changed training set (see
@@ -387,7 +462,7 @@ pub(crate) fn fit_map_keeping(
         document,
         edges,
         signatures,
-        descriptors: ts.descriptors,
+        descriptors: Descriptors::from(ts.descriptors),
         poses: ts.poses,
         source: ts.source,
         block: ts.block,
@@ -459,11 +534,7 @@ impl Map {
     fn to_store(&self) -> Store {
         let mut s = Store::new();
         let (n, len) = self.descriptors.dim();
-        s.put_f32(
-            "images.descriptors",
-            &[n, len],
-            &self.descriptors.iter().copied().collect::<Vec<_>>(),
-        );
+        s.put_f32("images.descriptors", &[n, len], self.descriptors.as_slice());
         let poses: Vec<f64> = self
             .poses
             .iter()
@@ -578,7 +649,7 @@ impl Map {
                 "the document's stated sizes disagree with each other".into()
             ));
         }
-        let (_, d) = store.f32("images.descriptors", &[Some(n), Some(len)])?;
+        let (_, d) = store.f32_shared("images.descriptors", &[Some(n), Some(len)])?;
         let (_, p) = store.f64("images.poses", &[Some(n), Some(3)])?;
         let (_, zone) = store.u32("images.zone", &[Some(n)])?;
         let (_, source) = store.u32("images.source", &[Some(n)])?;
@@ -682,7 +753,8 @@ impl Map {
             odometry_source,
             edges,
             signatures,
-            descriptors: Array2::from_shape_vec((n, len), d).map_err(shape)?,
+            descriptors: Descriptors::new(n, len, d)
+                .ok_or_else(|| bad("images.descriptors: not n x length values".into()))?,
             poses: p
                 .chunks_exact(3)
                 .map(|c| Pose2 {

@@ -271,6 +271,20 @@ struct Lists {
     starts: Vec<usize>,
     /// Lists probed per query: as many as hold about [`CANDIDATES`] images.
     probes: usize,
+    /// Each image's distance from its list's centroid (in search order), and per list the
+    /// smallest and largest of them: with the query's distance from the centroid they bound
+    /// an image's projected distance from below (the triangle inequality) for the cost of a
+    /// subtraction, where its own bound costs a distance in the projected space.
+    to_centroid: Vec<f32>,
+    radii: Vec<(f32, f32)>,
+}
+
+/// A list a query probes: its images' range in the searcher's order, the query's distance from
+/// its centroid, and the list's radii.
+struct Probe {
+    range: std::ops::Range<usize>,
+    from_centroid: f32,
+    radii: (f32, f32),
 }
 
 fn nearest_centroid(centroids: &[f32], width: usize, v: &[f32]) -> usize {
@@ -329,9 +343,21 @@ impl Lists {
         }
         let mut starts = Vec::with_capacity(lists + 1);
         let mut order = Vec::with_capacity(n);
-        for list in &members {
+        let mut to_centroid = Vec::with_capacity(n);
+        let mut radii = Vec::with_capacity(lists);
+        for (c, list) in members.iter().enumerate() {
             starts.push(order.len());
             order.extend_from_slice(list);
+            let centroid = &centroids[c * width..(c + 1) * width];
+            let from = to_centroid.len();
+            to_centroid.extend(
+                list.iter()
+                    .map(|&i| squared_distance(at(i), centroid).sqrt()),
+            );
+            let spread = to_centroid[from..]
+                .iter()
+                .fold((f32::INFINITY, 0f32), |(lo, hi), &r| (lo.min(r), hi.max(r)));
+            radii.push(spread);
         }
         starts.push(order.len());
         let per_list = n.div_ceil(lists).max(1);
@@ -344,14 +370,15 @@ impl Lists {
                 centroids,
                 starts,
                 probes,
+                to_centroid,
+                radii,
             },
             order,
         )
     }
 
-    /// The ranges of the searcher's order held by the lists nearest `projected_query`, nearest
-    /// first.
-    fn probed(&self, projected_query: &[f32]) -> Vec<std::ops::Range<usize>> {
+    /// The lists nearest `projected_query`, nearest first.
+    fn probed(&self, projected_query: &[f32]) -> Vec<Probe> {
         let width = projected_query.len();
         let mut order: Vec<(f32, usize)> = self
             .centroids
@@ -369,7 +396,11 @@ impl Lists {
         order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         order
             .into_iter()
-            .map(|(_, c)| self.starts[c]..self.starts[c + 1])
+            .map(|(d, c)| Probe {
+                range: self.starts[c]..self.starts[c + 1],
+                from_centroid: d.sqrt(),
+                radii: self.radii[c],
+            })
             .collect()
     }
 }
@@ -386,7 +417,9 @@ pub struct Searcher {
     off_axes: Vec<f32>,
     lists: Option<Lists>,
     /// Through an index, the images' descriptors too, in search order: a probe's true distances
-    /// then read runs of memory instead of rows scattered over a large map (memory for speed).
+    /// then read runs of memory instead of rows scattered over a large map (memory for speed:
+    /// without them a query took 3 to 6x as long at 500,100 images, 2 to 3x at 50,100, where a
+    /// loaded map's descriptors are read in place from its file).
     vectors: Option<Vec<f32>>,
 }
 
@@ -482,13 +515,16 @@ impl Searcher {
         // bound exceeds the k-th best by more than that rounding could explain.
         let slack = 1e-5 * query_whole + f32::MIN_POSITIVE;
         let mut best: Vec<(f32, u32)> = Vec::with_capacity(k + 1);
-        let consider = |best: &mut Vec<(f32, u32)>, (bound, p): (f32, u32)| {
-            let full = best.len() == k;
-            if full
+        // No image whose bound is this far above the k-th best can be among the k nearest.
+        let beaten = |best: &[(f32, u32)], bound: f32| {
+            best.len() == k
                 && best
                     .last()
                     .is_some_and(|w| bound > w.0 * (1.0 + 1e-4) + slack)
-            {
+        };
+        let consider = |best: &mut Vec<(f32, u32)>, (bound, p): (f32, u32)| {
+            let full = best.len() == k;
+            if beaten(best, bound) {
                 return;
             }
             let i = self.ids[p as usize];
@@ -510,10 +546,21 @@ impl Searcher {
         };
         match &self.lists {
             // Through an index, list after list from the nearest: no bound is worth sorting
-            // for, the first list sets the bar.
+            // for, the first list sets the bar. Lists and images that the distances from
+            // the centroid already rule out are passed over without their own bound.
             Some(lists) => {
-                for range in lists.probed(&projected_query) {
-                    for p in range {
+                for probe in lists.probed(&projected_query) {
+                    let (near, far) = probe.radii;
+                    let gap = (probe.from_centroid - far).max(near - probe.from_centroid);
+                    if gap > 0.0 && beaten(&best, gap * gap) {
+                        continue;
+                    }
+                    for p in probe.range {
+                        let gap = probe.from_centroid - lists.to_centroid[p];
+                        let off = self.off_axes[p] - query_off;
+                        if beaten(&best, gap * gap + off * off) {
+                            continue;
+                        }
                         consider(&mut best, (bound_of(p), p as u32));
                     }
                 }
@@ -680,6 +727,26 @@ mod tests {
             hits += usize::from(ivf.nearest(d.view(), &query, 1)[0].0 == exact);
             let top = ivf.nearest(d.view(), &query, 3);
             assert!(top.windows(2).all(|w| w[0].1 <= w[1].1), "{top:?}");
+        }
+        // Exactly the nearest of the images its probed lists hold, however many the distances
+        // from the centroids passed over: the scan of those images, ties and all.
+        for q in (0..n).step_by(53) {
+            let query: Vec<f32> = d.row(q).iter().map(|v| v - 0.02).collect();
+            let mut projected = vec![0f32; ivf.projection.projected_length()];
+            ivf.projection.apply(&query, &mut projected);
+            let lists = ivf.lists.as_ref().unwrap();
+            let held: Vec<usize> = lists
+                .probed(&projected)
+                .into_iter()
+                .flat_map(|probe| probe.range.map(|p| ivf.ids[p] as usize))
+                .collect();
+            for k in [1, 5] {
+                assert_eq!(
+                    ivf.nearest(d.view(), &query, k),
+                    scan(&d, &held, &query, k, |_| true),
+                    "query {q}, k {k}"
+                );
+            }
         }
         let total = n.div_ceil(97);
         assert!(

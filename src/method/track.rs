@@ -352,7 +352,6 @@ impl<'a> Appearance<'a> {
             .par_iter()
             .map(|&i| {
                 let a = map.descriptors.row(i);
-                let a = a.as_slice().unwrap_or(&[]);
                 if global.is_approximate() {
                     return global
                         .nearest(map.descriptors.view(), a, 2)
@@ -362,7 +361,7 @@ impl<'a> Appearance<'a> {
                 }
                 (0..n)
                     .filter(|&j| j != i)
-                    .map(|j| distance(a, map.descriptors.row(j).as_slice().unwrap_or(&[])))
+                    .map(|j| distance(a, map.descriptors.row(j)))
                     .fold(f32::INFINITY, f32::min)
             })
             .filter(|d| d.is_finite())
@@ -393,12 +392,7 @@ impl<'a> Appearance<'a> {
                 .collect()
         } else {
             (0..map.poses.len())
-                .map(|i| {
-                    (
-                        i,
-                        distance(&q.raw, map.descriptors.row(i).as_slice().unwrap_or(&[])),
-                    )
-                })
+                .map(|i| (i, distance(&q.raw, map.descriptors.row(i))))
                 .collect()
         };
         let best = d.iter().map(|p| p.1).fold(f32::INFINITY, f32::min);

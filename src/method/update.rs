@@ -221,7 +221,7 @@ fn training_of(map: &Map, kept_sources: &[usize]) -> TrainingSet {
     let edge = crate::compass::EDGE_LEN;
     TrainingSet {
         config: d.config.descriptor.clone(),
-        descriptors: map.descriptors.select(Axis(0), &rows),
+        descriptors: map.descriptors.view().select(Axis(0), &rows),
         poses: rows.iter().map(|&i| map.poses[i]).collect(),
         rooms: rows.iter().map(|&i| d.image_rooms[i].clone()).collect(),
         names: rows.iter().map(|&i| d.image_names[i].clone()).collect(),
