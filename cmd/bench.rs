@@ -110,6 +110,10 @@ pub struct Args {
     /// --scale: the tiled map's copies: near twins of its places, or other places.
     #[arg(long, value_enum, default_value = "perturbed")]
     scale_copies: crate::bench_common::Copies,
+    /// --scale: this map instead of one built from --train (yours, or a large rendered one):
+    /// sizes up to its own are the map as it is, larger ones tile it.
+    #[arg(long, value_name = "MAP.omap")]
+    scale_map: Option<PathBuf>,
     /// --update: frames of each rendered recording.
     #[arg(long, default_value_t = 150)]
     update_frames: usize,
@@ -248,6 +252,7 @@ pub fn run(mut a: Args) -> Result<()> {
         let test = a.test.first().cloned().unwrap_or_else(|| a.train.clone());
         return crate::bench_scale::run(
             &a.train,
+            a.scale_map.as_deref(),
             &test,
             a.thin,
             sizes,

@@ -1,4 +1,4 @@
-//! `omniloc bench --scale`: search against map size. The map of --train tiled (copies of its
+//! `omniloc bench --scale`: search against map size. The map of --train (or --scale-map) tiled (copies of its
 //! images, each copy 100 m away: near twins, or with `--scale-copies permuted` other places) to
 //! about 500, 5,000, 50,000 and 500,000 images; per query, one thread: the hierarchy's search,
 //! global NN and the tracker's observation, through the map's searchers (an index from
@@ -25,6 +25,7 @@ fn exact_nearest(map: &omniloc::Map, rows: &[usize], q: &[f32]) -> Option<usize>
 
 pub fn run(
     train: &Path,
+    map: Option<&Path>,
     test: &Path,
     thin: f64,
     sizes: &[usize],
@@ -32,7 +33,10 @@ pub fn run(
     copies: Copies,
 ) -> Result<()> {
     let temp = tempfile::tempdir()?;
-    let (map, _) = default_map(train, thin, temp.path())?;
+    let map = match map {
+        Some(path) => omniloc::Map::load(path)?,
+        None => default_map(train, thin, temp.path())?.0,
+    };
     let queries: Vec<Query> =
         omniloc::descriptor::describe_records(test, &map.document.config.descriptor)?
             .into_iter()

@@ -38,7 +38,10 @@ pub const APPROXIMATE_FROM: usize = 2048;
 /// number of lists would scan sqrt(n) times it: too few images of a zone's small lists (recall
 /// 0.93 at 500,000 tiled images with 12) or too many of the whole map's large ones.
 pub const CANDIDATES: usize = 8192;
-pub const MIN_PROBES: usize = 12;
+/// Lists a query probes at least: from about 260,000 images of a set on, where sqrt(n) lists
+/// hold more than [`CANDIDATES`] / 16 images each. With 12, the whole map of 584,100 images
+/// (a 5,841-image map of real renders, tiled) had recall@1 0.985; with 16, 0.995.
+pub const MIN_PROBES: usize = 16;
 /// Principal axes a set's descriptors are projected on for the lower bounds.
 pub const PROJECTED_LENGTH: usize = 32;
 /// Images the principal axes are fitted on, evenly spaced over the set.
