@@ -41,9 +41,10 @@ pub struct Args {
     #[arg(long, default_value = "hierarchical")]
     method: Method,
     /// indexed: zones and maps of 2,048+ images through an inverted file, the nearest of about
-    /// 8,192 candidates (near-constant time per query; recall@1 1.00 against exact in `omniloc
-    /// bench --scale`); exact: every map image of the set compared (the same answers on smaller
-    /// maps; 5x the indexed time at 50,000 images, 10x at 500,000). Deterministic either way.
+    /// 8,192 candidates (near-constant time per query; recall@1 0.99 to 1.00 against exact in
+    /// `omniloc bench --scale`); exact: every map image of the set compared (the same answers on
+    /// smaller maps; 3 to 6x the indexed time at 50,000 images, 10 to 19x at 500,000).
+    /// Deterministic either way.
     #[arg(long, default_value = "indexed", value_name = "indexed|exact")]
     search: omniloc::search::SearchKind,
     /// Also write the report as JSON (keys hit_ratio, rough_hit_ratio, mean_error_cm, ...).

@@ -316,7 +316,7 @@ class Map:
 
         ``search`` is how zones and maps of 2,048 images or more are searched: ``"indexed"``
         (an inverted file, near-constant time per query) or ``"exact"`` (every image compared;
-        5x the indexed time at 50,000 images, 10x at 500,000), as ``omniloc localize
+        3 to 6x the indexed time at 50,000 images, 10 to 19x at 500,000), as ``omniloc localize
         --search``. Smaller sets are searched exactly either way. Raises `InputError` for
         another value."""
         return Map(_native.NativeMap.load(os.fspath(path), search))
