@@ -670,3 +670,45 @@ fn a_map_grows_by_a_recording_and_gives_it_back() {
         &["no source \"nowhere.mcap\"", "b-sunny.mcap"],
     );
 }
+
+#[test]
+fn a_tiled_map_is_searched_through_its_index_as_exactly_as_the_scan() {
+    // The sample map (150 images) as it is, then tiled 30 times: 4,500 images, so the whole
+    // map's search goes through the inverted file (2,048 images on) and each room zone (under
+    // 2,048) is still searched exactly. The bench loads each tiled map back from its file.
+    let dir = tempfile::tempdir().unwrap();
+    let (path, o) = build(dir.path(), "m.omap", &[]);
+    ok(&o);
+    let test = sample("test-cloudy.mcap");
+    let out = ok(&run_omniloc([
+        "bench",
+        "--scale",
+        "150,4500",
+        "--scale-map",
+        s(&path),
+        "--scale-queries",
+        "20",
+        "--test",
+        s(&test),
+    ]));
+    let rows: Vec<Vec<f64>> = out
+        .lines()
+        .filter_map(|l| {
+            let cells: Option<Vec<f64>> = l.split_whitespace().map(|c| c.parse().ok()).collect();
+            cells.filter(|c| c.len() == 17)
+        })
+        .collect();
+    assert_eq!(rows.len(), 2, "{out}");
+    // The columns: images, hier ms, exact ms, recall@1, global ms, exact ms, recall@1, observe,
+    // frame ms, index s, load s, map MB, load MB, held MB, peak MB, hier(ex), glob(ex).
+    let (images, hier_recall, global_recall, map_mb) = (0, 3, 6, 11);
+    assert!(out.contains("recall@1 global ms"), "{out}");
+    assert_eq!((rows[0][images], rows[1][images]), (150.0, 4500.0));
+    // Below the index both searches are the scan; through it, the nearest of the candidates,
+    // the scan's on these tiles (near twins of every place, 30 each).
+    for row in &rows {
+        assert_eq!(row[hier_recall], 1.0, "{out}");
+        assert!(row[global_recall] >= 0.95, "{out}");
+    }
+    assert!(rows[1][map_mb] > 20.0 * rows[0][map_mb], "{out}");
+}
