@@ -36,7 +36,7 @@ pub enum StoreError {
     Serialise { name: String, why: String },
 }
 
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 struct Array {
     dtype: Dtype,
     shape: Vec<usize>,
@@ -44,10 +44,23 @@ struct Array {
 }
 
 /// An array's bytes: its own, or where they lie in the file the store was read from.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 enum Bytes {
     Owned(Vec<u8>),
-    InFile(Range<usize>),
+    InFile(InFile),
+}
+
+/// Bytes read in place from a mapped file, which they keep mapped.
+#[derive(Debug, Clone)]
+struct InFile {
+    file: Arc<memmap2::Mmap>,
+    range: Range<usize>,
+}
+
+impl InFile {
+    fn bytes(&self) -> &[u8] {
+        &self.file[self.range.clone()]
+    }
 }
 
 /// Arrays by name (sorted, so the checksum and the bytes do not depend on insertion order).
@@ -56,8 +69,6 @@ pub struct Store {
     arrays: BTreeMap<String, Array>,
     /// Where it was read from, for errors.
     path: PathBuf,
-    /// The file it was read from, mapped: the arrays are read in place.
-    file: Option<Arc<memmap2::Mmap>>,
 }
 
 impl PartialEq for Store {
@@ -77,23 +88,20 @@ impl PartialEq for Store {
 }
 
 /// f32 values that are either owned or read in place from a mapped file (a large map's
-/// descriptors, which loading then neither reads whole nor copies).
+/// descriptors, which loading then does not copy into memory).
 #[derive(Clone)]
 pub struct SharedF32(Shared);
 
 #[derive(Clone)]
 enum Shared {
     Owned(Arc<[f32]>),
-    InFile {
-        file: Arc<memmap2::Mmap>,
-        range: Range<usize>,
-    },
+    InFile(InFile),
 }
 
 impl SharedF32 {
     /// Read in place from a mapped file (not copied into memory).
     pub fn is_mapped(&self) -> bool {
-        matches!(self.0, Shared::InFile { .. })
+        matches!(self.0, Shared::InFile(_))
     }
 }
 
@@ -109,9 +117,7 @@ impl std::ops::Deref for SharedF32 {
         match &self.0 {
             Shared::Owned(v) => v,
             // The range was checked to cast when the value was made (aligned, whole floats).
-            Shared::InFile { file, range } => {
-                bytemuck::try_cast_slice(&file[range.clone()]).unwrap_or(&[])
-            }
+            Shared::InFile(bytes) => bytemuck::try_cast_slice(bytes.bytes()).unwrap_or(&[]),
         }
     }
 }
@@ -201,12 +207,10 @@ impl Store {
         self.arrays.values().map(|a| self.data(a).len()).sum()
     }
 
-    fn data<'a>(&'a self, a: &'a Array) -> &'a [u8] {
-        match (&a.bytes, &self.file) {
-            (Bytes::Owned(b), _) => b,
-            (Bytes::InFile(r), Some(file)) => &file[r.clone()],
-            // Never made: a store read from a file keeps the file.
-            (Bytes::InFile(_), None) => &[],
+    fn data<'a>(&self, a: &'a Array) -> &'a [u8] {
+        match &a.bytes {
+            Bytes::Owned(b) => b,
+            Bytes::InFile(in_file) => in_file.bytes(),
         }
     }
 
@@ -266,14 +270,11 @@ impl Store {
         shape: &[Option<usize>],
     ) -> Result<(Vec<usize>, SharedF32), StoreError> {
         let a = self.get(name, Dtype::F32, shape)?;
-        if let (Bytes::InFile(range), Some(file)) = (&a.bytes, &self.file) {
+        if let Bytes::InFile(in_file) = &a.bytes {
             if cfg!(target_endian = "little")
-                && bytemuck::try_cast_slice::<u8, f32>(&file[range.clone()]).is_ok()
+                && bytemuck::try_cast_slice::<u8, f32>(in_file.bytes()).is_ok()
             {
-                let shared = Shared::InFile {
-                    file: file.clone(),
-                    range: range.clone(),
-                };
+                let shared = Shared::InFile(in_file.clone());
                 return Ok((a.shape.clone(), SharedF32(shared)));
             }
         }
@@ -378,10 +379,11 @@ impl Store {
         // SAFETY: the file is opened read-only and omniloc never rewrites a map in place (it
         // writes a temporary file and renames it, so a mapped map keeps its old bytes); the
         // checksum below catches a file changed before it was read.
-        let bytes = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| bad(e.to_string()))?;
-        let parsed = SafeTensors::deserialize(&bytes)
+        let file = Arc::new(unsafe { memmap2::Mmap::map(&file) }.map_err(|e| bad(e.to_string()))?);
+        let bytes: &[u8] = &file;
+        let parsed = SafeTensors::deserialize(bytes)
             .map_err(|e| bad(format!("not {kind} (no valid safetensors header: {e})")))?;
-        let (_, meta) = SafeTensors::read_metadata(&bytes)
+        let (_, meta) = SafeTensors::read_metadata(bytes)
             .map_err(|e| bad(format!("not {kind} (no valid safetensors header: {e})")))?;
         let document = meta
             .metadata()
@@ -403,15 +405,17 @@ impl Store {
                 let array = Array {
                     dtype: view.dtype(),
                     shape: view.shape().to_vec(),
-                    bytes: Bytes::InFile(start..start + view.data().len()),
+                    bytes: Bytes::InFile(InFile {
+                        file: file.clone(),
+                        range: start..start + view.data().len(),
+                    }),
                 };
                 (name, array)
             })
             .collect();
-        let store = Store {
+        let mut store = Store {
             arrays,
             path: path.into(),
-            file: Some(Arc::new(bytes)),
         };
         let stored = store
             .arrays
@@ -423,7 +427,6 @@ impl Store {
                 "checksum mismatch: the file is damaged (truncated, bit-flipped or edited)".into(),
             ));
         }
-        let mut store = store;
         store.arrays.remove(CHECKSUM);
         Ok((store, document))
     }

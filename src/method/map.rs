@@ -191,8 +191,8 @@ pub struct Map {
 }
 
 /// The map images' descriptors (images x length, row after row): the map's own, or, in a
-/// loaded map, read in place from its file (memory-mapped: a large map is neither read whole
-/// at load nor copied into memory; the pages a search touches are read as it touches them).
+/// loaded map, read in place from its file (memory-mapped: loading reads the file once for its
+/// checksum, through the page cache, but does not copy the descriptors into memory).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Descriptors {
     images: usize,
