@@ -233,6 +233,7 @@ pub fn tiled_with(map: &Map, factor: usize, copies: Copies) -> Map {
         odometry_steps: map.odometry_steps.clone(),
         odometry_source: map.odometry_source.clone(),
         search: Default::default(),
+        index: None,
         search_kind: map.search_kind,
     }
 }

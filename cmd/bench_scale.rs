@@ -58,7 +58,7 @@ pub fn run(
         omniloc::search::APPROXIMATE_FROM
     );
     println!(
-        "{:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "{:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "images",
         "hier ms",
         "exact ms",
@@ -68,6 +68,7 @@ pub fn run(
         "recall@1",
         "observe",
         "frame ms",
+        "save s",
         "index s",
         "load s",
         "map MB",
@@ -78,10 +79,15 @@ pub fn run(
         "glob(ex)"
     );
     for &target in sizes {
-        // Timed as a user's run meets it: the map saved, then loaded (its descriptors read in
-        // place from the file), its searchers built at the first search.
+        // Timed as a user's run meets it: the map saved (its index built and stored), then
+        // loaded (its descriptors read in place from the file), its searchers derived at the
+        // first search.
         let path = temp.path().join("scale.omap");
-        tiled_with(&map, target.div_ceil(map.poses.len()), copies).save(&path)?;
+        let tiled = tiled_with(&map, target.div_ceil(map.poses.len()), copies);
+        let t = Instant::now();
+        tiled.save(&path)?;
+        let save_s = t.elapsed().as_secs_f64();
+        drop(tiled);
         let map_mb = std::fs::metadata(&path)?.len() as f64 / 1e6;
         reset_peak_rss();
         let before = heap_mb();
@@ -170,7 +176,7 @@ pub fn run(
             }
             let n = queries.len().max(1) as f64;
             Ok(format!(
-                "{:>9} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>8.3} {:>8.3} {:>9.2} {:>9.2} {:>9.1} {:>9.0} {:>9.0} {:>9.0}",
+                "{:>9} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>8.3} {:>8.3} {:>9.2} {:>9.2} {:>9.2} {:>9.1} {:>9.0} {:>9.0} {:>9.0}",
                 big.poses.len(),
                 hier,
                 hier_exact,
@@ -180,6 +186,7 @@ pub fn run(
                 global_hits as f64 / n,
                 track,
                 frame_ms,
+                save_s,
                 index_s,
                 load_s,
                 map_mb,
@@ -196,6 +203,6 @@ pub fn run(
         });
         println!("{row} {hier_exact_kind:>9.3} {global_exact_kind:>9.3}");
     }
-    println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image; observe: the tracker's appearance observation (ms); frame ms: the whole tracker per frame, observation and particle filter; index s: the searchers built at the loaded map's first search; load MB: the memory loading the map took (its heap; the descriptors are read in place from the file); held MB: the same after the searchers were built; peak MB: the process's most resident memory from the load on (the file's pages it read included); hier(ex)/glob(ex) ms: hier and global under `localize --search exact` (every set searched exactly, with the bounds)");
+    println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image; observe: the tracker's appearance observation (ms); frame ms: the whole tracker per frame, observation and particle filter; save s: the map written, its index built (the axes and lists of sets of 2,048+ images, which the file keeps); index s: the loaded map's searchers at its first search (the stored index read back, the rest derived); load MB: the memory loading the map took (its heap; the descriptors are read in place from the file); held MB: the same after the searchers were built; peak MB: the process's most resident memory from the load on (the file's pages it read included); hier(ex)/glob(ex) ms: hier and global under `localize --search exact` (every set searched exactly, with the bounds)");
     Ok(())
 }

@@ -675,7 +675,8 @@ fn a_map_grows_by_a_recording_and_gives_it_back() {
 fn a_tiled_map_is_searched_through_its_index_as_exactly_as_the_scan() {
     // The sample map (150 images) as it is, then tiled 30 times: 4,500 images, so the whole
     // map's search goes through the inverted file (2,048 images on) and each room zone (under
-    // 2,048) is still searched exactly. The bench loads each tiled map back from its file.
+    // 2,048) is still searched exactly. The bench loads each tiled map back from its file, so
+    // the inverted file searched is the one the file stored.
     let dir = tempfile::tempdir().unwrap();
     let (path, o) = build(dir.path(), "m.omap", &[]);
     ok(&o);
@@ -695,13 +696,13 @@ fn a_tiled_map_is_searched_through_its_index_as_exactly_as_the_scan() {
         .lines()
         .filter_map(|l| {
             let cells: Option<Vec<f64>> = l.split_whitespace().map(|c| c.parse().ok()).collect();
-            cells.filter(|c| c.len() == 17)
+            cells.filter(|c| c.len() == 18)
         })
         .collect();
     assert_eq!(rows.len(), 2, "{out}");
     // The columns: images, hier ms, exact ms, recall@1, global ms, exact ms, recall@1, observe,
-    // frame ms, index s, load s, map MB, load MB, held MB, peak MB, hier(ex), glob(ex).
-    let (images, hier_recall, global_recall, map_mb) = (0, 3, 6, 11);
+    // frame ms, save s, index s, load s, map MB, load MB, held MB, peak MB, hier(ex), glob(ex).
+    let (images, hier_recall, global_recall, map_mb) = (0, 3, 6, 12);
     assert!(out.contains("recall@1 global ms"), "{out}");
     assert_eq!((rows[0][images], rows[1][images]), (150.0, 4500.0));
     // Below the index both searches are the scan; through it, the nearest of the candidates,

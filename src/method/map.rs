@@ -34,7 +34,7 @@ use crate::rough::{
     fit_rough, load_model, refit_rough, FittedRough, RoughData, RoughError, RoughKind, RoughReport,
     Standardiser,
 };
-use crate::search::{MapSearch, SearchKind};
+use crate::search::{MapSearch, SearchKind, StoredIndex, StoredLists};
 use crate::store::{SharedF32, Store, StoreError};
 use crate::train::{load_training, Source, TrainError, TrainingParams, TrainingSet};
 use crate::zones::{fit_zones, ZoneError, ZoneMethod, Zones};
@@ -184,8 +184,11 @@ pub struct Map {
     /// The (odometry, true) motion steps the odometry noise was fitted on, and their sources.
     pub odometry_steps: Vec<(Motion, Motion)>,
     pub odometry_source: Vec<u32>,
-    /// The zones' and the whole map's searchers, built at the first search ([`Map::search`]).
+    /// The zones' and the whole map's searchers, made at the first search ([`Map::search`]).
     pub search: std::sync::OnceLock<MapSearch>,
+    /// A loaded map's stored index (its axes and lists), which the first search reads instead
+    /// of building them; none for a map built in this process, or one without a large set.
+    pub index: Option<StoredIndex>,
     /// How [`Map::search`] searches large sets (not stored: a choice of the reader).
     pub search_kind: SearchKind,
 }
@@ -474,6 +477,7 @@ pub(crate) fn fit_map_keeping(
         odometry_steps: ts.odometry_steps,
         odometry_source: ts.odometry_source,
         search: Default::default(),
+        index: None,
         search_kind: SearchKind::default(),
     })
 }
@@ -481,12 +485,35 @@ pub(crate) fn fit_map_keeping(
 impl Map {
     /// The searchers of the zones and of the whole map: an index for sets of
     /// [`crate::search::APPROXIMATE_FROM`] images or more, exact below (everywhere exact under
-    /// [`SearchKind::Exact`]); built at the first call (safe inside a parallel loop: other
-    /// threads wait for the one build).
+    /// [`SearchKind::Exact`]); made at the first call, from the file's stored index when the
+    /// map has one (safe inside a parallel loop: other threads wait for the one build).
     pub fn search(&self) -> &MapSearch {
-        self.search.get_or_init(|| {
-            MapSearch::build(self.descriptors.view(), &self.members, self.search_kind)
+        self.search.get_or_init(|| match &self.index {
+            Some(stored) => MapSearch::from_stored(
+                self.descriptors.view(),
+                &self.members,
+                self.search_kind,
+                stored,
+            ),
+            None => MapSearch::build(self.descriptors.view(), &self.members, self.search_kind),
         })
+    }
+
+    /// The index the map's file keeps: its searchers' axes and lists, when a set is large
+    /// enough to be searched through an index (built, under [`SearchKind::Exact`], as
+    /// [`SearchKind::Indexed`] would, so the file does not depend on the reader's choice).
+    fn index_to_store(&self) -> Option<StoredIndex> {
+        let largest = self.members.iter().map(Vec::len).max().unwrap_or(0);
+        if largest.max(self.poses.len()) < crate::search::APPROXIMATE_FROM {
+            return None;
+        }
+        match self.search_kind {
+            SearchKind::Indexed => self.search().stored(),
+            SearchKind::Exact => {
+                MapSearch::build(self.descriptors.view(), &self.members, SearchKind::Indexed)
+                    .stored()
+            }
+        }
     }
 
     /// The map, searched as `kind` says from now on (searchers already built for another kind
@@ -583,6 +610,31 @@ impl Map {
                 &[n, compass::BANDS, compass::COLUMNS],
                 sig,
             );
+        }
+        if let Some(index) = self.index_to_store() {
+            let width = index.axes.len() / index.length.max(1);
+            s.put_f32("search.mean", &[len], &index.mean);
+            s.put_f32("search.axes", &[width, len], &index.axes);
+            let sets = index
+                .zones
+                .iter()
+                .enumerate()
+                .map(|(z, l)| (format!("search.zone.{z}"), l))
+                .chain(std::iter::once((
+                    "search.global".to_string(),
+                    &index.global,
+                )));
+            for (name, lists) in sets {
+                let Some(lists) = lists else { continue };
+                let count = lists.starts.len() - 1;
+                s.put_f32(
+                    &format!("{name}.centroids"),
+                    &[count, width],
+                    &lists.centroids,
+                );
+                s.put_u32(&format!("{name}.starts"), &[count + 1], &lists.starts);
+                s.put_u32(&format!("{name}.order"), &[lists.order.len()], &lists.order);
+            }
         }
         if !self.odometry_steps.is_empty() {
             let m = self.odometry_steps.len();
@@ -695,7 +747,7 @@ impl Map {
                 )?);
             }
         }
-        let members = (0..k)
+        let members: Vec<Vec<usize>> = (0..k)
             .map(|z| (0..n).filter(|&i| assignment[i] == z).collect())
             .collect();
         let edges = if store.contains("images.compass") {
@@ -746,8 +798,39 @@ impl Map {
         } else {
             (Vec::new(), Vec::new())
         };
+        let index = if store.contains("search.axes") {
+            let (_, mean) = store.f32("search.mean", &[Some(len)])?;
+            let (_, axes) = store.f32("search.axes", &[None, Some(len)])?;
+            let width = axes.len() / len.max(1);
+            let lists = |name: String| -> Result<Option<StoredLists>, MapError> {
+                if !store.contains(&format!("{name}.order")) {
+                    return Ok(None);
+                }
+                Ok(Some(StoredLists {
+                    centroids: store
+                        .f32(&format!("{name}.centroids"), &[None, Some(width)])?
+                        .1,
+                    starts: store.u32(&format!("{name}.starts"), &[None])?.1,
+                    order: store.u32(&format!("{name}.order"), &[None])?.1,
+                }))
+            };
+            let index = StoredIndex {
+                length: len,
+                mean,
+                axes,
+                zones: (0..k)
+                    .map(|z| lists(format!("search.zone.{z}")))
+                    .collect::<Result<_, _>>()?,
+                global: lists("search.global".into())?,
+            };
+            index.check(n, len, &members).map_err(bad)?;
+            Some(index)
+        } else {
+            None
+        };
         Ok(Map {
             search: Default::default(),
+            index,
             search_kind: SearchKind::default(),
             odometry_steps,
             odometry_source,
@@ -775,6 +858,38 @@ impl Map {
             regressors,
             document,
         })
+    }
+
+    /// How the map's sets are searched, for [`Map::summary`].
+    fn index_summary(&self) -> String {
+        let from = crate::search::APPROXIMATE_FROM;
+        let Some(index) = &self.index else {
+            let largest = self.members.iter().map(Vec::len).max().unwrap_or(0);
+            return if largest.max(self.poses.len()) < from {
+                format!("search: every set exact (under {from} images each)\n")
+            } else {
+                "search index: not in the file (built at the first search)\n".into()
+            };
+        };
+        let lists = |l: &StoredLists| l.starts.len() - 1;
+        let mut s = format!(
+            "search index: stored, on {} principal axes; the whole map: {}",
+            index.axes.len() / index.length.max(1),
+            index
+                .global
+                .as_ref()
+                .map_or("exact".to_string(), |l| format!("{} lists", lists(l)))
+        );
+        let zones: Vec<String> = index
+            .zones
+            .iter()
+            .zip(&self.document.zone_names)
+            .filter_map(|(l, name)| Some(format!("{name} {}", lists(l.as_ref()?))))
+            .collect();
+        if !zones.is_empty() {
+            s += &format!("; zones (lists): {}", zones.join(", "));
+        }
+        s + &format!("; other sets exact (under {from} images)\n")
     }
 
     /// A readable summary (`omniloc map info`).
@@ -837,6 +952,7 @@ impl Map {
                 d.zone_rooms[z].0
             );
         }
+        s += &self.index_summary();
         if !d.silhouettes.is_empty() {
             s += "silhouette by number of zones:";
             for (k, v) in &d.silhouettes {

@@ -17,12 +17,14 @@
 //! space: a coarse k-means of the set into about sqrt(n) lists; a query's candidates are the
 //! images of the lists whose centroids are nearest (about [`CANDIDATES`] images).
 //!
-//! Searchers are not stored in the map (its bytes do not depend on them): they are built at a
-//! map's first search, deterministically: the principal axes come from a fixed sample, the
-//! centroids start at evenly spaced images and move by a fixed number of Lloyd iterations, with
-//! no random numbers, and the work split over threads is joined in order. Plain threads, not
-//! rayon's: a first search inside a rayon loop must not steal another query's work while it
-//! builds (that query would wait on the same build).
+//! The costly part of the searchers, the principal axes and the large sets' lists, is built when
+//! a map is written and kept in its file ([`StoredIndex`]); the rest is derived at a loaded
+//! map's first search (a map without it has its searchers built there). Either way
+//! deterministically: the principal axes come from a fixed sample, the centroids start at evenly
+//! spaced images and move by a fixed number of Lloyd iterations, with no random numbers, and the
+//! work split over threads is joined in order (the same map bytes on one thread or several).
+//! Plain threads, not rayon's: a first search inside a rayon loop must not steal another query's
+//! work while it builds (that query would wait on the same build).
 //!
 //! Why not a graph index: hnsw_rs (the pure-Rust HNSW) draws each node's level from an
 //! OS-seeded generator, so two builds of one map give two graphs and, now and then, two
@@ -233,18 +235,24 @@ impl Projection {
     /// `rows` on the axes (rows x projected length) and their distances from the subspace.
     fn project(&self, descriptors: &ArrayView2<f32>, rows: &[usize]) -> (Vec<f32>, Vec<f32>) {
         let width = self.projected_length();
-        let pieces: Vec<(Vec<f32>, f32)> = in_pieces(rows.len(), |r| {
-            r.map(|t| {
-                let mut out = vec![0f32; width];
-                let (off, _) = self.apply(&row_of(descriptors, rows[t]), &mut out);
-                (out, off)
-            })
-            .collect()
+        // One piece per thread, each written into its own buffers.
+        let pieces: Vec<(Vec<f32>, Vec<f32>)> = in_pieces(rows.len(), |r| {
+            let mut projected = vec![0f32; r.len() * width];
+            let mut off_axes = Vec::with_capacity(r.len());
+            let first = r.start;
+            for t in r {
+                let out = &mut projected[(t - first) * width..(t - first + 1) * width];
+                off_axes.push(self.apply(&row_of(descriptors, rows[t]), out).0);
+            }
+            vec![(projected, off_axes)]
         });
-        (
-            pieces.iter().flat_map(|p| p.0.iter().copied()).collect(),
-            pieces.iter().map(|p| p.1).collect(),
-        )
+        let mut projected = Vec::with_capacity(rows.len() * width);
+        let mut off_axes = Vec::with_capacity(rows.len());
+        for (p, o) in pieces {
+            projected.extend_from_slice(&p);
+            off_axes.extend_from_slice(&o);
+        }
+        (projected, off_axes)
     }
 
     fn projected_length(&self) -> usize {
@@ -346,15 +354,45 @@ impl Lists {
         }
         let mut starts = Vec::with_capacity(lists + 1);
         let mut order = Vec::with_capacity(n);
-        let mut to_centroid = Vec::with_capacity(n);
-        let mut radii = Vec::with_capacity(lists);
-        for (c, list) in members.iter().enumerate() {
+        for list in &members {
             starts.push(order.len());
             order.extend_from_slice(list);
+        }
+        starts.push(order.len());
+        (
+            Lists::arrange(projected, width, centroids, starts, &order),
+            order,
+        )
+    }
+
+    /// The lists of a set of images projected `width` wide, when it has at least `index_from`
+    /// of them (else none: every image a candidate).
+    fn of(projected: &[f32], width: usize, index_from: usize) -> Option<(Lists, Vec<usize>)> {
+        let n = projected.len() / width.max(1);
+        (n >= index_from && width > 0).then(|| Lists::build(projected, width))
+    }
+
+    /// The lists of `projected` (n x width) whose centroids and members are known (`order`
+    /// holds the images list after list, `starts` where each list begins): what is cheap to
+    /// derive from them, the images' distances from their centroids and the probes.
+    fn arrange(
+        projected: &[f32],
+        width: usize,
+        centroids: Vec<f32>,
+        starts: Vec<usize>,
+        order: &[usize],
+    ) -> Lists {
+        let n = order.len();
+        let lists = starts.len().saturating_sub(1);
+        let at = |i: usize| &projected[i * width..(i + 1) * width];
+        let mut to_centroid = Vec::with_capacity(n);
+        let mut radii = Vec::with_capacity(lists);
+        for (c, list) in starts.windows(2).enumerate() {
             let centroid = &centroids[c * width..(c + 1) * width];
             let from = to_centroid.len();
             to_centroid.extend(
-                list.iter()
+                order[list[0]..list[1]]
+                    .iter()
                     .map(|&i| squared_distance(at(i), centroid).sqrt()),
             );
             let spread = to_centroid[from..]
@@ -362,20 +400,36 @@ impl Lists {
                 .fold((f32::INFINITY, 0f32), |(lo, hi), &r| (lo.min(r), hi.max(r)));
             radii.push(spread);
         }
-        starts.push(order.len());
-        let per_list = n.div_ceil(lists).max(1);
+        let per_list = n.div_ceil(lists.max(1)).max(1);
         let probes = CANDIDATES
             .div_ceil(per_list)
             .clamp(MIN_PROBES, (lists / 4).max(MIN_PROBES))
             .min(lists);
+        Lists {
+            centroids,
+            starts,
+            probes,
+            to_centroid,
+            radii,
+        }
+    }
+
+    /// Stored lists of a set of `rows` (ascending map images) read back, checked: the
+    /// centroids' width, the starts, and the order a permutation of the set.
+    fn from_stored(
+        projected: &[f32],
+        width: usize,
+        rows: &[usize],
+        stored: &StoredLists,
+    ) -> (Lists, Vec<usize>) {
+        let order: Vec<usize> = stored
+            .order
+            .iter()
+            .map(|&i| rows.binary_search(&(i as usize)).unwrap_or(0))
+            .collect();
+        let starts = stored.starts.iter().map(|&s| s as usize).collect();
         (
-            Lists {
-                centroids,
-                starts,
-                probes,
-                to_centroid,
-                radii,
-            },
+            Lists::arrange(projected, width, stored.centroids.clone(), starts, &order),
             order,
         )
     }
@@ -431,45 +485,42 @@ impl Searcher {
     pub fn build(descriptors: ArrayView2<f32>, rows: &[usize]) -> Searcher {
         let projection = Projection::fit(&descriptors, rows);
         let (projected, off_axes) = projection.project(&descriptors, rows);
-        Searcher::assemble(
-            &descriptors,
-            projection,
-            rows,
-            projected,
-            off_axes,
-            APPROXIMATE_FROM,
-        )
+        let lists = Lists::of(&projected, projection.projected_length(), APPROXIMATE_FROM);
+        Searcher::assemble(&descriptors, projection, rows, projected, off_axes, lists)
     }
 
-    /// The searcher of `rows`, given them projected (in the order of `rows`).
+    /// The searcher of `rows`, given them projected (in the order of `rows`) and their lists
+    /// with the order that puts each list's images together (none: every image a candidate).
     fn assemble(
         descriptors: &ArrayView2<f32>,
         projection: Projection,
         rows: &[usize],
         projected: Vec<f32>,
         off_axes: Vec<f32>,
-        index_from: usize,
+        lists: Option<(Lists, Vec<usize>)>,
     ) -> Searcher {
         let width = projection.projected_length();
-        let (lists, order) = if rows.len() >= index_from && width > 0 {
-            let (lists, order) = Lists::build(&projected, width);
-            (Some(lists), order)
-        } else {
-            (None, (0..rows.len()).collect())
+        let (lists, order) = match lists {
+            Some((lists, order)) => (Some(lists), order),
+            None => (None, (0..rows.len()).collect()),
         };
+        // Gathered into vectors of known size: collecting row after row into a growing vector
+        // took 2.3 s for the 512 MB of 500,100 images, its copies included.
         let vectors = lists.is_some().then(|| {
-            order
-                .iter()
-                .flat_map(|&t| descriptors.row(rows[t]).to_vec())
-                .collect()
+            let mut v = Vec::with_capacity(order.len() * descriptors.ncols());
+            for &t in &order {
+                v.extend_from_slice(&row_of(descriptors, rows[t]));
+            }
+            v
         });
+        let mut in_order = Vec::with_capacity(order.len() * width);
+        for &t in &order {
+            in_order.extend_from_slice(&projected[t * width..(t + 1) * width]);
+        }
         Searcher {
             vectors,
             ids: order.iter().map(|&t| rows[t] as u32).collect(),
-            projected: order
-                .iter()
-                .flat_map(|&t| projected[t * width..(t + 1) * width].iter().copied())
-                .collect(),
+            projected: in_order,
             off_axes: order.iter().map(|&t| off_axes[t]).collect(),
             projection,
             lists,
@@ -616,33 +667,209 @@ impl MapSearch {
         let all: Vec<usize> = (0..descriptors.nrows()).collect();
         let projection = Projection::fit(&descriptors, &all);
         let width = projection.projected_length();
+        MapSearch::on(descriptors, members, projection, |projected, _| {
+            Lists::of(projected, width, kind.index_from())
+        })
+    }
+
+    /// The searchers of a map whose index was stored (see [`StoredIndex`]): its axes and lists
+    /// as they were built, the rest derived again (for a set without stored lists, or under
+    /// [`SearchKind::Exact`], as [`MapSearch::build`] would). `stored` must have passed
+    /// [`StoredIndex::check`] against the same map.
+    pub fn from_stored(
+        descriptors: ArrayView2<f32>,
+        members: &[Vec<usize>],
+        kind: SearchKind,
+        stored: &StoredIndex,
+    ) -> MapSearch {
+        let projection = Projection {
+            length: stored.length,
+            mean: stored.mean.clone(),
+            axes: stored.axes.clone(),
+        };
+        let width = projection.projected_length();
+        let mut set = 0;
+        MapSearch::on(descriptors, members, projection, |projected, rows| {
+            let lists = if set < members.len() {
+                &stored.zones[set]
+            } else {
+                &stored.global
+            };
+            set += 1;
+            match lists {
+                Some(lists) if kind == SearchKind::Indexed && width > 0 => {
+                    Some(Lists::from_stored(projected, width, rows, lists))
+                }
+                _ => Lists::of(projected, width, kind.index_from()),
+            }
+        })
+    }
+
+    /// The zones' searchers, then the whole map's, on `projection`, each set's lists from
+    /// `lists_of(its projected images, its rows)`.
+    fn on(
+        descriptors: ArrayView2<f32>,
+        members: &[Vec<usize>],
+        projection: Projection,
+        mut lists_of: impl FnMut(&[f32], &[usize]) -> Option<(Lists, Vec<usize>)>,
+    ) -> MapSearch {
+        let all: Vec<usize> = (0..descriptors.nrows()).collect();
+        let width = projection.projected_length();
         let (projected, off_axes) = projection.project(&descriptors, &all);
         let zones = members
             .iter()
             .map(|m| {
+                let zone_projected: Vec<f32> = m
+                    .iter()
+                    .flat_map(|&i| projected[i * width..(i + 1) * width].iter().copied())
+                    .collect();
+                let lists = lists_of(&zone_projected, m);
                 Searcher::assemble(
                     &descriptors,
                     projection.clone(),
                     m,
-                    m.iter()
-                        .flat_map(|&i| projected[i * width..(i + 1) * width].iter().copied())
-                        .collect(),
+                    zone_projected,
                     m.iter().map(|&i| off_axes[i]).collect(),
-                    kind.index_from(),
+                    lists,
                 )
             })
             .collect();
+        let lists = lists_of(&projected, &all);
         MapSearch {
             zones,
-            global: Searcher::assemble(
-                &descriptors,
-                projection,
-                &all,
-                projected,
-                off_axes,
-                kind.index_from(),
-            ),
+            global: Searcher::assemble(&descriptors, projection, &all, projected, off_axes, lists),
         }
+    }
+
+    /// What of these searchers a map file keeps (none when no set is searched through an
+    /// index: then building them costs little).
+    pub fn stored(&self) -> Option<StoredIndex> {
+        let lists_of = |s: &Searcher| {
+            s.lists.as_ref().map(|l| StoredLists {
+                centroids: l.centroids.clone(),
+                starts: l.starts.iter().map(|&v| v as u32).collect(),
+                order: s.ids.clone(),
+            })
+        };
+        let zones: Vec<Option<StoredLists>> = self.zones.iter().map(lists_of).collect();
+        let global = lists_of(&self.global);
+        if global.is_none() && zones.iter().all(Option::is_none) {
+            return None;
+        }
+        let p = &self.global.projection;
+        Some(StoredIndex {
+            length: p.length,
+            mean: p.mean.clone(),
+            axes: p.axes.clone(),
+            zones,
+            global,
+        })
+    }
+}
+
+/// The costly part of a map's searchers, kept in its file so that a large map's first search
+/// does not build them again (at 500,100 images building took 7 to 13 s, reading them back
+/// about 1 s): the principal axes, and each large set's inverted-file lists (centroids, and
+/// its images list after list). The projections, the distances from the centroids and the
+/// descriptors' copies in search order are derived from these at the first search. A pure
+/// function of the map's descriptors and zones, so the same map gives the same bytes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredIndex {
+    /// The descriptors' length.
+    pub length: usize,
+    pub mean: Vec<f32>,
+    /// projected length x length, orthonormal rows
+    pub axes: Vec<f32>,
+    /// Each zone's lists (none for a zone searched exactly), in zone order.
+    pub zones: Vec<Option<StoredLists>>,
+    /// The whole map's lists.
+    pub global: Option<StoredLists>,
+}
+
+/// One set's inverted-file lists as stored.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredLists {
+    /// lists x projected length
+    pub centroids: Vec<f32>,
+    /// Where each list starts in `order`, and where the last ends (lists + 1).
+    pub starts: Vec<u32>,
+    /// The set's map images, list after list (ascending within a list).
+    pub order: Vec<u32>,
+}
+
+impl StoredIndex {
+    /// Whether this index fits a map of these descriptors' `length` and zones' `members` (and
+    /// `images` in all): the sizes, and each set's order a permutation of its images. What
+    /// is wrong, naming the set.
+    pub fn check(
+        &self,
+        images: usize,
+        length: usize,
+        members: &[Vec<usize>],
+    ) -> Result<(), String> {
+        if self.length != length || self.mean.len() != length {
+            return Err(format!(
+                "search.mean: {} values for descriptors of {length}",
+                self.mean.len()
+            ));
+        }
+        if length == 0
+            || !self.axes.len().is_multiple_of(length)
+            || self.axes.len() / length > PROJECTED_LENGTH
+        {
+            return Err(format!(
+                "search.axes: {} values, not up to {PROJECTED_LENGTH} axes of {length}",
+                self.axes.len()
+            ));
+        }
+        if self.zones.len() != members.len() {
+            return Err(format!(
+                "search: lists for {} zones of {}",
+                self.zones.len(),
+                members.len()
+            ));
+        }
+        let width = self.axes.len() / length;
+        let all: Vec<usize> = (0..images).collect();
+        let sets = self
+            .zones
+            .iter()
+            .zip(members)
+            .enumerate()
+            .map(|(z, (l, m))| (format!("search.zone.{z}"), l, m.as_slice()))
+            .chain(std::iter::once((
+                "search.global".to_string(),
+                &self.global,
+                all.as_slice(),
+            )));
+        for (name, lists, rows) in sets {
+            let Some(lists) = lists else { continue };
+            let count = lists.starts.len().saturating_sub(1);
+            if width == 0 || count == 0 || lists.centroids.len() != count * width {
+                return Err(format!(
+                    "{name}.centroids: {} values for {count} lists of {width}",
+                    lists.centroids.len()
+                ));
+            }
+            let ordered = lists.starts.first() == Some(&0)
+                && lists.starts.windows(2).all(|w| w[0] <= w[1])
+                && lists.starts.last().map(|&e| e as usize) == Some(rows.len());
+            if !ordered || lists.order.len() != rows.len() {
+                return Err(format!(
+                    "{name}.starts: not the lists of the set's {} images",
+                    rows.len()
+                ));
+            }
+            let mut sorted = lists.order.clone();
+            sorted.sort_unstable();
+            if !sorted.iter().zip(rows).all(|(&a, &b)| a as usize == b) {
+                return Err(format!(
+                    "{name}.order: not a permutation of the set's {} images",
+                    rows.len()
+                ));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -790,5 +1017,82 @@ mod tests {
         }
         assert_eq!("exact".parse::<SearchKind>(), Ok(SearchKind::Exact));
         assert!("fast".parse::<SearchKind>().is_err());
+    }
+
+    #[test]
+    fn a_stored_index_read_back_gives_the_searchers_it_was_taken_from() {
+        let n = APPROXIMATE_FROM + 900;
+        let d = path(n, 48, 11);
+        // A large zone (through an index), a small one (exact), and the whole map.
+        let zones = vec![(0..n - 400).collect::<Vec<_>>(), (n - 400..n).collect()];
+        let built = MapSearch::build(d.view(), &zones, SearchKind::Indexed);
+        let stored = built.stored().expect("a set of 2,048+ images is indexed");
+        assert!(stored.zones[0].is_some() && stored.zones[1].is_none() && stored.global.is_some());
+        assert_eq!(stored.check(n, 48, &zones), Ok(()));
+        let read = MapSearch::from_stored(d.view(), &zones, SearchKind::Indexed, &stored);
+        for (a, b) in read
+            .zones
+            .iter()
+            .chain([&read.global])
+            .zip(built.zones.iter().chain([&built.global]))
+        {
+            assert_eq!(a.ids, b.ids);
+            assert_eq!(a.projected, b.projected);
+            assert_eq!(a.off_axes, b.off_axes);
+            assert_eq!(a.vectors, b.vectors);
+            let (la, lb) = (a.lists.as_ref(), b.lists.as_ref());
+            assert_eq!(
+                la.map(|l| (&l.starts, &l.centroids, l.probes)),
+                lb.map(|l| (&l.starts, &l.centroids, l.probes))
+            );
+            assert_eq!(
+                la.map(|l| (&l.to_centroid, &l.radii)),
+                lb.map(|l| (&l.to_centroid, &l.radii))
+            );
+        }
+        assert_eq!(read.stored(), Some(stored.clone()));
+        for q in (0..n).step_by(71) {
+            let query: Vec<f32> = d.row(q).iter().map(|v| v + 0.01).collect();
+            assert_eq!(
+                read.global.nearest(d.view(), &query, 3),
+                built.global.nearest(d.view(), &query, 3)
+            );
+            assert_eq!(
+                read.zones[0].nearest(d.view(), &query, 1),
+                built.zones[0].nearest(d.view(), &query, 1)
+            );
+        }
+        // Under --search exact the stored lists are not used.
+        let exact = MapSearch::from_stored(d.view(), &zones, SearchKind::Exact, &stored);
+        assert!(!exact.global.is_approximate() && !exact.zones[0].is_approximate());
+        // What does not fit the map is named.
+        let mut wrong = stored.clone();
+        wrong.global.as_mut().unwrap().order.swap(0, 1);
+        wrong.global.as_mut().unwrap().order[0] = 0;
+        assert!(wrong
+            .check(n, 48, &zones)
+            .unwrap_err()
+            .starts_with("search.global.order"));
+        let mut wrong = stored.clone();
+        *wrong.zones[0].as_mut().unwrap().starts.last_mut().unwrap() -= 1;
+        assert!(wrong
+            .check(n, 48, &zones)
+            .unwrap_err()
+            .starts_with("search.zone.0.starts"));
+        assert!(stored
+            .check(n, 48, &zones[..1])
+            .unwrap_err()
+            .contains("zones"));
+        assert!(stored
+            .check(n, 40, &zones)
+            .unwrap_err()
+            .starts_with("search.mean"));
+        // A map with no large set stores nothing.
+        let small = MapSearch::build(
+            d.view().slice(ndarray::s![..1000, ..]),
+            &[(0..1000).collect()],
+            SearchKind::Indexed,
+        );
+        assert_eq!(small.stored(), None);
     }
 }
