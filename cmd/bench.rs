@@ -114,6 +114,10 @@ pub struct Args {
     /// sizes up to its own are the map as it is, larger ones tile it.
     #[arg(long, value_name = "MAP.omap")]
     scale_map: Option<PathBuf>,
+    /// --scale: keep each tiled map as DIR/scale-N.omap (to localize against, or `map info`),
+    /// where it is otherwise written to a temporary folder and removed.
+    #[arg(long, value_name = "DIR")]
+    scale_keep: Option<PathBuf>,
     /// --update: frames of each rendered recording.
     #[arg(long, default_value_t = 150)]
     update_frames: usize,
@@ -258,6 +262,7 @@ pub fn run(mut a: Args) -> Result<()> {
             sizes,
             a.scale_queries,
             a.scale_copies,
+            a.scale_keep.as_deref(),
         );
     }
     if let Some(n) = a.update {

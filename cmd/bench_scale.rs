@@ -31,6 +31,7 @@ pub fn run(
     sizes: &[usize],
     queries: usize,
     copies: Copies,
+    keep: Option<&Path>,
 ) -> Result<()> {
     let temp = tempfile::tempdir()?;
     let map = match map {
@@ -82,7 +83,13 @@ pub fn run(
         // Timed as a user's run meets it: the map saved (its index built and stored), then
         // loaded (its descriptors read in place from the file), its searchers derived at the
         // first search.
-        let path = temp.path().join("scale.omap");
+        let path = match keep {
+            Some(dir) => {
+                std::fs::create_dir_all(dir)?;
+                dir.join(format!("scale-{target}.omap"))
+            }
+            None => temp.path().join("scale.omap"),
+        };
         let tiled = tiled_with(&map, target.div_ceil(map.poses.len()), copies);
         let t = Instant::now();
         tiled.save(&path)?;
@@ -131,7 +138,9 @@ pub fn run(
             )
         })?;
         let frame_ms = frame_us.iter().sum::<f64>() / frame_us.len().max(1) as f64 / 1000.0;
-        std::fs::remove_file(&path)?;
+        if keep.is_none() {
+            std::fs::remove_file(&path)?;
+        }
         let all: Vec<usize> = (0..big.poses.len()).collect();
         let per_query = |f: &dyn Fn(&Query)| -> f64 {
             let t = Instant::now();

@@ -681,10 +681,13 @@ fn a_tiled_map_is_searched_through_its_index_as_exactly_as_the_scan() {
     let (path, o) = build(dir.path(), "m.omap", &[]);
     ok(&o);
     let test = sample("test-cloudy.mcap");
+    let kept = dir.path().join("tiles");
     let out = ok(&run_omniloc([
         "bench",
         "--scale",
         "150,4500",
+        "--scale-keep",
+        s(&kept),
         "--scale-map",
         s(&path),
         "--scale-queries",
@@ -712,4 +715,22 @@ fn a_tiled_map_is_searched_through_its_index_as_exactly_as_the_scan() {
         assert!(row[global_recall] >= 0.95, "{out}");
     }
     assert!(rows[1][map_mb] > 20.0 * rows[0][map_mb], "{out}");
+    // The large map keeps its whole map's index in its file (sqrt(4,500) lists), the small one
+    // none; an index that does not fit its map is refused at load, naming the array.
+    let info = |p: &std::path::Path| ok(&run_omniloc(["map", "info", s(p)]));
+    let large = kept.join("scale-4500.omap");
+    assert!(
+        info(&large)
+            .contains("search index: stored, on 32 principal axes; the whole map: 67 lists;"),
+        "{}",
+        info(&large)
+    );
+    assert!(info(&kept.join("scale-150.omap")).contains("search: every set exact"));
+    let map = omniloc::Map::load(&large).unwrap();
+    let index = map.index.as_ref().expect("read back");
+    let (n, length) = map.descriptors.dim();
+    assert_eq!(index.check(n, length, &map.members), Ok(()));
+    // The same index against a map of one image less: its order is not that map's.
+    let e = index.check(n - 1, length, &map.members).unwrap_err();
+    assert!(e.starts_with("search.global.starts"), "{e}");
 }
