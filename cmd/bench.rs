@@ -259,10 +259,12 @@ pub fn run(mut a: Args) -> Result<()> {
             a.scale_map.as_deref(),
             &test,
             a.thin,
-            sizes,
-            a.scale_queries,
-            a.scale_copies,
-            a.scale_keep.as_deref(),
+            crate::bench_scale::Scale {
+                sizes,
+                queries: a.scale_queries,
+                copies: a.scale_copies,
+                keep: a.scale_keep.as_deref(),
+            },
         );
     }
     if let Some(n) = a.update {

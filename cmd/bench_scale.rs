@@ -23,16 +23,22 @@ fn exact_nearest(map: &omniloc::Map, rows: &[usize], q: &[f32]) -> Option<usize>
         .map(|f| f.map_image)
 }
 
-pub fn run(
-    train: &Path,
-    map: Option<&Path>,
-    test: &Path,
-    thin: f64,
-    sizes: &[usize],
-    queries: usize,
-    copies: Copies,
-    keep: Option<&Path>,
-) -> Result<()> {
+/// What `--scale` tiles and times: the sizes, the queries timed, the copies, and where the tiled
+/// maps are kept (none: a temporary folder).
+pub struct Scale<'a> {
+    pub sizes: &'a [usize],
+    pub queries: usize,
+    pub copies: Copies,
+    pub keep: Option<&'a Path>,
+}
+
+pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scale) -> Result<()> {
+    let Scale {
+        sizes,
+        queries,
+        copies,
+        keep,
+    } = scale;
     let temp = tempfile::tempdir()?;
     let map = match map {
         Some(path) => omniloc::Map::load(path)?,
