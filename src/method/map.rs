@@ -499,12 +499,17 @@ impl Map {
         })
     }
 
+    /// Whether a zone or the whole map is large enough to be searched through an index.
+    fn has_indexed_set(&self) -> bool {
+        let largest = self.members.iter().map(Vec::len).max().unwrap_or(0);
+        largest.max(self.poses.len()) >= crate::search::APPROXIMATE_FROM
+    }
+
     /// The index the map's file keeps: its searchers' axes and lists, when a set is large
     /// enough to be searched through an index (built, under [`SearchKind::Exact`], as
     /// [`SearchKind::Indexed`] would, so the file does not depend on the reader's choice).
     fn index_to_store(&self) -> Option<StoredIndex> {
-        let largest = self.members.iter().map(Vec::len).max().unwrap_or(0);
-        if largest.max(self.poses.len()) < crate::search::APPROXIMATE_FROM {
+        if !self.has_indexed_set() {
             return None;
         }
         match self.search_kind {
@@ -864,8 +869,7 @@ impl Map {
     fn index_summary(&self) -> String {
         let from = crate::search::APPROXIMATE_FROM;
         let Some(index) = &self.index else {
-            let largest = self.members.iter().map(Vec::len).max().unwrap_or(0);
-            return if largest.max(self.poses.len()) < from {
+            return if !self.has_indexed_set() {
                 format!("search: every set exact (under {from} images each)\n")
             } else {
                 "search index: not in the file (built at the first search)\n".into()

@@ -149,6 +149,15 @@ fn in_pieces<T: Send>(n: usize, f: impl Fn(std::ops::Range<usize>) -> Vec<T> + S
     })
 }
 
+/// The `width`-long rows of `values` at `picks`, in that order, into a vector sized first.
+fn gathered(values: &[f32], width: usize, picks: &[usize]) -> Vec<f32> {
+    let mut out = Vec::with_capacity(picks.len() * width);
+    for &i in picks {
+        out.extend_from_slice(&values[i * width..(i + 1) * width]);
+    }
+    out
+}
+
 fn row_of<'a>(descriptors: &ArrayView2<'a, f32>, i: usize) -> std::borrow::Cow<'a, [f32]> {
     let row = descriptors.index_axis_move(ndarray::Axis(0), i);
     match row.to_slice() {
@@ -414,8 +423,8 @@ impl Lists {
         }
     }
 
-    /// Stored lists of a set of `rows` (ascending map images) read back, checked: the
-    /// centroids' width, the starts, and the order a permutation of the set.
+    /// Stored lists of a set of `rows` (ascending map images) read back; they must have
+    /// passed [`StoredIndex::check`] (the order a permutation of the set, the starts its lists).
     fn from_stored(
         projected: &[f32],
         width: usize,
@@ -513,14 +522,10 @@ impl Searcher {
             }
             v
         });
-        let mut in_order = Vec::with_capacity(order.len() * width);
-        for &t in &order {
-            in_order.extend_from_slice(&projected[t * width..(t + 1) * width]);
-        }
         Searcher {
             vectors,
             ids: order.iter().map(|&t| rows[t] as u32).collect(),
-            projected: in_order,
+            projected: gathered(&projected, width, &order),
             off_axes: order.iter().map(|&t| off_axes[t]).collect(),
             projection,
             lists,
@@ -667,7 +672,7 @@ impl MapSearch {
         let all: Vec<usize> = (0..descriptors.nrows()).collect();
         let projection = Projection::fit(&descriptors, &all);
         let width = projection.projected_length();
-        MapSearch::on(descriptors, members, projection, |projected, _| {
+        MapSearch::on(descriptors, members, projection, |_, projected, _| {
             Lists::of(projected, width, kind.index_from())
         })
     }
@@ -688,14 +693,11 @@ impl MapSearch {
             axes: stored.axes.clone(),
         };
         let width = projection.projected_length();
-        let mut set = 0;
-        MapSearch::on(descriptors, members, projection, |projected, rows| {
-            let lists = if set < members.len() {
-                &stored.zones[set]
-            } else {
-                &stored.global
+        MapSearch::on(descriptors, members, projection, |zone, projected, rows| {
+            let lists = match zone {
+                Some(z) => &stored.zones[z],
+                None => &stored.global,
             };
-            set += 1;
             match lists {
                 Some(lists) if kind == SearchKind::Indexed && width > 0 => {
                     Some(Lists::from_stored(projected, width, rows, lists))
@@ -706,24 +708,22 @@ impl MapSearch {
     }
 
     /// The zones' searchers, then the whole map's, on `projection`, each set's lists from
-    /// `lists_of(its projected images, its rows)`.
+    /// `lists_of(its zone, or none for the whole map; its projected images; its rows)`.
     fn on(
         descriptors: ArrayView2<f32>,
         members: &[Vec<usize>],
         projection: Projection,
-        mut lists_of: impl FnMut(&[f32], &[usize]) -> Option<(Lists, Vec<usize>)>,
+        lists_of: impl Fn(Option<usize>, &[f32], &[usize]) -> Option<(Lists, Vec<usize>)>,
     ) -> MapSearch {
         let all: Vec<usize> = (0..descriptors.nrows()).collect();
         let width = projection.projected_length();
         let (projected, off_axes) = projection.project(&descriptors, &all);
         let zones = members
             .iter()
-            .map(|m| {
-                let zone_projected: Vec<f32> = m
-                    .iter()
-                    .flat_map(|&i| projected[i * width..(i + 1) * width].iter().copied())
-                    .collect();
-                let lists = lists_of(&zone_projected, m);
+            .enumerate()
+            .map(|(z, m)| {
+                let zone_projected = gathered(&projected, width, m);
+                let lists = lists_of(Some(z), &zone_projected, m);
                 Searcher::assemble(
                     &descriptors,
                     projection.clone(),
@@ -734,7 +734,7 @@ impl MapSearch {
                 )
             })
             .collect();
-        let lists = lists_of(&projected, &all);
+        let lists = lists_of(None, &projected, &all);
         MapSearch {
             zones,
             global: Searcher::assemble(&descriptors, projection, &all, projected, off_axes, lists),
@@ -768,8 +768,8 @@ impl MapSearch {
 }
 
 /// The costly part of a map's searchers, kept in its file so that a large map's first search
-/// does not build them again (at 500,100 images building took 7 to 13 s, reading them back
-/// about 1 s): the principal axes, and each large set's inverted-file lists (centroids, and
+/// does not build them again (at 500,100 images a first search that built them took 10.8 to
+/// 12.7 s, one that reads them back 2.2 to 2.5 s): the principal axes, and each large set's inverted-file lists (centroids, and
 /// its images list after list). The projections, the distances from the centroids and the
 /// descriptors' copies in search order are derived from these at the first search. A pure
 /// function of the map's descriptors and zones, so the same map gives the same bytes.
