@@ -617,7 +617,7 @@ impl Map {
             );
         }
         if let Some(index) = self.index_to_store() {
-            let width = index.axes.len() / index.length.max(1);
+            let width = index.width();
             s.put_f32("search.mean", &[len], &index.mean);
             s.put_f32("search.axes", &[width, len], &index.axes);
             let sets = index
@@ -820,7 +820,6 @@ impl Map {
                 }))
             };
             let index = StoredIndex {
-                length: len,
                 mean,
                 axes,
                 zones: (0..k)
@@ -878,7 +877,7 @@ impl Map {
         let lists = |l: &StoredLists| l.starts.len() - 1;
         let mut s = format!(
             "search index: stored, on {} principal axes; the whole map: {}",
-            index.axes.len() / index.length.max(1),
+            index.width(),
             index
                 .global
                 .as_ref()

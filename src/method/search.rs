@@ -688,7 +688,7 @@ impl MapSearch {
         stored: &StoredIndex,
     ) -> MapSearch {
         let projection = Projection {
-            length: stored.length,
+            length: stored.mean.len(),
             mean: stored.mean.clone(),
             axes: stored.axes.clone(),
         };
@@ -758,7 +758,6 @@ impl MapSearch {
         }
         let p = &self.global.projection;
         Some(StoredIndex {
-            length: p.length,
             mean: p.mean.clone(),
             axes: p.axes.clone(),
             zones,
@@ -775,8 +774,7 @@ impl MapSearch {
 /// function of the map's descriptors and zones, so the same map gives the same bytes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StoredIndex {
-    /// The descriptors' length.
-    pub length: usize,
+    /// The descriptors' mean (as long as they are).
     pub mean: Vec<f32>,
     /// projected length x length, orthonormal rows
     pub axes: Vec<f32>,
@@ -798,6 +796,11 @@ pub struct StoredLists {
 }
 
 impl StoredIndex {
+    /// How many principal axes the descriptors are projected on.
+    pub fn width(&self) -> usize {
+        self.axes.len() / self.mean.len().max(1)
+    }
+
     /// Whether this index fits a map of these descriptors' `length` and zones' `members` (and
     /// `images` in all): the sizes, and each set's order a permutation of its images. What
     /// is wrong, naming the set.
@@ -807,7 +810,7 @@ impl StoredIndex {
         length: usize,
         members: &[Vec<usize>],
     ) -> Result<(), String> {
-        if self.length != length || self.mean.len() != length {
+        if self.mean.len() != length {
             return Err(format!(
                 "search.mean: {} values for descriptors of {length}",
                 self.mean.len()
@@ -829,7 +832,7 @@ impl StoredIndex {
                 members.len()
             ));
         }
-        let width = self.axes.len() / length;
+        let width = self.width();
         let all: Vec<usize> = (0..images).collect();
         let sets = self
             .zones
