@@ -302,9 +302,27 @@ struct Lists {
 /// A list a query probes: its images' range in the searcher's order, the query's distance from
 /// its centroid, and the list's radii.
 struct Probe {
+    list: usize,
     range: std::ops::Range<usize>,
     from_centroid: f32,
     radii: (f32, f32),
+}
+
+/// How far a probed list's images lie from the query at least, in the projected space, for
+/// lying nearer their own centroid than the nearest list's: beyond the plane halfway between
+/// the two centroids, whose distance from the query is (d_probe^2 - d_nearest^2) / 2|apart|.
+/// Less what rounding could have put on the wrong side of the plane when the images were
+/// assigned (relative to the squares involved); at most 0 for the nearest list itself. On
+/// maps tiled with other places this spares a quarter to a half of the images' own bounds
+/// (`bench --scale --scale-copies permuted`: 8,773 to 6,515 a query at 200,100 images).
+fn plane_gap(nearest: &[f32], from_nearest: f64, own: &[f32], probe: &Probe, far: f32) -> f32 {
+    let apart = f64::from(squared_distance(nearest, own)).sqrt();
+    if apart <= 0.0 {
+        return 0.0;
+    }
+    let from = f64::from(probe.from_centroid);
+    let rounding = 1e-5 * (from * from + f64::from(far) * f64::from(far) + apart * apart) / apart;
+    (((from * from - from_nearest * from_nearest) / (2.0 * apart)) - rounding) as f32
 }
 
 fn nearest_centroid(centroids: &[f32], width: usize, v: &[f32]) -> usize {
@@ -463,6 +481,7 @@ impl Lists {
         order
             .into_iter()
             .map(|(d, c)| Probe {
+                list: c,
                 range: self.starts[c]..self.starts[c + 1],
                 from_centroid: d.sqrt(),
                 radii: self.radii[c],
@@ -608,14 +627,21 @@ impl Searcher {
             // for, the first list sets the bar. Lists and images that the distances from
             // the centroid already rule out are passed over without their own bound.
             Some(lists) => {
-                for probe in lists.probed(&projected_query) {
+                let probes = lists.probed(&projected_query);
+                let centroid = |c: usize| &lists.centroids[c * width..(c + 1) * width];
+                let nearest = probes.first().map(|p| (p.list, f64::from(p.from_centroid)));
+                for probe in &probes {
                     let (near, far) = probe.radii;
                     let gap = (probe.from_centroid - far).max(near - probe.from_centroid);
+                    let beyond = nearest.map_or(0.0, |(list, from)| {
+                        plane_gap(centroid(list), from, centroid(probe.list), probe, far)
+                    });
+                    let gap = gap.max(beyond);
                     if gap > 0.0 && beaten(&best, gap * gap) {
                         continue;
                     }
-                    for p in probe.range {
-                        let gap = probe.from_centroid - lists.to_centroid[p];
+                    for p in probe.range.clone() {
+                        let gap = (probe.from_centroid - lists.to_centroid[p]).abs().max(beyond);
                         let off = self.off_axes[p] - query_off;
                         if beaten(&best, gap * gap + off * off) {
                             continue;
@@ -904,6 +930,45 @@ mod tests {
             .collect();
         all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         all.into_iter().take(k).map(|(d, i)| (i, d)).collect()
+    }
+
+    #[test]
+    fn a_lists_images_lie_beyond_the_plane_from_the_nearest_list() {
+        // Lists of a path's images projected, and queries off the path: no image of a probed
+        // list may be nearer the query (in the projected space) than its list's plane gap,
+        // and the gap must rule out whole lists (or it spares nothing).
+        let d = path(3000, 48, 5);
+        let rows: Vec<usize> = (0..d.nrows()).collect();
+        let projection = Projection::fit(&d.view(), &rows);
+        let width = projection.projected_length();
+        let (projected, _) = projection.project(&d.view(), &rows);
+        let (lists, order) = Lists::build(&projected, width);
+        let centroid = |c: usize| &lists.centroids[c * width..(c + 1) * width];
+        let queries = path(40, 48, 99);
+        let (mut positive, mut checked) = (0usize, 0usize);
+        for q in queries.rows() {
+            let mut pq = vec![0f32; width];
+            projection.apply(q.as_slice().unwrap(), &mut pq);
+            let probes = lists.probed(&pq);
+            let nearest = &probes[0];
+            for probe in &probes {
+                let gap = plane_gap(
+                    centroid(nearest.list),
+                    f64::from(nearest.from_centroid),
+                    centroid(probe.list),
+                    probe,
+                    probe.radii.1,
+                );
+                positive += usize::from(gap > 0.0);
+                for &t in &order[probe.range.clone()] {
+                    let x = &projected[t * width..(t + 1) * width];
+                    assert!(squared_distance(x, &pq).sqrt() >= gap, "{gap}");
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 40 * 500, "{checked}");
+        assert!(positive > 40, "{positive}");
     }
 
     #[test]
