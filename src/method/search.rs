@@ -312,9 +312,10 @@ struct Probe {
 /// lying nearer their own centroid than the nearest list's: beyond the plane halfway between
 /// the two centroids, whose distance from the query is (d_probe^2 - d_nearest^2) / 2|apart|.
 /// Less what rounding could have put on the wrong side of the plane when the images were
-/// assigned (relative to the squares involved); at most 0 for the nearest list itself. On
-/// maps tiled with other places this spares a quarter to a half of the images' own bounds
-/// (`bench --scale --scale-copies permuted`: 8,773 to 6,515 a query at 200,100 images).
+/// assigned (relative to the squares involved); at most 0 for the nearest list itself. For a
+/// query's single nearest on maps tiled with other places this spares a quarter to a half of
+/// the images' own bounds (`bench --scale --scale-copies permuted`: 8,773 to 6,515 a query at
+/// 200,100 images); for its 16 nearest, as `locate` asks, the looser bar lets most lists through.
 fn plane_gap(nearest: &[f32], from_nearest: f64, own: &[f32], probe: &Probe, far: f32) -> f32 {
     let apart = f64::from(squared_distance(nearest, own)).sqrt();
     if apart <= 0.0 {
@@ -641,7 +642,9 @@ impl Searcher {
                         continue;
                     }
                     for p in probe.range.clone() {
-                        let gap = (probe.from_centroid - lists.to_centroid[p]).abs().max(beyond);
+                        let gap = (probe.from_centroid - lists.to_centroid[p])
+                            .abs()
+                            .max(beyond);
                         let off = self.off_axes[p] - query_off;
                         if beaten(&best, gap * gap + off * off) {
                             continue;
@@ -934,7 +937,7 @@ mod tests {
 
     #[test]
     fn a_lists_images_lie_beyond_the_plane_from_the_nearest_list() {
-        // Lists of a path's images projected, and queries off the path: no image of a probed
+        // Lists of a path's images projected, and queries near its start (other noise): no image of a probed
         // list may be nearer the query (in the projected space) than its list's plane gap,
         // and the gap must rule out whole lists (or it spares nothing).
         let d = path(3000, 48, 5);
