@@ -308,24 +308,6 @@ struct Probe {
     radii: (f32, f32),
 }
 
-/// How far a probed list's images lie from the query at least, in the projected space, for
-/// lying nearer their own centroid than the nearest list's: beyond the plane halfway between
-/// the two centroids, whose distance from the query is (d_probe^2 - d_nearest^2) / 2|apart|.
-/// Less what rounding could have put on the wrong side of the plane when the images were
-/// assigned (relative to the squares involved); at most 0 for the nearest list itself. For a
-/// query's single nearest on maps tiled with other places this spares a quarter to a half of
-/// the images' own bounds (`bench --scale --scale-copies permuted`: 8,773 to 6,515 a query at
-/// 200,100 images); for its 16 nearest, as `locate` asks, the looser bar lets most lists through.
-fn plane_gap(nearest: &[f32], from_nearest: f64, own: &[f32], probe: &Probe, far: f32) -> f32 {
-    let apart = f64::from(squared_distance(nearest, own)).sqrt();
-    if apart <= 0.0 {
-        return 0.0;
-    }
-    let from = f64::from(probe.from_centroid);
-    let rounding = 1e-5 * (from * from + f64::from(far) * f64::from(far) + apart * apart) / apart;
-    (((from * from - from_nearest * from_nearest) / (2.0 * apart)) - rounding) as f32
-}
-
 fn nearest_centroid(centroids: &[f32], width: usize, v: &[f32]) -> usize {
     let mut best = (0usize, f32::INFINITY);
     for (c, centroid) in centroids.chunks_exact(width).enumerate() {
@@ -460,6 +442,36 @@ impl Lists {
             Lists::arrange(projected, width, stored.centroids.clone(), starts, &order),
             order,
         )
+    }
+
+    /// How far a probed list's images lie from the query at least, in the projected space, for
+    /// lying nearer their own centroid than the nearest list's: beyond the plane halfway between
+    /// the two centroids, whose distance from the query is (d_probe^2 - d_nearest^2) / 2|apart|.
+    /// Less what rounding could have put on the wrong side of the plane when the images were
+    /// assigned (relative to the squares involved); at most 0 for the nearest list itself. For
+    /// a query's single nearest on maps tiled with other places this spares a quarter to a half
+    /// of the images' own bounds (`bench --scale --scale-copies permuted`: 8,773 to 6,515 a
+    /// query at 200,100 images); for its 16 nearest, as `locate` asks, the looser bar lets most
+    /// lists through.
+    #[inline]
+    fn plane_gap(&self, nearest: &Probe, probe: &Probe) -> f32 {
+        let width = self.centroids.len() / self.radii.len().max(1);
+        let centroid = |c: usize| &self.centroids[c * width..(c + 1) * width];
+        let apart = f64::from(squared_distance(
+            centroid(nearest.list),
+            centroid(probe.list),
+        ))
+        .sqrt();
+        if apart <= 0.0 {
+            return 0.0;
+        }
+        let (from, from_nearest) = (
+            f64::from(probe.from_centroid),
+            f64::from(nearest.from_centroid),
+        );
+        let far = f64::from(probe.radii.1);
+        let rounding = 1e-5 * (from * from + far * far + apart * apart) / apart;
+        ((from * from - from_nearest * from_nearest) / (2.0 * apart) - rounding) as f32
     }
 
     /// The lists nearest `projected_query`, nearest first.
@@ -629,14 +641,12 @@ impl Searcher {
             // the centroid already rule out are passed over without their own bound.
             Some(lists) => {
                 let probes = lists.probed(&projected_query);
-                let centroid = |c: usize| &lists.centroids[c * width..(c + 1) * width];
-                let nearest = probes.first().map(|p| (p.list, f64::from(p.from_centroid)));
                 for probe in &probes {
                     let (near, far) = probe.radii;
                     let gap = (probe.from_centroid - far).max(near - probe.from_centroid);
-                    let beyond = nearest.map_or(0.0, |(list, from)| {
-                        plane_gap(centroid(list), from, centroid(probe.list), probe, far)
-                    });
+                    let beyond = probes
+                        .first()
+                        .map_or(0.0, |nearest| lists.plane_gap(nearest, probe));
                     let gap = gap.max(beyond);
                     if gap > 0.0 && beaten(&best, gap * gap) {
                         continue;
@@ -797,8 +807,8 @@ impl MapSearch {
 
 /// The costly part of a map's searchers, kept in its file so that a large map's first search
 /// does not build them again (at 500,100 images a first search that built them took 10.8 to
-/// 12.7 s, one that reads them back 2.2 to 2.5 s): the principal axes, and each large set's inverted-file lists (centroids, and
-/// its images list after list). The projections, the distances from the centroids and the
+/// 12.7 s, one that reads them back 2.2 to 2.5 s): the principal axes, and each large set's
+/// inverted-file lists (centroids, and its images list after list). The projections, the distances from the centroids and the
 /// descriptors' copies in search order are derived from these at the first search. A pure
 /// function of the map's descriptors and zones, so the same map gives the same bytes.
 #[derive(Debug, Clone, PartialEq)]
@@ -937,16 +947,15 @@ mod tests {
 
     #[test]
     fn a_lists_images_lie_beyond_the_plane_from_the_nearest_list() {
-        // Lists of a path's images projected, and queries near its start (other noise): no image of a probed
-        // list may be nearer the query (in the projected space) than its list's plane gap,
-        // and the gap must rule out whole lists (or it spares nothing).
+        // Lists of a path's images projected, and queries near its start (other noise): no
+        // image of a probed list may be nearer the query (in the projected space) than its
+        // list's plane gap, and the gap must rule out whole lists (or it spares nothing).
         let d = path(3000, 48, 5);
         let rows: Vec<usize> = (0..d.nrows()).collect();
         let projection = Projection::fit(&d.view(), &rows);
         let width = projection.projected_length();
         let (projected, _) = projection.project(&d.view(), &rows);
         let (lists, order) = Lists::build(&projected, width);
-        let centroid = |c: usize| &lists.centroids[c * width..(c + 1) * width];
         let queries = path(40, 48, 99);
         let (mut positive, mut checked) = (0usize, 0usize);
         for q in queries.rows() {
@@ -955,13 +964,7 @@ mod tests {
             let probes = lists.probed(&pq);
             let nearest = &probes[0];
             for probe in &probes {
-                let gap = plane_gap(
-                    centroid(nearest.list),
-                    f64::from(nearest.from_centroid),
-                    centroid(probe.list),
-                    probe,
-                    probe.radii.1,
-                );
+                let gap = lists.plane_gap(nearest, probe);
                 positive += usize::from(gap > 0.0);
                 for &t in &order[probe.range.clone()] {
                     let x = &projected[t * width..(t + 1) * width];
