@@ -118,6 +118,11 @@ pub struct Args {
     /// where it is otherwise written to a temporary folder and removed.
     #[arg(long, value_name = "DIR")]
     scale_keep: Option<PathBuf>,
+    /// --scale: also time `localize --search graph` (the graphs built on one thread: about 5 s
+    /// per set of 50,000 images, minutes at 500,000): build time, memory, the hierarchy, global
+    /// NN and the tracker's observation per query, and recall@1 against the exact search.
+    #[arg(long)]
+    scale_graph: bool,
     /// --update: frames of each rendered recording.
     #[arg(long, default_value_t = 150)]
     update_frames: usize,
@@ -264,6 +269,7 @@ pub fn run(mut a: Args) -> Result<()> {
                 queries: a.scale_queries,
                 copies: a.scale_copies,
                 keep: a.scale_keep.as_deref(),
+                graph: a.scale_graph,
             },
         );
     }

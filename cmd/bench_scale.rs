@@ -30,6 +30,7 @@ pub struct Scale<'a> {
     pub queries: usize,
     pub copies: Copies,
     pub keep: Option<&'a Path>,
+    pub graph: bool,
 }
 
 pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scale) -> Result<()> {
@@ -38,6 +39,7 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
         queries,
         copies,
         keep,
+        graph,
     } = scale;
     let temp = tempfile::tempdir()?;
     let map = match map {
@@ -64,7 +66,7 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
         omniloc::search::CANDIDATES,
         omniloc::search::APPROXIMATE_FROM
     );
-    println!(
+    let mut header = format!(
         "{:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "images",
         "hier ms",
@@ -85,6 +87,13 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
         "hier(ex)",
         "glob(ex)"
     );
+    if graph {
+        header += &format!(
+            " {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+            "graph s", "graph MB", "hier(gr)", "recall@1", "glob(gr)", "recall@1", "observe"
+        );
+    }
+    println!("{header}");
     for &target in sizes {
         // Timed as a user's run meets it: the map saved (its index built and stored), then
         // loaded (its descriptors read in place from the file), its searchers derived at the
@@ -216,7 +225,53 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
             big.search();
             located(&big)
         });
-        println!("{row} {hier_exact_kind:>9.3} {global_exact_kind:>9.3}");
+        if !graph {
+            println!("{row} {hier_exact_kind:>9.3} {global_exact_kind:>9.3}");
+            continue;
+        }
+        // What `localize --search graph` costs: every large set's graph built, then the same
+        // queries, and recall@1 against the exact scans.
+        let big = big.with_search_kind(SearchKind::Graph);
+        let graph_row = one.install(|| {
+            let t = Instant::now();
+            let search = big.search();
+            for s in search.zones.iter().chain([&search.global]) {
+                s.graph(big.descriptors.view());
+            }
+            let build_s = t.elapsed().as_secs_f64();
+            let graph_mb = search
+                .zones
+                .iter()
+                .chain([&search.global])
+                .map(|s| s.graph_memory())
+                .sum::<usize>() as f64
+                / 1e6;
+            let (hier, global) = located(&big);
+            let appearance = Appearance::new(&big, omniloc::track::DEFAULT_TEMPERATURE);
+            let track = per_query(&|q| {
+                std::hint::black_box(appearance.observe(q));
+            });
+            let (mut hier_hits, mut global_hits) = (0usize, 0usize);
+            for q in &queries {
+                let x = big.standardiser.apply(&q.raw);
+                let z = omniloc::rough::argmax(&big.rough.probabilities(&q.raw, &x));
+                let found = big.retrieve_in_zone(z, &q.raw).map(|f| f.map_image);
+                hier_hits += usize::from(found == exact_nearest(&big, &big.members[z], &q.raw));
+                let found = search.global.nearest(big.descriptors.view(), &q.raw, 1);
+                global_hits +=
+                    usize::from(found.first().map(|f| f.0) == exact_nearest(&big, &all, &q.raw));
+            }
+            let n = queries.len().max(1) as f64;
+            format!(
+                "{build_s:>9.2} {graph_mb:>9.0} {hier:>9.3} {:>9.3} {global:>9.3} {:>9.3} {track:>9.3}",
+                hier_hits as f64 / n,
+                global_hits as f64 / n
+            )
+        });
+        println!("{row} {hier_exact_kind:>9.3} {global_exact_kind:>9.3} {graph_row}");
+    }
+    if graph {
+        println!("(--scale-graph) graph s: every large set's graph built (one thread); graph MB: their memory, a copy of the descriptors included; hier(gr)/glob(gr) ms and recall@1, observe(gr): the same searches under `localize --search graph`");
     }
     println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image; observe: the tracker's appearance observation (ms); frame ms: the whole tracker per frame, observation and particle filter; save s: the map written, its index built (the axes and lists of sets of 2,048+ images, which the file keeps); index s: the loaded map's searchers at its first search (the stored index read back, the rest derived); load MB: the memory loading the map took (its heap; the descriptors are read in place from the file); held MB: the same after the searchers were built; peak MB: the process's most resident memory from the load on (the file's pages it read included); hier(ex)/glob(ex) ms: hier and global under `localize --search exact` (every set searched exactly, with the bounds)");
     Ok(())

@@ -43,9 +43,12 @@ pub struct Args {
     /// indexed: zones and maps of 2,048+ images through an inverted file, the nearest of about
     /// 8,192 candidates (near-constant time per query; recall@1 0.99 to 1.00 against exact in
     /// `omniloc bench --scale`); exact: every map image of the set compared (the same answers on
-    /// smaller maps; 3 to 6x the indexed time at 50,000 images, 10 to 19x at 500,000).
-    /// Deterministic either way.
-    #[arg(long, default_value = "indexed", value_name = "indexed|exact")]
+    /// smaller maps; 3 to 6x the indexed time at 50,000 images, 10 to 19x at 500,000); graph:
+    /// those sets through a graph (HNSW), built at the first search (5 s at 50,000 images), the
+    /// fastest where the map's places differ (0.03 ms a query at 50,000, the exact nearest), but
+    /// it misses the exact nearest among near twins of one place (the same rooms recorded many
+    /// times). Deterministic each way.
+    #[arg(long, default_value = "indexed", value_name = "indexed|exact|graph")]
     search: omniloc::search::SearchKind,
     /// Also write the report as JSON (keys hit_ratio, rough_hit_ratio, mean_error_cm, ...).
     #[arg(long, value_name = "REPORT.json")]

@@ -734,3 +734,85 @@ fn a_tiled_map_is_searched_through_its_index_as_exactly_as_the_scan() {
     let e = index.check(n - 1, length, &map.members).unwrap_err();
     assert!(e.starts_with("search.global.starts"), "{e}");
 }
+
+#[test]
+fn the_graph_search_finds_the_scans_nearest_among_other_places_the_same_each_run() {
+    // The sample map tiled 30 times with permuted copies (other places, not near twins): the
+    // whole map and its room zones of 1,024 images or more go through graphs under
+    // `--search graph`, built at the first search of each run.
+    let dir = tempfile::tempdir().unwrap();
+    let (path, o) = build(dir.path(), "m.omap", &[]);
+    ok(&o);
+    let test = sample("test-cloudy.mcap");
+    let kept = dir.path().join("tiles");
+    let out = ok(&run_omniloc([
+        "bench",
+        "--scale",
+        "4500",
+        "--scale-graph",
+        "--scale-copies",
+        "permuted",
+        "--scale-keep",
+        s(&kept),
+        "--scale-map",
+        s(&path),
+        "--scale-queries",
+        "30",
+        "--test",
+        s(&test),
+    ]));
+    let rows: Vec<Vec<f64>> = out
+        .lines()
+        .filter_map(|l| {
+            let cells: Option<Vec<f64>> = l.split_whitespace().map(|c| c.parse().ok()).collect();
+            cells.filter(|c| c.len() == 25)
+        })
+        .collect();
+    assert_eq!(rows.len(), 1, "{out}");
+    // After the 18 columns of the other test: graph s, graph MB, hier(gr), recall@1, glob(gr),
+    // recall@1, observe.
+    let (graph_mb, hier_recall, global_recall) = (19, 21, 23);
+    assert!(out.contains("graph s  graph MB  hier(gr)"), "{out}");
+    // The graphs hold a copy of their descriptors: the whole map's 4,500 x 256 floats at least.
+    assert!(rows[0][graph_mb] >= 4.0, "{out}");
+    assert!(rows[0][hier_recall] >= 0.95, "{out}");
+    assert!(rows[0][global_recall] >= 0.95, "{out}");
+    // Two runs, two graphs built: the same estimates (their timings aside).
+    let tiled = kept.join("scale-4500.omap");
+    let run = |name: &str, method: &str| {
+        let csv = dir.path().join(name);
+        ok(&run_omniloc([
+            "localize",
+            s(&tiled),
+            s(&test),
+            "--search",
+            "graph",
+            "--method",
+            method,
+            "-o",
+            s(&dir.path().join(format!("{name}.mcap"))),
+            "--csv",
+            s(&csv),
+        ]));
+        let text = fs::read_to_string(&csv).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let keep: Vec<usize> = (0..header.len())
+            .filter(|&c| !header[c].starts_with("us_"))
+            .collect();
+        assert!(keep.len() > 5 && keep.len() < header.len(), "{header:?}");
+        lines
+            .map(|l| {
+                let cells: Vec<&str> = l.split(',').collect();
+                keep.iter()
+                    .map(|&c| cells[c].to_string())
+                    .collect::<Vec<_>>()
+            })
+            .collect::<Vec<_>>()
+    };
+    for method in ["hierarchical", "global-nn"] {
+        let first = run("a.csv", method);
+        assert_eq!(first.len(), 60);
+        assert_eq!(first, run("b.csv", method), "{method}");
+    }
+}

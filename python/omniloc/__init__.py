@@ -316,8 +316,9 @@ class Map:
 
         ``search`` is how zones and maps of 2,048 images or more are searched: ``"indexed"``
         (an inverted file, near-constant time per query) or ``"exact"`` (every image compared;
-        3 to 6x the indexed time at 50,000 images, 10 to 19x at 500,000), as ``omniloc localize
-        --search``. Smaller sets are searched exactly either way. Raises `InputError` for
+        3 to 6x the indexed time at 50,000 images, 10 to 19x at 500,000) or ``"graph"`` (a
+        graph, HNSW, built at the first search: the fastest where the map's places differ, not
+        exact among near twins of one place), as ``omniloc localize --search``. Smaller sets are searched exactly either way. Raises `InputError` for
         another value."""
         return Map(_native.NativeMap.load(os.fspath(path), search))
 

@@ -91,7 +91,7 @@ def test_an_exact_search_is_the_command_lines_exact_search(cli_map, tmp_path):
     assert_same_estimates(mine, omniloc.read_estimates(out))
     # The sample map's zones are small: both kinds search them exactly, to the same estimates.
     assert_same_estimates(mine, omniloc.Map.load(cli_map).localize(NIGHT))
-    with pytest.raises(omniloc.InputError, match="indexed or exact"):
+    with pytest.raises(omniloc.InputError, match="indexed, exact or graph"):
         omniloc.Map.load(cli_map, search="fast")
 
 

@@ -514,7 +514,7 @@ impl Map {
         }
         match self.search_kind {
             SearchKind::Indexed => self.search().stored(),
-            SearchKind::Exact => {
+            SearchKind::Exact | SearchKind::Graph => {
                 MapSearch::build(self.descriptors.view(), &self.members, SearchKind::Indexed)
                     .stored()
             }

@@ -33,8 +33,16 @@
 
 use ndarray::ArrayView2;
 
+mod graph;
+use graph::Graph;
+pub use graph::EXPANSION_SEARCH;
+
 /// Sets of at least this many images are searched through an index.
 pub const APPROXIMATE_FROM: usize = 2048;
+/// Under [`SearchKind::Graph`], sets of at least this many images are searched through a graph
+/// (a zone of 2,004 permuted tiled images took 0.19 ms a query exactly, one of 3,674 0.05 ms
+/// through its graph; at 600 images the exact search is the faster).
+pub const GRAPH_FROM: usize = 1024;
 /// Images a query is compared with through an index, about: the lists probed are as many as
 /// hold this many images (at least [`MIN_PROBES`], at most a quarter of the lists). A fixed
 /// number of lists would scan sqrt(n) times it: too few images of a zone's small lists (recall
@@ -65,6 +73,12 @@ pub enum SearchKind {
     /// Every image of the set a candidate: the exact nearest, at a cost that grows with the set
     /// (the bounds still spare most full distances).
     Exact,
+    /// Through a graph (HNSW, usearch's): a cost that barely grows with the set, and the exact
+    /// nearest where the map's places differ (recall@1 1.00 on 50,100 tiled images of other
+    /// places), but not among near twins of one place (a map of the same rooms recorded again
+    /// and again: 0.10-0.42 there). Each large set's graph is built at its first search, on
+    /// one thread (5 s at 50,100 images), and holds a copy of the set's descriptors.
+    Graph,
 }
 
 impl SearchKind {
@@ -72,7 +86,7 @@ impl SearchKind {
     fn index_from(self) -> usize {
         match self {
             SearchKind::Indexed => APPROXIMATE_FROM,
-            SearchKind::Exact => usize::MAX,
+            SearchKind::Exact | SearchKind::Graph => usize::MAX,
         }
     }
 }
@@ -82,6 +96,7 @@ impl std::fmt::Display for SearchKind {
         f.write_str(match self {
             SearchKind::Indexed => "indexed",
             SearchKind::Exact => "exact",
+            SearchKind::Graph => "graph",
         })
     }
 }
@@ -92,7 +107,8 @@ impl std::str::FromStr for SearchKind {
         match s {
             "indexed" => Ok(SearchKind::Indexed),
             "exact" => Ok(SearchKind::Exact),
-            _ => Err(format!("search {s:?}: expected indexed or exact")),
+            "graph" => Ok(SearchKind::Graph),
+            _ => Err(format!("search {s:?}: expected indexed, exact or graph")),
         }
     }
 }
@@ -519,6 +535,9 @@ pub struct Searcher {
     /// without them a query took 3 to 6x as long at 500,100 images, 2 to 3x at 50,100, where a
     /// loaded map's descriptors are read in place from its file).
     vectors: Option<Vec<f32>>,
+    /// Under [`SearchKind::Graph`], a large set's graph, built at its first search (none inside:
+    /// usearch refused, and the set is searched exactly).
+    graph: Option<std::sync::Arc<std::sync::OnceLock<Option<Graph>>>>,
 }
 
 impl Searcher {
@@ -561,12 +580,35 @@ impl Searcher {
             off_axes: order.iter().map(|&t| off_axes[t]).collect(),
             projection,
             lists,
+            graph: None,
         }
     }
 
     /// Searched through an index (not every image a candidate).
     pub fn is_approximate(&self) -> bool {
-        self.lists.is_some()
+        self.lists.is_some() || self.graph.is_some()
+    }
+
+    /// The set's graph under [`SearchKind::Graph`], built now if it was not (a caller about to
+    /// search inside a parallel loop builds it first, so that one thread does not hold the
+    /// others while it builds). None: no graph (another kind, a small set, or usearch refused).
+    pub fn graph(&self, descriptors: ArrayView2<f32>) -> Option<&Graph> {
+        let graph = self.graph.as_ref()?;
+        graph
+            .get_or_init(|| {
+                let rows: Vec<usize> = self.ids.iter().map(|&i| i as usize).collect();
+                Graph::build(&descriptors, &rows)
+            })
+            .as_ref()
+    }
+
+    /// Bytes the set's graph holds, if it has one built.
+    pub fn graph_memory(&self) -> usize {
+        self.graph
+            .as_ref()
+            .and_then(|g| g.get())
+            .and_then(Option::as_ref)
+            .map_or(0, Graph::memory)
     }
 
     /// The `k` nearest images to `query`, as (map image, squared distance), nearest first (ties:
@@ -577,11 +619,38 @@ impl Searcher {
         query: &[f32],
         k: usize,
     ) -> Vec<(usize, f32)> {
-        self.nearest_where(descriptors, query, k, |_| true)
+        if k > 0 && query.len() == self.projection.length {
+            if let Some(found) = self
+                .graph(descriptors)
+                .and_then(|g| g.nearest_where(&descriptors, query, k, |_| true, true))
+            {
+                return found;
+            }
+        }
+        self.nearest_of_candidates(descriptors, query, k, |_| true)
     }
 
     /// [`Searcher::nearest`] among the images `keep` accepts.
     pub fn nearest_where(
+        &self,
+        descriptors: ArrayView2<f32>,
+        query: &[f32],
+        k: usize,
+        keep: impl Fn(usize) -> bool,
+    ) -> Vec<(usize, f32)> {
+        if k > 0 && query.len() == self.projection.length {
+            if let Some(found) = self
+                .graph(descriptors)
+                .and_then(|g| g.nearest_where(&descriptors, query, k, &keep, false))
+            {
+                return found;
+            }
+        }
+        self.nearest_of_candidates(descriptors, query, k, keep)
+    }
+
+    /// The exact nearest of the candidates (every image of the set, or the probed lists').
+    fn nearest_of_candidates(
         &self,
         descriptors: ArrayView2<f32>,
         query: &[f32],
@@ -714,6 +783,24 @@ impl MapSearch {
         MapSearch::on(descriptors, members, projection, |_, projected, _| {
             Lists::of(projected, width, kind.index_from())
         })
+        .with_graphs(kind)
+    }
+
+    /// Under [`SearchKind::Graph`], a graph (built at its first search) for each set of
+    /// [`GRAPH_FROM`] images or more.
+    fn with_graphs(mut self, kind: SearchKind) -> MapSearch {
+        if kind == SearchKind::Graph {
+            for s in self
+                .zones
+                .iter_mut()
+                .chain(std::iter::once(&mut self.global))
+            {
+                if s.ids.len() >= GRAPH_FROM {
+                    s.graph = Some(Default::default());
+                }
+            }
+        }
+        self
     }
 
     /// The searchers of a map whose index was stored (see [`StoredIndex`]): its axes and lists
@@ -744,6 +831,7 @@ impl MapSearch {
                 _ => Lists::of(projected, width, kind.index_from()),
             }
         })
+        .with_graphs(kind)
     }
 
     /// The zones' searchers, then the whole map's, on `projection`, each set's lists from
@@ -943,6 +1031,47 @@ mod tests {
             .collect();
         all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         all.into_iter().take(k).map(|(d, i)| (i, d)).collect()
+    }
+
+    #[test]
+    fn the_graph_kind_finds_the_scans_nearest_the_same_way_each_build() {
+        let d = path(6000, 64, 11);
+        let all: Vec<usize> = (0..6000).collect();
+        let small: Vec<usize> = (0..GRAPH_FROM - 1).collect();
+        let members = vec![all.clone(), small.clone()];
+        let first = MapSearch::build(d.view(), &members, SearchKind::Graph);
+        let again = MapSearch::build(d.view(), &members, SearchKind::Graph);
+        assert!(first.global.graph(d.view()).is_some() && first.global.is_approximate());
+        // A set below GRAPH_FROM is searched exactly.
+        assert!(first.zones[1].graph(d.view()).is_none() && !first.zones[1].is_approximate());
+        let queries = path(6000, 64, 12);
+        let mut hits = 0;
+        for i in (0..6000).step_by(30) {
+            let q = queries.row(i).to_vec();
+            let found = first.global.nearest(d.view(), &q, 16);
+            assert_eq!(found, again.global.nearest(d.view(), &q, 16), "query {i}");
+            assert_eq!(found.len(), 16);
+            for w in found.windows(2) {
+                assert!(w[0].1 <= w[1].1, "query {i}: not nearest first");
+            }
+            for &(j, dist) in &found {
+                assert_eq!(dist, squared_distance(d.row(j).as_slice().unwrap(), &q));
+            }
+            hits += usize::from(found[0] == scan(&d, &all, &q, 1, |_| true)[0]);
+            // Filtered: only accepted images, and the same each build.
+            let odd = |j: usize| j % 2 == 1;
+            let kept = first.global.nearest_where(d.view(), &q, 4, odd);
+            assert!(!kept.is_empty() && kept.iter().all(|&(j, _)| odd(j)));
+            assert_eq!(kept, again.global.nearest_where(d.view(), &q, 4, odd));
+            assert_eq!(
+                first.zones[1].nearest(d.view(), &q, 3),
+                scan(&d, &small, &q, 3, |_| true)
+            );
+        }
+        assert!(
+            hits >= 198,
+            "the graph found the scan's nearest for {hits} of 200"
+        );
     }
 
     #[test]

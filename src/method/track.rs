@@ -346,6 +346,7 @@ impl<'a> Appearance<'a> {
         let step = n.div_ceil(400).max(1);
         // Built here, before the parallel loop (a first search inside it would build it there).
         let global = &map.search().global;
+        global.graph(map.descriptors.view());
         let mut nn: Vec<f32> = (0..n)
             .step_by(step)
             .collect::<Vec<_>>()

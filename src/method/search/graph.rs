@@ -1,0 +1,106 @@
+//! A graph index (HNSW) over one set's images, for `--search graph`: usearch's, chosen by
+//! measurement against hnsw_rs and omniloc's inverted file (docs/measurements.md, "A graph
+//! index"): on 50,100 tiled images of other places it finds the exact nearest of every query in
+//! 0.02-0.03 ms, against 0.15 ms through the inverted file and 0.05-0.07 ms through hnsw_rs, and
+//! builds in 5 s on one thread (hnsw_rs: 18 s). On near twins of one place (a building recorded
+//! again and again) it finds the exact nearest of 10-43 % of the queries at any breadth measured,
+//! where the inverted file finds all: hence an option, not the default.
+//!
+//! Deterministic: images go in one after another in map order on one thread, and usearch draws
+//! a node's level from a generator seeded by its thread slot (splitmix64 from 1), so a set gives
+//! the same graph each time. Built without usearch's run-time SIMD dispatch (the plain C++
+//! loops, which the compiler vectorises: no slower, measured), so the graph does not depend on
+//! the processor it was built on. The graph's own distances only steer the walk: the answers'
+//! distances are taken again with [`super::squared_distance`], the one every search uses.
+
+use ndarray::ArrayView2;
+use usearch::{Index, IndexOptions, MetricKind, ScalarKind};
+
+/// Neighbours of a node (HNSW's M). 32 was no more exact and 20-40 % slower (measured).
+const CONNECTIVITY: usize = 16;
+/// Breadth of the walk while images are added (efConstruction).
+const EXPANSION_ADD: usize = 128;
+/// Breadth of a query's walk (ef), at least the number of images asked for (localization asks
+/// for 16, the margin's second place). 16 found the exact nearest of every query on 50,100
+/// tiled images of other places, at 0.03 ms; 32 found no more at 0.04 ms (measured).
+pub const EXPANSION_SEARCH: usize = 16;
+
+/// One set's graph; its keys are map images.
+pub struct Graph {
+    index: Index,
+}
+
+impl std::fmt::Debug for Graph {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Graph({} images)", self.index.size())
+    }
+}
+
+impl Graph {
+    /// The graph of `rows`, added in their order on this thread. None when usearch refuses
+    /// (out of memory): the set is then searched exactly.
+    pub fn build(descriptors: &ArrayView2<f32>, rows: &[usize]) -> Option<Graph> {
+        let options = IndexOptions {
+            dimensions: descriptors.ncols(),
+            metric: MetricKind::L2sq,
+            quantization: ScalarKind::F32,
+            connectivity: CONNECTIVITY,
+            expansion_add: EXPANSION_ADD,
+            expansion_search: EXPANSION_SEARCH,
+            multi: false,
+        };
+        let index = Index::new(&options).ok()?;
+        // One thread slot while building: every level from the same generator, in order.
+        index.reserve_capacity_and_threads(rows.len(), 1).ok()?;
+        for &i in rows {
+            index.add(i as u64, &super::row_of(descriptors, i)).ok()?;
+        }
+        // Slots for the threads that search at once (a query that finds none free is answered
+        // by the exact search instead, see `nearest_where`).
+        let threads = std::thread::available_parallelism().map_or(1, usize::from) * 4;
+        index
+            .reserve_capacity_and_threads(rows.len(), threads.max(rayon::current_num_threads()))
+            .ok()?;
+        Some(Graph { index })
+    }
+
+    /// The `k` nearest of the images `keep` accepts, as the graph finds them, (map image,
+    /// squared distance) nearest first, ties by the lower image; None when usearch could not
+    /// search (no free thread slot).
+    pub fn nearest_where(
+        &self,
+        descriptors: &ArrayView2<f32>,
+        query: &[f32],
+        k: usize,
+        keep: impl Fn(usize) -> bool,
+        everything: bool,
+    ) -> Option<Vec<(usize, f32)>> {
+        // The walk's breadth is the larger of ef and k (usearch's rule).
+        let found = if everything {
+            self.index.search(query, k)
+        } else {
+            self.index
+                .filtered_search(query, k, |key: u64| keep(key as usize))
+        }
+        .ok()?;
+        let mut best: Vec<(usize, f32)> = found
+            .keys
+            .iter()
+            .map(|&key| {
+                let i = key as usize;
+                (
+                    i,
+                    super::squared_distance(&super::row_of(descriptors, i), query),
+                )
+            })
+            .collect();
+        best.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        best.truncate(k);
+        Some(best)
+    }
+
+    /// Bytes the graph holds (its copy of the descriptors included).
+    pub fn memory(&self) -> usize {
+        self.index.memory_usage()
+    }
+}
