@@ -26,16 +26,17 @@
 //! Plain threads, not rayon's: a first search inside a rayon loop must not steal another query's
 //! work while it builds (that query would wait on the same build).
 //!
-//! Why not a graph index: hnsw_rs (the pure-Rust HNSW) draws each node's level from an
-//! OS-seeded generator, so two builds of one map give two graphs and, now and then, two
-//! answers; omniloc promises the same estimates for the same inputs. IVF is deterministic and
-//! its recall is set by one number (the probes).
+//! Why the inverted file and not a graph by default: a map grows by recording the same rooms
+//! again, and among near twins of one place a graph (HNSW) finds the exact nearest for only
+//! 10-43 % of the queries at any breadth measured, where the inverted file finds it for all
+//! (docs/measurements.md). Among other places a graph is the faster: [`SearchKind::Graph`]
+//! (usearch's, chosen over hnsw_rs by measurement: half its query time, a third of its build).
 
 use ndarray::ArrayView2;
 
 mod graph;
 use graph::Graph;
-pub use graph::EXPANSION_SEARCH;
+pub use graph::{expansion_search, EXPANSION_SEARCH};
 
 /// Sets of at least this many images are searched through an index.
 pub const APPROXIMATE_FROM: usize = 2048;

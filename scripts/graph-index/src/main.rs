@@ -25,6 +25,8 @@ fn exact(descriptors: ndarray::ArrayView2<f32>, q: &[f32]) -> usize {
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().collect();
+    // A third argument "quick": usearch at M=16 only (the 500,000-image maps).
+    let quick = args.get(3).is_some_and(|a| a == "quick");
     let (map_path, test) = (args.get(1).context("map")?, args.get(2).context("log")?);
     let map = omniloc::Map::load(std::path::Path::new(map_path))?;
     let queries: Vec<Vec<f32>> = omniloc::descriptor::describe_records(
@@ -37,14 +39,24 @@ fn main() -> Result<()> {
     let d = map.descriptors.view();
     let (n, dim) = d.dim();
     let truth: Vec<usize> = queries.iter().map(|q| exact(d, q)).collect();
-    println!("{map_path}: {n} images of {dim} values, {} queries", queries.len());
-    println!("{:<34} {:>9} {:>10} {:>9}", "search", "build s", "ms/query", "recall@1");
+    println!(
+        "{map_path}: {n} images of {dim} values, {} queries",
+        queries.len()
+    );
+    println!(
+        "{:<34} {:>9} {:>10} {:>9}",
+        "search", "build s", "ms/query", "recall@1"
+    );
 
     let timed = |name: &str, build_s: f64, f: &dyn Fn(&[f32]) -> Option<usize>| {
         let t = Instant::now();
         let found: Vec<Option<usize>> = queries.iter().map(|q| f(q)).collect();
         let ms = t.elapsed().as_secs_f64() * 1000.0 / queries.len() as f64;
-        let hits = found.iter().zip(&truth).filter(|(f, t)| **f == Some(**t)).count();
+        let hits = found
+            .iter()
+            .zip(&truth)
+            .filter(|(f, t)| **f == Some(**t))
+            .count();
         println!(
             "{name:<34} {build_s:>9.2} {ms:>10.4} {:>9.3}",
             hits as f64 / queries.len() as f64
@@ -62,7 +74,8 @@ fn main() -> Result<()> {
     }
     timed("exact scan", 0.0, &|q| Some(exact(d, q)));
 
-    for connectivity in [16usize, 32] {
+    let connectivities: &[usize] = if quick { &[16] } else { &[16, 32] };
+    for &connectivity in connectivities {
         let options = IndexOptions {
             dimensions: dim,
             metric: MetricKind::L2sq,
@@ -79,16 +92,21 @@ fn main() -> Result<()> {
             index.add(i as u64, row.as_slice().context("row")?)?;
         }
         let b = t.elapsed().as_secs_f64();
-        for ef in [16usize, 32, 64, 128, 256] {
+        for ef in [16usize, 24, 32, 48, 64, 96, 128, 256] {
             index.change_expansion_search(ef);
             for k in [1usize, 16] {
-                timed(&format!("usearch M={connectivity} ef={ef} k={k}"), b, &|q| {
-                    index.search(q, k).ok()?.keys.first().map(|&k| k as usize)
-                });
+                timed(
+                    &format!("usearch M={connectivity} ef={ef} k={k}"),
+                    b,
+                    &|q| index.search(q, k).ok()?.keys.first().map(|&k| k as usize),
+                );
             }
         }
     }
 
+    if quick {
+        return Ok(());
+    }
     let t = Instant::now();
     let hnsw = Hnsw::<f32, DistL2>::new(16, n, 16, 128, DistL2 {});
     for (i, row) in d.rows().into_iter().enumerate() {

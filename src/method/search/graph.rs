@@ -1,8 +1,8 @@
 //! A graph index (HNSW) over one set's images, for `--search graph`: usearch's, chosen by
 //! measurement against hnsw_rs and omniloc's inverted file (docs/measurements.md, "A graph
 //! index"): on 50,100 tiled images of other places it finds the exact nearest of every query in
-//! 0.02-0.03 ms, against 0.15 ms through the inverted file and 0.05-0.07 ms through hnsw_rs, and
-//! builds in 5 s on one thread (hnsw_rs: 18 s). On near twins of one place (a building recorded
+//! 0.02 ms, against 0.15 ms through the inverted file and 0.045-0.05 ms through hnsw_rs, and
+//! builds in 5-5.5 s on one thread (hnsw_rs: 14-18 s). On near twins of one place (a building recorded
 //! again and again) it finds the exact nearest of 10-43 % of the queries at any breadth measured,
 //! where the inverted file finds all: hence an option, not the default.
 //!
@@ -20,10 +20,19 @@ use usearch::{Index, IndexOptions, MetricKind, ScalarKind};
 const CONNECTIVITY: usize = 16;
 /// Breadth of the walk while images are added (efConstruction).
 const EXPANSION_ADD: usize = 128;
-/// Breadth of a query's walk (ef), at least the number of images asked for (localization asks
-/// for 16, the margin's second place). 16 found the exact nearest of every query on 50,100
-/// tiled images of other places, at 0.03 ms; 32 found no more at 0.04 ms (measured).
+/// Breadth of a query's walk (ef) in a set of up to 80,000 images, at least the number of
+/// images asked for (localization asks for 16, the margin's second place). On 50,100 tiled
+/// images of other places 16 found the exact nearest of every query, at 0.03 ms.
 pub const EXPANSION_SEARCH: usize = 16;
+/// Images of a set per step of breadth above that: a larger set needs a broader walk for the
+/// same recall (on 500,100 images of other places ef 16 found the exact nearest of 0.68 of the
+/// queries, 64 of 0.98, 96 of all, at 0.12 ms: 500,100 / 5,000 = 100).
+const IMAGES_PER_EXPANSION: usize = 5_000;
+
+/// The breadth of a query's walk in a graph of `n` images.
+pub fn expansion_search(n: usize) -> usize {
+    EXPANSION_SEARCH.max(n / IMAGES_PER_EXPANSION)
+}
 
 /// One set's graph; its keys are map images.
 pub struct Graph {
@@ -46,7 +55,7 @@ impl Graph {
             quantization: ScalarKind::F32,
             connectivity: CONNECTIVITY,
             expansion_add: EXPANSION_ADD,
-            expansion_search: EXPANSION_SEARCH,
+            expansion_search: expansion_search(rows.len()),
             multi: false,
         };
         let index = Index::new(&options).ok()?;
