@@ -64,8 +64,10 @@ impl Graph {
         for &i in rows {
             index.add(i as u64, &super::row_of(descriptors, i)).ok()?;
         }
-        // Slots for the threads that search at once (a query that finds none free is answered
-        // by the exact search instead, see `nearest_where`).
+        // Slots for the threads that search at once: four per core, or the pool's threads if
+        // more. A query that finds none free is answered by the exact search instead, which
+        // can differ from the graph's answer, so a run searching from more threads than that
+        // could give other estimates than one that does not.
         let threads = std::thread::available_parallelism().map_or(1, usize::from) * 4;
         index
             .reserve_capacity_and_threads(rows.len(), threads.max(rayon::current_num_threads()))
