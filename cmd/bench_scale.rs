@@ -173,6 +173,28 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
             };
             (by(Method::Hierarchical), by(Method::GlobalNn))
         };
+        // The zone the classifier gives a query.
+        let zone_of = |map: &omniloc::Map, q: &Query| {
+            let x = map.standardiser.apply(&q.raw);
+            omniloc::rough::argmax(&map.rough.probabilities(&q.raw, &x))
+        };
+        // recall@1 of the hierarchy's and global NN's search against the exact scans.
+        let recalls = |map: &omniloc::Map| {
+            let (mut hier_hits, mut global_hits) = (0usize, 0usize);
+            for q in &queries {
+                let z = zone_of(map, q);
+                let found = map.retrieve_in_zone(z, &q.raw).map(|f| f.map_image);
+                hier_hits += usize::from(found == exact_nearest(map, &map.members[z], &q.raw));
+                let found = map
+                    .search()
+                    .global
+                    .nearest(map.descriptors.view(), &q.raw, 1);
+                global_hits +=
+                    usize::from(found.first().map(|f| f.0) == exact_nearest(map, &all, &q.raw));
+            }
+            let n = queries.len().max(1) as f64;
+            (hier_hits as f64 / n, global_hits as f64 / n)
+        };
         let row = one.install(|| -> Result<String> {
             let appearance = Appearance::new(&big, omniloc::track::DEFAULT_TEMPERATURE);
             let (hier, global) = located(&big);
@@ -180,34 +202,22 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
                 std::hint::black_box(appearance.observe(q));
             });
             // The same sets scanned exactly: the zone the classifier gives, and the whole map.
-            let zone_of = |q: &Query| {
-                let x = big.standardiser.apply(&q.raw);
-                omniloc::rough::argmax(&big.rough.probabilities(&q.raw, &x))
-            };
             let hier_exact = per_query(&|q| {
-                std::hint::black_box(exact_nearest(&big, &big.members[zone_of(q)], &q.raw));
+                std::hint::black_box(exact_nearest(&big, &big.members[zone_of(&big, q)], &q.raw));
             });
             let global_exact = per_query(&|q| {
                 std::hint::black_box(exact_nearest(&big, &all, &q.raw));
             });
-            let (mut hier_hits, mut global_hits) = (0usize, 0usize);
-            for q in &queries {
-                let z = zone_of(q);
-                let found = big.retrieve_in_zone(z, &q.raw).map(|f| f.map_image);
-                hier_hits += usize::from(found == exact_nearest(&big, &big.members[z], &q.raw));
-                let found = big.search().global.nearest(big.descriptors.view(), &q.raw, 1);
-                global_hits += usize::from(found.first().map(|f| f.0) == exact_nearest(&big, &all, &q.raw));
-            }
-            let n = queries.len().max(1) as f64;
+            let (hier_recall, global_recall) = recalls(&big);
             Ok(format!(
                 "{:>9} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>8.3} {:>8.3} {:>9.2} {:>9.2} {:>9.2} {:>9.1} {:>9.0} {:>9.0} {:>9.0}",
                 big.poses.len(),
                 hier,
                 hier_exact,
-                hier_hits as f64 / n,
+                hier_recall,
                 global,
                 global_exact,
-                global_hits as f64 / n,
+                global_recall,
                 track,
                 frame_ms,
                 save_s,
@@ -235,37 +245,19 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
         let graph_row = one.install(|| {
             let t = Instant::now();
             let search = big.search();
-            for s in search.zones.iter().chain([&search.global]) {
+            for s in search.sets() {
                 s.graph(big.descriptors.view());
             }
             let build_s = t.elapsed().as_secs_f64();
-            let graph_mb = search
-                .zones
-                .iter()
-                .chain([&search.global])
-                .map(|s| s.graph_memory())
-                .sum::<usize>() as f64
-                / 1e6;
+            let graph_mb = search.sets().map(|s| s.graph_memory()).sum::<usize>() as f64 / 1e6;
             let (hier, global) = located(&big);
             let appearance = Appearance::new(&big, omniloc::track::DEFAULT_TEMPERATURE);
             let track = per_query(&|q| {
                 std::hint::black_box(appearance.observe(q));
             });
-            let (mut hier_hits, mut global_hits) = (0usize, 0usize);
-            for q in &queries {
-                let x = big.standardiser.apply(&q.raw);
-                let z = omniloc::rough::argmax(&big.rough.probabilities(&q.raw, &x));
-                let found = big.retrieve_in_zone(z, &q.raw).map(|f| f.map_image);
-                hier_hits += usize::from(found == exact_nearest(&big, &big.members[z], &q.raw));
-                let found = search.global.nearest(big.descriptors.view(), &q.raw, 1);
-                global_hits +=
-                    usize::from(found.first().map(|f| f.0) == exact_nearest(&big, &all, &q.raw));
-            }
-            let n = queries.len().max(1) as f64;
+            let (hier_recall, global_recall) = recalls(&big);
             format!(
-                "{build_s:>9.2} {graph_mb:>9.0} {hier:>9.3} {:>9.3} {global:>9.3} {:>9.3} {track:>9.3}",
-                hier_hits as f64 / n,
-                global_hits as f64 / n
+                "{build_s:>9.2} {graph_mb:>9.0} {hier:>9.3} {hier_recall:>9.3} {global:>9.3} {global_recall:>9.3} {track:>9.3}"
             )
         });
         println!("{row} {hier_exact_kind:>9.3} {global_exact_kind:>9.3} {graph_row}");

@@ -671,6 +671,16 @@ fn a_map_grows_by_a_recording_and_gives_it_back() {
     );
 }
 
+/// The rows of a bench's table: its lines of `columns` numbers.
+fn bench_rows(out: &str, columns: usize) -> Vec<Vec<f64>> {
+    out.lines()
+        .filter_map(|l| {
+            let cells: Option<Vec<f64>> = l.split_whitespace().map(|c| c.parse().ok()).collect();
+            cells.filter(|c| c.len() == columns)
+        })
+        .collect()
+}
+
 #[test]
 fn a_tiled_map_is_searched_through_its_index_as_exactly_as_the_scan() {
     // The sample map (150 images) as it is, then tiled 30 times: 4,500 images, so the whole
@@ -695,13 +705,7 @@ fn a_tiled_map_is_searched_through_its_index_as_exactly_as_the_scan() {
         "--test",
         s(&test),
     ]));
-    let rows: Vec<Vec<f64>> = out
-        .lines()
-        .filter_map(|l| {
-            let cells: Option<Vec<f64>> = l.split_whitespace().map(|c| c.parse().ok()).collect();
-            cells.filter(|c| c.len() == 18)
-        })
-        .collect();
+    let rows = bench_rows(&out, 18);
     assert_eq!(rows.len(), 2, "{out}");
     // The columns: images, hier ms, exact ms, recall@1, global ms, exact ms, recall@1, observe,
     // frame ms, save s, index s, load s, map MB, load MB, held MB, peak MB, hier(ex), glob(ex).
@@ -761,13 +765,7 @@ fn the_graph_search_finds_the_scans_nearest_among_other_places_the_same_each_run
         "--test",
         s(&test),
     ]));
-    let rows: Vec<Vec<f64>> = out
-        .lines()
-        .filter_map(|l| {
-            let cells: Option<Vec<f64>> = l.split_whitespace().map(|c| c.parse().ok()).collect();
-            cells.filter(|c| c.len() == 25)
-        })
-        .collect();
+    let rows = bench_rows(&out, 25);
     assert_eq!(rows.len(), 1, "{out}");
     // After the 18 columns of the other test: graph s, graph MB, hier(gr), recall@1, glob(gr),
     // recall@1, observe.

@@ -620,15 +620,7 @@ impl Searcher {
         query: &[f32],
         k: usize,
     ) -> Vec<(usize, f32)> {
-        if k > 0 && query.len() == self.projection.length {
-            if let Some(found) = self
-                .graph(descriptors)
-                .and_then(|g| g.nearest_where(&descriptors, query, k, |_| true, true))
-            {
-                return found;
-            }
-        }
-        self.nearest_of_candidates(descriptors, query, k, |_| true)
+        self.nearest_kept(descriptors, query, k, |_| true, true)
     }
 
     /// [`Searcher::nearest`] among the images `keep` accepts.
@@ -639,10 +631,24 @@ impl Searcher {
         k: usize,
         keep: impl Fn(usize) -> bool,
     ) -> Vec<(usize, f32)> {
+        self.nearest_kept(descriptors, query, k, keep, false)
+    }
+
+    /// Through the set's graph when it has one (`everything`: `keep` accepts every image, and
+    /// the graph's walk need not ask it), else, or when the graph cannot search, the exact
+    /// nearest of the candidates.
+    fn nearest_kept(
+        &self,
+        descriptors: ArrayView2<f32>,
+        query: &[f32],
+        k: usize,
+        keep: impl Fn(usize) -> bool,
+        everything: bool,
+    ) -> Vec<(usize, f32)> {
         if k > 0 && query.len() == self.projection.length {
             if let Some(found) = self
                 .graph(descriptors)
-                .and_then(|g| g.nearest_where(&descriptors, query, k, &keep, false))
+                .and_then(|g| g.nearest_where(&descriptors, query, k, &keep, everything))
             {
                 return found;
             }
@@ -785,6 +791,11 @@ impl MapSearch {
             Lists::of(projected, width, kind.index_from())
         })
         .with_graphs(kind)
+    }
+
+    /// The zones' searchers, then the whole map's.
+    pub fn sets(&self) -> impl Iterator<Item = &Searcher> {
+        self.zones.iter().chain(std::iter::once(&self.global))
     }
 
     /// Under [`SearchKind::Graph`], a graph (built at its first search) for each set of
