@@ -234,6 +234,7 @@ pub fn tiled_with(map: &Map, factor: usize, copies: Copies) -> Map {
         odometry_source: map.odometry_source.clone(),
         search: Default::default(),
         index: None,
+        graphs: None,
         search_kind: map.search_kind,
     }
 }

@@ -89,8 +89,17 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
     );
     if graph {
         header += &format!(
-            " {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
-            "graph s", "graph MB", "hier(gr)", "recall@1", "glob(gr)", "recall@1", "observe"
+            " {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+            "graph s",
+            "graph MB",
+            "hier(gr)",
+            "recall@1",
+            "glob(gr)",
+            "recall@1",
+            "observe",
+            "gsave s",
+            "gmap MB",
+            "gload s"
         );
     }
     println!("{header}");
@@ -256,14 +265,31 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
                 std::hint::black_box(appearance.observe(q));
             });
             let (hier_recall, global_recall) = recalls(&big);
-            format!(
-                "{build_s:>9.2} {graph_mb:>9.0} {hier:>9.3} {hier_recall:>9.3} {global:>9.3} {global_recall:>9.3} {track:>9.3}"
-            )
-        });
+            // The map saved with its graphs (`map build --search graph`), then loaded and its
+            // graphs read back at the first search.
+            let graph_path = path.with_file_name(format!("scale-{target}-graph.omap"));
+            let t = Instant::now();
+            big.save(&graph_path)?;
+            let save_s = t.elapsed().as_secs_f64();
+            let graph_map_mb = std::fs::metadata(&graph_path)?.len() as f64 / 1e6;
+            let t = Instant::now();
+            let read = omniloc::Map::load(&graph_path)?;
+            for s in read.search().sets() {
+                s.graph(read.descriptors.view());
+            }
+            let load_s = t.elapsed().as_secs_f64();
+            drop(read);
+            if keep.is_none() {
+                std::fs::remove_file(&graph_path)?;
+            }
+            Ok::<_, anyhow::Error>(format!(
+                "{build_s:>9.2} {graph_mb:>9.0} {hier:>9.3} {hier_recall:>9.3} {global:>9.3} {global_recall:>9.3} {track:>9.3} {save_s:>9.2} {graph_map_mb:>9.1} {load_s:>9.2}"
+            ))
+        })?;
         println!("{row} {hier_exact_kind:>9.3} {global_exact_kind:>9.3} {graph_row}");
     }
     if graph {
-        println!("(--scale-graph) graph s: every large set's graph built (one thread); graph MB: their memory, a copy of the descriptors included; hier(gr)/glob(gr) ms and recall@1, observe(gr): the same searches under `localize --search graph`");
+        println!("(--scale-graph) graph s: every large set's graph built (one thread); graph MB: their memory, a copy of the descriptors included; hier(gr)/glob(gr) ms and recall@1, observe(gr): the same searches under `localize --search graph`; gsave s: the map written with its graphs (`map build --search graph`); gmap MB: that file; gload s: it loaded and its graphs read back (its first search)");
     }
     println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image; observe: the tracker's appearance observation (ms); frame ms: the whole tracker per frame, observation and particle filter; save s: the map written, its index built (the axes and lists of sets of 2,048+ images, which the file keeps); index s: the loaded map's searchers at its first search (the stored index read back, the rest derived); load MB: the memory loading the map took (its heap; the descriptors are read in place from the file); held MB: the same after the searchers were built; peak MB: the process's most resident memory from the load on (the file's pages it read included); hier(ex)/glob(ex) ms: hier and global under `localize --search exact` (every set searched exactly, with the bounds)");
     Ok(())

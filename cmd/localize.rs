@@ -47,9 +47,10 @@ pub struct Args {
     /// those sets through a graph (HNSW), built at the first search (5 s at 50,000 images), the
     /// fastest where the map's places differ (0.03 ms a query at 50,000, the exact nearest), but
     /// it misses the exact nearest among near twins of one place (the same rooms recorded many
-    /// times). Deterministic each way.
-    #[arg(long, default_value = "indexed", value_name = "indexed|exact|graph")]
-    search: omniloc::search::SearchKind,
+    /// times). Deterministic each way. Default: graph for a map that keeps its graphs (`map
+    /// build --search graph`), else indexed.
+    #[arg(long, value_name = "indexed|exact|graph")]
+    search: Option<omniloc::search::SearchKind>,
     /// Also write the report as JSON (keys hit_ratio, rough_hit_ratio, mean_error_cm, ...).
     #[arg(long, value_name = "REPORT.json")]
     json: Option<PathBuf>,
@@ -191,7 +192,9 @@ fn already_done(out: &Path, map_sha: &str, input: &Path) -> bool {
 }
 
 fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
-    let map = Map::load(&a.map)?.with_search_kind(a.search);
+    let map = Map::load(&a.map)?;
+    let kind = a.search.unwrap_or(map.search_kind);
+    let map = map.with_search_kind(kind);
     let (params, track) = localize_params(a)?;
     let mut writer = open_output(a, logs, output)?;
     let recorder = a

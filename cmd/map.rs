@@ -4,6 +4,7 @@ use anyhow::Result;
 use omniloc::fine::FineKind;
 use omniloc::image::augment::AugmentParams;
 use omniloc::rough::RoughKind;
+use omniloc::search::SearchKind;
 use omniloc::zones::ZoneMethod;
 use omniloc::{build_map, Map, MapParams};
 
@@ -55,6 +56,15 @@ pub struct UpdateArgs {
     /// The map file to write (.omap); may be the input map's path.
     #[arg(short, long)]
     output: PathBuf,
+    /// How the updated map is to be searched, and so what its file keeps (default: as the
+    /// input map was): every map keeps the inverted file of each set of 2,048+ images; graph
+    /// keeps each set of 1,024+ images' graph as well (HNSW, for `localize --search graph`),
+    /// built now, one set per thread, so that the first search need not build it (199 s at
+    /// 500,100 images); the file grows by about 1.2 KB an image for each set it is in (its
+    /// zone's, the whole map's). `localize` searches a map that keeps graphs through them unless
+    /// told otherwise.
+    #[arg(long, value_name = "indexed|exact|graph")]
+    search: Option<SearchKind>,
 }
 
 #[derive(clap::Args)]
@@ -110,6 +120,15 @@ pub struct BuildArgs {
     /// Also write a rerun recording of the map (zones, representatives, silhouette, confusion).
     #[arg(long, value_name = "OUT.rrd")]
     rrd: Option<PathBuf>,
+    /// How the map is to be searched, and so what its file keeps: every map keeps the inverted
+    /// file of each set of 2,048+ images (indexed and exact write the same file); graph keeps
+    /// each set of 1,024+ images' graph as well (HNSW, for `localize --search graph`), built
+    /// now, one set per thread, so that the first search need not build it (199 s at 500,100
+    /// images); the file grows by about 1.2 KB an image for each set it is in (its zone's, the
+    /// whole map's). `localize` searches a map that keeps graphs through them unless told
+    /// otherwise.
+    #[arg(long, default_value = "indexed", value_name = "indexed|exact|graph")]
+    search: SearchKind,
 }
 
 #[derive(clap::Args)]
@@ -156,7 +175,7 @@ fn build(a: BuildArgs) -> Result<()> {
         other => other.into(),
     })?;
     let start = std::time::Instant::now();
-    let map = build_map(&a.logs, &params, &crate::progress::boxed)?;
+    let map = build_map(&a.logs, &params, &crate::progress::boxed)?.with_search_kind(a.search);
     map.save(&a.output)?;
     if let Some(rrd) = &a.rrd {
         omniloc::viz::record_map_overview(&map, rrd)?;
@@ -231,7 +250,9 @@ fn update(a: UpdateArgs) -> Result<()> {
         omniloc::update::UpdateError::Date(_) => anyhow::anyhow!("--date: {e}"),
         _ => anyhow::Error::new(e),
     })?;
+    let kind = a.search.unwrap_or(map.search_kind);
     let (map, summary) = omniloc::update::update_map(&map, &params, &crate::progress::boxed)?;
+    let map = map.with_search_kind(kind);
     map.save(&a.output)?;
     let d = &map.document;
     let changed = if summary.changed_zones.is_empty() {

@@ -765,33 +765,34 @@ fn the_graph_search_finds_the_scans_nearest_among_other_places_the_same_each_run
         "--test",
         s(&test),
     ]));
-    let rows = bench_rows(&out, 25);
+    let rows = bench_rows(&out, 28);
     assert_eq!(rows.len(), 1, "{out}");
     // After the 18 columns of the other test: graph s, graph MB, hier(gr), recall@1, glob(gr),
-    // recall@1, observe.
-    let (graph_mb, hier_recall, global_recall) = (19, 21, 23);
+    // recall@1, observe, gsave s, gmap MB, gload s.
+    let (map_mb, graph_mb, hier_recall, global_recall, graph_map_mb) = (12, 19, 21, 23, 26);
     assert!(out.contains("graph s  graph MB  hier(gr)"), "{out}");
     // The graphs hold a copy of their descriptors: the whole map's 4,500 x 256 floats at least.
     assert!(rows[0][graph_mb] >= 4.0, "{out}");
     assert!(rows[0][hier_recall] >= 0.95, "{out}");
     assert!(rows[0][global_recall] >= 0.95, "{out}");
-    // Two runs, two graphs built: the same estimates (their timings aside).
+    // Saved with its graphs, the map's file holds them as well.
+    assert!(rows[0][graph_map_mb] >= rows[0][map_mb] + 4.0, "{out}");
     let tiled = kept.join("scale-4500.omap");
-    let run = |name: &str, method: &str| {
+    let with_graphs = kept.join("scale-4500-graph.omap");
+    let info = ok(&run_omniloc(["map", "info", s(&with_graphs)]));
+    assert!(info.contains("search graphs: stored"), "{info}");
+    assert!(info.contains("the whole map "), "{info}");
+    let info = ok(&run_omniloc(["map", "info", s(&tiled)]));
+    assert!(!info.contains("search graphs"), "{info}");
+    // Two runs, two graphs built: the same estimates (their timings aside); and the same from
+    // the graphs the other file keeps, which localize searches through unasked.
+    let run = |map: &Path, name: &str, method: &str, search: &[&str]| {
         let csv = dir.path().join(name);
-        ok(&run_omniloc([
-            "localize",
-            s(&tiled),
-            s(&test),
-            "--search",
-            "graph",
-            "--method",
-            method,
-            "-o",
-            s(&dir.path().join(format!("{name}.mcap"))),
-            "--csv",
-            s(&csv),
-        ]));
+        let mut args = vec!["localize", s(map), s(&test)];
+        args.extend_from_slice(search);
+        let mcap = dir.path().join(format!("{name}.mcap"));
+        args.extend_from_slice(&["--method", method, "-o", s(&mcap), "--csv", s(&csv)]);
+        ok(&run_omniloc(args));
         let text = fs::read_to_string(&csv).unwrap();
         let mut lines = text.lines();
         let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -809,8 +810,13 @@ fn the_graph_search_finds_the_scans_nearest_among_other_places_the_same_each_run
             .collect::<Vec<_>>()
     };
     for method in ["hierarchical", "global-nn"] {
-        let first = run("a.csv", method);
+        let first = run(&tiled, "a.csv", method, &["--search", "graph"]);
         assert_eq!(first.len(), 60);
-        assert_eq!(first, run("b.csv", method), "{method}");
+        assert_eq!(
+            first,
+            run(&tiled, "b.csv", method, &["--search", "graph"]),
+            "{method}"
+        );
+        assert_eq!(first, run(&with_graphs, "c.csv", method, &[]), "{method}");
     }
 }

@@ -311,7 +311,7 @@ class Map:
         return Map(_native.NativeMap.build([os.fspath(p) for p in logs], json.dumps(doc)))
 
     @staticmethod
-    def load(path: PathLike, search: str = "indexed") -> "Map":
+    def load(path: PathLike, search: Optional[str] = None) -> "Map":
         """Loads an ``.omap`` file (its checksum is verified). Raises `MapError`.
 
         ``search`` is how zones and maps of 2,048 images or more are searched: ``"indexed"``
@@ -319,7 +319,9 @@ class Map:
         3 to 6x the indexed time at 50,000 images, 10 to 19x at 500,000) or ``"graph"`` (a
         graph, HNSW, built at the first search: the fastest where the map's places differ, not
         exact among near twins of one place), as ``omniloc localize --search``. Smaller sets are searched exactly either way. Raises `InputError` for
-        another value."""
+        another value. None (the default): ``"graph"`` for a map that keeps its graphs
+        (``omniloc map build --search graph``), else ``"indexed"``. A map is saved for the
+        search it was loaded for: under ``"graph"`` its file keeps the graphs."""
         return Map(_native.NativeMap.load(os.fspath(path), search))
 
     def save(self, path: PathLike) -> None:

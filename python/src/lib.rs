@@ -437,11 +437,16 @@ impl NativeMap {
     }
 
     #[staticmethod]
-    fn load(py: Python<'_>, path: PathBuf, search: &str) -> PyResult<NativeMap> {
-        let kind: omniloc::search::SearchKind = search.parse().map_err(input)?;
+    #[pyo3(signature = (path, search=None))]
+    fn load(py: Python<'_>, path: PathBuf, search: Option<&str>) -> PyResult<NativeMap> {
+        let kind: Option<omniloc::search::SearchKind> =
+            search.map(str::parse).transpose().map_err(input)?;
         let map = py.detach(|| {
             Map::load(&path)
-                .map(|m| m.with_search_kind(kind))
+                .map(|m| {
+                    let kind = kind.unwrap_or(m.search_kind);
+                    m.with_search_kind(kind)
+                })
                 .map_err(map_error)
         })?;
         Ok(NativeMap {

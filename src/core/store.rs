@@ -139,6 +139,45 @@ impl std::fmt::Debug for SharedF32 {
     }
 }
 
+/// Bytes that are either owned or read in place from a mapped file (a map's stored graphs,
+/// which loading then leaves in the file until a search asks for them).
+#[derive(Clone)]
+pub struct SharedBytes(OwnedOrInFile);
+
+#[derive(Clone)]
+enum OwnedOrInFile {
+    Owned(Arc<[u8]>),
+    InFile(InFile),
+}
+
+impl From<Vec<u8>> for SharedBytes {
+    fn from(bytes: Vec<u8>) -> Self {
+        SharedBytes(OwnedOrInFile::Owned(bytes.into()))
+    }
+}
+
+impl std::ops::Deref for SharedBytes {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match &self.0 {
+            OwnedOrInFile::Owned(b) => b,
+            OwnedOrInFile::InFile(in_file) => in_file.bytes(),
+        }
+    }
+}
+
+impl PartialEq for SharedBytes {
+    fn eq(&self, other: &Self) -> bool {
+        self[..] == other[..]
+    }
+}
+
+impl std::fmt::Debug for SharedBytes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "SharedBytes {{ {} bytes }}", self.len())
+    }
+}
+
 fn to_bytes<T: Copy, const N: usize>(values: &[T], f: impl Fn(T) -> [u8; N]) -> Vec<u8> {
     values.iter().flat_map(|v| f(*v)).collect()
 }
@@ -303,6 +342,20 @@ impl Store {
     ) -> Result<(Vec<usize>, Vec<u8>), StoreError> {
         let a = self.get(name, Dtype::U8, shape)?;
         Ok((a.shape.clone(), self.data(a).to_vec()))
+    }
+
+    /// [`Store::u8`], read in place where the store was read from a file.
+    pub fn u8_shared(
+        &self,
+        name: &str,
+        shape: &[Option<usize>],
+    ) -> Result<(Vec<usize>, SharedBytes), StoreError> {
+        let a = self.get(name, Dtype::U8, shape)?;
+        let bytes = match &a.bytes {
+            Bytes::InFile(in_file) => SharedBytes(OwnedOrInFile::InFile(in_file.clone())),
+            Bytes::Owned(b) => b.clone().into(),
+        };
+        Ok((a.shape.clone(), bytes))
     }
 
     pub fn u32(

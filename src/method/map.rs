@@ -34,7 +34,7 @@ use crate::rough::{
     fit_rough, load_model, refit_rough, FittedRough, RoughData, RoughError, RoughKind, RoughReport,
     Standardiser,
 };
-use crate::search::{MapSearch, SearchKind, StoredIndex, StoredLists};
+use crate::search::{MapSearch, SearchKind, StoredGraphs, StoredIndex, StoredLists};
 use crate::store::{SharedF32, Store, StoreError};
 use crate::train::{load_training, Source, TrainError, TrainingParams, TrainingSet};
 use crate::zones::{fit_zones, ZoneError, ZoneMethod, Zones};
@@ -189,7 +189,12 @@ pub struct Map {
     /// A loaded map's stored index (its axes and lists), which the first search reads instead
     /// of building them; none for a map built in this process, or one without a large set.
     pub index: Option<StoredIndex>,
-    /// How [`Map::search`] searches large sets (not stored: a choice of the reader).
+    /// A loaded map's stored graphs (saved under [`SearchKind::Graph`]), which the first search
+    /// under that kind reads instead of building them.
+    pub graphs: Option<StoredGraphs>,
+    /// How [`Map::search`] searches large sets: the reader's choice; a map loaded with stored
+    /// graphs is searched through them unless the reader chooses otherwise. A map saved under
+    /// [`SearchKind::Graph`] keeps its large sets' graphs.
     pub search_kind: SearchKind,
 }
 
@@ -478,6 +483,7 @@ pub(crate) fn fit_map_keeping(
         odometry_source: ts.odometry_source,
         search: Default::default(),
         index: None,
+        graphs: None,
         search_kind: SearchKind::default(),
     })
 }
@@ -488,14 +494,20 @@ impl Map {
     /// [`SearchKind::Exact`]); made at the first call, from the file's stored index when the
     /// map has one (safe inside a parallel loop: other threads wait for the one build).
     pub fn search(&self) -> &MapSearch {
-        self.search.get_or_init(|| match &self.index {
-            Some(stored) => MapSearch::from_stored(
-                self.descriptors.view(),
-                &self.members,
-                self.search_kind,
-                stored,
-            ),
-            None => MapSearch::build(self.descriptors.view(), &self.members, self.search_kind),
+        self.search.get_or_init(|| {
+            let search = match &self.index {
+                Some(stored) => MapSearch::from_stored(
+                    self.descriptors.view(),
+                    &self.members,
+                    self.search_kind,
+                    stored,
+                ),
+                None => MapSearch::build(self.descriptors.view(), &self.members, self.search_kind),
+            };
+            match &self.graphs {
+                Some(graphs) => search.with_graphs(self.search_kind, Some(graphs)),
+                None => search,
+            }
         })
     }
 
@@ -639,6 +651,26 @@ impl Map {
                 );
                 s.put_u32(&format!("{name}.starts"), &[count + 1], &lists.starts);
                 s.put_u32(&format!("{name}.order"), &[lists.order.len()], &lists.order);
+            }
+        }
+        // Under the graph kind the file keeps the large sets' graphs (built now if they were
+        // not, or read back from the file this map came from: the same bytes either way).
+        if self.search_kind == SearchKind::Graph {
+            if let Some(graphs) = self.search().graphs_to_store(self.descriptors.view()) {
+                let sets = graphs
+                    .zones
+                    .iter()
+                    .enumerate()
+                    .map(|(z, g)| (format!("search.zone.{z}.graph"), g))
+                    .chain(std::iter::once((
+                        "search.global.graph".to_string(),
+                        &graphs.global,
+                    )));
+                for (name, bytes) in sets {
+                    if let Some(bytes) = bytes {
+                        s.put_u8(&name, &[bytes.len()], bytes);
+                    }
+                }
             }
         }
         if !self.odometry_steps.is_empty() {
@@ -832,10 +864,30 @@ impl Map {
         } else {
             None
         };
+        // Left in the file: read (and checked against the sets) at the first graph search.
+        let graph = |name: String| -> Result<Option<crate::store::SharedBytes>, MapError> {
+            if !store.contains(&name) {
+                return Ok(None);
+            }
+            Ok(Some(store.u8_shared(&name, &[None])?.1))
+        };
+        let graphs = StoredGraphs {
+            zones: (0..k)
+                .map(|z| graph(format!("search.zone.{z}.graph")))
+                .collect::<Result<_, _>>()?,
+            global: graph("search.global.graph".into())?,
+        };
+        let graphs =
+            (graphs.global.is_some() || graphs.zones.iter().any(Option::is_some)).then_some(graphs);
         Ok(Map {
             search: Default::default(),
             index,
-            search_kind: SearchKind::default(),
+            search_kind: if graphs.is_some() {
+                SearchKind::Graph
+            } else {
+                SearchKind::default()
+            },
+            graphs,
             odometry_steps,
             odometry_source,
             edges,
@@ -868,11 +920,12 @@ impl Map {
     fn index_summary(&self) -> String {
         let from = crate::search::APPROXIMATE_FROM;
         let Some(index) = &self.index else {
-            return if !self.has_indexed_set() {
+            let lists = if !self.has_indexed_set() {
                 format!("search: every set exact (under {from} images each)\n")
             } else {
                 "search index: not in the file (built at the first search)\n".into()
             };
+            return lists + &self.graph_summary();
         };
         let lists = |l: &StoredLists| l.starts.len() - 1;
         let mut s = format!(
@@ -892,7 +945,28 @@ impl Map {
         if !zones.is_empty() {
             s += &format!("; zones (lists): {}", zones.join(", "));
         }
-        s + &format!("; other sets exact (under {from} images)\n")
+        s + &format!("; other sets exact (under {from} images)\n") + &self.graph_summary()
+    }
+
+    /// The graphs the file keeps (`map build --search graph`), if any.
+    fn graph_summary(&self) -> String {
+        let Some(graphs) = &self.graphs else {
+            return String::new();
+        };
+        let mb = |b: &crate::store::SharedBytes| format!("{:.1} MB", b.len() as f64 / 1e6);
+        let mut sets: Vec<String> = graphs
+            .zones
+            .iter()
+            .zip(&self.document.zone_names)
+            .filter_map(|(g, name)| Some(format!("{name} {}", mb(g.as_ref()?))))
+            .collect();
+        if let Some(g) = &graphs.global {
+            sets.push(format!("the whole map {}", mb(g)));
+        }
+        format!(
+            "search graphs: stored (localize searches through them unless --search says otherwise): {}\n",
+            sets.join(", ")
+        )
     }
 
     /// A readable summary (`omniloc map info`).

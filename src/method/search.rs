@@ -35,6 +35,7 @@
 use ndarray::ArrayView2;
 
 mod graph;
+use crate::store::SharedBytes;
 use graph::Graph;
 pub use graph::{expansion_search, EXPANSION_SEARCH};
 
@@ -539,6 +540,8 @@ pub struct Searcher {
     /// Under [`SearchKind::Graph`], a large set's graph, built at its first search (none inside:
     /// usearch refused, and the set is searched exactly).
     graph: Option<std::sync::Arc<std::sync::OnceLock<Option<Graph>>>>,
+    /// The set's graph as a map file keeps it, read at its first search instead of building it.
+    stored_graph: Option<SharedBytes>,
 }
 
 impl Searcher {
@@ -582,6 +585,7 @@ impl Searcher {
             projection,
             lists,
             graph: None,
+            stored_graph: None,
         }
     }
 
@@ -598,9 +602,17 @@ impl Searcher {
         graph
             .get_or_init(|| {
                 let rows: Vec<usize> = self.ids.iter().map(|&i| i as usize).collect();
-                Graph::build(&descriptors, &rows)
+                self.stored_graph
+                    .as_ref()
+                    .and_then(|b| Graph::from_bytes(b, descriptors.ncols(), &rows))
+                    .or_else(|| Graph::build(&descriptors, &rows))
             })
             .as_ref()
+    }
+
+    /// The set's graph as a map file keeps it (built now if it was not); None: no graph.
+    pub fn graph_bytes(&self, descriptors: ArrayView2<f32>) -> Option<Vec<u8>> {
+        self.graph(descriptors).and_then(Graph::to_bytes)
     }
 
     /// Bytes the set's graph holds, if it has one built.
@@ -790,7 +802,7 @@ impl MapSearch {
         MapSearch::on(descriptors, members, projection, |_, projected, _| {
             Lists::of(projected, width, kind.index_from())
         })
-        .with_graphs(kind)
+        .with_graphs(kind, None)
     }
 
     /// The zones' searchers, then the whole map's.
@@ -798,21 +810,45 @@ impl MapSearch {
         self.zones.iter().chain(std::iter::once(&self.global))
     }
 
-    /// Under [`SearchKind::Graph`], a graph (built at its first search) for each set of
-    /// [`GRAPH_FROM`] images or more.
-    fn with_graphs(mut self, kind: SearchKind) -> MapSearch {
-        if kind == SearchKind::Graph {
-            for s in self
-                .zones
-                .iter_mut()
-                .chain(std::iter::once(&mut self.global))
-            {
-                if s.ids.len() >= GRAPH_FROM {
-                    s.graph = Some(Default::default());
-                }
+    /// Under [`SearchKind::Graph`], a graph for each set of [`GRAPH_FROM`] images or more,
+    /// made at its first search: read from `stored` (a map file's) where it holds the set's,
+    /// else built.
+    pub fn with_graphs(mut self, kind: SearchKind, stored: Option<&StoredGraphs>) -> MapSearch {
+        if kind != SearchKind::Graph {
+            return self;
+        }
+        let zones = self.zones.iter_mut().enumerate().map(|(z, s)| {
+            let bytes = stored.and_then(|g| g.zones.get(z).cloned().flatten());
+            (s, bytes)
+        });
+        let global = (&mut self.global, stored.and_then(|g| g.global.clone()));
+        for (s, bytes) in zones.chain(std::iter::once(global)) {
+            if s.ids.len() >= GRAPH_FROM {
+                s.graph = Some(Default::default());
+                s.stored_graph = bytes;
             }
         }
         self
+    }
+
+    /// The graphs a map file keeps for `--search graph` (each set's of [`GRAPH_FROM`] images
+    /// or more; built now where they were not, a set per thread: each graph is still built on
+    /// one, so the bytes do not depend on the threads), or None when no set is that large.
+    pub fn graphs_to_store(&self, descriptors: ArrayView2<f32>) -> Option<StoredGraphs> {
+        use rayon::prelude::*;
+        let sets: Vec<&Searcher> = self.sets().collect();
+        let mut zones: Vec<Option<SharedBytes>> = sets
+            .par_iter()
+            .map(|s| {
+                (s.ids.len() >= GRAPH_FROM)
+                    .then(|| s.graph_bytes(descriptors))
+                    .flatten()
+                    .map(SharedBytes::from)
+            })
+            .collect();
+        let global = zones.pop().flatten();
+        let graphs = StoredGraphs { zones, global };
+        (graphs.global.is_some() || graphs.zones.iter().any(Option::is_some)).then_some(graphs)
     }
 
     /// The searchers of a map whose index was stored (see [`StoredIndex`]): its axes and lists
@@ -843,7 +879,7 @@ impl MapSearch {
                 _ => Lists::of(projected, width, kind.index_from()),
             }
         })
-        .with_graphs(kind)
+        .with_graphs(kind, None)
     }
 
     /// The zones' searchers, then the whole map's, on `projection`, each set's lists from
@@ -921,6 +957,17 @@ pub struct StoredIndex {
     pub zones: Vec<Option<StoredLists>>,
     /// The whole map's lists.
     pub global: Option<StoredLists>,
+}
+
+/// Each large set's graph as a map file keeps it (usearch's bytes, see [`Graph::to_bytes`]),
+/// for `--search graph`: read at the first search instead of built (at 500,100 images the
+/// graphs took 199 s to build on one thread). Left in the file until a search asks for them.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StoredGraphs {
+    /// Each zone's (none for a zone under [`GRAPH_FROM`] images), in zone order.
+    pub zones: Vec<Option<SharedBytes>>,
+    /// The whole map's.
+    pub global: Option<SharedBytes>,
 }
 
 /// One set's inverted-file lists as stored.
@@ -1084,6 +1131,40 @@ mod tests {
             hits >= 198,
             "the graph found the scan's nearest for {hits} of 200"
         );
+    }
+
+    #[test]
+    fn a_stored_graph_gives_the_same_bytes_each_build_and_the_built_graphs_answers() {
+        let d = path(3000, 32, 5);
+        let all: Vec<usize> = (0..3000).collect();
+        let odd: Vec<usize> = (1..3000).step_by(2).collect();
+        let members = vec![all.clone(), odd.clone()];
+        let built = MapSearch::build(d.view(), &members, SearchKind::Graph);
+        let stored = built.graphs_to_store(d.view()).unwrap();
+        // Two builds of a set give the same bytes (what keeps a map file the same).
+        let again = MapSearch::build(d.view(), &members, SearchKind::Graph);
+        assert_eq!(stored, again.graphs_to_store(d.view()).unwrap());
+        // The whole map's graph and zone 0's; zone 1 (1,500 images) too.
+        assert!(stored.global.is_some() && stored.zones.iter().all(Option::is_some));
+        let read = MapSearch::build(d.view(), &members, SearchKind::Indexed)
+            .with_graphs(SearchKind::Graph, Some(&stored));
+        let queries = path(3000, 32, 6);
+        for i in (0..3000).step_by(50) {
+            let q = queries.row(i).to_vec();
+            for (a, b) in built.sets().zip(read.sets()) {
+                assert_eq!(
+                    a.nearest(d.view(), &q, 16),
+                    b.nearest(d.view(), &q, 16),
+                    "{i}"
+                );
+            }
+        }
+        // A graph is taken only for its own set: zone 1's bytes for the whole map are refused.
+        let zone = stored.zones[1].as_ref().unwrap();
+        assert!(graph::Graph::from_bytes(zone, 32, &odd).is_some());
+        assert!(graph::Graph::from_bytes(zone, 32, &all).is_none());
+        assert!(graph::Graph::from_bytes(zone, 16, &odd).is_none());
+        assert!(graph::Graph::from_bytes(&zone[..zone.len() / 2], 32, &odd).is_none());
     }
 
     #[test]

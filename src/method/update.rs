@@ -289,6 +289,7 @@ pub fn update_map(
     bar: &crate::progress::ProgressFactory,
 ) -> Result<(Map, UpdateSummary), UpdateError> {
     let config = map.document.config.clone();
+    let old_search_kind = map.search_kind;
     if config.augment.is_some() {
         return Err(UpdateError::Augmented);
     }
@@ -429,7 +430,8 @@ pub fn update_map(
         bar,
     )?;
     map.signatures = signatures;
-    Ok((map, summary))
+    // Searched (and saved) as the map it came from: a map that kept its graphs keeps them.
+    Ok((map.with_search_kind(old_search_kind), summary))
 }
 
 /// The zones of the updated set (`old_rows`: the map's rows kept, the first rows of `ts`). Rooms: one per room, as a build makes them (a new room is a new

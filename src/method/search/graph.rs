@@ -46,31 +46,67 @@ impl std::fmt::Debug for Graph {
 }
 
 impl Graph {
-    /// The graph of `rows`, added in their order on this thread. None when usearch refuses
-    /// (out of memory): the set is then searched exactly.
-    pub fn build(descriptors: &ArrayView2<f32>, rows: &[usize]) -> Option<Graph> {
+    /// An empty graph for a set of `n` images of `length` values.
+    fn empty(length: usize, n: usize) -> Option<Index> {
         let options = IndexOptions {
-            dimensions: descriptors.ncols(),
+            dimensions: length,
             metric: MetricKind::L2sq,
             quantization: ScalarKind::F32,
             connectivity: CONNECTIVITY,
             expansion_add: EXPANSION_ADD,
-            expansion_search: expansion_search(rows.len()),
+            expansion_search: expansion_search(n),
             multi: false,
         };
-        let index = Index::new(&options).ok()?;
+        Index::new(&options).ok()
+    }
+
+    /// The graph of `rows`, added in their order on this thread. None when usearch refuses
+    /// (out of memory): the set is then searched exactly.
+    pub fn build(descriptors: &ArrayView2<f32>, rows: &[usize]) -> Option<Graph> {
+        let index = Graph::empty(descriptors.ncols(), rows.len())?;
         // One thread slot while building: every level from the same generator, in order.
         index.reserve_capacity_and_threads(rows.len(), 1).ok()?;
         for &i in rows {
             index.add(i as u64, &super::row_of(descriptors, i)).ok()?;
         }
-        // Slots for the threads that search at once: four per core, or the pool's threads if
-        // more. A query that finds none free is answered by the exact search instead, which
-        // can differ from the graph's answer, so a run searching from more threads than that
-        // could give other estimates than one that does not.
+        Graph::ready(index, rows.len())
+    }
+
+    /// The graph of `rows` as [`Graph::to_bytes`] wrote it (a map's stored graph), or None
+    /// when the bytes are not a graph of these images of `length` values: the set's graph is
+    /// then built again.
+    pub fn from_bytes(bytes: &[u8], length: usize, rows: &[usize]) -> Option<Graph> {
+        let index = Graph::empty(length, rows.len())?;
+        index.load_from_buffer(bytes).ok()?;
+        let fits = index.size() == rows.len()
+            && index.dimensions() == length
+            && index.connectivity() == CONNECTIVITY
+            && rows.iter().all(|&i| index.contains(i as u64));
+        if !fits {
+            return None;
+        }
+        // The breadth is the reader's, not the file's.
+        index.change_expansion_search(expansion_search(rows.len()));
+        Graph::ready(index, rows.len())
+    }
+
+    /// usearch's serialisation (its copy of the images' descriptors, then the graph): the
+    /// same graph gives the same bytes (usearch zeroes each node before filling it). None
+    /// when usearch refuses.
+    pub fn to_bytes(&self) -> Option<Vec<u8>> {
+        let mut bytes = vec![0u8; self.index.serialized_length()];
+        self.index.save_to_buffer(&mut bytes).ok()?;
+        Some(bytes)
+    }
+
+    /// `index` with slots for the threads that search at once: four per core, or the pool's
+    /// threads if more. A query that finds none free is answered by the exact search instead,
+    /// which can differ from the graph's answer, so a run searching from more threads than that
+    /// could give other estimates than one that does not.
+    fn ready(index: Index, n: usize) -> Option<Graph> {
         let threads = std::thread::available_parallelism().map_or(1, usize::from) * 4;
         index
-            .reserve_capacity_and_threads(rows.len(), threads.max(rayon::current_num_threads()))
+            .reserve_capacity_and_threads(n, threads.max(rayon::current_num_threads()))
             .ok()?;
         Some(Graph { index })
     }
