@@ -253,10 +253,8 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
         let big = big.with_search_kind(SearchKind::Graph);
         let graph_row = one.install(|| {
             let t = Instant::now();
+            // The first search makes every large set's graph.
             let search = big.search();
-            for s in search.sets() {
-                s.graph(big.descriptors.view());
-            }
             let build_s = t.elapsed().as_secs_f64();
             let graph_mb = search.sets().map(|s| s.graph_memory()).sum::<usize>() as f64 / 1e6;
             let (hier, global) = located(&big);
@@ -274,9 +272,7 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
             let graph_map_mb = std::fs::metadata(&graph_path)?.len() as f64 / 1e6;
             let t = Instant::now();
             let read = omniloc::Map::load(&graph_path)?;
-            for s in read.search().sets() {
-                s.graph(read.descriptors.view());
-            }
+            read.search();
             let load_s = t.elapsed().as_secs_f64();
             drop(read);
             if keep.is_none() {

@@ -491,8 +491,10 @@ pub(crate) fn fit_map_keeping(
 impl Map {
     /// The searchers of the zones and of the whole map: an index for sets of
     /// [`crate::search::APPROXIMATE_FROM`] images or more, exact below (everywhere exact under
-    /// [`SearchKind::Exact`]); made at the first call, from the file's stored index when the
-    /// map has one (safe inside a parallel loop: other threads wait for the one build).
+    /// [`SearchKind::Exact`]; under [`SearchKind::Graph`], graphs for sets of
+    /// [`crate::search::GRAPH_FROM`] or more, read from the file or built); made at the first
+    /// call, from the file's stored index when the map has one (safe inside a parallel loop:
+    /// other threads wait for the one build).
     pub fn search(&self) -> &MapSearch {
         self.search.get_or_init(|| {
             let search = match &self.index {
@@ -504,10 +506,21 @@ impl Map {
                 ),
                 None => MapSearch::build(self.descriptors.view(), &self.members, self.search_kind),
             };
-            match &self.graphs {
+            let search = match &self.graphs {
                 Some(graphs) => search.with_graphs(self.search_kind, Some(graphs)),
                 None => search,
+            };
+            // Every large set's graph now, a set per thread (each still built on one, so the
+            // graphs do not depend on the threads), rather than one after another at each
+            // set's first search.
+            if self.search_kind == SearchKind::Graph {
+                use rayon::prelude::*;
+                let sets: Vec<_> = search.sets().collect();
+                sets.par_iter().for_each(|s| {
+                    s.graph(self.descriptors.view());
+                });
             }
+            search
         })
     }
 

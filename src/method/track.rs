@@ -344,9 +344,8 @@ impl<'a> Appearance<'a> {
         // The median over at most 400 evenly spread map images: enough for a scale, and linear
         // rather than quadratic in the map's size.
         let step = n.div_ceil(400).max(1);
-        // Built here, before the parallel loop (a first search inside it would build it there).
+        // Made here, before the parallel loop (a first search inside it would make it there).
         let global = &map.search().global;
-        global.graph(map.descriptors.view());
         let mut nn: Vec<f32> = (0..n)
             .step_by(step)
             .collect::<Vec<_>>()
