@@ -784,6 +784,24 @@ fn the_graph_search_finds_the_scans_nearest_among_other_places_the_same_each_run
     assert!(info.contains("the whole map "), "{info}");
     let info = ok(&run_omniloc(["map", "info", s(&tiled)]));
     assert!(!info.contains("search graphs"), "{info}");
+    // An update keeps the graphs (built again for the new sets) unless told otherwise.
+    let night = sample("test-night.mcap");
+    let updated = dir.path().join("updated.omap");
+    let update = |search: &[&str]| {
+        let mut args = vec![
+            "map",
+            "update",
+            s(&with_graphs),
+            s(&night),
+            "-o",
+            s(&updated),
+        ];
+        args.extend_from_slice(search);
+        ok(&run_omniloc(args));
+        ok(&run_omniloc(["map", "info", s(&updated)]))
+    };
+    assert!(update(&[]).contains("search graphs: stored"));
+    assert!(!update(&["--search", "indexed"]).contains("search graphs"));
     // Two runs, two graphs built: the same estimates (their timings aside); and the same from
     // the graphs the other file keeps, which localize searches through unasked.
     let run = |map: &Path, name: &str, method: &str, search: &[&str]| {

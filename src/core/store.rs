@@ -146,13 +146,14 @@ pub struct SharedBytes(OwnedOrInFile);
 
 #[derive(Clone)]
 enum OwnedOrInFile {
-    Owned(Arc<[u8]>),
+    // A Vec, not a slice: taking a graph's serialisation does not copy it.
+    Owned(Arc<Vec<u8>>),
     InFile(InFile),
 }
 
 impl From<Vec<u8>> for SharedBytes {
     fn from(bytes: Vec<u8>) -> Self {
-        SharedBytes(OwnedOrInFile::Owned(bytes.into()))
+        SharedBytes(OwnedOrInFile::Owned(Arc::new(bytes)))
     }
 }
 

@@ -537,8 +537,9 @@ pub struct Searcher {
     /// without them a query took 3 to 6x as long at 500,100 images, 2 to 3x at 50,100, where a
     /// loaded map's descriptors are read in place from its file).
     vectors: Option<Vec<f32>>,
-    /// Under [`SearchKind::Graph`], a large set's graph, built at its first search (none inside:
-    /// usearch refused, and the set is searched exactly).
+    /// Under [`SearchKind::Graph`], a large set's graph, made at its first search: read from
+    /// `stored_graph` when the map's file keeps it, else built (none inside: usearch refused,
+    /// and the set is searched exactly).
     graph: Option<std::sync::Arc<std::sync::OnceLock<Option<Graph>>>>,
     /// The set's graph as a map file keeps it, read at its first search instead of building it.
     stored_graph: Option<SharedBytes>,
@@ -594,9 +595,10 @@ impl Searcher {
         self.lists.is_some() || self.graph.is_some()
     }
 
-    /// The set's graph under [`SearchKind::Graph`], built now if it was not (a caller about to
-    /// search inside a parallel loop builds it first, so that one thread does not hold the
-    /// others while it builds). None: no graph (another kind, a small set, or usearch refused).
+    /// The set's graph under [`SearchKind::Graph`], made now if it was not (read back or built;
+    /// [`crate::map::Map::search`] makes every set's before the first search, so that one thread
+    /// does not hold the others while it builds). None: no graph (another kind, a small set, or
+    /// usearch refused).
     pub fn graph(&self, descriptors: ArrayView2<f32>) -> Option<&Graph> {
         let graph = self.graph.as_ref()?;
         graph
