@@ -44,10 +44,11 @@ pub struct Args {
     /// 8,192 candidates (near-constant time per query; recall@1 0.99 to 1.00 against exact in
     /// `omniloc bench --scale`); exact: every map image of the set compared (the same answers on
     /// smaller maps; 3 to 6x the indexed time at 50,000 images, 10 to 19x at 500,000); graph:
-    /// those sets through a graph (HNSW), built at the first search (5 s at 50,000 images), the
-    /// fastest where the map's places differ (0.03 ms a query at 50,000, the exact nearest), but
-    /// it misses the exact nearest among near twins of one place (the same rooms recorded many
-    /// times). Deterministic each way. Default: graph for a map that keeps its graphs (`map
+    /// sets of 1,024+ images through a graph (HNSW), read from the map when it keeps them (`map
+    /// build --search graph`), else built at the first search (11 s at 50,000 images, a set per
+    /// thread), the fastest where the map's places differ (0.04 ms a query at 50,000, the exact
+    /// nearest), but it misses the exact nearest among near twins of one place (the same rooms
+    /// recorded many times). Deterministic each way. Default: graph for a map that keeps its graphs (`map
     /// build --search graph`), else indexed.
     #[arg(long, value_name = "indexed|exact|graph")]
     search: Option<omniloc::search::SearchKind>,

@@ -20,10 +20,14 @@ use usearch::{Index, IndexOptions, MetricKind, ScalarKind};
 const CONNECTIVITY: usize = 16;
 /// Breadth of the walk while images are added (efConstruction).
 const EXPANSION_ADD: usize = 128;
-/// Breadth of a query's walk (ef) in a set of up to 80,000 images, at least the number of
+/// Breadth of a query's walk (ef) in a set of up to 160,000 images, at least the number of
 /// images asked for (localization asks for 16, the margin's second place). On 50,100 tiled
-/// images of other places 16 found the exact nearest of every query, at 0.03 ms.
-pub const EXPANSION_SEARCH: usize = 16;
+/// images of other places 16 found the exact nearest of every query, at 0.03 ms; on the 5,841
+/// unthinned real renders of Freiburg (frames a few centimetres apart) 16 found it for 0.985 to
+/// 0.990 of 200 night queries, and 7 of 300 estimates differed from the exact search's (6 of
+/// them metres worse), 32 for all 200 (one estimate of 300 differed), 64 for all 300, at
+/// 1.1-1.4x and 2-2.3x the time of 16.
+pub const EXPANSION_SEARCH: usize = 32;
 /// Images of a set per step of breadth above that: a larger set needs a broader walk for the
 /// same recall (on 500,100 images of other places ef 16 found the exact nearest of 0.68 of the
 /// queries, 64 of 0.98, 96 of all, at 0.12 ms: 500,100 / 5,000 = 100).
