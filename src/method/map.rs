@@ -884,14 +884,12 @@ impl Map {
             }
             Ok(Some(store.u8_shared(&name, &[None])?.1))
         };
-        let graphs = StoredGraphs {
-            zones: (0..k)
+        let graphs = StoredGraphs::of(
+            (0..k)
                 .map(|z| graph(format!("search.zone.{z}.graph")))
                 .collect::<Result<_, _>>()?,
-            global: graph("search.global.graph".into())?,
-        };
-        let graphs =
-            (graphs.global.is_some() || graphs.zones.iter().any(Option::is_some)).then_some(graphs);
+            graph("search.global.graph".into())?,
+        );
         Ok(Map {
             search: Default::default(),
             index,

@@ -849,8 +849,7 @@ impl MapSearch {
             })
             .collect();
         let global = zones.pop().flatten();
-        let graphs = StoredGraphs { zones, global };
-        (graphs.global.is_some() || graphs.zones.iter().any(Option::is_some)).then_some(graphs)
+        StoredGraphs::of(zones, global)
     }
 
     /// The searchers of a map whose index was stored (see [`StoredIndex`]): its axes and lists
@@ -970,6 +969,14 @@ pub struct StoredGraphs {
     pub zones: Vec<Option<SharedBytes>>,
     /// The whole map's.
     pub global: Option<SharedBytes>,
+}
+
+impl StoredGraphs {
+    /// The zones' graphs and the whole map's, or None when there is none.
+    pub fn of(zones: Vec<Option<SharedBytes>>, global: Option<SharedBytes>) -> Option<Self> {
+        (global.is_some() || zones.iter().any(Option::is_some))
+            .then_some(StoredGraphs { zones, global })
+    }
 }
 
 /// One set's inverted-file lists as stored.
