@@ -48,8 +48,8 @@ pub struct Args {
     /// build --search graph`), else built at the first search (11 s at 50,000 images, a set per
     /// thread), the fastest where the map's places differ (0.04 ms a query at 50,000, the exact
     /// nearest), but it misses the exact nearest among near twins of one place (the same rooms
-    /// recorded many times). Deterministic each way. Default: graph for a map that keeps its graphs (`map
-    /// build --search graph`), else indexed.
+    /// recorded many times). Deterministic each way. Default: graph for a map that keeps its
+    /// graphs, else indexed.
     #[arg(long, value_name = "indexed|exact|graph")]
     search: Option<omniloc::search::SearchKind>,
     /// Also write the report as JSON (keys hit_ratio, rough_hit_ratio, mean_error_cm, ...).

@@ -250,9 +250,11 @@ fn update(a: UpdateArgs) -> Result<()> {
         omniloc::update::UpdateError::Date(_) => anyhow::anyhow!("--date: {e}"),
         _ => anyhow::Error::new(e),
     })?;
-    let kind = a.search.unwrap_or(map.search_kind);
-    let (map, summary) = omniloc::update::update_map(&map, &params, &crate::progress::boxed)?;
-    let map = map.with_search_kind(kind);
+    // The updated map is searched as the input was, unless --search says otherwise.
+    let (mut map, summary) = omniloc::update::update_map(&map, &params, &crate::progress::boxed)?;
+    if let Some(kind) = a.search {
+        map = map.with_search_kind(kind);
+    }
     map.save(&a.output)?;
     let d = &map.document;
     let changed = if summary.changed_zones.is_empty() {

@@ -34,7 +34,7 @@ use crate::rough::{
     fit_rough, load_model, refit_rough, FittedRough, RoughData, RoughError, RoughKind, RoughReport,
     Standardiser,
 };
-use crate::search::{MapSearch, SearchKind, StoredGraphs, StoredIndex, StoredLists};
+use crate::search::{set_names, MapSearch, SearchKind, StoredGraphs, StoredIndex, StoredLists};
 use crate::store::{SharedF32, Store, StoreError};
 use crate::train::{load_training, Source, TrainError, TrainingParams, TrainingSet};
 use crate::zones::{fit_zones, ZoneError, ZoneMethod, Zones};
@@ -506,10 +506,7 @@ impl Map {
                 ),
                 None => MapSearch::build(self.descriptors.view(), &self.members, self.search_kind),
             };
-            let search = match &self.graphs {
-                Some(graphs) => search.with_graphs(self.search_kind, Some(graphs)),
-                None => search,
-            };
+            let search = search.with_graphs(self.search_kind, self.graphs.as_ref());
             // Every large set's graph now, a set per thread (each still built on one, so the
             // graphs do not depend on the threads), rather than one after another at each
             // set's first search.
@@ -645,15 +642,7 @@ impl Map {
             let width = index.width();
             s.put_f32("search.mean", &[len], &index.mean);
             s.put_f32("search.axes", &[width, len], &index.axes);
-            let sets = index
-                .zones
-                .iter()
-                .enumerate()
-                .map(|(z, l)| (format!("search.zone.{z}"), l))
-                .chain(std::iter::once((
-                    "search.global".to_string(),
-                    &index.global,
-                )));
+            let sets = set_names(index.zones.len()).zip(index.zones.iter().chain([&index.global]));
             for (name, lists) in sets {
                 let Some(lists) = lists else { continue };
                 let count = lists.starts.len() - 1;
@@ -670,18 +659,11 @@ impl Map {
         // not, or read back from the file this map came from: the same bytes either way).
         if self.search_kind == SearchKind::Graph {
             if let Some(graphs) = self.search().graphs_to_store(self.descriptors.view()) {
-                let sets = graphs
-                    .zones
-                    .iter()
-                    .enumerate()
-                    .map(|(z, g)| (format!("search.zone.{z}.graph"), g))
-                    .chain(std::iter::once((
-                        "search.global.graph".to_string(),
-                        &graphs.global,
-                    )));
+                let sets =
+                    set_names(graphs.zones.len()).zip(graphs.zones.iter().chain([&graphs.global]));
                 for (name, bytes) in sets {
                     if let Some(bytes) = bytes {
-                        s.put_u8(&name, &[bytes.len()], bytes);
+                        s.put_u8(&format!("{name}.graph"), &[bytes.len()], bytes);
                     }
                 }
             }
@@ -864,13 +846,13 @@ impl Map {
                     order: store.u32(&format!("{name}.order"), &[None])?.1,
                 }))
             };
+            let mut zones = set_names(k).map(lists).collect::<Result<Vec<_>, _>>()?;
+            let global = zones.pop().flatten();
             let index = StoredIndex {
                 mean,
                 axes,
-                zones: (0..k)
-                    .map(|z| lists(format!("search.zone.{z}")))
-                    .collect::<Result<_, _>>()?,
-                global: lists("search.global".into())?,
+                zones,
+                global,
             };
             index.check(n, len, &members).map_err(bad)?;
             Some(index)
@@ -878,18 +860,16 @@ impl Map {
             None
         };
         // Left in the file: read (and checked against the sets) at the first graph search.
-        let graph = |name: String| -> Result<Option<crate::store::SharedBytes>, MapError> {
+        let graph = |set: String| -> Result<Option<crate::store::SharedBytes>, MapError> {
+            let name = format!("{set}.graph");
             if !store.contains(&name) {
                 return Ok(None);
             }
             Ok(Some(store.u8_shared(&name, &[None])?.1))
         };
-        let graphs = StoredGraphs::of(
-            (0..k)
-                .map(|z| graph(format!("search.zone.{z}.graph")))
-                .collect::<Result<_, _>>()?,
-            graph("search.global.graph".into())?,
-        );
+        let mut zone_graphs = set_names(k).map(graph).collect::<Result<Vec<_>, _>>()?;
+        let global_graph = zone_graphs.pop().flatten();
+        let graphs = StoredGraphs::of(zone_graphs, global_graph);
         Ok(Map {
             search: Default::default(),
             index,

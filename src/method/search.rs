@@ -612,11 +612,6 @@ impl Searcher {
             .as_ref()
     }
 
-    /// The set's graph as a map file keeps it (built now if it was not); None: no graph.
-    pub fn graph_bytes(&self, descriptors: ArrayView2<f32>) -> Option<Vec<u8>> {
-        self.graph(descriptors).and_then(Graph::to_bytes)
-    }
-
     /// Bytes the set's graph holds, if it has one built.
     pub fn graph_memory(&self) -> usize {
         self.graph
@@ -842,9 +837,8 @@ impl MapSearch {
         let mut zones: Vec<Option<SharedBytes>> = sets
             .par_iter()
             .map(|s| {
-                (s.ids.len() >= GRAPH_FROM)
-                    .then(|| s.graph_bytes(descriptors))
-                    .flatten()
+                s.graph(descriptors)
+                    .and_then(Graph::to_bytes)
                     .map(SharedBytes::from)
             })
             .collect();
@@ -960,6 +954,14 @@ pub struct StoredIndex {
     pub global: Option<StoredLists>,
 }
 
+/// The names a map file gives its sets' search arrays: each zone's (`search.zone.<z>`), then
+/// the whole map's (`search.global`).
+pub fn set_names(zones: usize) -> impl Iterator<Item = String> {
+    (0..zones)
+        .map(|z| format!("search.zone.{z}"))
+        .chain(std::iter::once("search.global".to_string()))
+}
+
 /// Each large set's graph as a map file keeps it (usearch's bytes, see [`Graph::to_bytes`]),
 /// for `--search graph`: read at the first search instead of built (at 500,100 images the
 /// graphs took 199 s to build on one thread). Left in the file until a search asks for them.
@@ -1029,18 +1031,11 @@ impl StoredIndex {
         }
         let width = self.width();
         let all: Vec<usize> = (0..images).collect();
-        let sets = self
-            .zones
-            .iter()
-            .zip(members)
-            .enumerate()
-            .map(|(z, (l, m))| (format!("search.zone.{z}"), l, m.as_slice()))
-            .chain(std::iter::once((
-                "search.global".to_string(),
-                &self.global,
-                all.as_slice(),
-            )));
-        for (name, lists, rows) in sets {
+        let rows = members.iter().map(Vec::as_slice).chain([all.as_slice()]);
+        let sets = set_names(self.zones.len())
+            .zip(self.zones.iter().chain([&self.global]))
+            .zip(rows);
+        for ((name, lists), rows) in sets {
             let Some(lists) = lists else { continue };
             let count = lists.starts.len().saturating_sub(1);
             if width == 0 || count == 0 || lists.centroids.len() != count * width {
