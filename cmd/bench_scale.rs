@@ -67,7 +67,7 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
         omniloc::search::APPROXIMATE_FROM
     );
     let mut header = format!(
-        "{:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "{:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "images",
         "hier ms",
         "exact ms",
@@ -85,7 +85,9 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
         "held MB",
         "peak MB",
         "hier(ex)",
-        "glob(ex)"
+        "glob(ex)",
+        "hier(bx)",
+        "glob(bx)"
     );
     if graph {
         header += &format!(
@@ -240,12 +242,46 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
         })?;
         // What `localize --search exact` costs: the same map, every set searched exactly.
         let big = big.with_search_kind(SearchKind::Exact);
-        let (hier_exact_kind, global_exact_kind) = one.install(|| {
-            big.search();
-            located(&big)
-        });
+        let (hier_exact_kind, global_exact_kind, hier_batch, global_batch) =
+            one.install(|| -> Result<_> {
+                big.search();
+                let (hier, global) = located(&big);
+                // The same queries located together, as `localize` does a batch of frames:
+                // sets of 2,048+ images through a matrix product per block.
+                let asked: Vec<&Query> = queries.iter().collect();
+                let by = |method: Method| -> Result<f64> {
+                    let t = Instant::now();
+                    let together = omniloc::localize::locate_batch(&big, method, &asked);
+                    let ms = t.elapsed().as_secs_f64() * 1000.0 / asked.len().max(1) as f64;
+                    let place = |l: &Result<omniloc::localize::Located, _>| {
+                        l.as_ref()
+                            .ok()
+                            .map(|l| (l.map_image, l.margin.map(f64::to_bits)))
+                    };
+                    let alone = asked.iter().map(|q| locate(&big, method, q));
+                    if !together
+                        .iter()
+                        .zip(alone)
+                        .all(|(a, b)| place(a) == place(&b))
+                    {
+                        anyhow::bail!(
+                            "{method}: the batch answered otherwise than each query alone"
+                        );
+                    }
+                    Ok(ms)
+                };
+                Ok((
+                    hier,
+                    global,
+                    by(Method::Hierarchical)?,
+                    by(Method::GlobalNn)?,
+                ))
+            })?;
+        let row = format!(
+            "{row} {hier_exact_kind:>9.3} {global_exact_kind:>9.3} {hier_batch:>9.3} {global_batch:>9.3}"
+        );
         if !graph {
-            println!("{row} {hier_exact_kind:>9.3} {global_exact_kind:>9.3}");
+            println!("{row}");
             continue;
         }
         // What `localize --search graph` costs: every large set's graph built, then the same
@@ -282,11 +318,11 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
                 "{build_s:>9.2} {graph_mb:>9.0} {hier:>9.3} {hier_recall:>9.3} {global:>9.3} {global_recall:>9.3} {track:>9.3} {save_s:>9.2} {graph_map_mb:>9.1} {load_s:>9.2}"
             ))
         })?;
-        println!("{row} {hier_exact_kind:>9.3} {global_exact_kind:>9.3} {graph_row}");
+        println!("{row} {graph_row}");
     }
     if graph {
         println!("(--scale-graph) graph s: every large set's graph built (one thread); graph MB: their memory, a copy of the descriptors included; hier(gr)/glob(gr) ms and recall@1, observe(gr): the same searches under `localize --search graph`; gsave s: the map written with its graphs (`map build --search graph`); gmap MB: that file; gload s: it loaded and its graphs read back (its first search)");
     }
-    println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image; observe: the tracker's appearance observation (ms); frame ms: the whole tracker per frame, observation and particle filter; save s: the map written, its index built (the axes and lists of sets of 2,048+ images, which the file keeps); index s: the loaded map's searchers at its first search (the stored index read back, the rest derived); load MB: the memory loading the map took (its heap; the descriptors are read in place from the file); held MB: the same after the searchers were built; peak MB: the process's most resident memory from the load on (the file's pages it read included); hier(ex)/glob(ex) ms: hier and global under `localize --search exact` (every set searched exactly, with the bounds)");
+    println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image; observe: the tracker's appearance observation (ms); frame ms: the whole tracker per frame, observation and particle filter; save s: the map written, its index built (the axes and lists of sets of 2,048+ images, which the file keeps); index s: the loaded map's searchers at its first search (the stored index read back, the rest derived); load MB: the memory loading the map took (its heap; the descriptors are read in place from the file); held MB: the same after the searchers were built; peak MB: the process's most resident memory from the load on (the file's pages it read included); hier(ex)/glob(ex) ms: hier and global under `localize --search exact` (every set searched exactly, with the bounds), query by query; hier(bx)/glob(bx) ms: the same queries located together, as `localize` does a batch of frames (sets of 2,048+ images through one matrix product per block of images; the answers checked against hier(ex)/glob(ex)'s)");
     Ok(())
 }

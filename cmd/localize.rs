@@ -43,7 +43,9 @@ pub struct Args {
     /// indexed: zones and maps of 2,048+ images through an inverted file, the nearest of about
     /// 8,192 candidates (near-constant time per query; recall@1 0.99 to 1.00 against exact in
     /// `omniloc bench --scale`); exact: every map image of the set compared (the same answers on
-    /// smaller maps; 3 to 6x the indexed time at 50,000 images, 10 to 19x at 500,000); graph:
+    /// smaller maps; 3 to 6x the indexed time a query alone at 50,000 images, 10 to 19x at
+    /// 500,000; a log's frames, 64 at a time, go through one matrix product per set, which
+    /// takes a third of that: 1.2-1.7x the indexed time at 50,000); graph:
     /// sets of 1,024+ images through a graph (HNSW), read from the map when it keeps them (`map
     /// build --search graph`), else built at the first search (11 s at 50,000 images, a set per
     /// thread), the fastest where the map's places differ (0.04 ms a query at 50,000, the exact

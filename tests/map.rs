@@ -705,10 +705,12 @@ fn a_tiled_map_is_searched_through_its_index_as_exactly_as_the_scan() {
         "--test",
         s(&test),
     ]));
-    let rows = bench_rows(&out, 18);
+    let rows = bench_rows(&out, 20);
     assert_eq!(rows.len(), 2, "{out}");
     // The columns: images, hier ms, exact ms, recall@1, global ms, exact ms, recall@1, observe,
-    // frame ms, save s, index s, load s, map MB, load MB, held MB, peak MB, hier(ex), glob(ex).
+    // frame ms, save s, index s, load s, map MB, load MB, held MB, peak MB, hier(ex), glob(ex),
+    // hier(bx), glob(bx) (the bench fails where the batch, through a matrix product for the
+    // 4,500 images' whole map, answers otherwise than each query alone).
     let (images, hier_recall, global_recall, map_mb) = (0, 3, 6, 12);
     assert!(out.contains("recall@1 global ms"), "{out}");
     assert_eq!((rows[0][images], rows[1][images]), (150.0, 4500.0));
@@ -765,11 +767,11 @@ fn the_graph_search_finds_the_scans_nearest_among_other_places_the_same_each_run
         "--test",
         s(&test),
     ]));
-    let rows = bench_rows(&out, 28);
+    let rows = bench_rows(&out, 30);
     assert_eq!(rows.len(), 1, "{out}");
-    // After the 18 columns of the other test: graph s, graph MB, hier(gr), recall@1, glob(gr),
+    // After the 20 columns of the other test: graph s, graph MB, hier(gr), recall@1, glob(gr),
     // recall@1, observe, gsave s, gmap MB, gload s.
-    let (map_mb, graph_mb, hier_recall, global_recall, graph_map_mb) = (12, 19, 21, 23, 26);
+    let (map_mb, graph_mb, hier_recall, global_recall, graph_map_mb) = (12, 21, 23, 25, 28);
     assert!(out.contains("graph s  graph MB  hier(gr)"), "{out}");
     // The graphs hold a copy of their descriptors: the whole map's 4,500 x 256 floats at least.
     assert!(rows[0][graph_mb] >= 4.0, "{out}");

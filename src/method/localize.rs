@@ -254,36 +254,146 @@ pub enum LocateError {
     NoQueryImage,
 }
 
-/// One query through one method.
-pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, LocateError> {
+/// A query's rough step: the classifier's probabilities, and the set of map images its
+/// retrieval searches (none: regression, or the visual compass).
+struct Routed {
+    /// The standardised descriptor, the classifier's input.
+    x: Vec<f64>,
+    probabilities: Vec<f64>,
+    /// The zone chosen (hierarchical, nearest representative).
+    zone: Option<usize>,
+    searched: Option<Searched>,
+    rough_us: f64,
+}
+
+/// A query's retrieval found with its batch: its nearest, and its share of the batch's time (µs).
+type FoundInBatch = (Vec<(usize, f32)>, f64);
+
+/// Which of the map's searchers a query's retrieval asks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Searched {
+    Zone(usize),
+    Global,
+}
+
+impl Searched {
+    fn searcher(self, map: &Map) -> &Searcher {
+        match self {
+            Searched::Zone(z) => &map.search().zones[z],
+            Searched::Global => &map.search().global,
+        }
+    }
+}
+
+fn route(map: &Map, method: Method, q: &Query) -> Routed {
     let t0 = Instant::now();
     let x = map.standardiser.apply(&q.raw);
     let probabilities = map.rough.probabilities(&q.raw, &x);
-    let rough_us = t0.elapsed().as_secs_f64() * 1e6;
+    let zone = match method {
+        Method::Hierarchical => Some(argmax(&probabilities)),
+        Method::NearestRepresentative => Some(
+            (0..map.zones.len())
+                .min_by(|a, b| {
+                    let da = sq(
+                        map.zones.representatives.row(*a).as_slice().unwrap_or(&[]),
+                        &q.raw,
+                    );
+                    let db = sq(
+                        map.zones.representatives.row(*b).as_slice().unwrap_or(&[]),
+                        &q.raw,
+                    );
+                    da.total_cmp(&db)
+                })
+                .unwrap_or(0),
+        ),
+        Method::GlobalNn | Method::VisualCompass => None,
+    };
+    let searched = match (method, zone) {
+        (Method::Hierarchical, Some(z)) if map.regressors.get(z).is_some() => None,
+        (Method::Hierarchical | Method::NearestRepresentative, Some(z)) => Some(Searched::Zone(z)),
+        (Method::GlobalNn, _) => Some(Searched::Global),
+        _ => None,
+    };
+    Routed {
+        x,
+        probabilities,
+        zone,
+        searched,
+        rough_us: t0.elapsed().as_secs_f64() * 1e6,
+    }
+}
+
+/// One query through one method.
+pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, LocateError> {
+    finish(map, method, q, route(map, method, q), None)
+}
+
+/// Queries through one method, each answered as [`locate`] answers it alone. Those whose
+/// retrieval searches the same set of map images, when the set is searched exactly and is
+/// large enough ([`Searcher::batches`]), are searched together through one matrix product per
+/// block of the set; the batch's search time is shared out evenly among them.
+pub fn locate_batch(
+    map: &Map,
+    method: Method,
+    queries: &[&Query],
+) -> Vec<Result<Located, LocateError>> {
+    let routed: Vec<Routed> = queries.par_iter().map(|q| route(map, method, q)).collect();
+    let mut found: Vec<Option<FoundInBatch>> = vec![None; queries.len()];
+    let mut groups: std::collections::BTreeMap<Searched, Vec<usize>> = Default::default();
+    for (j, r) in routed.iter().enumerate() {
+        if let Some(s) = r.searched.filter(|s| s.searcher(map).batches()) {
+            groups.entry(s).or_default().push(j);
+        }
+    }
+    for (searched, members) in groups {
+        let t = Instant::now();
+        let asked: Vec<&[f32]> = members.iter().map(|&j| queries[j].raw.as_slice()).collect();
+        let answers =
+            searched
+                .searcher(map)
+                .nearest_batch(map.descriptors.view(), &asked, MARGIN_CANDIDATES);
+        let share = t.elapsed().as_secs_f64() * 1e6 / members.len() as f64;
+        for (j, a) in members.into_iter().zip(answers) {
+            found[j] = Some((a, share));
+        }
+    }
+    queries
+        .par_iter()
+        .zip(routed)
+        .zip(found)
+        .map(|((q, r), f)| finish(map, method, q, r, f))
+        .collect()
+}
+
+/// The fine step of a routed query; `searched`: its retrieval's nearest, found already with the
+/// batch (and the time its share of that search took).
+fn finish(
+    map: &Map,
+    method: Method,
+    q: &Query,
+    routed: Routed,
+    searched: Option<FoundInBatch>,
+) -> Result<Located, LocateError> {
+    let Routed {
+        x,
+        probabilities,
+        zone,
+        searched: which,
+        rough_us,
+    } = routed;
     let t1 = Instant::now();
+    let batch_us = searched.as_ref().map_or(0.0, |s| s.1);
+    let mut searched = searched.map(|s| s.0);
+    let mut nearest = |s: &Searcher| {
+        searched
+            .take()
+            .unwrap_or_else(|| s.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES))
+    };
     let (zone, x_pos, y_pos, map_image, heading, margin_value) = match method {
         Method::Hierarchical | Method::NearestRepresentative => {
-            let zone = if method == Method::Hierarchical {
-                argmax(&probabilities)
-            } else {
-                (0..map.zones.len())
-                    .min_by(|a, b| {
-                        let da = sq(
-                            map.zones.representatives.row(*a).as_slice().unwrap_or(&[]),
-                            &q.raw,
-                        );
-                        let db = sq(
-                            map.zones.representatives.row(*b).as_slice().unwrap_or(&[]),
-                            &q.raw,
-                        );
-                        da.total_cmp(&db)
-                    })
-                    .unwrap_or(0)
-            };
+            let zone = zone.unwrap_or(0);
             let searcher = &map.search().zones[zone];
-            let regressed = method == Method::Hierarchical && map.regressors.get(zone).is_some();
-            let found = (!regressed)
-                .then(|| searcher.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES));
+            let found = which.map(|_| nearest(searcher));
             let fine = match found.as_deref().map(|f| f.first()) {
                 Some(Some(&(i, d))) => crate::fine::FineEstimate::matched(&map.poses, i, d),
                 Some(None) if method == Method::NearestRepresentative => {
@@ -308,7 +418,7 @@ pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, LocateErr
         }
         Method::GlobalNn => {
             let global = &map.search().global;
-            let found = global.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES);
+            let found = nearest(global);
             let (i, d) = *found.first().ok_or(LocateError::EmptyMap)?;
             let fine = crate::fine::FineEstimate::matched(&map.poses, i, d);
             let m = margin(map, global, &q.raw, i, Some(&found));
@@ -346,7 +456,7 @@ pub fn locate(map: &Map, method: Method, q: &Query) -> Result<Located, LocateErr
         map_image,
         margin: margin_value,
         rough_us,
-        fine_us: t1.elapsed().as_secs_f64() * 1e6,
+        fine_us: t1.elapsed().as_secs_f64() * 1e6 + batch_us,
     })
 }
 
@@ -419,13 +529,31 @@ struct Prepared {
 }
 
 /// The estimate of one prepared query (with the query kept when the log is tracked afterwards).
+/// The estimates of prepared frames, in their order, their queries located together
+/// ([`locate_batch`]).
+fn estimates_of(
+    map: &Map,
+    params: &LocalizeParams,
+    log_path: &Path,
+    prepared: Vec<Prepared>,
+) -> Vec<Result<WithQuery, LocalizeError>> {
+    let queries: Vec<&Query> = prepared.iter().map(|p| &p.query).collect();
+    let located = locate_batch(map, params.method, &queries);
+    prepared
+        .into_par_iter()
+        .zip(located)
+        .map(|(p, located)| estimate_of(map, params, log_path, p, located))
+        .collect()
+}
+
 fn estimate_of(
     map: &Map,
     params: &LocalizeParams,
     log_path: &Path,
     p: Prepared,
+    located: Result<Located, LocateError>,
 ) -> Result<WithQuery, LocalizeError> {
-    let located = locate(map, params.method, &p.query).map_err(|why| LocalizeError::Locate {
+    let located = located.map_err(|why| LocalizeError::Locate {
         log: log_path.into(),
         index: p.index,
         image: p.image_name.clone(),
@@ -536,21 +664,22 @@ pub fn localize_queries(
     }
     // Built before the first query, so its timings are its own.
     map.search();
-    queries
-        .into_par_iter()
+    let prepared: Vec<Prepared> = queries
+        .into_iter()
         .enumerate()
-        .map(|(index, (query, micros))| {
-            let p = Prepared {
-                index,
-                time: JsonTime { sec: 0, nsec: 0 },
-                image_name: format!("image_{index}"),
-                truth: None,
-                room: String::new(),
-                query,
-                micros,
-            };
-            estimate_of(map, params, source, p).map(|(e, _)| e)
+        .map(|(index, (query, micros))| Prepared {
+            index,
+            time: JsonTime { sec: 0, nsec: 0 },
+            image_name: format!("image_{index}"),
+            truth: None,
+            room: String::new(),
+            query,
+            micros,
         })
+        .collect();
+    estimates_of(map, params, source, prepared)
+        .into_iter()
+        .map(|r| r.map(|(e, _)| e))
         .collect()
 }
 
@@ -676,23 +805,42 @@ impl SingleImages<'_> {
         let limit = params.limit.unwrap_or(usize::MAX);
         let mut kept = Vec::new();
         let mut frames = 0usize;
-        for (index, r) in self.log.descriptors()?.take(limit).enumerate() {
-            let r = r?;
-            let p = Prepared {
-                index,
-                time: r.timestamp,
-                image_name: r.image_name,
-                truth: r.truth.then_some(r.pose),
-                room: r.room,
-                query: Query {
-                    raw: r.values,
-                    edges: None,
-                    signature: None,
-                },
-                micros: StepTimes::default(),
-            };
-            let estimated = estimate_of(map, params, self.log_path, p)?;
-            self.deliver(estimated, None, &mut kept, &mut frames, sink)?;
+        let mut records = self.log.descriptors()?.take(limit).enumerate();
+        loop {
+            // A batch of records, up to the first that cannot be read: the ones before it are
+            // delivered, then its error returned.
+            let mut batch = Vec::with_capacity(BATCH);
+            let mut failed = None;
+            for (index, r) in records.by_ref().take(BATCH) {
+                match r {
+                    Ok(r) => batch.push(Prepared {
+                        index,
+                        time: r.timestamp,
+                        image_name: r.image_name,
+                        truth: r.truth.then_some(r.pose),
+                        room: r.room,
+                        query: Query {
+                            raw: r.values,
+                            edges: None,
+                            signature: None,
+                        },
+                        micros: StepTimes::default(),
+                    }),
+                    Err(e) => {
+                        failed = Some(e);
+                        break;
+                    }
+                }
+            }
+            if batch.is_empty() && failed.is_none() {
+                break;
+            }
+            for estimated in estimates_of(map, params, self.log_path, batch) {
+                self.deliver(estimated?, None, &mut kept, &mut frames, sink)?;
+            }
+            if let Some(e) = failed {
+                return Err(e.into());
+            }
         }
         if frames == 0 {
             return Err(self.input("no descriptors: an empty log".into()));
@@ -716,7 +864,7 @@ impl SingleImages<'_> {
             if batch.is_empty() {
                 break;
             }
-            let done: Vec<Result<(WithQuery, Panorama), LocalizeError>> = batch
+            let done: Vec<Result<(Prepared, Panorama), LocalizeError>> = batch
                 .into_par_iter()
                 .map(|f| {
                     let bad = |why: FrameError| LocalizeError::Frame {
@@ -740,12 +888,23 @@ impl SingleImages<'_> {
                         query,
                         micros,
                     };
-                    Ok((estimate_of(map, params, log_path, p)?, pano))
+                    Ok((p, pano))
                 })
                 .collect();
-            for r in done {
-                let (estimated, pano) = r?;
-                self.deliver(estimated, Some(&pano), &mut kept, &mut frames, sink)?;
+            // The frames up to the first that could not be described are localized together
+            // and delivered, then its error returned.
+            let described = done.iter().take_while(|r| r.is_ok()).count();
+            let mut done = done.into_iter();
+            let (prepared, panoramas): (Vec<Prepared>, Vec<Panorama>) =
+                done.by_ref().take(described).filter_map(Result::ok).unzip();
+            for (estimated, pano) in estimates_of(map, params, log_path, prepared)
+                .into_iter()
+                .zip(&panoramas)
+            {
+                self.deliver(estimated?, Some(pano), &mut kept, &mut frames, sink)?;
+            }
+            if let Some(Err(e)) = done.next() {
+                return Err(e);
             }
         }
         if frames == 0 {

@@ -9,8 +9,10 @@
 //! search bounds every candidate, takes the true distance of the few with the lowest bounds,
 //! and then only of those whose bound could still beat the k-th best: the answer is the exact
 //! nearest of the candidates, the same as comparing every one of them in full, at a fraction of
-//! the full distances. (Batching queries into one matrix product, the other way to speed up an
-//! exact scan, still pays every full distance; omniloc's queries also come one frame at a time.)
+//! the full distances. Queries that come together (`localize` takes a log's frames 64 at a time)
+//! take their bounds through one matrix product of the set's projected images with theirs
+//! ([`Searcher::nearest_batch`], for sets searched exactly): the same answers, 2-3x faster from
+//! 5,000 images on.
 //!
 //! Below [`APPROXIMATE_FROM`] images every image of the set is a candidate (exact search).
 //! A larger set gets an inverted file (IVF, as in FAISS's `IndexIVFFlat`) in the projected
@@ -54,6 +56,20 @@ pub const CANDIDATES: usize = 8192;
 /// hold more than [`CANDIDATES`] / 16 images each. With 12, the whole map of 584,100 images
 /// (a 5,841-image map of real renders, tiled) had recall@1 0.985; with 16, 0.995.
 pub const MIN_PROBES: usize = 16;
+/// Sets searched exactly from this many images on are searched in batches through a matrix
+/// product when queries come together ([`Searcher::nearest_batch`]). Measured (`bench --scale`,
+/// 60 queries together, one thread): a set of 600 images 0.013 ms a query against 0.017 alone,
+/// 5,100 0.039 against 0.092, 50,100 0.27 against 0.87; zones of tens of images the same.
+pub const BATCH_FROM: usize = 256;
+/// Images of a set in one matrix product with a group of queries: 512 KB of projected images.
+const BATCH_BLOCK: usize = 4096;
+/// How far above the k-th best a product's distance may lie and the image still be compared
+/// in full, relative to |x|^2 + |q|^2, for descriptors of `length` values: the worst rounding of
+/// the two norms and the product in f32 (each under `length` units in the last place of the
+/// sums they add) and of the full distance compared with, 4 n u in all.
+fn product_slack(length: usize) -> f32 {
+    4.0 * length as f32 * (f32::EPSILON / 2.0)
+}
 /// Principal axes a set's descriptors are projected on for the lower bounds.
 pub const PROJECTED_LENGTH: usize = 32;
 /// Images the principal axes are fitted on, evenly spaced over the set.
@@ -174,6 +190,16 @@ fn gathered(values: &[f32], width: usize, picks: &[usize]) -> Vec<f32> {
         out.extend_from_slice(&values[i * width..(i + 1) * width]);
     }
     out
+}
+
+/// `(d, i)` into `best` (the k nearest so far, ascending, ties to the lower image) if it belongs.
+fn offer(best: &mut Vec<(f32, u32)>, k: usize, d: f32, i: u32) {
+    if best.len() == k && best.last().is_some_and(|w| (d, i) >= *w) {
+        return;
+    }
+    let at = best.partition_point(|b| *b < (d, i));
+    best.insert(at, (d, i));
+    best.truncate(k);
 }
 
 fn row_of<'a>(descriptors: &ArrayView2<'a, f32>, i: usize) -> std::borrow::Cow<'a, [f32]> {
@@ -699,7 +725,6 @@ impl Searcher {
                     .is_some_and(|w| bound > w.0 * (1.0 + 1e-4) + slack)
         };
         let consider = |best: &mut Vec<(f32, u32)>, (bound, p): (f32, u32)| {
-            let full = best.len() == k;
             if beaten(best, bound) {
                 return;
             }
@@ -713,12 +738,7 @@ impl Searcher {
                 }
                 None => squared_distance(&row_of(&descriptors, i as usize), query),
             };
-            if full && best.last().is_some_and(|w| (d, i) >= *w) {
-                return;
-            }
-            let at = best.partition_point(|b| *b < (d, i));
-            best.insert(at, (d, i));
-            best.truncate(k);
+            offer(best, k, d, i);
         };
         match &self.lists {
             // Through an index, list after list from the nearest: no bound is worth sorting
@@ -775,6 +795,116 @@ impl Searcher {
             }
         }
         best.into_iter().map(|(d, i)| (i as usize, d)).collect()
+    }
+
+    /// Searched in batches through a matrix product: every image of the set a candidate (no
+    /// index, no graph) and at least [`BATCH_FROM`] of them.
+    pub fn batches(&self) -> bool {
+        !self.is_approximate() && self.ids.len() >= BATCH_FROM
+    }
+
+    /// [`Searcher::nearest`] of each of `queries`: the same answers, and for a set that
+    /// [`Searcher::batches`] the queries' lower bounds (see the module) taken through a matrix
+    /// product of the set's projected images with the projected queries (faer's), a block of
+    /// images at a time for a group of queries, instead of a distance per image and query. The
+    /// product's bounds (|p|^2 + |pq|^2 - 2 p.pq, plus the off-axes term) are lowered by what
+    /// their rounding could hide, and an image is compared in full only when its bound could
+    /// still beat the query's k-th best: the answers are the exact nearest, as
+    /// [`squared_distance`] measures them, whatever the product's rounding or the threads.
+    pub fn nearest_batch(
+        &self,
+        descriptors: ArrayView2<f32>,
+        queries: &[&[f32]],
+        k: usize,
+    ) -> Vec<Vec<(usize, f32)>> {
+        let (width, length) = (self.projection.projected_length(), self.projection.length);
+        let usable = queries.iter().all(|q| q.len() == length);
+        if !self.batches() || queries.len() < 2 || k == 0 || width == 0 || !usable {
+            return queries
+                .iter()
+                .map(|q| self.nearest(descriptors, q, k))
+                .collect();
+        }
+        let norms: Vec<f32> = self
+            .projected
+            .chunks_exact(width)
+            .map(|p| dot(p, p))
+            .collect();
+        // Groups of queries in parallel, each through every block in order, so a query's k-th
+        // best tightens over the whole set: the answers do not depend on the grouping.
+        use rayon::prelude::*;
+        let group = queries.len().div_ceil(rayon::current_num_threads().max(1));
+        queries
+            .par_chunks(group)
+            .flat_map_iter(|asked| self.group_nearest(&descriptors, asked, &norms, k))
+            .map(|best| best.into_iter().map(|(d, i)| (i as usize, d)).collect())
+            .collect()
+    }
+
+    /// Each of `asked`'s exact k nearest, the set's blocks in order; `norms`: the squared
+    /// lengths of the projected images.
+    fn group_nearest(
+        &self,
+        descriptors: &ArrayView2<f32>,
+        asked: &[&[f32]],
+        norms: &[f32],
+        k: usize,
+    ) -> Vec<Vec<(f32, u32)>> {
+        let width = self.projection.projected_length();
+        let mut projected = vec![0f32; asked.len() * width];
+        let applied: Vec<(f32, f32)> = asked
+            .iter()
+            .zip(projected.chunks_exact_mut(width))
+            .map(|(q, out)| self.projection.apply(q, out))
+            .collect();
+        let query_norms: Vec<f32> = projected.chunks_exact(width).map(|p| dot(p, p)).collect();
+        let projected = faer::MatRef::from_row_major_slice(&projected, asked.len(), width);
+        let slack = product_slack(width);
+        let mut best: Vec<Vec<(f32, u32)>> = vec![Vec::with_capacity(k + 1); asked.len()];
+        // images x queries, column-major: a query's products with the block lie together.
+        let mut products = faer::Mat::<f32>::zeros(BATCH_BLOCK, asked.len());
+        let n = self.ids.len();
+        for start in (0..n).step_by(BATCH_BLOCK) {
+            let end = (start + BATCH_BLOCK).min(n);
+            let images = faer::MatRef::from_row_major_slice(
+                &self.projected[start * width..end * width],
+                end - start,
+                width,
+            );
+            let mut block = products.as_mut().subrows_mut(0, end - start);
+            faer::linalg::matmul::matmul(
+                &mut block,
+                faer::Accum::Replace,
+                images,
+                projected.transpose(),
+                1.0f32,
+                faer::Par::Seq,
+            );
+            for (j, q) in asked.iter().enumerate() {
+                let (query_off, query_whole) = applied[j];
+                // As in the search of one query: the bound's own rounding.
+                let bar = 1e-5 * query_whole + f32::MIN_POSITIVE;
+                let best = &mut best[j];
+                let column = products.col(j);
+                for p in start..end {
+                    let scale = norms[p] + query_norms[j];
+                    let on = (scale - 2.0 * column[p - start] - slack * scale).max(0.0);
+                    let off = self.off_axes[p] - query_off;
+                    let bound = on + off * off;
+                    let beaten = best.len() == k
+                        && best
+                            .last()
+                            .is_some_and(|w| bound > w.0 * (1.0 + 1e-4) + bar);
+                    if beaten {
+                        continue;
+                    }
+                    let i = self.ids[p];
+                    let d = squared_distance(&row_of(descriptors, i as usize), q);
+                    offer(best, k, d, i);
+                }
+            }
+        }
+        best
     }
 }
 
@@ -1094,6 +1224,49 @@ mod tests {
             .collect();
         all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         all.into_iter().take(k).map(|(d, i)| (i, d)).collect()
+    }
+
+    #[test]
+    fn a_batch_through_the_matrix_product_gives_each_querys_own_answers() {
+        // Twins of every 100th image (ties and near ties), then images far from everything.
+        let base = path(6000, 64, 21);
+        let d = Array2::from_shape_fn((6200, 64), |(i, j)| match i {
+            0..6000 => base[[i, j]],
+            6000..6100 => base[[(i - 6000) * 60, j]],
+            _ => base[[(i - 6100) * 60, j]] + 1e-6,
+        });
+        let all: Vec<usize> = (0..6200).collect();
+        let odd: Vec<usize> = (0..6200).filter(|i| i % 2 == 1).collect();
+        let small: Vec<usize> = (0..BATCH_FROM - 1).collect();
+        let search = MapSearch::build(d.view(), &[odd.clone(), small], SearchKind::Exact);
+        assert!(search.global.batches() && search.zones[0].batches());
+        assert!(!search.zones[1].batches());
+        let queries = path(300, 64, 22);
+        let mut asked: Vec<Vec<f32>> = queries.rows().into_iter().map(|r| r.to_vec()).collect();
+        asked.push(d.row(60).to_vec());
+        let asked: Vec<&[f32]> = asked.iter().map(|q| q.as_slice()).collect();
+        for (searcher, rows) in [(&search.global, &all), (&search.zones[0], &odd)] {
+            for k in [1, 16] {
+                let batch = searcher.nearest_batch(d.view(), &asked, k);
+                for (q, found) in asked.iter().zip(&batch) {
+                    assert_eq!(found, &searcher.nearest(d.view(), q, k));
+                    assert_eq!(found, &scan(&d, rows, q, k, |_| true));
+                }
+            }
+        }
+        // The twins of image 60, one of them an exact copy (the lower index first).
+        let twins = search.global.nearest_batch(d.view(), &asked, 3);
+        let last = twins.last().unwrap();
+        assert_eq!(
+            last.iter().map(|f| f.0).collect::<Vec<_>>(),
+            vec![60, 6001, 6101]
+        );
+        // Through the small set's bounds, query by query: the same.
+        let small = &search.zones[1];
+        let one = small.nearest_batch(d.view(), &asked[..5], 4);
+        for (q, found) in asked[..5].iter().zip(&one) {
+            assert_eq!(found, &small.nearest(d.view(), q, 4));
+        }
     }
 
     #[test]
