@@ -1227,6 +1227,43 @@ mod tests {
     }
 
     #[test]
+    fn a_graph_of_many_separate_places_finds_the_nearest_in_the_right_one() {
+        // 100 copies of one path, each with its values permuted (other places with the same
+        // statistics, as `bench --scale --scale-copies permuted` tiles a map), one after another
+        // in map order: the case where a graph built in map order settled in wrong places.
+        let (per, length, copies) = (120, 64, 100);
+        let base = path(per, length, 31);
+        let mut shuffle = crate::rng::Rng::new(7);
+        let orders: Vec<Vec<usize>> = (0..copies)
+            .map(|_| {
+                let mut o: Vec<usize> = (0..length).collect();
+                for i in (1..length).rev() {
+                    o.swap(i, (shuffle.next_u64() % (i as u64 + 1)) as usize);
+                }
+                o
+            })
+            .collect();
+        let d = Array2::from_shape_fn((per * copies, length), |(i, j)| {
+            base[[i % per, orders[i / per][j]]]
+        });
+        let all: Vec<usize> = (0..per * copies).collect();
+        let search = MapSearch::build(d.view(), std::slice::from_ref(&all), SearchKind::Graph);
+        let queries = path(per, length, 32);
+        let mut hits = 0;
+        for c in (0..copies).step_by(5) {
+            for i in (0..per).step_by(12) {
+                let q: Vec<f32> = (0..length).map(|j| queries[[i, orders[c][j]]]).collect();
+                let found = search.global.nearest(d.view(), &q, 16);
+                hits += usize::from(found[0] == scan(&d, &all, &q, 1, |_| true)[0]);
+            }
+        }
+        assert!(
+            hits >= 198,
+            "the graph found the scan's nearest for {hits} of 200"
+        );
+    }
+
+    #[test]
     fn a_batch_through_the_matrix_product_gives_each_querys_own_answers() {
         // Twins of every 100th image (ties and near ties), then images far from everything.
         let base = path(6000, 64, 21);

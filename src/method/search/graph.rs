@@ -6,9 +6,9 @@
 //! again and again) it finds the exact nearest of 10-43 % of the queries at any breadth measured,
 //! where the inverted file finds all: hence an option, not the default.
 //!
-//! Deterministic: images go in one after another in map order on one thread, and usearch draws
-//! a node's level from a generator seeded by its thread slot (splitmix64 from 1), so a set gives
-//! the same graph each time. Built without usearch's run-time SIMD dispatch (the plain C++
+//! Deterministic: images go in one after another in a fixed order ([`insertion_order`]) on one
+//! thread, and usearch draws a node's level from a generator seeded by its thread slot
+//! (splitmix64 from 1), so a set gives the same graph each time. Built without usearch's run-time SIMD dispatch (the plain C++
 //! loops, which the compiler vectorises: no slower, measured), so the graph does not depend on
 //! the processor it was built on. The graph's own distances only steer the walk: the answers'
 //! distances are taken again with [`super::squared_distance`], the one every search uses.
@@ -32,6 +32,28 @@ pub const EXPANSION_SEARCH: usize = 32;
 /// same recall (on 500,100 images of other places ef 16 found the exact nearest of 0.68 of the
 /// queries, 64 of 0.98, 96 of all, at 0.12 ms: 500,100 / 5,000 = 100).
 const IMAGES_PER_EXPANSION: usize = 5_000;
+
+/// Every this many images of a set go into its graph first, the rest after in map order.
+const SKELETON_STRIDE: usize = 16;
+
+/// The order a set's images go into its graph: a skeleton of every [`SKELETON_STRIDE`]th image
+/// first, then the others in map order. In map order alone, a map of many separate places (a
+/// building's recordings, or tiled copies) goes in a place at a time, each place's images link
+/// mostly among themselves, and a walk can end in the wrong place: on the thinned real renders
+/// tiled with 99 other places (67,800 images) global NN found the exact nearest of 0.83 of 200
+/// night queries (0.80 of 200 cloudy ones, so not the night), at any connectivity tried
+/// (0.94-1.00 at 24-48, not rising with it) and 0.985 only at breadth 256. With the skeleton it
+/// found all (the hierarchy 0.965 before), for 10-15 % more build time; a skeleton of every 64th
+/// found 0.88, a shuffled order all, at twice the build (the rows' memory read at random).
+fn insertion_order(rows: &[usize]) -> impl Iterator<Item = usize> + '_ {
+    let skeleton = rows.iter().step_by(SKELETON_STRIDE);
+    let rest = rows
+        .iter()
+        .enumerate()
+        .filter(|(t, _)| t % SKELETON_STRIDE != 0)
+        .map(|(_, i)| i);
+    skeleton.chain(rest).copied()
+}
 
 /// The breadth of a query's walk in a graph of `n` images.
 pub fn expansion_search(n: usize) -> usize {
@@ -70,7 +92,7 @@ impl Graph {
         let index = Graph::empty(descriptors.ncols(), rows.len())?;
         // One thread slot while building: every level from the same generator, in order.
         index.reserve_capacity_and_threads(rows.len(), 1).ok()?;
-        for &i in rows {
+        for i in insertion_order(rows) {
             index.add(i as u64, &super::row_of(descriptors, i)).ok()?;
         }
         Graph::ready(index, rows.len())
