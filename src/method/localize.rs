@@ -262,7 +262,7 @@ struct Routed {
     probabilities: Vec<f64>,
     /// The zone chosen (hierarchical, nearest representative).
     zone: Option<usize>,
-    searched: Option<Searched>,
+    set: Option<SearchedSet>,
     rough_us: f64,
 }
 
@@ -271,16 +271,16 @@ type FoundInBatch = (Vec<(usize, f32)>, f64);
 
 /// Which of the map's searchers a query's retrieval asks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-enum Searched {
+enum SearchedSet {
     Zone(usize),
     Global,
 }
 
-impl Searched {
+impl SearchedSet {
     fn searcher(self, map: &Map) -> &Searcher {
         match self {
-            Searched::Zone(z) => &map.search().zones[z],
-            Searched::Global => &map.search().global,
+            SearchedSet::Zone(z) => &map.search().zones[z],
+            SearchedSet::Global => &map.search().global,
         }
     }
 }
@@ -308,17 +308,19 @@ fn route(map: &Map, method: Method, q: &Query) -> Routed {
         ),
         Method::GlobalNn | Method::VisualCompass => None,
     };
-    let searched = match (method, zone) {
+    let set = match (method, zone) {
         (Method::Hierarchical, Some(z)) if map.regressors.get(z).is_some() => None,
-        (Method::Hierarchical | Method::NearestRepresentative, Some(z)) => Some(Searched::Zone(z)),
-        (Method::GlobalNn, _) => Some(Searched::Global),
+        (Method::Hierarchical | Method::NearestRepresentative, Some(z)) => {
+            Some(SearchedSet::Zone(z))
+        }
+        (Method::GlobalNn, _) => Some(SearchedSet::Global),
         _ => None,
     };
     Routed {
         x,
         probabilities,
         zone,
-        searched,
+        set,
         rough_us: t0.elapsed().as_secs_f64() * 1e6,
     }
 }
@@ -339,18 +341,17 @@ pub fn locate_batch(
 ) -> Vec<Result<Located, LocateError>> {
     let routed: Vec<Routed> = queries.par_iter().map(|q| route(map, method, q)).collect();
     let mut found: Vec<Option<FoundInBatch>> = vec![None; queries.len()];
-    let mut groups: std::collections::BTreeMap<Searched, Vec<usize>> = Default::default();
+    let mut groups: std::collections::BTreeMap<SearchedSet, Vec<usize>> = Default::default();
     for (j, r) in routed.iter().enumerate() {
-        if let Some(s) = r.searched.filter(|s| s.searcher(map).batches()) {
+        if let Some(s) = r.set.filter(|s| s.searcher(map).batches()) {
             groups.entry(s).or_default().push(j);
         }
     }
-    for (searched, members) in groups {
+    for (set, members) in groups {
         let t = Instant::now();
         let asked: Vec<&[f32]> = members.iter().map(|&j| queries[j].raw.as_slice()).collect();
         let answers =
-            searched
-                .searcher(map)
+            set.searcher(map)
                 .nearest_batch(map.descriptors.view(), &asked, MARGIN_CANDIDATES);
         let share = t.elapsed().as_secs_f64() * 1e6 / members.len() as f64;
         for (j, a) in members.into_iter().zip(answers) {
@@ -365,27 +366,27 @@ pub fn locate_batch(
         .collect()
 }
 
-/// The fine step of a routed query; `searched`: its retrieval's nearest, found already with the
-/// batch (and the time its share of that search took).
+/// The fine step of a routed query; `in_batch`: its retrieval's nearest, found already with
+/// the batch (and the time its share of that search took).
 fn finish(
     map: &Map,
     method: Method,
     q: &Query,
     routed: Routed,
-    searched: Option<FoundInBatch>,
+    in_batch: Option<FoundInBatch>,
 ) -> Result<Located, LocateError> {
     let Routed {
         x,
         probabilities,
         zone,
-        searched: which,
+        set,
         rough_us,
     } = routed;
     let t1 = Instant::now();
-    let batch_us = searched.as_ref().map_or(0.0, |s| s.1);
-    let mut searched = searched.map(|s| s.0);
+    let batch_us = in_batch.as_ref().map_or(0.0, |s| s.1);
+    let mut in_batch = in_batch.map(|s| s.0);
     let mut nearest = |s: &Searcher| {
-        searched
+        in_batch
             .take()
             .unwrap_or_else(|| s.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES))
     };
@@ -393,7 +394,7 @@ fn finish(
         Method::Hierarchical | Method::NearestRepresentative => {
             let zone = zone.unwrap_or(0);
             let searcher = &map.search().zones[zone];
-            let found = which.map(|_| nearest(searcher));
+            let found = set.map(|_| nearest(searcher));
             let fine = match found.as_deref().map(|f| f.first()) {
                 Some(Some(&(i, d))) => crate::fine::FineEstimate::matched(&map.poses, i, d),
                 Some(None) if method == Method::NearestRepresentative => {
