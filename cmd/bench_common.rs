@@ -157,10 +157,7 @@ pub fn tiled_with(map: &Map, factor: usize, copies: Copies) -> Map {
         .map(|c| {
             let mut order: Vec<usize> = (0..len).collect();
             if c > 0 && copies == Copies::Permuted {
-                let mut shuffle = omniloc::rng::Rng::new(1000 + c as u64);
-                for i in (1..len).rev() {
-                    order.swap(i, (shuffle.next_u64() % (i as u64 + 1)) as usize);
-                }
+                omniloc::rng::Rng::new(1000 + c as u64).shuffle(&mut order);
             }
             order
         })

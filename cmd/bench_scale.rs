@@ -247,7 +247,7 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
                 big.search();
                 let (hier, global) = located(&big);
                 // The same queries located together, as `localize` does a batch of frames:
-                // sets of 2,048+ images through a matrix product per block.
+                // sets of BATCH_FROM+ images through a matrix product per block.
                 let asked: Vec<&Query> = queries.iter().collect();
                 let by = |method: Method| -> Result<f64> {
                     let t = Instant::now();
@@ -323,6 +323,6 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
     if graph {
         println!("(--scale-graph) graph s: every large set's graph built (one thread); graph MB: their memory, a copy of the descriptors included; hier(gr)/glob(gr) ms and recall@1, observe(gr): the same searches under `localize --search graph`; gsave s: the map written with its graphs (`map build --search graph`); gmap MB: that file; gload s: it loaded and its graphs read back (its first search)");
     }
-    println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image; observe: the tracker's appearance observation (ms); frame ms: the whole tracker per frame, observation and particle filter; save s: the map written, its index built (the axes and lists of sets of 2,048+ images, which the file keeps); index s: the loaded map's searchers at its first search (the stored index read back, the rest derived); load MB: the memory loading the map took (its heap; the descriptors are read in place from the file); held MB: the same after the searchers were built; peak MB: the process's most resident memory from the load on (the file's pages it read included); hier(ex)/glob(ex) ms: hier and global under `localize --search exact` (every set searched exactly, with the bounds), query by query; hier(bx)/glob(bx) ms: the same queries located together, as `localize` does a batch of frames (sets of 2,048+ images through one matrix product per block of images; the answers checked against hier(ex)/glob(ex)'s)");
+    println!("hier/global ms: the rough step and the search through the map's searchers; exact ms: the same set scanned image by image; observe: the tracker's appearance observation (ms); frame ms: the whole tracker per frame, observation and particle filter; save s: the map written, its index built (the axes and lists of sets of 2,048+ images, which the file keeps); index s: the loaded map's searchers at its first search (the stored index read back, the rest derived); load MB: the memory loading the map took (its heap; the descriptors are read in place from the file); held MB: the same after the searchers were built; peak MB: the process's most resident memory from the load on (the file's pages it read included); hier(ex)/glob(ex) ms: hier and global under `localize --search exact` (every set searched exactly, with the bounds), query by query; hier(bx)/glob(bx) ms: the same queries located together, as `localize` does a batch of frames (sets of {}+ images through one matrix product per block of images; the answers checked against hier(ex)/glob(ex)'s)", omniloc::search::BATCH_FROM);
     Ok(())
 }

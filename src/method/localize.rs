@@ -529,7 +529,6 @@ struct Prepared {
     micros: StepTimes,
 }
 
-/// The estimate of one prepared query (with the query kept when the log is tracked afterwards).
 /// The estimates of prepared frames, in their order, their queries located together
 /// ([`locate_batch`]).
 fn estimates_of(
@@ -547,6 +546,8 @@ fn estimates_of(
         .collect()
 }
 
+/// The estimate of one prepared query from its answer (with the query kept when the log is
+/// tracked afterwards).
 fn estimate_of(
     map: &Map,
     params: &LocalizeParams,

@@ -244,11 +244,8 @@ pub fn train(
             let loss = loss_of(&forward(xt)?, yt)?;
             opt.backward_step(&loss)?;
         } else {
-            // Fisher-Yates with our RNG: the same seed, the same batches.
-            for i in (1..order.len()).rev() {
-                let j = (rng.next_u64() % (i as u64 + 1)) as usize;
-                order.swap(i, j);
-            }
+            // Our RNG: the same seed, the same batches.
+            rng.shuffle(&mut order);
             for chunk in order.chunks(params.batch) {
                 let (xt, yt) = rows_tensor(chunk)?;
                 let loss = loss_of(&forward(&xt)?, &yt)?;

@@ -63,10 +63,10 @@ pub const MIN_PROBES: usize = 16;
 pub const BATCH_FROM: usize = 256;
 /// Images of a set in one matrix product with a group of queries: 512 KB of projected images.
 const BATCH_BLOCK: usize = 4096;
-/// How far above the k-th best a product's distance may lie and the image still be compared
-/// in full, relative to |x|^2 + |q|^2, for descriptors of `length` values: the worst rounding of
-/// the two norms and the product in f32 (each under `length` units in the last place of the
-/// sums they add) and of the full distance compared with, 4 n u in all.
+/// What a distance taken through a matrix product (|x|^2 + |q|^2 - 2 x.q) may be off by,
+/// relative to |x|^2 + |q|^2, for vectors of `length` values: the worst rounding in f32 of the
+/// two squared lengths and the product (each under `length` units in the last place of the sums
+/// they add), 4 n u with margin; the batch lowers its bounds by it.
 fn product_slack(length: usize) -> f32 {
     4.0 * length as f32 * (f32::EPSILON / 2.0)
 }
@@ -190,6 +190,22 @@ fn gathered(values: &[f32], width: usize, picks: &[usize]) -> Vec<f32> {
         out.extend_from_slice(&values[i * width..(i + 1) * width]);
     }
     out
+}
+
+/// The rounding a query's lower bounds may carry, for a query of squared length `query_whole`
+/// about the projection's mean: a candidate is skipped only when its bound exceeds the k-th
+/// best by more than that ([`ruled_out`]).
+fn bound_rounding(query_whole: f32) -> f32 {
+    1e-5 * query_whole + f32::MIN_POSITIVE
+}
+
+/// No image whose lower bound is `bound` can be among the k nearest in `best` (the k nearest
+/// so far, ascending): `best` is full and its k-th beats the bound by more than the rounding.
+fn ruled_out(best: &[(f32, u32)], k: usize, bound: f32, rounding: f32) -> bool {
+    best.len() == k
+        && best
+            .last()
+            .is_some_and(|w| bound > w.0 * (1.0 + 1e-4) + rounding)
 }
 
 /// `(d, i)` into `best` (the k nearest so far, ascending, ties to the lower image) if it belongs.
@@ -713,17 +729,10 @@ impl Searcher {
             let off = self.off_axes[p] - query_off;
             on + off * off
         };
-        // The bounds are rounded as the distances are: a candidate is skipped only when its
-        // bound exceeds the k-th best by more than that rounding could explain.
-        let slack = 1e-5 * query_whole + f32::MIN_POSITIVE;
+        // The bounds are rounded as the distances are.
+        let rounding = bound_rounding(query_whole);
         let mut best: Vec<(f32, u32)> = Vec::with_capacity(k + 1);
-        // No image whose bound is this far above the k-th best can be among the k nearest.
-        let beaten = |best: &[(f32, u32)], bound: f32| {
-            best.len() == k
-                && best
-                    .last()
-                    .is_some_and(|w| bound > w.0 * (1.0 + 1e-4) + slack)
-        };
+        let beaten = |best: &[(f32, u32)], bound: f32| ruled_out(best, k, bound, rounding);
         let consider = |best: &mut Vec<(f32, u32)>, (bound, p): (f32, u32)| {
             if beaten(best, bound) {
                 return;
@@ -882,20 +891,14 @@ impl Searcher {
             );
             for (j, q) in asked.iter().enumerate() {
                 let (query_off, query_whole) = applied[j];
-                // As in the search of one query: the bound's own rounding.
-                let bar = 1e-5 * query_whole + f32::MIN_POSITIVE;
+                let rounding = bound_rounding(query_whole);
                 let best = &mut best[j];
                 let column = products.col(j);
                 for p in start..end {
                     let scale = norms[p] + query_norms[j];
                     let on = (scale - 2.0 * column[p - start] - slack * scale).max(0.0);
                     let off = self.off_axes[p] - query_off;
-                    let bound = on + off * off;
-                    let beaten = best.len() == k
-                        && best
-                            .last()
-                            .is_some_and(|w| bound > w.0 * (1.0 + 1e-4) + bar);
-                    if beaten {
+                    if ruled_out(best, k, on + off * off, rounding) {
                         continue;
                     }
                     let i = self.ids[p];
@@ -1237,9 +1240,7 @@ mod tests {
         let orders: Vec<Vec<usize>> = (0..copies)
             .map(|_| {
                 let mut o: Vec<usize> = (0..length).collect();
-                for i in (1..length).rev() {
-                    o.swap(i, (shuffle.next_u64() % (i as u64 + 1)) as usize);
-                }
+                shuffle.shuffle(&mut o);
                 o
             })
             .collect();

@@ -8,9 +8,9 @@
 //!
 //! Deterministic: images go in one after another in a fixed order ([`insertion_order`]) on one
 //! thread, and usearch draws a node's level from a generator seeded by its thread slot
-//! (splitmix64 from 1), so a set gives the same graph each time. Built without usearch's run-time SIMD dispatch (the plain C++
-//! loops, which the compiler vectorises: no slower, measured), so the graph does not depend on
-//! the processor it was built on. The graph's own distances only steer the walk: the answers'
+//! (splitmix64 from 1), so a set gives the same graph each time. Built without usearch's
+//! run-time SIMD dispatch (the plain C++ loops, which the compiler vectorises: no slower,
+//! measured), so the graph does not depend on the processor it was built on. The graph's own distances only steer the walk: the answers'
 //! distances are taken again with [`super::squared_distance`], the one every search uses.
 
 use ndarray::ArrayView2;
