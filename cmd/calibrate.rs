@@ -3,26 +3,49 @@ use std::path::PathBuf;
 use anyhow::Result;
 use omniloc::compass::check_turning;
 use omniloc::fsio::write_atomic;
-use omniloc::ingest::{estimate_ring, turning_pairs};
+use omniloc::ingest::{ring_stats, turning_pairs};
 use omniloc::viz::Recorder;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// A COLD sequence folder (its JPEGs, in omni_cam/ or the folder itself) or an image log.
+    /// One mirror image (a JPEG), a folder of them (a COLD sequence's omni_cam/, or any folder of
+    /// JPEGs: a fixed camera or a moving robot) or an image log. The ring is read from the
+    /// edges of the mirror's rim and of the camera's reflection in the mean image; a rim cut by the
+    /// frame is a ring too.
     source: PathBuf,
     /// The calibration file to write, in the format `ingest` reads (put it beside the images as
     /// omni_calib.json and `ingest` finds it).
     #[arg(short, long, default_value = "omni_calib.json")]
     output: PathBuf,
     /// Also write a rerun recording: the mean and the temporal deviation of the images with the
-    /// fitted circles and centre.
+    /// fitted circles and centre (the mean image alone where no ring is found, to read the ring
+    /// from by eye for --center/--radii).
     #[arg(long, value_name = "OUT.rrd")]
     rrd: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> Result<()> {
     let start = std::time::Instant::now();
-    let ring = estimate_ring(&a.source)?;
+    let stats = ring_stats(&a.source)?;
+    let (w, h) = (stats.width as usize, stats.height as usize);
+    let scale = |v: &[f32]| {
+        let top = v.iter().copied().fold(1e-6f32, f32::max);
+        v.iter().map(|x| x / top).collect::<Vec<f32>>()
+    };
+    let ring = match stats.estimate() {
+        Ok(ring) => ring,
+        Err(why) => {
+            if let Some(rrd) = &a.rrd {
+                let rec = Recorder::create(rrd, "omniloc_calibrate")?;
+                rec.log_static_gray("ring/mean", w, h, &scale(&stats.mean()))?;
+                rec.finish()?;
+            }
+            let shown = a.rrd.as_ref().map_or(String::new(), |r| {
+                format!(" ({} holds the mean image)", r.display())
+            });
+            anyhow::bail!("{}: {why}{shown}", a.source.display());
+        }
+    };
     let calibration = ring.calibration(ring.width, ring.height);
     calibration.validate().map_err(|why| {
         anyhow::anyhow!(
@@ -37,11 +60,6 @@ pub fn run(a: Args) -> Result<()> {
     )?;
     if let Some(rrd) = &a.rrd {
         let rec = Recorder::create(rrd, "omniloc_calibrate")?;
-        let (w, h) = (ring.width as usize, ring.height as usize);
-        let scale = |v: &[f32]| {
-            let top = v.iter().copied().fold(1e-6f32, f32::max);
-            v.iter().map(|x| x / top).collect::<Vec<f32>>()
-        };
         rec.log_static_gray("ring/mean", w, h, &scale(&ring.mean))?;
         rec.log_static_gray("ring/deviation", w, h, &scale(&ring.deviation))?;
         for image in ["ring/mean", "ring/deviation"] {

@@ -70,13 +70,13 @@ pub fn run(a: Args) -> Result<()> {
     map.save(&map_path)?;
     let d = &map.document;
     println!(
-        "map: {} images of {} thinned to one per 0.3 m, {} zones (rooms), {} {} cross-validated {:.1} %, retrieval",
+        "map: {} images of {} thinned to one per 0.3 m, {} zones (rooms), {} {} {}, retrieval",
         d.images,
         train[0].display(),
         d.zone_names.len(),
         d.rough.kind,
         d.rough.hyper,
-        d.rough.cv_accuracy * 100.0
+        d.rough.tuning()
     );
     let hierarchical = LocalizeParams {
         method: Method::Hierarchical,

@@ -19,8 +19,44 @@ pub fn with_flags(message: &str) -> String {
     omniloc::params::name_parameters(message, flag)
 }
 
+/// An error and its causes in one line, each said once: the library's errors name their cause in
+/// their own message (so that they read whole on their own, in Python too) and also keep it as
+/// their source, so a cause already in the text is not added again.
+pub fn error_chain(error: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in error.chain() {
+        let text = cause.to_string();
+        if line.is_empty() {
+            line = text;
+        } else if !line.contains(&text) {
+            line.push_str(": ");
+            line.push_str(&text);
+        }
+    }
+    line
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn an_error_chain_says_each_cause_once() {
+        #[derive(Debug, thiserror::Error)]
+        #[error("frame 3: {why}")]
+        struct Framed {
+            #[source]
+            why: std::io::Error,
+        }
+        let inner = || std::io::Error::other("1 colour component");
+        let e = anyhow::Error::new(Framed { why: inner() }).context("night.mcap");
+        assert_eq!(
+            super::error_chain(&e),
+            "night.mcap: frame 3: 1 colour component"
+        );
+        // A cause the message does not name is still said.
+        let e = anyhow::Error::new(inner()).context("night.mcap");
+        assert_eq!(super::error_chain(&e), "night.mcap: 1 colour component");
+    }
+
     #[test]
     fn the_parameter_becomes_its_flag() {
         assert_eq!(

@@ -53,6 +53,12 @@ pub struct Args {
     /// --center/--radii) the ring is estimated from the images, as `omniloc calibrate` does.
     #[arg(long, conflicts_with_all = ["center", "radii"])]
     calibration: Option<PathBuf>,
+    /// The ring of a camera omniloc already knows: a map's (MAP.omap: the camera it was built
+    /// with) or an omniloc log's (LOG.mcap). For the next recording of the same camera, so that
+    /// nothing is estimated again. (Without it a recording's estimated ring that agrees with a
+    /// map's within the estimates' uncertainty is recognised as the map's camera anyway.)
+    #[arg(long, value_name = "MAP.omap|LOG.mcap", conflicts_with_all = ["calibration", "center", "radii"])]
+    calibration_from: Option<PathBuf>,
     /// Mirror centre in pixels, "CX,CY" (with --radii, instead of a calibration file).
     #[arg(long, requires = "radii", value_parser = pair)]
     center: Option<(f64, f64)>,
@@ -111,9 +117,30 @@ pub fn frame_pair(s: &str) -> Result<(String, String), String> {
     }
 }
 
+/// The ring a map was built with, or an omniloc log was ingested with.
+fn known_ring(path: &std::path::Path) -> Result<Calibration> {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
+    {
+        return Ok(omniloc::Log::open(path)?.info()?.calibration);
+    }
+    let map = omniloc::Map::load(path)?;
+    match map.camera() {
+        Some((ring, _)) => Ok(ring),
+        None => bail!(
+            "{}: a map of descriptor logs keeps no camera; give --calibration or the image log",
+            path.display()
+        ),
+    }
+}
+
 pub fn run(a: Args) -> Result<()> {
     let calibration = match (&a.calibration, a.center, a.radii) {
         (Some(path), _, _) => Some(Calibration::read(path)?),
+        _ if a.calibration_from.is_some() => {
+            a.calibration_from.as_deref().map(known_ring).transpose()?
+        }
         (None, Some((cx, cy)), Some((inner, outer))) => Some(Calibration {
             width: 0,
             height: 0,

@@ -119,13 +119,10 @@ enum Output {
 
 fn csv_row(e: &Estimate) -> String {
     let o = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v}"));
-    let t = e.truth.unwrap_or(Pose2 {
-        x: f64::NAN,
-        y: f64::NAN,
-        heading: f64::NAN,
-    });
+    // Without ground truth the truth fields are empty (and `truth` false), never a made-up pose.
+    let t = |f: fn(&Pose2) -> f64| o(e.truth.as_ref().map(f));
     format!(
-        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+        "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
         e.image_name,
         e.source_log,
         e.method,
@@ -139,14 +136,15 @@ fn csv_row(e: &Estimate) -> String {
         e.rejected,
         e.map_image,
         e.landed_room,
-        t.x,
-        t.y,
-        t.heading,
+        t(|p| p.x),
+        t(|p| p.y),
+        t(|p| p.heading),
         e.room.clone().unwrap_or_default(),
         e.true_zone.clone().unwrap_or_default(),
         o(e.error_cm),
         o(e.heading_error_deg),
-        e.micros.total
+        e.micros.total,
+        e.truth.is_some()
     )
 }
 
@@ -215,7 +213,7 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
         record_map(rec, &map)?;
     }
     let tracking = track.is_some();
-    let mut csv = String::from("image_name,source_log,method,track,x,y,heading,zone,confidence,margin,rejected,map_image,landed_room,truth_x,truth_y,truth_heading,room,true_zone,error_cm,heading_error_deg,us_total\n");
+    let mut csv = String::from("image_name,source_log,method,track,x,y,heading,zone,confidence,margin,rejected,map_image,landed_room,truth_x,truth_y,truth_heading,room,true_zone,error_cm,heading_error_deg,us_total,truth\n");
     let mut all: Vec<Estimate> = Vec::new();
     let mut first_info: Option<LogInfo> = None;
     let start = std::time::Instant::now();
@@ -274,6 +272,9 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
         bar.finish_and_clear();
         for w in &summary.warnings {
             eprintln!("warning: {}", crate::flags::with_flags(w));
+        }
+        for n in &summary.notes {
+            println!("{n}");
         }
         if first_info.is_none() {
             first_info = summary.info;

@@ -103,7 +103,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", flags::with_flags(&format!("{e:#}")));
+            eprintln!("error: {}", flags::with_flags(&flags::error_chain(&e)));
             // What a scheduler should do: 65 the input is bad (do not retry), 75 retry.
             let failure = match e.downcast_ref::<batch::BatchFailed>() {
                 Some(b) => b.failure,

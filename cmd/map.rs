@@ -190,7 +190,7 @@ fn build(a: BuildArgs) -> Result<()> {
         println!("silhouette by number of zones: {}", list.join(" "));
     }
     println!(
-        "map {}: {} images ({} augmented), {} zones by {}, {} {} (cross-validated {:.1} %), {} fine step; {:.1} s, {:.2} MB",
+        "map {}: {} images ({} augmented), {} zones by {}, {} {} ({}), {} fine step; {:.1} s, {:.2} MB{}",
         a.output.display(),
         d.images,
         d.augmented_images,
@@ -198,10 +198,13 @@ fn build(a: BuildArgs) -> Result<()> {
         d.config.zones,
         d.rough.kind,
         d.rough.hyper,
-        d.rough.cv_accuracy * 100.0,
+        d.rough.tuning(),
         d.config.fine,
         start.elapsed().as_secs_f64(),
-        std::fs::metadata(&a.output).map(|m| m.len()).unwrap_or(0) as f64 / 1e6
+        std::fs::metadata(&a.output).map(|m| m.len()).unwrap_or(0) as f64 / 1e6,
+        d.rough_fallback
+            .as_ref()
+            .map_or(String::new(), |why| format!(" ({} configured: {why})", d.config.rough))
     );
     Ok(())
 }

@@ -54,6 +54,9 @@ pub struct Args {
     /// equirectangular frames at the same poses (give a 2:1 --size such as 640x320).
     #[arg(long, default_value = "omni", conflicts_with_all = ["center", "radii"])]
     camera: omniloc::cold::CameraModel,
+    /// Grey JPEGs (one component), as a monochrome camera writes them: the same frames' luma.
+    #[arg(long)]
+    grey: bool,
     /// What -o becomes. cold: a COLD-layout folder (images named with their pose, places.lst,
     /// odom.tdf, omni_calib.json). ros2: a rosbag2 folder (MCAP storage) and ros1: a .bag, as a
     /// robot would record the tour: CompressedImage on /camera/image/compressed, Odometry on /odom,
@@ -120,6 +123,7 @@ pub fn run(a: Args) -> Result<()> {
         },
         force: a.force,
         camera: a.camera,
+        grey: a.grey,
     }
     .check()
     .map_err(|e| {

@@ -79,9 +79,9 @@ fn ingest_without_a_calibration_estimates_it_and_localizes_as_well() {
         let info = log.info().unwrap();
         let note = info.calibration_estimated.as_deref().unwrap_or("");
         let used = if *name == "train" {
-            "of 100 images"
+            "of 100 image"
         } else {
-            "of 60 images"
+            "of 60 image"
         };
         assert!(note.contains(used), "{note}");
         let truth = params.calibration();
@@ -193,4 +193,102 @@ fn turning_checks_the_column_direction_and_catches_a_mirrored_camera() {
     ok(&run);
     let err = String::from_utf8_lossy(&run.stderr);
     assert!(err.contains("the image is mirrored"), "{err}");
+}
+
+/// A ring to compare with: centre, inner and outer radius (px), and where it comes from.
+struct ReferenceRing {
+    set: &'static str,
+    /// The folder or the one image `calibrate` is given, inside the set.
+    source: &'static str,
+    center: (f64, f64),
+    inner: f64,
+    outer: f64,
+}
+
+/// The real mirrors of `../shared/realcams` (its README gives their sources and licences).
+///
+/// Kaidan and VMR: fitted by hand. On the mean luma (Rec. 601) of all the set's images (fixed
+/// cameras: the rim does not move), luma profiles were read along 24 rays 15 degrees apart from a
+/// rough centre, 0.5 px apart, bilinear. On each ray the rim is where the luma crosses halfway
+/// between the mirror side and the dark rim next to the steepest fall. Rays were dropped by eye
+/// where no step is seen (the scene as dark as the rim: Kaidan 105 and 195-255 degrees, where a
+/// person in front of the housing also runs over the rim) or where the ray leaves the frame
+/// first (VMR, cut at the top and bottom: 14 rays left). A circle was fitted to the points left by
+/// least squares (Kaidan: 19 rays, rms 0.12 px; VMR: 14 rays, rms 0.16 px), and again from its
+/// own centre. The inner radius is the mean distance from that centre of the halfway rise out of
+/// the camera's dark reflection, on the rays where it is clean (Kaidan 15-195 degrees: 13 rays,
+/// sd 0.9 px; VMR 22 rays, sd 1.6 px).
+///
+/// Office: the radii are the published OCamCalib model's beside the image (`calib_results.txt`:
+/// usable radii 235-600 px). Its centre (row 545.87, column 674.32 of the image cropped by 300 px
+/// on the left, so column 974.32) is the model's projection centre, and the mirror's rim and the
+/// camera's reflection are not centred on it: read from there, the reflection's edge lies at
+/// 245-250 px on the right and 226-230 px on the left, and the rim's clean left arc at 584-586 px
+/// where the right is at 596-603. So the centre here is fitted by hand as above, to the rise out of
+/// the reflection on 22 rays 15 degrees apart (75 and 90 degrees dropped: there the cardboard under
+/// the camera and a visitor's shoe run into it), without a fixed centre: (982.8, 551.3), radius 238.3, rms 2.0 px. The published
+/// centre is 10.6 px from it, and the test bounds the distance to that too.
+const OFFICE_PUBLISHED_CENTRE: (f64, f64) = (974.32, 545.87);
+
+const REAL_RINGS: [ReferenceRing; 3] = [
+    ReferenceRing {
+        set: "kaidan-mirror",
+        source: "",
+        center: (325.6, 247.0),
+        inner: 53.3,
+        outer: 223.2,
+    },
+    ReferenceRing {
+        set: "vmr-mirror",
+        source: "",
+        center: (517.4, 384.6),
+        inner: 79.8,
+        outer: 452.5,
+    },
+    ReferenceRing {
+        set: "office-mirror",
+        source: "example.jpg",
+        center: (982.8, 551.3),
+        inner: 235.0,
+        outer: 600.0,
+    },
+];
+
+#[test]
+fn rings_of_real_mirrors_are_found_within_5_px_of_the_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    for reference in &REAL_RINGS {
+        let Some(set) = shared_realcams(reference.set) else {
+            continue;
+        };
+        let source = set.join(reference.source);
+        let out = dir.path().join(format!("{}.json", reference.set));
+        let run = run_omniloc(["calibrate", s(&source), "-o", s(&out)]);
+        let said = ok(&run);
+        let found = Calibration::read(&out).unwrap();
+        let what = format!("{}: {said}", reference.set);
+        assert!(
+            (found.center_x - reference.center.0).abs() <= 5.0
+                && (found.center_y - reference.center.1).abs() <= 5.0,
+            "{what}"
+        );
+        assert!(
+            (found.outer_radius - reference.outer).abs() <= 5.0,
+            "{what}"
+        );
+        assert!(
+            (found.inner_radius - reference.inner).abs() <= 5.0,
+            "{what}"
+        );
+        // It says how sure it is.
+        assert!(said.contains("+-") && said.contains("rays"), "{what}");
+        if reference.set == "office-mirror" {
+            let (px, py) = OFFICE_PUBLISHED_CENTRE;
+            let apart = (found.center_x - px).hypot(found.center_y - py);
+            assert!(
+                apart <= 15.0,
+                "{apart:.1} px from the published centre: {what}"
+            );
+        }
+    }
 }

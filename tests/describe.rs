@@ -169,8 +169,9 @@ fn bad_models_and_calibrations_get_clear_errors() {
     );
     let e = cnn(&model, "fc7", 64, 2);
     assert!(e.contains("refuses input shape"), "{e}");
+    // A rim mostly outside the image (one cut by the frame is a ring: tests/calibrate.rs).
     let mut calib = Calibration::centred(640, 480);
-    calib.outer_radius = 300.0;
+    calib.outer_radius = 460.0;
     assert!(Unwarper::new(&calib, size)
         .unwrap_err()
         .to_string()

@@ -417,7 +417,7 @@ fn calibration_from_flags_when_the_folder_has_none() {
         (info.facts.lab.as_str(), info.facts.condition.as_str()),
         ("freiburg", "cloudy")
     );
-    // A ring that does not fit the images is refused, naming the image.
+    // A ring that does not fit the images (its rim all outside them) is refused, naming the image.
     let o = run_omniloc([
         "ingest",
         folder.to_str().unwrap(),
@@ -426,7 +426,7 @@ fn calibration_from_flags_when_the_folder_has_none() {
         "--center",
         "160,120",
         "--radii",
-        "29,200",
+        "29,320",
     ]);
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(

@@ -371,6 +371,31 @@ fn default_elev_high() -> f64 {
     25.0
 }
 
+/// One-sigma uncertainties (px) of a ring estimated from the images (`calibrate`, or `ingest`
+/// without a calibration): of the centre (its less sure axis) and of the two radii.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RingUncertainty {
+    pub center: f64,
+    pub inner: f64,
+    pub outer: f64,
+}
+
+/// How far apart two estimates of one camera's ring may lie beyond three of their combined
+/// standard errors (px): estimates from different recordings of one camera differ also by what
+/// the scene next to the rim does to its edge, which no single fit sees. Measured on the twin
+/// (docs/recordings.md, "One camera, several recordings").
+pub const SAME_RING_SLACK_PX: f64 = 1.0;
+
+/// How a recording's camera stands to a map's.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SameCamera {
+    /// The very same calibration.
+    Identical,
+    /// Rings estimated from the images that agree within their uncertainty: the same camera,
+    /// whose images are unwarped with the map's ring. Says by how much they differ.
+    WithinUncertainty(String),
+}
+
 impl Calibration {
     /// The same camera and mirror: sensor size, centre, ring radii and heading offset agree (a
     /// map's descriptors only compare with images unwarped the same way).
@@ -384,6 +409,85 @@ impl Calibration {
             && close(self.inner_radius, other.inner_radius)
             && close(self.outer_radius, other.outer_radius)
             && close(self.first_column_angle, other.first_column_angle)
+    }
+
+    /// Whether `other` (with the uncertainty of its estimate, where it was estimated) is this
+    /// camera (with its own): identical, or, where either ring was estimated from the images,
+    /// within 3 combined standard errors plus [`SAME_RING_SLACK_PX`] in centre and both radii.
+    /// The error says what differs and by how much.
+    pub fn same_camera_as(
+        &self,
+        mine: Option<&RingUncertainty>,
+        other: &Calibration,
+        theirs: Option<&RingUncertainty>,
+    ) -> Result<SameCamera, String> {
+        if self.same_camera(other) {
+            return Ok(SameCamera::Identical);
+        }
+        let fixed = if self.camera != other.camera {
+            Some(format!("camera {} against {}", other.camera, self.camera))
+        } else if (self.width, self.height) != (other.width, other.height) {
+            Some(format!(
+                "images {}x{} against {}x{}",
+                other.width, other.height, self.width, self.height
+            ))
+        } else if (self.first_column_angle - other.first_column_angle).abs() > 1e-6 {
+            Some(format!(
+                "first column angle {:.4} against {:.4} rad",
+                other.first_column_angle, self.first_column_angle
+            ))
+        } else if self.camera == CameraModel::Equirect || (mine.is_none() && theirs.is_none()) {
+            // Rings given by hand (or equirectangular frames) that differ are different cameras.
+            Some("rings given, not estimated".into())
+        } else {
+            None
+        };
+        let zero = RingUncertainty {
+            center: 0.0,
+            inner: 0.0,
+            outer: 0.0,
+        };
+        let (a, b) = (mine.unwrap_or(&zero), theirs.unwrap_or(&zero));
+        let bound = |x: f64, y: f64| 3.0 * x.hypot(y) + SAME_RING_SLACK_PX;
+        let centre = (self.center_x - other.center_x).hypot(self.center_y - other.center_y);
+        let checks = [
+            (
+                "centre",
+                centre,
+                bound(a.center, b.center) * std::f64::consts::SQRT_2,
+            ),
+            (
+                "inner radius",
+                (self.inner_radius - other.inner_radius).abs(),
+                bound(a.inner, b.inner),
+            ),
+            (
+                "outer radius",
+                (self.outer_radius - other.outer_radius).abs(),
+                bound(a.outer, b.outer),
+            ),
+        ];
+        let said = |(what, by, at_most): &(&str, f64, f64)| {
+            format!("{what} {by:.1} px (at most {at_most:.1})")
+        };
+        let apart: Vec<String> = checks.iter().filter(|c| c.1 > c.2).map(said).collect();
+        match fixed {
+            Some(why) => Err(format!(
+                "another camera than the map's ({why}): {}, the map's {}",
+                other.describe(),
+                self.describe()
+            )),
+            None if !apart.is_empty() => Err(format!(
+                "another camera than the map's: the rings differ by more than their estimates' uncertainty: {}; {}, the map's {}",
+                apart.join(", "),
+                other.describe(),
+                self.describe()
+            )),
+            None => Ok(SameCamera::WithinUncertainty(format!(
+                "the same camera as the map's within the rings' uncertainty ({})",
+                checks.iter().map(said).collect::<Vec<_>>().join(", ")
+            ))),
+        }
     }
 
     /// The file name ingest looks for beside the images.
@@ -500,18 +604,36 @@ impl Calibration {
                 self.inner_radius, self.outer_radius
             ));
         }
-        let reach = self
-            .center_x
-            .min(self.center_y)
-            .min(w - self.center_x)
-            .min(h - self.center_y);
-        if self.outer_radius > reach + 1.0 {
+        // A mirror cut by the frame is a ring (the part inside is the usable image); a rim that
+        // lies mostly outside the image is a mistake.
+        let inside = self.rim_inside();
+        if inside < 0.25 {
             return Err(format!(
-                "outer radius {} reaches beyond the image (at most {:.1} from centre ({}, {}))",
-                self.outer_radius, reach, self.center_x, self.center_y
+                "outer radius {} reaches beyond the image: {:.0} % of the rim around ({}, {}) lies in the {}x{} image (at least 25 %)",
+                self.outer_radius,
+                100.0 * inside,
+                self.center_x,
+                self.center_y,
+                self.width,
+                self.height
             ));
         }
         Ok(())
+    }
+
+    /// The share of the mirror's rim (the outer circle) inside the image: 1 for a ring that fits,
+    /// less where the frame cuts it.
+    pub fn rim_inside(&self) -> f64 {
+        let (w, h) = (f64::from(self.width), f64::from(self.height));
+        let inside = (0..720)
+            .filter(|k| {
+                let a = f64::from(*k) * std::f64::consts::PI / 360.0;
+                let x = self.center_x + self.outer_radius * a.cos();
+                let y = self.center_y + self.outer_radius * a.sin();
+                (-1.0..=w + 1.0).contains(&x) && (-1.0..=h + 1.0).contains(&y)
+            })
+            .count();
+        inside as f64 / 720.0
     }
 
     pub fn read(path: &Path) -> Result<Self, ColdError> {
@@ -712,7 +834,16 @@ mod tests {
     fn calibration_outside_image_is_refused() {
         let mut c = Calibration::centred(640, 480);
         assert!(c.validate().is_ok());
-        c.outer_radius = 400.0;
+        // A rim cut by the frame is a ring (only its top and bottom are outside) ...
+        c.outer_radius = 300.0;
+        assert!(c.validate().is_ok());
+        assert!(
+            c.rim_inside() > 0.4 && c.rim_inside() < 0.7,
+            "{}",
+            c.rim_inside()
+        );
+        // ... one mostly outside the image is not.
+        c.outer_radius = 460.0;
         assert!(c.validate().unwrap_err().0.contains("beyond"));
         c = Calibration::centred(640, 480);
         c.center_x = 700.0;

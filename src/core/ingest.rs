@@ -10,7 +10,7 @@ use crate::cold::{
     self, Calibration, ColdError, ImageName, OdometrySample, SequenceFacts, SequenceFolder,
 };
 use crate::image::check_jpeg;
-use crate::image::ring::{estimate_jpegs, spread, RingEstimate, RING_FRAMES};
+use crate::image::ring::{spread, stats_of_jpegs, RingEstimate, RingStats, RING_FRAMES};
 use crate::log::{Log, LogError, LogInfo, LogWriter, FORMAT_VERSION};
 use crate::params::{Checked, Validate};
 
@@ -374,6 +374,10 @@ pub fn ingest(
             .estimated_ring
             .as_ref()
             .map(|r| format!("estimated from the images: {}", r.describe())),
+        calibration_uncertainty: report
+            .estimated_ring
+            .as_ref()
+            .map(RingEstimate::uncertainty),
         recording: None,
     };
     writer.finish(&info)?;
@@ -381,27 +385,44 @@ pub fn ingest(
     Ok(report)
 }
 
-/// The mirror ring of a sequence folder (its JPEGs, in `omni_cam/` or the folder itself; no
-/// `places.lst` needed) or of an image log, from at most [`RING_FRAMES`] frames evenly spread. The
-/// error names the source and says which flags to give instead.
+/// The mirror ring of one JPEG, a folder of them (a COLD sequence's `omni_cam/` or the folder
+/// itself; no `places.lst` needed) or an image log, from at most [`RING_FRAMES`]
+/// frames evenly spread. The error names the source and says which flags to give instead.
 pub fn estimate_ring(source: &Path) -> Result<RingEstimate, IngestError> {
-    let flags = "give the ring with `center` CX,CY `radii` INNER,OUTER (or a calibration file)";
-    let failed = |why: String| IngestError::Folder {
+    ring_stats(source)?
+        .estimate()
+        .map_err(|e| ring_failed(source, e.to_string()))
+}
+
+fn ring_failed(source: &Path, why: String) -> IngestError {
+    IngestError::Folder {
         path: source.into(),
-        why: format!("{why}; {flags}"),
-    };
-    let ring = if source.is_dir() {
+        why,
+    }
+}
+
+fn is_jpeg_file(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("jpg") || e.eq_ignore_ascii_case("jpeg"))
+}
+
+/// The luma sums [`estimate_ring`] reads (for pictures of the mean image also where no ring is
+/// found).
+pub fn ring_stats(source: &Path) -> Result<RingStats, IngestError> {
+    let failed = |why: String| ring_failed(source, why);
+    let jpegs: Vec<Vec<u8>> = if is_jpeg_file(source) {
+        vec![std::fs::read(source).map_err(|e| failed(e.to_string()))?]
+    } else if source.is_dir() {
         let files =
             cold::jpeg_files(&cold::image_dir_of(source)).map_err(|e| failed(e.to_string()))?;
         if files.is_empty() {
             return Err(failed("no JPEG images here".into()));
         }
-        let picked = spread(files.len(), RING_FRAMES);
-        let jpegs = picked
+        spread(files.len(), RING_FRAMES)
             .into_iter()
             .filter_map(|i| std::fs::read(&files[i]).ok())
-            .collect();
-        estimate_jpegs(jpegs)
+            .collect()
     } else {
         let log = Log::open(source)?;
         let frames = log.info()?.frames;
@@ -414,9 +435,9 @@ pub fn estimate_ring(source: &Path) -> Result<RingEstimate, IngestError> {
                 jpegs.push(f.jpeg);
             }
         }
-        estimate_jpegs(jpegs)
+        jpegs
     };
-    ring.map_err(|e| failed(e.to_string()))
+    stats_of_jpegs(&jpegs).map_err(|e| failed(e.to_string()))
 }
 
 /// Two consecutive frames' JPEGs and the true heading change between them (rad).
@@ -430,7 +451,9 @@ pub fn turning_pairs(source: &Path) -> Result<Vec<TurningPair>, IngestError> {
     const PAIRS: usize = 60;
     let turn = |a: f64, b: f64| crate::cold::wrap_angle(b - a);
     let mut out = Vec::new();
-    if source.is_dir() {
+    if is_jpeg_file(source) {
+        // One image: no pair to check the turning against.
+    } else if source.is_dir() {
         let files = cold::jpeg_files(&cold::image_dir_of(source))?;
         let name = |p: &Path| {
             p.file_name()

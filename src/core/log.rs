@@ -82,6 +82,10 @@ pub struct LogInfo {
     /// How the calibration was estimated from the images, when no file or flags gave it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration_estimated: Option<String>,
+    /// The estimated ring's one-sigma uncertainty, with `calibration_estimated`: what a map
+    /// weighs when it asks whether this recording is its camera.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration_uncertainty: Option<crate::cold::RingUncertainty>,
     /// Where a log ingested from a bag or MCAP recording came from (absent for COLD folders).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub recording: Option<RecordingSource>,
@@ -513,6 +517,9 @@ fn info_metadata(info: &LogInfo) -> Result<BTreeMap<String, String>, serde_json:
     if let Some(how) = &info.calibration_estimated {
         m.insert("calibration_estimated".into(), how.clone());
     }
+    if let Some(u) = &info.calibration_uncertainty {
+        m.insert("calibration_uncertainty".into(), j(u)?);
+    }
     if let Some(source) = &info.recording {
         m.insert("recording".into(), j(source)?);
     }
@@ -534,6 +541,7 @@ fn info_from_metadata(m: &BTreeMap<String, String>) -> Result<LogInfo, String> {
         "frames": parse("frames")?,
         "source_folders": m.get("source_folders").map(|_| parse("source_folders")).transpose()?.unwrap_or(serde_json::json!([])),
         "calibration_estimated": m.get("calibration_estimated"),
+        "calibration_uncertainty": m.get("calibration_uncertainty").map(|_| parse("calibration_uncertainty")).transpose()?,
         "recording": m.get("recording").map(|_| parse("recording")).transpose()?,
     });
     serde_json::from_value(value).map_err(|e| format!("metadata {INFO_METADATA}: {e}"))

@@ -508,6 +508,9 @@ pub struct LocalizeSummary {
     pub frames: usize,
     pub info: Option<LogInfo>,
     pub warnings: Vec<String>,
+    /// What is worth saying and is no warning (a recording of the map's camera whose estimated
+    /// ring was replaced by the map's).
+    pub notes: Vec<String>,
     /// Damaged chunks skipped under `--skip-bad` (each also a warning).
     pub skipped_chunks: usize,
 }
@@ -697,6 +700,7 @@ pub fn localize_log(
 ) -> Result<LocalizeSummary, LocalizeError> {
     let log = Log::open_with(log_path, params.read)?;
     let mut warnings: Vec<String> = Vec::new();
+    let mut notes: Vec<String> = Vec::new();
     if params.method == Method::VisualCompass && map.edges.is_none() {
         return Err(LocalizeError::Map {
             map: map_path.into(),
@@ -719,12 +723,25 @@ pub fn localize_log(
         if !log.has_topic(crate::log::IMAGE_TOPIC) {
             return Err(run.input("no images and no descriptors: nothing to localize".into()));
         }
-        let info = log.info()?.clone();
-        if let Some(why) = map.other_camera(&info.calibration) {
-            if !params.allow_other_camera {
+        let mut info = log.info()?.clone();
+        // A recording of the map's camera is unwarped with the map's ring, so that its
+        // descriptors compare with the map's as those of the map's own recordings do.
+        match map.ring_for(&info) {
+            Ok((ring, note)) => {
+                if let Some(note) = note {
+                    notes.push(format!(
+                        "{}: {note}: unwarped with the map's ring",
+                        log_path.display()
+                    ));
+                }
+                info.calibration = ring;
+            }
+            Err(why) if params.allow_other_camera => {
+                warnings.push(format!("{}: {why}", log_path.display()));
+            }
+            Err(why) => {
                 return Err(run.input(format!("{why}; `allow_other_camera` goes on anyway")));
             }
-            warnings.push(format!("{}: {why}", log_path.display()));
         }
         let (frames, kept) = run.of_image_log(&info, sink)?;
         (frames, kept, Some(info))
@@ -737,6 +754,7 @@ pub fn localize_log(
         frames,
         info,
         warnings,
+        notes,
         skipped_chunks: log.skipped_chunks().len(),
     })
 }

@@ -31,8 +31,8 @@ use crate::image::augment::AugmentParams;
 use crate::odometry::{Motion, OdometryNoise};
 use crate::params::{Checked, Validate};
 use crate::rough::{
-    fit_rough, load_model, refit_rough, FittedRough, RoughData, RoughError, RoughKind, RoughReport,
-    Standardiser,
+    fit_nearest, fit_rough, load_model, refit_rough, untunable, FittedRough, RoughData, RoughError,
+    RoughKind, RoughReport, Standardiser,
 };
 use crate::search::{set_names, MapSearch, SearchKind, StoredGraphs, StoredIndex, StoredLists};
 use crate::store::{SharedF32, Store, StoreError};
@@ -156,6 +156,10 @@ pub struct MapDocument {
     pub silhouettes: Vec<(usize, f64)>,
     pub bandwidth: Option<f64>,
     pub rough: RoughReport,
+    /// Why the configured rough classifier gave way to the nearest representative (zones of one
+    /// image cannot tune it); absent where it did not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rough_fallback: Option<String>,
     pub fine_zones: Vec<ZoneRegressionReport>,
     /// The training logs' odometry noise, for tracking (`localize --track`); absent when they had
     /// no odometry.
@@ -381,10 +385,24 @@ pub(crate) fn fit_map_keeping(
     };
     let progress = bar(&format!("fit {}", params.rough));
     progress.set_length(1);
-    let mut rough = match &kept_rough {
-        Some(report) => refit_rough(report, &data)?,
-        None => fit_rough(params.rough, &data, &validate)?,
+    // A tuned classifier that these images cannot tune (zones of one image: a small real map)
+    // gives way to the nearest representative, and the map says so.
+    let (mut rough, rough_fallback) = match &kept_rough {
+        Some(report) => (refit_rough(report, &data)?, None),
+        None => match untunable(params.rough, &data, &validate, &zones.names) {
+            Some(why) => (fit_nearest(&data, &validate)?, Some(why)),
+            None => match fit_rough(params.rough, &data, &validate) {
+                Ok(fitted) => (fitted, None),
+                Err(RoughError::Fit { why, .. }) if params.rough != RoughKind::Nearest => (
+                    fit_nearest(&data, &validate)?,
+                    Some(format!("{} could not be fitted: {why}", params.rough)),
+                ),
+                Err(e) => return Err(e.into()),
+            },
+        },
     };
+    let rough_fallback = rough_fallback
+        .map(|why| format!("{why}; the rough step is the nearest representative instead"));
     progress.finish();
     drop(data);
     let members: Vec<Vec<usize>> = (0..zones.len())
@@ -457,6 +475,7 @@ pub(crate) fn fit_map_keeping(
         silhouettes: zones.silhouettes.clone(),
         bandwidth: zones.bandwidth,
         rough: rough.report.clone(),
+        rough_fallback,
         fine_zones: regressors.iter().map(|r| r.report.clone()).collect(),
         odometry_noise: ts.odometry_noise.clone(),
     };
@@ -560,17 +579,34 @@ impl Map {
         Some(FineEstimate::matched(&self.poses, i, d))
     }
 
-    /// What differs, when `calibration` is another camera than the one the map's image logs
-    /// were taken with (its descriptors compare less well with the map's).
-    pub fn other_camera(&self, calibration: &crate::cold::Calibration) -> Option<String> {
-        let theirs = self.document.sources.iter().find_map(|s| s.calibration)?;
-        (!calibration.same_camera(&theirs)).then(|| {
-            format!(
-                "another camera than the map's: {}, the map's {}",
-                calibration.describe(),
-                theirs.describe()
-            )
-        })
+    /// The camera the map's image logs were taken with (the first image log's ring, which later
+    /// logs of the same camera were unwarped with too), and that ring's uncertainty where it was
+    /// estimated from the images; `None` for a map of descriptor logs.
+    pub fn camera(&self) -> Option<crate::train::Camera> {
+        self.document
+            .sources
+            .iter()
+            .find_map(|s| s.calibration.map(|c| (c, s.calibration_uncertainty)))
+    }
+
+    /// The ring a log's images are to be unwarped with against this map: the map's own where the
+    /// log's ring is the same camera (identical, or estimated and within the uncertainty: then
+    /// the note says by how much they differ). The error says what differs, for another camera.
+    pub fn ring_for(
+        &self,
+        info: &crate::log::LogInfo,
+    ) -> Result<(crate::cold::Calibration, Option<String>), String> {
+        let Some((ring, uncertainty)) = self.camera() else {
+            return Ok((info.calibration, None));
+        };
+        match ring.same_camera_as(
+            uncertainty.as_ref(),
+            &info.calibration,
+            info.calibration_uncertainty.as_ref(),
+        )? {
+            crate::cold::SameCamera::Identical => Ok((ring, None)),
+            crate::cold::SameCamera::WithinUncertainty(note) => Ok((ring, Some(note))),
+        }
     }
 
     pub fn fine_in_zone(&self, zone: usize, raw: &[f32], x: &[f64]) -> FineEstimate {
@@ -1030,13 +1066,16 @@ impl Map {
         }
         let r = &d.rough;
         s += &format!(
-            "rough: {} {} (cross-validated accuracy {:.1} %, {} folds of blocks along the path; temperature {:.3})\n",
+            "rough: {} {} ({}, {} folds of blocks along the path; temperature {:.3})\n",
             r.kind,
             r.hyper,
-            r.cv_accuracy * 100.0,
+            r.tuning(),
             crate::rough::FOLDS,
             r.temperature
         );
+        if let Some(why) = &d.rough_fallback {
+            s += &format!("  configured {}, but {why}\n", d.config.rough);
+        }
         for cv in &r.cv {
             s += &format!("  {:>6.1} %  {}\n", cv.accuracy * 100.0, cv.hyper);
         }

@@ -35,7 +35,12 @@ pub struct Report {
     pub track: Option<TrackMode>,
     pub images: usize,
     pub rejected: usize,
+    /// Whether every image had ground truth.
     pub ground_truth: bool,
+    /// Images without ground truth (a bag frame past the last pose): counted here, left out of
+    /// the hit ratios and errors.
+    #[serde(default)]
+    pub without_truth: usize,
     /// The final position's room hit (the room of the map image it lands on), comparable across methods.
     pub hit_ratio: Option<f64>,
     /// The zone against the true zone.
@@ -156,6 +161,7 @@ fn report(
         images: es.len(),
         rejected: es.len() - answered.len(),
         ground_truth,
+        without_truth: es.iter().filter(|e| e.truth.is_none()).count(),
         hit_ratio: pct(answered.iter().filter_map(|e| hit(e)).collect()),
         rough_hit_ratio: pct(answered
             .iter()
@@ -249,8 +255,13 @@ pub fn render(reports: &[Report]) -> String {
             r.images,
             r.rejected
         );
-        if !r.ground_truth {
+        if r.without_truth == r.images {
             s += "  no ground truth in these estimates: hit ratios and errors cannot be computed\n";
+        } else if r.without_truth > 0 {
+            s += &format!(
+                "  {} images without ground truth: left out of the hit ratios and errors\n",
+                r.without_truth
+            );
         }
         s += &format!(
             "  hit ratio {} (rough {}), error mean {} median {} p90 {}, heading error median {} mean {}\n",

@@ -11,11 +11,11 @@ use ndarray::Array2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::cold::{Calibration, Pose2};
+use crate::cold::{Calibration, Pose2, RingUncertainty, SameCamera};
 use crate::descriptor::{DescribeError, Describer, DescriptorConfig};
 use crate::image::augment::{augment, AugmentParams};
 use crate::image::Panorama;
-use crate::log::{Log, LogError};
+use crate::log::{Log, LogError, LogInfo};
 use crate::odometry::{step_pairs, Motion, OdometryNoise, OdometryTrack};
 use crate::params::{Checked, Validate};
 
@@ -80,6 +80,9 @@ pub struct Source {
     pub lab: String,
     pub condition: String,
     pub calibration: Option<Calibration>,
+    /// The one-sigma uncertainty of `calibration` where it was estimated from the images.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration_uncertainty: Option<RingUncertainty>,
     /// Steps of odometry against ground truth this log gave the noise estimate.
     #[serde(default)]
     pub odometry_steps: usize,
@@ -154,14 +157,22 @@ pub fn load_training(
     params: &Checked<TrainingParams>,
     bar: &crate::progress::ProgressFactory,
 ) -> Result<TrainingSet, TrainError> {
-    load_training_hashed(logs, None, flags_config, params, bar)
+    load_training_hashed(logs, None, None, flags_config, params, bar)
 }
+
+/// A map's camera: its ring, and that ring's uncertainty where it was estimated from the images.
+pub type Camera = (Calibration, Option<RingUncertainty>);
 
 /// [`load_training`], given the logs' SHA-256 where the caller has already read them whole
 /// (`map update`, which refuses a recording already in the map before describing it).
+///
+/// Image logs are unwarped with one camera's ring: `camera` (a map's, when one grows) or else the
+/// first image log's. A log whose ring was estimated from its images and agrees with that one
+/// within their uncertainty is the same camera, and is unwarped with that ring too.
 pub(crate) fn load_training_hashed(
     logs: &[PathBuf],
     sha256: Option<&[String]>,
+    mut camera: Option<Camera>,
     flags_config: &DescriptorConfig,
     params: &Checked<TrainingParams>,
     bar: &crate::progress::ProgressFactory,
@@ -178,7 +189,7 @@ pub(crate) fn load_training_hashed(
     let mut sources = Vec::new();
     for (si, log) in opened.iter().enumerate() {
         let known = sha256.and_then(|h| h.get(si)).map(String::as_str);
-        sources.push(gathered.read(log, si as u32, known, &config, params, bar)?);
+        sources.push(gathered.read(log, si as u32, known, &mut camera, &config, params, bar)?);
     }
     let Gathered {
         kept,
@@ -351,6 +362,7 @@ impl Gathered {
         log: &Log,
         si: u32,
         sha256: Option<&str>,
+        camera: &mut Option<Camera>,
         config: &DescriptorConfig,
         params: &TrainingParams,
         bar: &crate::progress::ProgressFactory,
@@ -362,7 +374,26 @@ impl Gathered {
                 why: "no images and no descriptors: an empty training log".into(),
             });
         }
-        let info = log.info().ok().cloned();
+        let mut info = log.info().ok().cloned();
+        if let Some(info) = info
+            .as_mut()
+            .filter(|_| log.has_topic(crate::log::IMAGE_TOPIC))
+        {
+            match camera {
+                Some((ring, uncertainty)) => {
+                    let agrees = ring.same_camera_as(
+                        uncertainty.as_ref(),
+                        &info.calibration,
+                        info.calibration_uncertainty.as_ref(),
+                    );
+                    if let Ok(SameCamera::WithinUncertainty(_)) = agrees {
+                        info.calibration = *ring;
+                        info.calibration_uncertainty = *uncertainty;
+                    }
+                }
+                None => *camera = Some((info.calibration, info.calibration_uncertainty)),
+            }
+        }
         let before = self.kept.len();
         let mut thinning = Thinning {
             gathered: self,
@@ -378,7 +409,11 @@ impl Gathered {
             thinning.read_descriptors(log)?;
             "descriptors"
         } else {
-            thinning.read_images(log, config, si, bar)?;
+            let info = info.as_ref().ok_or_else(|| TrainError::Input {
+                path: path.clone(),
+                why: "an image log without its log info".into(),
+            })?;
+            thinning.read_images(log, info, config, si, bar)?;
             "images"
         };
         let (frames, truths) = (thinning.frames, std::mem::take(&mut thinning.truths));
@@ -421,7 +456,13 @@ impl Gathered {
                 .as_ref()
                 .map(|i| i.facts.condition.clone())
                 .unwrap_or_default(),
-            calibration: info.map(|i| i.calibration).filter(|_| kind == "images"),
+            calibration: info
+                .as_ref()
+                .map(|i| i.calibration)
+                .filter(|_| kind == "images"),
+            calibration_uncertainty: info
+                .and_then(|i| i.calibration_uncertainty)
+                .filter(|_| kind == "images"),
             odometry_steps,
             added: None,
         })
@@ -452,11 +493,11 @@ impl Thinning<'_> {
     fn read_images(
         &mut self,
         log: &Log,
+        info: &LogInfo,
         config: &DescriptorConfig,
         si: u32,
         bar: &crate::progress::ProgressFactory,
     ) -> Result<(), TrainError> {
-        let info = log.info()?;
         let describer = Describer::new(config, info, self.path)?;
         let progress = bar(&format!("describe {}", si + 1));
         progress.set_length(info.frames as u64);

@@ -188,11 +188,7 @@ fn refuse_inputs(
         seen.push((sha, path.clone()));
         let log = crate::log::Log::open(path).map_err(TrainError::from)?;
         if log.has_topic(crate::log::IMAGE_TOPIC) && !params.allow_other_camera {
-            if let Some(why) = log
-                .info()
-                .ok()
-                .and_then(|info| map.other_camera(&info.calibration))
-            {
+            if let Some(why) = log.info().ok().and_then(|info| map.ring_for(info).err()) {
                 return Err(UpdateError::Refused {
                     path: path.clone(),
                     why,
@@ -319,6 +315,7 @@ pub fn update_map(
         let mut new = load_training_hashed(
             &params.add,
             Some(&added_sha256),
+            map.camera(),
             &config.descriptor,
             &TrainingParams {
                 thin_metres: config.thin_metres,

@@ -23,6 +23,7 @@ pub fn small_sim(frames: usize, condition: Condition, seed: u64, path_seed: u64)
         ring: None,
         force: true,
         camera: omniloc::cold::CameraModel::Omni,
+        grey: false,
     }
 }
 
@@ -58,6 +59,20 @@ pub fn shared_cold() -> Option<PathBuf> {
         Some(p)
     } else {
         eprintln!("skipping: ../shared/cold is absent");
+        None
+    }
+}
+
+/// `../shared/realcams/<set>` (real mirror images from public calibration sets), or `None` with a
+/// message where it is absent.
+pub fn shared_realcams(set: &str) -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/realcams")
+        .join(set);
+    if p.is_dir() {
+        Some(p)
+    } else {
+        eprintln!("skipping: {} is absent", p.display());
         None
     }
 }

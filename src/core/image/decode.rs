@@ -113,32 +113,33 @@ fn jpeg_structure(bytes: &[u8]) -> Result<JpegInfo, String> {
     Err("no end-of-image marker (truncated)".into())
 }
 
-/// Decodes a colour JPEG; grey, 12-bit or otherwise unusual images are refused with the reason.
+/// Decodes a colour or grey JPEG to RGB (a grey image's one channel three times: HOG, gist and
+/// the compass read the luma, which is then the grey itself, and a CNN trained on colour sees grey
+/// as it would a grey photograph); 12-bit, CMYK or otherwise unusual images are refused with the
+/// reason.
 pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, ImageError> {
     let header = check_jpeg(bytes)?;
     if header.precision != 8 {
         return Err(ImageError::Unsupported(format!(
-            "{}-bit JPEG; omniloc reads 8-bit colour images",
+            "{}-bit JPEG; omniloc reads 8-bit grey or colour images",
             header.precision
         )));
     }
-    if header.components != 3 {
+    if header.components != 3 && header.components != 1 {
         return Err(ImageError::Unsupported(format!(
-            "{} colour component(s) ({}); omniloc expects the colour omnidirectional camera (3)",
-            header.components,
-            if header.components == 1 {
-                "a grey image"
-            } else {
-                "not RGB"
-            }
+            "{} colour components (not RGB or grey); omniloc reads grey (1) or colour (3) images",
+            header.components
         )));
     }
     let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Jpeg)
         .map_err(|e| ImageError::Unsupported(format!("JPEG decode failed: {e}")))?;
     match img {
         image::DynamicImage::ImageRgb8(rgb) => Ok(rgb),
+        image::DynamicImage::ImageLuma8(grey) => {
+            Ok(image::DynamicImage::ImageLuma8(grey).to_rgb8())
+        }
         other => Err(ImageError::Unsupported(format!(
-            "decoded as {:?}, expected 8-bit RGB",
+            "decoded as {:?}, expected 8-bit RGB or grey",
             other.color()
         ))),
     }
@@ -175,15 +176,19 @@ mod tests {
     }
 
     #[test]
-    fn refuses_grey_images_on_decode() {
+    fn decodes_grey_images_as_their_grey_three_times() {
         let img = image::GrayImage::from_fn(16, 16, |x, _| image::Luma([x as u8 * 10]));
         let mut out = Vec::new();
         image::codecs::jpeg::JpegEncoder::new(&mut out)
             .encode_image(&img)
             .unwrap();
-        assert!(check_jpeg(&out).is_ok());
-        assert!(
-            matches!(decode_rgb(&out), Err(ImageError::Unsupported(why)) if why.contains("grey"))
-        );
+        assert_eq!(check_jpeg(&out).unwrap().components, 1);
+        let rgb = decode_rgb(&out).unwrap();
+        assert_eq!((rgb.width(), rgb.height()), (16, 16));
+        for p in rgb.pixels() {
+            assert!(p[0] == p[1] && p[1] == p[2]);
+        }
+        // The grey survives the JPEG round trip to within its quantisation.
+        assert!((i32::from(rgb.get_pixel(12, 3)[0]) - 120).abs() <= 6);
     }
 }

@@ -183,6 +183,9 @@ pub struct Unwarper {
     width: u32,
     height: u32,
     taps: Vec<([u32; 4], [f32; 4])>,
+    /// Panorama cells that look outside the image (a mirror cut by the frame): their taps weigh
+    /// nothing, so they are 0 in every panorama of the camera alike.
+    outside: Vec<bool>,
 }
 
 impl Unwarper {
@@ -197,9 +200,13 @@ impl Unwarper {
         }
         let (w, h) = (calib.width as i64, calib.height as i64);
         let mut taps = Vec::with_capacity(size.rows * size.columns);
+        let mut outside = Vec::with_capacity(size.rows * size.columns);
         for r in 0..size.rows {
             for c in 0..size.columns {
                 let (x, y) = panorama_to_image(calib, size, r as f64, c as f64);
+                let off = calib.camera == CameraModel::Omni
+                    && !((0.0..=w as f64).contains(&x) && (0.0..=h as f64).contains(&y));
+                outside.push(off);
                 // Pixel centres are at integer + 0.5.
                 let (fx, fy) = (x - 0.5, y - 0.5);
                 let (x0, y0) = (fx.floor(), fy.floor());
@@ -223,12 +230,16 @@ impl Unwarper {
                         idx(x0, y0 + 1),
                         idx(x0 + 1, y0 + 1),
                     ],
-                    [
-                        (1.0 - ax) * (1.0 - ay),
-                        ax * (1.0 - ay),
-                        (1.0 - ax) * ay,
-                        ax * ay,
-                    ],
+                    if off {
+                        [0.0; 4]
+                    } else {
+                        [
+                            (1.0 - ax) * (1.0 - ay),
+                            ax * (1.0 - ay),
+                            (1.0 - ax) * ay,
+                            ax * ay,
+                        ]
+                    },
                 ));
             }
         }
@@ -237,11 +248,23 @@ impl Unwarper {
             width: calib.width,
             height: calib.height,
             taps,
+            outside,
         })
     }
 
     pub fn size(&self) -> PanoramaSize {
         self.size
+    }
+
+    /// Per panorama cell (row-major), whether it looks outside the image: the rows and columns
+    /// of a mirror cut by the frame that have no pixels (0 in the panorama).
+    pub fn outside(&self) -> &[bool] {
+        &self.outside
+    }
+
+    /// How many panorama cells look outside the image.
+    pub fn cells_outside(&self) -> usize {
+        self.outside.iter().filter(|o| **o).count()
     }
 
     /// Unwarps a decoded colour image to grey (Rec. 601 luma), checking its size against the

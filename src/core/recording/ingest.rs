@@ -668,6 +668,10 @@ fn log_info(
             .estimated_ring
             .as_ref()
             .map(|r| format!("estimated from the images: {}", r.describe())),
+        calibration_uncertainty: report
+            .estimated_ring
+            .as_ref()
+            .map(RingEstimate::uncertainty),
         recording: Some(report.source.clone()),
     }
 }

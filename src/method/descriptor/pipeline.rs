@@ -235,7 +235,9 @@ pub fn describe_log(
     let mut writer = outputs.mcap.as_deref().map(LogWriter::create).transpose()?;
     let mut observer = outputs.observer;
     let mut rows: Vec<f32> = Vec::new();
-    let mut csv = String::from("name,timestamp,x,y,heading,room\n");
+    // Images without ground truth get empty x, y and heading and `truth` false: never a made-up
+    // pose that a script would take for a real one.
+    let mut csv = String::from("name,timestamp,x,y,heading,room,truth\n");
     let mut count = 0usize;
     describer.for_each(&log, progress, |frame, pano, values| {
         let record = DescriptorRecord {
@@ -251,14 +253,17 @@ pub fn describe_log(
         }
         if outputs.npy_prefix.is_some() {
             rows.extend_from_slice(&record.values);
+            let pose = if record.truth {
+                format!(
+                    "{},{},{}",
+                    record.pose.x, record.pose.y, record.pose.heading
+                )
+            } else {
+                ",,".to_string()
+            };
             csv.push_str(&format!(
-                "{},{},{},{},{},{}\n",
-                record.image_name,
-                frame.time,
-                record.pose.x,
-                record.pose.y,
-                record.pose.heading,
-                record.room
+                "{},{},{pose},{},{}\n",
+                record.image_name, frame.time, record.room, record.truth
             ));
         }
         if let Some(o) = observer.as_mut() {

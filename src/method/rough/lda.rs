@@ -58,7 +58,7 @@ impl Lda {
         if b <= 0.0 || !b.is_finite() {
             return Err(RoughError::Fit {
                 classifier: "lda",
-                why: "the training descriptors do not vary".into(),
+                why: "the descriptors do not vary within any zone (each zone holds one image, or copies of one)".into(),
             });
         }
         let coef = if len < n {

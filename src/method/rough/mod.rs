@@ -195,6 +195,18 @@ pub struct RoughReport {
     pub model: Value,
 }
 
+impl RoughReport {
+    /// How the hyperparameters were chosen, for summaries: "cross-validated 88.0 %", or "not
+    /// cross-validated" where the images make no two folds.
+    pub fn tuning(&self) -> String {
+        if self.cv.is_empty() {
+            "not cross-validated".into()
+        } else {
+            format!("cross-validated {:.1} %", self.cv_accuracy * 100.0)
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Reliability {
     pub min_confidence: f64,
@@ -385,6 +397,80 @@ pub fn fit_rough(
             model: Value::Null,
         },
     })
+}
+
+/// Why `kind` cannot be chosen by cross-validation on `data`: the zones that hold fewer than two
+/// training images (a held-out image of such a zone has none of its own zone left to learn from),
+/// or too few blocks for two folds. `None` where it can, and always for the nearest
+/// representative, which has nothing to tune.
+pub fn untunable(
+    kind: RoughKind,
+    data: &RoughData,
+    validate: &[bool],
+    zone_names: &[String],
+) -> Option<String> {
+    if kind == RoughKind::Nearest {
+        return None;
+    }
+    let mut originals = vec![0usize; data.zones];
+    for (z, v) in data.zone.iter().zip(validate) {
+        originals[*z] += usize::from(*v);
+    }
+    let thin: Vec<&str> = originals
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| **c < 2)
+        .map(|(z, _)| zone_names.get(z).map_or("?", String::as_str))
+        .collect();
+    if !thin.is_empty() {
+        return Some(format!(
+            "{} of {} zones hold one image ({}), too few to cross-validate {}",
+            thin.len(),
+            data.zones,
+            thin.join(", "),
+            kind.name()
+        ));
+    }
+    let folds = (0..FOLDS)
+        .filter(|f| {
+            data.block
+                .iter()
+                .zip(validate)
+                .any(|(b, v)| fold_of(*b) == *f && *v)
+        })
+        .count();
+    (folds < 2).then(|| {
+        format!(
+            "{} training images make fewer than two cross-validation folds for {}",
+            data.len(),
+            kind.name()
+        )
+    })
+}
+
+/// The nearest representative, cross-validated where the data make two folds and fitted as it is
+/// where not (it has no hyperparameters to choose; its probabilities then keep temperature 1).
+pub fn fit_nearest(data: &RoughData, validate: &[bool]) -> Result<FittedRough, RoughError> {
+    match fit_rough(RoughKind::Nearest, data, validate) {
+        Ok(fitted) => Ok(fitted),
+        Err(RoughError::Fit { .. }) => {
+            let model = (nearest::candidates().remove(0).fit)(data)?;
+            Ok(FittedRough {
+                model,
+                report: RoughReport {
+                    kind: RoughKind::Nearest,
+                    hyper: Value::Object(Default::default()),
+                    cv: Vec::new(),
+                    cv_accuracy: 0.0,
+                    temperature: 1.0,
+                    confusion: vec![vec![0; data.zones]; data.zones],
+                    reliability: Vec::new(),
+                    model: Value::Null,
+                },
+            })
+        }
+        Err(e) => Err(e),
+    }
 }
 
 /// Refits the classifier a report describes, with its stored hyperparameters, on all of `data`

@@ -105,6 +105,8 @@ pub struct SimParams {
     /// The camera: the catadioptric mirror (the default) or a 360-degree camera's
     /// equirectangular frames, rendered at the same poses.
     pub camera: crate::cold::CameraModel,
+    /// Grey JPEGs (one component), as a monochrome camera writes them.
+    pub grey: bool,
 }
 
 impl Default for SimParams {
@@ -123,6 +125,7 @@ impl Default for SimParams {
             ring: None,
             force: false,
             camera: crate::cold::CameraModel::Omni,
+            grey: false,
         }
     }
 }
@@ -406,6 +409,8 @@ pub struct Renderer<'a> {
     sun_bands: Option<Vec<[f32; 2]>>,
     /// Rooms whose lamps are off in this recording.
     dark_rooms: Vec<bool>,
+    /// Write grey JPEGs (one component), as a monochrome camera does.
+    pub grey: bool,
 }
 
 /// What one frame looks like before noise and compression, with where dynamic objects show.
@@ -432,6 +437,7 @@ impl<'a> Renderer<'a> {
                 scene.world.sun_bands(azimuth, elevation)
             });
         Self {
+            grey: false,
             sun_bands,
             dark_rooms: dark_rooms(&scene.world, condition, profile.lights_off, seed),
             lut: OmniLookup::new(&calibration, rows, columns),
@@ -533,12 +539,24 @@ impl<'a> Renderer<'a> {
         let mut out = Vec::with_capacity(64 << 10);
         // jpeg-encoder rather than image's encoder: about twice as fast, and encoding was a fifth
         // of the render. Encoding an RGB buffer of the stated size into a Vec cannot fail.
-        let _ = jpeg_encoder::Encoder::new(&mut out, quality).encode(
-            img.as_raw(),
+        let (w16, h16) = (
             self.calibration.width as u16,
             self.calibration.height as u16,
-            jpeg_encoder::ColorType::Rgb,
         );
+        let encoder = jpeg_encoder::Encoder::new(&mut out, quality);
+        let _ = if self.grey {
+            // A monochrome sensor's grey: the Rec. 601 luma the descriptors read from colour.
+            let luma: Vec<u8> = img
+                .pixels()
+                .map(|p| {
+                    (0.299 * f32::from(p[0]) + 0.587 * f32::from(p[1]) + 0.114 * f32::from(p[2]))
+                        .round() as u8
+                })
+                .collect();
+            encoder.encode(&luma, w16, h16, jpeg_encoder::ColorType::Luma)
+        } else {
+            encoder.encode(img.as_raw(), w16, h16, jpeg_encoder::ColorType::Rgb)
+        };
         out
     }
 }
@@ -636,7 +654,8 @@ pub fn simulate(
         },
         crate::cold::CameraModel::Omni => calibration,
     };
-    let renderer = Renderer::new(&scene, render_calibration, params.condition, params.seed);
+    let mut renderer = Renderer::new(&scene, render_calibration, params.condition, params.seed);
+    renderer.grey = params.grey;
     progress.set_length(scene.shots.len() as u64);
     let bytes: Result<Vec<u64>, SimError> = (0..scene.shots.len())
         .into_par_iter()
