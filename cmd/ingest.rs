@@ -3,6 +3,8 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use omniloc::cold::Calibration;
 use omniloc::ingest::{ingest, IngestParams};
+use omniloc::params::Checked;
+use omniloc::posed::{ingest_posed, PosedParams};
 use omniloc::recording::ingest::{ingest_recording, RecordingParams};
 use omniloc::viz::Recorder;
 use omniloc::Log;
@@ -30,6 +32,14 @@ pub struct Args {
     /// The wheel-odometry topic (nav_msgs Odometry), for tracking. Needed only where several are.
     #[arg(long)]
     odom_topic: Option<String>,
+    /// A pose table for a folder of JPEGs (a dataset or a hand-held 360 camera, neither a bag nor
+    /// a COLD folder): CSV with a header naming its columns (the image by name, or the time in
+    /// seconds; x, y in metres; heading in radians, or heading_deg in degrees; optionally room),
+    /// or a TUM trajectory (time tx ty tz qx qy qz qw). Images match by name, or by the nearest
+    /// row in time within --max-pose-gap (their names being their time). Rooms from the room
+    /// column or --rooms; the camera as for bags (--camera equirect, a ring, or estimated).
+    #[arg(long, value_name = "POSES.csv|TUM.txt")]
+    poses: Option<PathBuf>,
     /// Largest time (seconds) from an image to the poses either side for it to get ground truth;
     /// images farther from a pose are kept for localization without truth, and left out of maps.
     #[arg(long, default_value_t = omniloc::recording::ingest::DEFAULT_MAX_POSE_GAP_S, value_name = "SECONDS")]
@@ -168,6 +178,9 @@ pub fn run(a: Args) -> Result<()> {
         }
         (_, c) => c,
     };
+    if let Some(poses) = &a.poses {
+        return run_posed(&a, poses, calibration);
+    }
     let recording =
         matches!(a.folders.as_slice(), [one] if omniloc::cold::SequenceFolder::open(one).is_err());
     if recording {
@@ -184,19 +197,58 @@ pub fn run(a: Args) -> Result<()> {
             bail!("{flag} is for recordings (bags, MCAP); COLD folders carry poses in their image names and rooms in places.lst");
         }
     }
-    let params = IngestParams {
+    let params = folder_params(&a, calibration)?;
+    let bar = crate::progress::bar("ingest");
+    let report = ingest(&a.folders, &a.output, &params, &bar)?;
+    bar.finish_and_clear();
+    summarise(&a, &report)
+}
+
+fn folder_params(a: &Args, calibration: Option<Calibration>) -> Result<Checked<IngestParams>> {
+    Ok(IngestParams {
         calibration,
-        lab: a.lab,
-        part: a.part,
-        condition: a.condition,
+        lab: a.lab.clone(),
+        part: a.part.clone(),
+        condition: a.condition.clone(),
         skip_bad: a.skip_bad,
         match_tolerance_s: a.match_tolerance_ms / 1000.0,
         decode_check: a.decode_check,
     }
-    .check()?;
+    .check()?)
+}
+
+/// A folder of JPEGs with a pose table.
+fn run_posed(a: &Args, poses: &std::path::Path, calibration: Option<Calibration>) -> Result<()> {
+    let [folder] = a.folders.as_slice() else {
+        bail!("--poses takes one folder of images");
+    };
+    for (given, flag) in [
+        (a.camera_topic.is_some(), "--camera-topic"),
+        (a.pose_topic.is_some(), "--pose-topic"),
+        (a.pose_tf.is_some(), "--pose-tf"),
+        (a.odom_topic.is_some(), "--odom-topic"),
+    ] {
+        if given {
+            bail!(
+                "{flag} is for recordings (bags, MCAP); with --poses the poses come from {}",
+                poses.display()
+            );
+        }
+    }
+    let params = folder_params(a, calibration)?;
+    let posed = PosedParams {
+        poses: poses.to_path_buf(),
+        max_pose_gap_s: a.max_pose_gap,
+        rooms: a.rooms.clone(),
+    };
     let bar = crate::progress::bar("ingest");
-    let report = ingest(&a.folders, &a.output, &params, &bar)?;
+    let report = ingest_posed(folder, &posed, &a.output, &params, &bar)?;
     bar.finish_and_clear();
+    summarise(a, &report)
+}
+
+/// What an ingest of folders did, in a few lines.
+fn summarise(a: &Args, report: &omniloc::ingest::IngestReport) -> Result<()> {
     for (path, why) in &report.skipped {
         eprintln!("warning: skipped {}: {why}", path.display());
     }

@@ -9,7 +9,7 @@
 // order): core, then the twin and the method, then rerun output. This crate puts their modules
 // back under one name, so `omniloc::log`, `omniloc::map`, ... read as one library.
 pub use omniloc_core::{
-    batch, cold, fsio, image, ingest, log, odometry, params, progress, recording, rng, store,
+    batch, cold, fsio, image, ingest, log, odometry, params, posed, progress, recording, rng, store,
 };
 pub use omniloc_method::{
     compass, descriptor, eval, experiment, fine, localize, map, net, plot, query, report, rough,

@@ -292,3 +292,135 @@ fn rings_of_real_mirrors_are_found_within_5_px_of_the_reference() {
         }
     }
 }
+
+/// The estimates of each point of one estimated-ring run and of another, as CSV rows less the
+/// source log's name (the two test logs have different names).
+fn estimate_rows(csv: &Path) -> Vec<String> {
+    fs::read_to_string(csv)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut fields: Vec<&str> = l.split(',').collect();
+            fields.remove(1);
+            // us_total, the time it took, differs run to run.
+            fields.remove(fields.len() - 2);
+            fields.join(",")
+        })
+        .collect()
+}
+
+#[test]
+fn two_bags_of_one_camera_map_and_localize_with_no_flag_as_with_the_maps_ring() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // Two tours of one 640 x 480 camera as a robot records them (rosbag2, no calibration), on
+    // other days and paths: each ring is estimated from its own images, and they differ a little.
+    let bag = |name: &str, condition: &str, seed: &str, frames: &str| {
+        let out = d.join(name);
+        ok(&run_omniloc([
+            "simulate",
+            "--lab",
+            "builtin",
+            "--condition",
+            condition,
+            "--seed",
+            seed,
+            "--path-seed",
+            seed,
+            "--frames",
+            frames,
+            "--format",
+            "ros2",
+            "-o",
+            s(&out),
+        ]));
+        out
+    };
+    let train_bag = bag("train-bag", "cloudy", "1", "120");
+    let test_bag = bag("test-bag", "night", "3", "40");
+    let ingest = |bag: &Path, out: &str, extra: &[&str]| {
+        let log = d.join(out);
+        let mut args = vec!["ingest", s(bag), "-o", s(&log)];
+        args.extend_from_slice(extra);
+        ok(&run_omniloc(args));
+        log
+    };
+    // Bags carry no rooms: the twin's floor plan gives them.
+    let plan = d.join("plan.geojson");
+    ok(&run_omniloc(["rooms", "--lab", "builtin", "-o", s(&plan)]));
+    let ingest = |bag: &Path, out: &str, extra: &[&str]| {
+        let mut args = vec!["--rooms", s(&plan)];
+        args.extend_from_slice(extra);
+        ingest(bag, out, &args)
+    };
+    let train = ingest(&train_bag, "train.mcap", &[]);
+    let test = ingest(&test_bag, "test.mcap", &[]);
+    let ring = |log: &Path| Log::open(log).unwrap().info().unwrap().clone();
+    let (train_info, test_info) = (ring(&train), ring(&test));
+    assert!(
+        train_info.calibration_uncertainty.is_some() && test_info.calibration_uncertainty.is_some()
+    );
+    assert!(
+        !train_info.calibration.same_camera(&test_info.calibration),
+        "the two estimates should differ a little for this test to mean anything: {:?}",
+        train_info.calibration
+    );
+    let map = d.join("map.omap");
+    ok(&run_omniloc(["map", "build", s(&train), "-o", s(&map)]));
+    let localize = |log: &Path, tag: &str| {
+        let csv = d.join(format!("{tag}.csv"));
+        let est = d.join(format!("{tag}.mcap"));
+        let said = ok(&run_omniloc([
+            "localize",
+            s(&map),
+            s(log),
+            "-o",
+            s(&est),
+            "--csv",
+            s(&csv),
+        ]));
+        (said, estimate_rows(&csv))
+    };
+    // No flag: recognised as the map's camera, and unwarped with the map's ring ...
+    let (said, estimated) = localize(&test, "estimated");
+    assert!(said.contains("the same camera as the map's"), "{said}");
+    // ... exactly as when the ring is given from the map at ingest.
+    let given = ingest(&test_bag, "given.mcap", &["--calibration-from", s(&map)]);
+    assert!(ring(&given)
+        .calibration
+        .same_camera(&train_info.calibration));
+    let (said_given, from_map) = localize(&given, "given");
+    assert!(
+        !said_given.contains("the same camera as the map's"),
+        "{said_given}"
+    );
+    assert_eq!(estimated, from_map);
+    assert_eq!(estimated.len(), 41);
+    // A truly different camera (the mirror 5 px to the side) is still refused, in one line.
+    let c = &train_info.calibration;
+    let moved = ingest(
+        &test_bag,
+        "moved.mcap",
+        &[
+            "--center",
+            &format!("{},{}", c.center_x + 5.0, c.center_y),
+            "--radii",
+            &format!("{},{}", c.inner_radius, c.outer_radius),
+        ],
+    );
+    let o = run_omniloc([
+        "localize",
+        s(&map),
+        s(&moved),
+        "-o",
+        s(&d.join("moved-est.mcap")),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success()
+            && err.contains("another camera than the map's")
+            && err.contains("centre 5.0 px")
+            && err.trim().lines().count() == 1,
+        "{err}"
+    );
+}

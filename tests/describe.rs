@@ -253,7 +253,9 @@ fn describe_writes_mcap_npy_csv_and_rrd_deterministically() {
     );
     let csv = fs::read_to_string(d.join("a.csv")).unwrap();
     assert_eq!(csv.lines().count(), 13);
-    assert!(csv.starts_with("name,timestamp,x,y,heading,room\n"));
+    assert!(csv.starts_with("name,timestamp,x,y,heading,room,truth\n"));
+    // Every image of a COLD folder has ground truth.
+    assert!(csv.lines().skip(1).all(|l| l.ends_with(",true")), "{csv}");
     let frames: Vec<_> = Log::open(&log)
         .unwrap()
         .frames()

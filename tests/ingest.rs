@@ -1,7 +1,7 @@
 //! COLD folder -> MCAP log -> frames, on rendered images; bad input; external readers.
 
 use std::fs;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use crate::common::*;
@@ -483,4 +483,126 @@ fn labels_match_by_nearest_time_when_names_differ() {
     .unwrap_err()
     .to_string();
     assert!(err.contains("no room label"), "{err}");
+}
+
+/// The images of `log` as a folder of plain names (`img_0001.jpg`, ...) and a pose table written
+/// by Python's csv module: image, x, y, heading in degrees, room.
+fn image_folder_with_poses(python: &Path, log: &Path, folder: &Path) -> PathBuf {
+    fs::create_dir_all(folder).unwrap();
+    let mut rows = Vec::new();
+    for f in Log::open(log).unwrap().frames().unwrap() {
+        let f = f.unwrap();
+        let name = format!("img_{:04}.jpg", f.index);
+        fs::write(folder.join(&name), &f.jpeg).unwrap();
+        rows.push(serde_json::json!([
+            name,
+            f.pose.x,
+            f.pose.y,
+            f.pose.heading.to_degrees(),
+            f.room
+        ]));
+    }
+    let table = folder.with_extension("csv");
+    let rows_json = folder.with_extension("json");
+    fs::write(&rows_json, serde_json::to_string(&rows).unwrap()).unwrap();
+    run_ok(Command::new(python).args([
+        "-c",
+        "import csv, json, sys\n\
+         rows = json.load(open(sys.argv[1]))\n\
+         with open(sys.argv[2], 'w', newline='') as f:\n\
+         \x20   w = csv.writer(f)\n\
+         \x20   w.writerow(['image', 'x', 'y', 'heading_deg', 'room'])\n\
+         \x20   w.writerows(rows)\n",
+        s(&rows_json),
+        s(&table),
+    ]));
+    table
+}
+
+#[test]
+fn a_folder_of_360_images_with_a_pose_table_ingests_maps_and_localizes() {
+    let Some(python) = python_with(&["csv", "json"]) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let equirect = |frames, condition, seed, path_seed| {
+        let mut p = small_sim(frames, condition, seed, path_seed);
+        p.camera = omniloc::cold::CameraModel::Equirect;
+        p.width = 480;
+        p.height = 240;
+        p
+    };
+    // The same rendered frames twice: as COLD folders, and as plain folders with a CSV.
+    let mut hits = Vec::new();
+    let mut logs = Vec::new();
+    for (name, params) in [
+        ("train", equirect(120, Condition::Cloudy, 1, 0)),
+        ("test", equirect(40, Condition::Night, 3, 2)),
+    ] {
+        let cold = rendered_log(d, &format!("{name}-cold"), &params);
+        let folder = d.join(format!("{name}-images"));
+        let table = image_folder_with_poses(&python, &cold, &folder);
+        let posed = d.join(format!("{name}-posed.mcap"));
+        let said = ok(&run_omniloc([
+            "ingest",
+            s(&folder),
+            "--poses",
+            s(&table),
+            "--camera",
+            "equirect",
+            "-o",
+            s(&posed),
+        ]));
+        assert!(
+            said.contains(&format!("ingested {} frames", params.frames.unwrap())),
+            "{said}"
+        );
+        let info = Log::open(&posed).unwrap().info().unwrap().clone();
+        assert_eq!(
+            info.calibration.camera,
+            omniloc::cold::CameraModel::Equirect
+        );
+        logs.push((cold, posed));
+    }
+    for (k, pick) in [0usize, 1].into_iter().enumerate() {
+        let of = |i: usize| if pick == 0 { &logs[i].0 } else { &logs[i].1 };
+        let map = d.join(format!("map{k}.omap"));
+        ok(&run_omniloc(["map", "build", s(of(0)), "-o", s(&map)]));
+        let json = d.join(format!("report{k}.json"));
+        ok(&run_omniloc([
+            "localize",
+            s(&map),
+            s(of(1)),
+            "-o",
+            s(&d.join(format!("est{k}.mcap"))),
+            "--json",
+            s(&json),
+        ]));
+        let report: serde_json::Value = serde_json::from_slice(&fs::read(&json).unwrap()).unwrap();
+        hits.push(report["hit_ratio"].as_f64().unwrap());
+    }
+    // The pose table loses nothing the COLD names carried (headings through degrees and back).
+    assert!(
+        hits[0] > 40.0 && (hits[0] - hits[1]).abs() <= 1.0,
+        "{hits:?}"
+    );
+    // A row naming an image the folder lacks is refused, naming the row.
+    let table = d.join("train-images.csv");
+    let mut text = fs::read_to_string(&table).unwrap();
+    text.push_str("img_9999.jpg,0,0,0,corridor\r\n");
+    fs::write(&table, text).unwrap();
+    let out = d.join("refused.mcap");
+    let o = run_omniloc([
+        "ingest",
+        s(&d.join("train-images")),
+        "--poses",
+        s(&table),
+        "--camera",
+        "equirect",
+        "-o",
+        s(&out),
+    ]);
+    refused(&o, &["line 122", "img_9999.jpg"]);
+    assert!(!out.exists());
 }

@@ -9,6 +9,7 @@ use crate::common::*;
 use omniloc::descriptor::describe_records;
 use omniloc::eval::map_quality;
 use omniloc::log::{DescriptorRecord, LogWriter};
+use omniloc::sim::Condition;
 use omniloc::{Log, Map};
 
 fn build(dir: &Path, name: &str, extra: &[&str]) -> (PathBuf, std::process::Output) {
@@ -839,4 +840,85 @@ fn the_graph_search_finds_the_scans_nearest_among_other_places_the_same_each_run
         );
         assert_eq!(first, run(&with_graphs, "c.csv", method, &[]), "{method}");
     }
+}
+
+#[test]
+fn the_defaults_build_a_map_from_one_image_per_room_and_say_what_they_did() {
+    // Nineteen 360-degree images of a house, one or two per room: the twin's frames along one
+    // tour, each given a room of its own (the last two share one) through a pose table.
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let mut p = small_sim(19, Condition::Cloudy, 1, 0);
+    p.camera = omniloc::cold::CameraModel::Equirect;
+    p.width = 480;
+    p.height = 240;
+    let cold = rendered_log(d, "house-cold", &p);
+    let folder = d.join("house");
+    fs::create_dir_all(&folder).unwrap();
+    let mut table = String::from("image,x,y,heading,room\n");
+    for f in Log::open(&cold).unwrap().frames().unwrap() {
+        let f = f.unwrap();
+        let name = format!("{:02}.jpg", f.index);
+        fs::write(folder.join(&name), &f.jpeg).unwrap();
+        let room = format!("room{}", f.index.min(17));
+        table += &format!(
+            "{name},{},{},{},{room}\n",
+            f.pose.x, f.pose.y, f.pose.heading
+        );
+    }
+    let poses = d.join("house.csv");
+    fs::write(&poses, table).unwrap();
+    let log = d.join("house.mcap");
+    ok(&run_omniloc([
+        "ingest",
+        s(&folder),
+        "--poses",
+        s(&poses),
+        "--camera",
+        "equirect",
+        "-o",
+        s(&log),
+    ]));
+    let map = d.join("house.omap");
+    let said = ok(&run_omniloc(["map", "build", s(&log), "-o", s(&map)]));
+    // The default thinning may drop an image that lies within 0.3 m of the one before.
+    let doc: serde_json::Value =
+        serde_json::from_str(&ok(&run_omniloc(["map", "info", s(&map), "--json"]))).unwrap();
+    let sizes: Vec<u64> = doc["zone_sizes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let ones = sizes.iter().filter(|n| **n == 1).count();
+    assert!(sizes.len() >= 16 && ones + 1 >= sizes.len(), "{sizes:?}");
+    let held = format!("{ones} of {} zones hold one image", sizes.len());
+    assert!(
+        said.contains(&format!("{} zones", sizes.len()))
+            && said.contains("nearest {} (not cross-validated)")
+            && said.contains(&format!("lda configured: {held}")),
+        "{said}"
+    );
+    let info = ok(&run_omniloc(["map", "info", s(&map)]));
+    assert!(
+        info.contains(&format!("configured lda, but {held} (room0, room1"))
+            && info.contains("the rough step is the nearest representative instead")
+            && info.contains("not cross-validated"),
+        "{info}"
+    );
+    // It localizes: its own images land on themselves, but where a room's two images lie
+    // metres apart (room17), one may land in another room.
+    let json = d.join("r.json");
+    ok(&run_omniloc([
+        "localize",
+        s(&map),
+        s(&log),
+        "-o",
+        s(&d.join("e.mcap")),
+        "--json",
+        s(&json),
+    ]));
+    let v: serde_json::Value = serde_json::from_slice(&fs::read(&json).unwrap()).unwrap();
+    assert_eq!(v["images"].as_u64(), Some(19), "{v}");
+    assert!(v["hit_ratio"].as_f64().unwrap() >= 80.0, "{v}");
 }

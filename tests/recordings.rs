@@ -510,6 +510,80 @@ fn a_pose_topic_that_stops_leaves_later_images_without_truth_and_out_of_maps() {
     ]));
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     assert_eq!(v["images"].as_u64(), Some(24), "{v}");
+    // No writer makes up a pose for the images without truth. The report counts them apart ...
+    assert_eq!(v["without_truth"].as_u64(), Some(24 - with as u64), "{v}");
+    // ... the estimates log leaves their truth out ...
+    let estimates: Vec<serde_json::Value> = Log::open(&t.dir.join("e.mcap"))
+        .unwrap()
+        .estimates()
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
+    assert_eq!(estimates.len(), 24);
+    for (e, f) in estimates.iter().zip(&got) {
+        assert_eq!(e["truth"].is_null(), !f.truth, "{e}");
+        assert_eq!(e["error_cm"].is_null(), !f.truth, "{e}");
+    }
+    // ... localize's CSV leaves their truth fields empty and says `truth` false ...
+    let csv = t.dir.join("e.csv");
+    ok(&run_omniloc([
+        "localize",
+        s(&map),
+        s(&log),
+        "-o",
+        s(&t.dir.join("e2.mcap")),
+        "--csv",
+        s(&csv),
+    ]));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 24);
+    for (row, f) in rows.iter().zip(&got) {
+        for field in ["truth_x", "truth_y", "truth_heading", "error_cm"] {
+            assert_eq!(row[col(field)].is_empty(), !f.truth, "{field}: {row:?}");
+        }
+        assert_eq!(row[col("truth")], f.truth.to_string(), "{row:?}");
+    }
+    // ... and so do describe's NPY sidecar CSV and its descriptor log.
+    let prefix = t.dir.join("d");
+    ok(&run_omniloc([
+        "describe",
+        s(&log),
+        "-o",
+        s(&t.dir.join("d.mcap")),
+        "--npy",
+        s(&prefix),
+    ]));
+    let text = std::fs::read_to_string(prefix.with_extension("csv")).unwrap();
+    assert!(
+        text.starts_with("name,timestamp,x,y,heading,room,truth\n"),
+        "{text}"
+    );
+    for (line, f) in text.lines().skip(1).zip(&got) {
+        let fields: Vec<&str> = line.split(',').collect();
+        assert_eq!(
+            fields[2..5].iter().all(|v| v.is_empty()),
+            !f.truth,
+            "{line}"
+        );
+        assert_eq!(fields[6], f.truth.to_string(), "{line}");
+    }
+    let records: Vec<_> = Log::open(&t.dir.join("d.mcap"))
+        .unwrap()
+        .descriptors()
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
+    assert_eq!(records.len(), 24);
+    for (r, f) in records.iter().zip(&got) {
+        assert_eq!(r.truth, f.truth, "{}", r.image_name);
+    }
 }
 
 #[test]

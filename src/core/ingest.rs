@@ -104,11 +104,11 @@ impl IngestReport {
     }
 }
 
-struct PlannedFrame {
-    path: PathBuf,
-    name: String,
-    image: ImageName,
-    room: String,
+pub(crate) struct PlannedFrame {
+    pub path: PathBuf,
+    pub name: String,
+    pub image: ImageName,
+    pub room: String,
 }
 
 /// Matches images to labels: by name first, else the nearest label in time within the tolerance.
@@ -283,8 +283,7 @@ pub fn ingest(
             facts = Some(read_facts(&folder)?);
         }
     }
-    let mut calibration =
-        calibration.ok_or_else(|| IngestError::Params("no calibration".into()))?;
+    let calibration = calibration.ok_or_else(|| IngestError::Params("no calibration".into()))?;
     let mut facts = facts.unwrap_or_default();
     if let Some(v) = &params.lab {
         facts.lab = v.clone();
@@ -295,6 +294,52 @@ pub fn ingest(
     if let Some(v) = &params.condition {
         facts.condition = v.clone();
     }
+    let sources = folders.iter().map(|p| p.display().to_string()).collect();
+    write_log(
+        Planned {
+            frames,
+            odometry,
+            calibration,
+            facts,
+            sources,
+        },
+        output,
+        params,
+        report,
+        progress,
+    )
+    .map(|mut report| {
+        report.seconds = start.elapsed().as_secs_f64();
+        report
+    })
+}
+
+/// What an ingest writes: frames with their truth and room, odometry, the camera, the facts.
+pub(crate) struct Planned {
+    pub frames: Vec<PlannedFrame>,
+    pub odometry: Vec<OdometrySample>,
+    pub calibration: Calibration,
+    pub facts: SequenceFacts,
+    pub sources: Vec<String>,
+}
+
+/// Writes planned frames into one log at `output` (nothing is left there on error): each JPEG
+/// checked against the calibration (the image size from the first where the calibration has
+/// none), odometry interleaved by time.
+pub(crate) fn write_log(
+    planned: Planned,
+    output: &Path,
+    params: &IngestParams,
+    mut report: IngestReport,
+    progress: &dyn Progress,
+) -> Result<IngestReport, IngestError> {
+    let Planned {
+        mut frames,
+        mut odometry,
+        mut calibration,
+        facts,
+        sources,
+    } = planned;
     frames.sort_by(|a, b| a.image.time.cmp(&b.image.time).then(a.name.cmp(&b.name)));
     if let Some(w) = frames
         .windows(2)
@@ -369,7 +414,7 @@ pub fn ingest(
         facts,
         calibration,
         frames: report.frames,
-        source_folders: folders.iter().map(|p| p.display().to_string()).collect(),
+        source_folders: sources,
         calibration_estimated: report
             .estimated_ring
             .as_ref()
@@ -381,7 +426,6 @@ pub fn ingest(
         recording: None,
     };
     writer.finish(&info)?;
-    report.seconds = start.elapsed().as_secs_f64();
     Ok(report)
 }
 

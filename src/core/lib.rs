@@ -14,6 +14,7 @@ pub mod ingest;
 pub mod log;
 pub mod odometry;
 pub mod params;
+pub mod posed;
 pub mod progress;
 pub mod recording;
 pub mod rng;

@@ -31,8 +31,8 @@ use crate::image::augment::AugmentParams;
 use crate::odometry::{Motion, OdometryNoise};
 use crate::params::{Checked, Validate};
 use crate::rough::{
-    fit_nearest, fit_rough, load_model, refit_rough, untunable, FittedRough, RoughData, RoughError,
-    RoughKind, RoughReport, Standardiser,
+    fit_nearest_untuned, fit_rough, load_model, refit_rough, untunable, FittedRough, RoughData,
+    RoughError, RoughKind, RoughReport, Standardiser,
 };
 use crate::search::{set_names, MapSearch, SearchKind, StoredGraphs, StoredIndex, StoredLists};
 use crate::store::{SharedF32, Store, StoreError};
@@ -390,11 +390,11 @@ pub(crate) fn fit_map_keeping(
     let (mut rough, rough_fallback) = match &kept_rough {
         Some(report) => (refit_rough(report, &data)?, None),
         None => match untunable(params.rough, &data, &validate, &zones.names) {
-            Some(why) => (fit_nearest(&data, &validate)?, Some(why)),
+            Some(why) => (fit_nearest_untuned(&data)?, Some(why)),
             None => match fit_rough(params.rough, &data, &validate) {
                 Ok(fitted) => (fitted, None),
                 Err(RoughError::Fit { why, .. }) if params.rough != RoughKind::Nearest => (
-                    fit_nearest(&data, &validate)?,
+                    fit_nearest_untuned(&data)?,
                     Some(format!("{} could not be fitted: {why}", params.rough)),
                 ),
                 Err(e) => return Err(e.into()),
@@ -1069,7 +1069,11 @@ impl Map {
             "rough: {} {} ({}, {} folds of blocks along the path; temperature {:.3})\n",
             r.kind,
             r.hyper,
-            r.tuning(),
+            if r.cv.is_empty() {
+                "not cross-validated".to_string()
+            } else {
+                format!("cross-validated accuracy {:.1} %", r.cv_accuracy * 100.0)
+            },
             crate::rough::FOLDS,
             r.temperature
         );

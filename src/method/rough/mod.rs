@@ -448,29 +448,25 @@ pub fn untunable(
     })
 }
 
-/// The nearest representative, cross-validated where the data make two folds and fitted as it is
-/// where not (it has no hyperparameters to choose; its probabilities then keep temperature 1).
-pub fn fit_nearest(data: &RoughData, validate: &[bool]) -> Result<FittedRough, RoughError> {
-    match fit_rough(RoughKind::Nearest, data, validate) {
-        Ok(fitted) => Ok(fitted),
-        Err(RoughError::Fit { .. }) => {
-            let model = (nearest::candidates().remove(0).fit)(data)?;
-            Ok(FittedRough {
-                model,
-                report: RoughReport {
-                    kind: RoughKind::Nearest,
-                    hyper: Value::Object(Default::default()),
-                    cv: Vec::new(),
-                    cv_accuracy: 0.0,
-                    temperature: 1.0,
-                    confusion: vec![vec![0; data.zones]; data.zones],
-                    reliability: Vec::new(),
-                    model: Value::Null,
-                },
-            })
-        }
-        Err(e) => Err(e),
-    }
+/// The nearest representative fitted as it is, not cross-validated: what the rough step falls
+/// back to where a tuned classifier cannot be fitted (zones of one image, where a held-out image
+/// has no image of its own zone left and every fold would score it wrong). Its probabilities keep
+/// temperature 1.
+pub fn fit_nearest_untuned(data: &RoughData) -> Result<FittedRough, RoughError> {
+    let model = (nearest::candidates().remove(0).fit)(data)?;
+    Ok(FittedRough {
+        model,
+        report: RoughReport {
+            kind: RoughKind::Nearest,
+            hyper: Value::Object(Default::default()),
+            cv: Vec::new(),
+            cv_accuracy: 0.0,
+            temperature: 1.0,
+            confusion: vec![vec![0; data.zones]; data.zones],
+            reliability: Vec::new(),
+            model: Value::Null,
+        },
+    })
 }
 
 /// Refits the classifier a report describes, with its stored hyperparameters, on all of `data`
