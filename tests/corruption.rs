@@ -424,3 +424,105 @@ fn fuzz_findings_are_refused() {
         Err(e) => assert!(e.contains("log-huge-inner-record.mcap"), "{e}"),
     }
 }
+
+/// The clauses of an error line (split at ": " and "; "), each said once.
+fn says_each_reason_once(err: &str) {
+    let line = err.trim();
+    assert!(
+        line.starts_with("error: ") && line.lines().count() == 1,
+        "{err}"
+    );
+    let mut seen = std::collections::BTreeSet::new();
+    for clause in line.split(": ").flat_map(|c| c.split("; ")) {
+        let clause = clause.trim();
+        // Short clauses ("frame 3", a file name) may well repeat in a sentence of their own.
+        if clause.len() >= 12 {
+            assert!(seen.insert(clause), "{clause:?} said twice: {err}");
+        }
+    }
+}
+
+#[test]
+fn errors_of_ingest_and_describe_say_their_reason_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let folder = render(
+        d,
+        "tour",
+        &small_sim(6, omniloc::sim::Condition::Cloudy, 1, 0),
+    );
+    let images = omniloc::cold::jpeg_files(&folder.join("omni_cam")).unwrap();
+    // A CMYK JPEG in place of one frame: ingest checks its structure, describe refuses it.
+    let cmyk = folder.parent().unwrap().join("cmyk");
+    fs::create_dir_all(&cmyk).unwrap();
+    copy_tree(&folder, &cmyk);
+    let target = cmyk.join("omni_cam").join(images[2].file_name().unwrap());
+    let mut jpeg = Vec::new();
+    jpeg_encoder::Encoder::new(&mut jpeg, 80)
+        .encode(
+            &vec![128u8; 320 * 240 * 4],
+            320,
+            240,
+            jpeg_encoder::ColorType::Cmyk,
+        )
+        .unwrap();
+    fs::write(&target, &jpeg).unwrap();
+    let cmyk_log = d.join("cmyk.mcap");
+    ok(&run_omniloc(["ingest", s(&cmyk), "-o", s(&cmyk_log)]));
+    let o = run_omniloc(["describe", s(&cmyk_log), "-o", s(&d.join("cmyk-d.mcap"))]);
+    refused(&o, &["cmyk.mcap", "frame 2", "4 colour components"]);
+    says_each_reason_once(&String::from_utf8_lossy(&o.stderr));
+    // A truncated frame, a log that is not one, a missing file, a folder that is neither.
+    let truncated = d.join("truncated");
+    copy_tree(&folder, &truncated);
+    let cut = truncated
+        .join("omni_cam")
+        .join(images[1].file_name().unwrap());
+    let bytes = fs::read(&cut).unwrap();
+    fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let junk = d.join("junk.mcap");
+    fs::write(&junk, b"not an mcap at all").unwrap();
+    let half_log = d.join("half.mcap");
+    let whole = fs::read(sample("test-night.mcap")).unwrap();
+    fs::write(&half_log, &whole[..whole.len() / 2]).unwrap();
+    let out = d.join("out.mcap");
+    let calibration = d.join("c.json");
+    let cases: Vec<Vec<&str>> = vec![
+        vec!["ingest", s(&truncated), "-o", s(&out)],
+        vec!["ingest", "/nonexistent/real-bz2.bag", "-o", s(&out)],
+        vec!["ingest", s(d), "-o", s(&out)],
+        vec![
+            "ingest",
+            s(&folder),
+            "-o",
+            s(&out),
+            "--center",
+            "160,120",
+            "--radii",
+            "29,900",
+        ],
+        vec!["describe", s(&junk), "-o", s(&out)],
+        vec!["describe", s(&half_log), "-o", s(&out)],
+        vec!["describe", "/nonexistent/log.mcap", "-o", s(&out)],
+        vec!["calibrate", s(d), "-o", s(&calibration)],
+    ];
+    for args in cases {
+        let o = run_omniloc(&args);
+        assert!(!o.status.success(), "{args:?} accepted");
+        says_each_reason_once(&String::from_utf8_lossy(&o.stderr));
+        assert!(!out.exists(), "{args:?} left {}", out.display());
+    }
+}
+
+fn copy_tree(from: &std::path::Path, to: &std::path::Path) {
+    fs::create_dir_all(to).unwrap();
+    for e in fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let dest = to.join(e.file_name());
+        if e.path().is_dir() {
+            copy_tree(&e.path(), &dest);
+        } else {
+            fs::copy(e.path(), dest).unwrap();
+        }
+    }
+}

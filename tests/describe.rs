@@ -1,6 +1,7 @@
 //! Unwarp, HOG, gist and CNN descriptors on rendered images; the describe command's outputs.
 
 use std::fs;
+use std::path::Path;
 use std::process::Command;
 
 use crate::common::*;
@@ -328,4 +329,103 @@ fn describe_refuses_an_image_log_it_cannot_use() {
         "{err}"
     );
     assert!(!dir.path().join("e.mcap").exists());
+}
+
+#[test]
+fn a_grey_camera_localizes_and_tracks_as_its_colour_twin() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // The sample logs' recipe (sample-logs/regenerate.sh), rendered by a monochrome camera.
+    let render = |name: &str, condition: &str, seed: &str, path_seed: &str, frames: &str| {
+        let folder = d.join(name);
+        ok(&run_omniloc([
+            "simulate",
+            "--lab",
+            "builtin",
+            "--condition",
+            condition,
+            "--seed",
+            seed,
+            "--path-seed",
+            path_seed,
+            "--frames",
+            frames,
+            "--size",
+            "320x240",
+            "--quality",
+            "80",
+            "--grey",
+            "-o",
+            s(&folder),
+        ]));
+        let first = omniloc::cold::jpeg_files(&folder.join("omni_cam")).unwrap()[0].clone();
+        let header = omniloc::image::check_jpeg(&fs::read(first).unwrap()).unwrap();
+        assert_eq!(header.components, 1, "{name}: grey JPEGs");
+        let log = d.join(format!("{name}.mcap"));
+        ok(&run_omniloc(["ingest", s(&folder), "-o", s(&log)]));
+        log
+    };
+    let train = render("train-cloudy", "cloudy", "1", "0", "200");
+    let grey_map = d.join("grey.omap");
+    ok(&run_omniloc([
+        "map",
+        "build",
+        s(&train),
+        "-o",
+        s(&grey_map),
+    ]));
+    let colour_map = d.join("colour.omap");
+    ok(&run_omniloc([
+        "map",
+        "build",
+        s(&sample("train-cloudy.mcap")),
+        "-o",
+        s(&colour_map),
+    ]));
+    let hit = |map: &Path, log: &Path, tag: &str, extra: &[&str]| {
+        let json = d.join(format!("{tag}.json"));
+        let est = d.join(format!("{tag}.mcap"));
+        let mut args = vec![
+            "localize",
+            s(map),
+            s(log),
+            "-o",
+            s(&est),
+            "--json",
+            s(&json),
+        ];
+        args.extend_from_slice(extra);
+        ok(&run_omniloc(args));
+        let v: serde_json::Value = serde_json::from_slice(&fs::read(&json).unwrap()).unwrap();
+        v["hit_ratio"].as_f64().unwrap()
+    };
+    for (name, condition, seed, path_seed) in [
+        ("test-cloudy", "cloudy", "2", "1"),
+        ("test-night", "night", "3", "2"),
+        ("test-sunny", "sunny", "4", "3"),
+    ] {
+        let grey = render(name, condition, seed, path_seed, "60");
+        let colour = sample(&format!("{name}.mcap"));
+        for (tag, extra) in [("single", &[][..]), ("tracked", &["--track"][..])] {
+            let (g, c) = (
+                hit(&grey_map, &grey, &format!("{name}-{tag}-grey"), extra),
+                hit(&colour_map, &colour, &format!("{name}-{tag}-colour"), extra),
+            );
+            assert!(
+                (g - c).abs() <= 2.0,
+                "{name} {tag}: grey {g:.1} %, colour {c:.1} %"
+            );
+        }
+    }
+    // Gist reads grey too.
+    let out = d.join("gist.mcap");
+    ok(&run_omniloc([
+        "describe",
+        s(&train),
+        "--descriptor",
+        "gist",
+        "-o",
+        s(&out),
+    ]));
+    assert_eq!(Log::open(&out).unwrap().descriptors().unwrap().count(), 200);
 }
