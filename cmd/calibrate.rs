@@ -61,8 +61,14 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(rrd) = &a.rrd {
         let rec = Recorder::create(rrd, "omniloc_calibrate")?;
         rec.log_static_gray("ring/mean", w, h, &scale(&ring.mean))?;
-        rec.log_static_gray("ring/deviation", w, h, &scale(&ring.deviation))?;
-        for image in ["ring/mean", "ring/deviation"] {
+        // One image has no deviation to show.
+        let images: &[&str] = if ring.frames > 1 {
+            rec.log_static_gray("ring/deviation", w, h, &scale(&ring.deviation))?;
+            &["ring/mean", "ring/deviation"]
+        } else {
+            &["ring/mean"]
+        };
+        for image in images {
             rec.log_circles(
                 &format!("{image}/fit"),
                 ring.center_x,

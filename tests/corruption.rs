@@ -2,6 +2,7 @@
 //! either fail naming the file or (damage in bytes nothing reads) give the clean run's output.
 
 use std::fs;
+use std::path::PathBuf;
 
 use crate::common::*;
 use omniloc::rng::Rng;
@@ -523,6 +524,158 @@ fn copy_tree(from: &std::path::Path, to: &std::path::Path) {
             copy_tree(&e.path(), &dest);
         } else {
             fs::copy(e.path(), dest).unwrap();
+        }
+    }
+}
+
+/// A ROS 1 bag record: header fields (name=value), then data.
+fn ros1_record(fields: &[(&str, &[u8])], data: &[u8]) -> Vec<u8> {
+    let mut header = Vec::new();
+    for (name, value) in fields {
+        let field = [name.as_bytes(), b"=", value].concat();
+        header.extend_from_slice(&(field.len() as u32).to_le_bytes());
+        header.extend_from_slice(&field);
+    }
+    let mut out = (header.len() as u32).to_le_bytes().to_vec();
+    out.extend_from_slice(&header);
+    out.extend_from_slice(&(data.len() as u32).to_le_bytes());
+    out.extend_from_slice(data);
+    out
+}
+
+/// Runs omniloc with at most 1 GB of address space (a good recording needs under 500 MB), so that
+/// a reader that believed a length field of 4 GB would fail to allocate and abort, not refuse.
+fn run_bounded(args: &[&str]) -> std::process::Output {
+    let bin = omniloc().get_program().to_owned();
+    let mut line = format!("ulimit -v 1000000; exec '{}'", bin.to_string_lossy());
+    for a in args {
+        line += &format!(" '{a}'");
+    }
+    std::process::Command::new("sh")
+        .args(["-c", &line])
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn length_fields_of_recordings_never_allocate_beyond_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let huge = 0xFFFF_FF00u32.to_le_bytes();
+    // ROS 1: a bag header, then a bz2 chunk declaring 4 GB uncompressed in a 5 kB file ...
+    let bag_header = |chunks: u32| {
+        let mut b = b"#ROSBAG V2.0\n".to_vec();
+        b.extend(ros1_record(
+            &[
+                ("op", &[0x03]),
+                ("index_pos", &0u64.to_le_bytes()),
+                ("conn_count", &0u32.to_le_bytes()),
+                ("chunk_count", &chunks.to_le_bytes()),
+            ],
+            &[b' '; 4000],
+        ));
+        b
+    };
+    let mut chunk = bag_header(1);
+    chunk.extend(ros1_record(
+        &[("op", &[0x05]), ("compression", b"bz2"), ("size", &huge)],
+        b"BZh91AY&SY not really bzip2",
+    ));
+    // ... and a record whose header claims 4 GB, and one whose data does.
+    let mut header_len = bag_header(1);
+    header_len.extend_from_slice(&huge);
+    header_len.extend_from_slice(&[0u8; 64]);
+    let mut data_len = bag_header(1);
+    let record = ros1_record(
+        &[
+            ("op", &[0x05]),
+            ("compression", b"none"),
+            ("size", &16u32.to_le_bytes()),
+        ],
+        b"",
+    );
+    data_len.extend_from_slice(&record[..record.len() - 4]);
+    data_len.extend_from_slice(&huge);
+    data_len.extend_from_slice(&[0u8; 64]);
+    // ROS 2 CDR: a CompressedImage whose byte sequence claims 4 GB, in an MCAP file.
+    let mut cdr = vec![0u8, 1, 0, 0];
+    cdr.extend_from_slice(&7i32.to_le_bytes());
+    cdr.extend_from_slice(&0u32.to_le_bytes());
+    for text in ["cam\0", "jpeg\0"] {
+        while cdr.len() % 4 != 0 {
+            cdr.push(0);
+        }
+        cdr.extend_from_slice(&(text.len() as u32).to_le_bytes());
+        cdr.extend_from_slice(text.as_bytes());
+    }
+    while cdr.len() % 4 != 0 {
+        cdr.push(0);
+    }
+    cdr.extend_from_slice(&huge);
+    cdr.extend_from_slice(&[0xFF, 0xD8, 0xFF, 0xD9]);
+    let mcap_path = d.join("cdr.mcap");
+    {
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(
+            fs::File::create(&mcap_path).unwrap(),
+        ))
+        .unwrap();
+        let schema = w
+            .add_schema("sensor_msgs/msg/CompressedImage", "ros2msg", b"")
+            .unwrap();
+        let channel = w
+            .add_channel(
+                schema,
+                "/camera/image/compressed",
+                "cdr",
+                &Default::default(),
+            )
+            .unwrap();
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: 0,
+            log_time: 1_000_000_000,
+            publish_time: 1_000_000_000,
+        };
+        w.write_to_known_channel(&header, &cdr).unwrap();
+        w.finish().unwrap();
+    }
+    let cases = [
+        ("chunk.bag", chunk),
+        ("header.bag", header_len),
+        ("data.bag", data_len),
+    ];
+    let mut files: Vec<PathBuf> = Vec::new();
+    for (name, bytes) in cases {
+        let p = d.join(name);
+        fs::write(&p, bytes).unwrap();
+        files.push(p);
+    }
+    files.push(mcap_path);
+    for file in &files {
+        let name = file.file_name().unwrap().to_str().unwrap();
+        let out = d.join(format!("{name}.out.mcap"));
+        // `inspect` lists topics (it may not decode a payload); `ingest` reads everything. Each
+        // refuses in one line naming the file, with the exit status of bad input, and is never
+        // killed by a failed allocation (an abort: status 134, or a signal).
+        for (args, must_refuse) in [
+            (vec!["inspect", s(file)], false),
+            (vec!["ingest", s(file), "-o", s(&out)], true),
+        ] {
+            let o = run_bounded(&args);
+            let err = String::from_utf8_lossy(&o.stderr);
+            let code = o.status.code();
+            assert!(
+                code == Some(65) || (!must_refuse && code == Some(0)),
+                "{args:?}: status {code:?}: {err}"
+            );
+            if code == Some(65) {
+                assert!(
+                    err.contains(name) && err.trim().lines().count() == 1,
+                    "{args:?}: {err}"
+                );
+            }
+            assert!(!err.contains("memory allocation"), "{args:?}: {err}");
+            assert!(!out.exists());
         }
     }
 }

@@ -7,5 +7,5 @@ mod common;
 
 fuzz_target!(|data: &[u8]| {
     let path = common::as_file("calib", "json", data);
-    let _ = omniloc::cold::Calibration::read(&path);
+    let _ = omniloc_core::cold::Calibration::read(&path);
 });

@@ -9,12 +9,12 @@ mod common;
 fuzz_target!(|data: &[u8]| {
     let path = common::as_file("log", "mcap", data);
     for skip_bad in [false, true] {
-        read(&path, omniloc::ReadOptions { skip_bad });
+        read(&path, omniloc_core::log::ReadOptions { skip_bad });
     }
 });
 
-fn read(path: &std::path::Path, options: omniloc::ReadOptions) {
-    let Ok(log) = omniloc::Log::open_with(path, options) else {
+fn read(path: &std::path::Path, options: omniloc_core::log::ReadOptions) {
+    let Ok(log) = omniloc_core::log::Log::open_with(path, options) else {
         return;
     };
     let _ = log.info();

@@ -7,5 +7,5 @@ mod common;
 
 fuzz_target!(|data: &[u8]| {
     let path = common::as_file("map", "omap", data);
-    let _ = omniloc::Map::load(&path);
+    let _ = omniloc_method::map::Map::load(&path);
 });

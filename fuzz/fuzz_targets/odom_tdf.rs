@@ -7,5 +7,5 @@ mod common;
 
 fuzz_target!(|data: &[u8]| {
     let path = common::as_file("odom", "tdf", data);
-    let _ = omniloc::cold::read_odometry(&path);
+    let _ = omniloc_core::cold::read_odometry(&path);
 });

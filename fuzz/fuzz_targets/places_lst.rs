@@ -7,5 +7,5 @@ mod common;
 
 fuzz_target!(|data: &[u8]| {
     let path = common::as_file("places", "lst", data);
-    let _ = omniloc::cold::read_places(&path);
+    let _ = omniloc_core::cold::read_places(&path);
 });

@@ -34,7 +34,7 @@ pub struct PosedParams {
 
 /// One row of a pose table.
 #[derive(Debug, Clone, PartialEq)]
-struct PoseRow {
+pub struct PoseRow {
     /// Line in the file, from 1.
     line: usize,
     image: Option<String>,
@@ -50,8 +50,9 @@ fn table_error(path: &Path, line: usize, why: impl std::fmt::Display) -> IngestE
     }
 }
 
-/// Reads a CSV pose table (with its header) or a TUM trajectory.
-fn read_table(path: &Path) -> Result<Vec<PoseRow>, IngestError> {
+/// Reads a CSV pose table (with its header) or a TUM trajectory: the rows, or the first
+/// refusal, naming the line.
+pub fn read_pose_table(path: &Path) -> Result<Vec<PoseRow>, IngestError> {
     let bytes = std::fs::read(path).map_err(|e| IngestError::Folder {
         path: path.into(),
         why: e.to_string(),
@@ -243,7 +244,7 @@ pub fn ingest_posed(
     progress: &dyn Progress,
 ) -> Result<IngestReport, IngestError> {
     let start = std::time::Instant::now();
-    let rows = read_table(&posed.poses)?;
+    let rows = read_pose_table(&posed.poses)?;
     let plan = posed
         .rooms
         .as_ref()
@@ -417,7 +418,7 @@ mod tests {
             "image,x,y,heading_deg,room\r\nimages/a.jpg,1.5,-2,90,\"kitchen, north\"\r\nb.jpg,0,0,-180,hall\r\n",
         )
         .unwrap();
-        let rows = read_table(&csv).unwrap();
+        let rows = read_pose_table(&csv).unwrap();
         assert_eq!(rows.len(), 2);
         assert_eq!(rows[0].image.as_deref(), Some("a.jpg"));
         assert_eq!(rows[0].room.as_deref(), Some("kitchen, north"));
@@ -431,7 +432,7 @@ mod tests {
             format!("# time tx ty tz qx qy qz qw\n10.5 1 2 0 0 0 {q} {q}\n"),
         )
         .unwrap();
-        let rows = read_table(&tum).unwrap();
+        let rows = read_pose_table(&tum).unwrap();
         assert_eq!(rows[0].time, Some(10.5));
         assert!((rows[0].pose.heading - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
         assert_eq!((rows[0].pose.x, rows[0].pose.y), (1.0, 2.0));
@@ -443,7 +444,7 @@ mod tests {
         let bad = |text: &str| {
             let p = dir.path().join("p.csv");
             std::fs::write(&p, text).unwrap();
-            read_table(&p).unwrap_err().to_string()
+            read_pose_table(&p).unwrap_err().to_string()
         };
         let e = bad("image,x,y,heading\na.jpg,1,2,0\nb.jpg,one,2,0\n");
         assert!(

@@ -310,7 +310,10 @@ struct TfMessage2 {
 }
 
 fn cdr<'de, T: Deserialize<'de>>(data: &[u8]) -> Result<T, String> {
-    cdr::deserialize::<T>(data).map_err(|e| format!("does not decode as CDR: {e}"))
+    // Bounded by the message's own length: a sequence or string that claims more than the
+    // message holds is refused before anything is allocated for it (patches/cdr/README.md).
+    cdr::deserialize_from::<_, T, _>(data, cdr::size::Bounded(data.len() as u64))
+        .map_err(|e| format!("does not decode as CDR: {e}"))
 }
 
 fn decode_cdr(kind: Kind, data: &[u8]) -> Result<Decoded, String> {
