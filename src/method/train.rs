@@ -172,7 +172,7 @@ pub type Camera = (Calibration, Option<RingUncertainty>);
 pub(crate) fn load_training_hashed(
     logs: &[PathBuf],
     sha256: Option<&[String]>,
-    mut camera: Option<Camera>,
+    camera: Option<Camera>,
     flags_config: &DescriptorConfig,
     params: &Checked<TrainingParams>,
     bar: &crate::progress::ProgressFactory,
@@ -185,17 +185,21 @@ pub(crate) fn load_training_hashed(
         .map(|p| Log::open(p))
         .collect::<Result<_, _>>()?;
     let config = common_config(&opened, flags_config, params)?;
-    let mut gathered = Gathered::default();
+    let mut gathered = Gathered {
+        camera,
+        ..Gathered::default()
+    };
     let mut sources = Vec::new();
     for (si, log) in opened.iter().enumerate() {
         let known = sha256.and_then(|h| h.get(si)).map(String::as_str);
-        sources.push(gathered.read(log, si as u32, known, &mut camera, &config, params, bar)?);
+        sources.push(gathered.read(log, si as u32, known, &config, params, bar)?);
     }
     let Gathered {
         kept,
         source_of,
         odometry_pairs,
         odometry_source,
+        camera: _,
     } = gathered;
     let n = kept.len();
     let length = kept[0].values.len();
@@ -278,6 +282,8 @@ struct Gathered {
     source_of: Vec<u32>,
     odometry_pairs: Vec<(Motion, Motion)>,
     odometry_source: Vec<u32>,
+    /// The camera image logs are unwarped with: the map's, or the first image log's.
+    camera: Option<Camera>,
 }
 
 /// One log's frames with ground truth as they are read: thinned along its path, checked
@@ -362,7 +368,6 @@ impl Gathered {
         log: &Log,
         si: u32,
         sha256: Option<&str>,
-        camera: &mut Option<Camera>,
         config: &DescriptorConfig,
         params: &TrainingParams,
         bar: &crate::progress::ProgressFactory,
@@ -379,7 +384,7 @@ impl Gathered {
             .as_mut()
             .filter(|_| log.has_topic(crate::log::IMAGE_TOPIC))
         {
-            match camera {
+            match &self.camera {
                 Some((ring, uncertainty)) => {
                     let agrees = ring.same_camera_as(
                         uncertainty.as_ref(),
@@ -391,7 +396,7 @@ impl Gathered {
                         info.calibration_uncertainty = *uncertainty;
                     }
                 }
-                None => *camera = Some((info.calibration, info.calibration_uncertainty)),
+                None => self.camera = Some((info.calibration, info.calibration_uncertainty)),
             }
         }
         let before = self.kept.len();
