@@ -317,23 +317,7 @@ fn two_bags_of_one_camera_map_and_localize_with_no_flag_as_with_the_maps_ring() 
     // other days and paths: each ring is estimated from its own images, and they differ a little.
     let bag = |name: &str, condition: &str, seed: &str, frames: &str| {
         let out = d.join(name);
-        ok(&run_omniloc([
-            "simulate",
-            "--lab",
-            "builtin",
-            "--condition",
-            condition,
-            "--seed",
-            seed,
-            "--path-seed",
-            seed,
-            "--frames",
-            frames,
-            "--format",
-            "ros2",
-            "-o",
-            s(&out),
-        ]));
+        simulate_cmd(&out, condition, seed, seed, frames, &["--format", "ros2"]);
         out
     };
     let train_bag = bag("train-bag", "cloudy", "1", "120");

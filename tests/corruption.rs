@@ -456,7 +456,7 @@ fn errors_of_ingest_and_describe_say_their_reason_once() {
     // A CMYK JPEG in place of one frame: ingest checks its structure, describe refuses it.
     let cmyk = folder.parent().unwrap().join("cmyk");
     fs::create_dir_all(&cmyk).unwrap();
-    copy_tree(&folder, &cmyk);
+    copy_dir(&folder, &cmyk);
     let target = cmyk.join("omni_cam").join(images[2].file_name().unwrap());
     let mut jpeg = Vec::new();
     jpeg_encoder::Encoder::new(&mut jpeg, 80)
@@ -475,7 +475,7 @@ fn errors_of_ingest_and_describe_say_their_reason_once() {
     says_each_reason_once(&String::from_utf8_lossy(&o.stderr));
     // A truncated frame, a log that is not one, a missing file, a folder that is neither.
     let truncated = d.join("truncated");
-    copy_tree(&folder, &truncated);
+    copy_dir(&folder, &truncated);
     let cut = truncated
         .join("omni_cam")
         .join(images[1].file_name().unwrap());
@@ -512,19 +512,6 @@ fn errors_of_ingest_and_describe_say_their_reason_once() {
         assert!(!o.status.success(), "{args:?} accepted");
         says_each_reason_once(&String::from_utf8_lossy(&o.stderr));
         assert!(!out.exists(), "{args:?} left {}", out.display());
-    }
-}
-
-fn copy_tree(from: &std::path::Path, to: &std::path::Path) {
-    fs::create_dir_all(to).unwrap();
-    for e in fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let dest = to.join(e.file_name());
-        if e.path().is_dir() {
-            copy_tree(&e.path(), &dest);
-        } else {
-            fs::copy(e.path(), dest).unwrap();
-        }
     }
 }
 
@@ -613,20 +600,20 @@ fn length_fields_of_recordings_never_allocate_beyond_the_file() {
     }
     cdr.extend_from_slice(&huge);
     cdr.extend_from_slice(&[0xFF, 0xD8, 0xFF, 0xD9]);
-    let mcap_path = d.join("cdr.mcap");
-    {
-        let mut w = mcap::Writer::new(std::io::BufWriter::new(
-            fs::File::create(&mcap_path).unwrap(),
-        ))
-        .unwrap();
-        let schema = w
-            .add_schema("sensor_msgs/msg/CompressedImage", "ros2msg", b"")
-            .unwrap();
+    let one_message = |path: &std::path::Path, schema: &str, encoding: &str, data: &[u8]| {
+        let file = std::io::BufWriter::new(fs::File::create(path).unwrap());
+        let mut w = mcap::Writer::new(file).unwrap();
+        let schema_encoding = if encoding == "cdr" {
+            "ros2msg"
+        } else {
+            encoding
+        };
+        let schema = w.add_schema(schema, schema_encoding, b"").unwrap();
         let channel = w
             .add_channel(
                 schema,
                 "/camera/image/compressed",
-                "cdr",
+                encoding,
                 &Default::default(),
             )
             .unwrap();
@@ -636,9 +623,20 @@ fn length_fields_of_recordings_never_allocate_beyond_the_file() {
             log_time: 1_000_000_000,
             publish_time: 1_000_000_000,
         };
-        w.write_to_known_channel(&header, &cdr).unwrap();
+        w.write_to_known_channel(&header, data).unwrap();
         w.finish().unwrap();
-    }
+    };
+    let mcap_path = d.join("cdr.mcap");
+    one_message(&mcap_path, "sensor_msgs/msg/CompressedImage", "cdr", &cdr);
+    // Foxglove protobuf: a CompressedImage whose data field (2, length-delimited) claims 4 GB.
+    let protobuf_path = d.join("protobuf.mcap");
+    let protobuf = [0x12, 0xF0, 0xFF, 0xFF, 0xFF, 0x0F, 0xFF, 0xD8, 0xFF, 0xD9];
+    one_message(
+        &protobuf_path,
+        "foxglove.CompressedImage",
+        "protobuf",
+        &protobuf,
+    );
     let cases = [
         ("chunk.bag", chunk),
         ("header.bag", header_len),
@@ -651,6 +649,7 @@ fn length_fields_of_recordings_never_allocate_beyond_the_file() {
         files.push(p);
     }
     files.push(mcap_path);
+    files.push(protobuf_path);
     for file in &files {
         let name = file.file_name().unwrap().to_str().unwrap();
         let out = d.join(format!("{name}.out.mcap"));

@@ -10,19 +10,6 @@ use omniloc::ingest::{ingest, IngestError, IngestParams};
 use omniloc::sim::Condition;
 use omniloc::Log;
 
-fn copy_dir(from: &Path, to: &Path) {
-    fs::create_dir_all(to).unwrap();
-    for e in fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let dest = to.join(e.file_name());
-        if e.path().is_dir() {
-            copy_dir(&e.path(), &dest);
-        } else {
-            fs::copy(e.path(), dest).unwrap();
-        }
-    }
-}
-
 fn images(folder: &Path) -> Vec<std::path::PathBuf> {
     let mut v: Vec<_> = fs::read_dir(folder.join("omni_cam"))
         .unwrap()

@@ -39,6 +39,49 @@ pub fn render(dir: &Path, name: &str, params: &SimParams) -> PathBuf {
     out
 }
 
+/// Copies a folder and everything under it.
+pub fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let dest = to.join(e.file_name());
+        if e.path().is_dir() {
+            copy_dir(&e.path(), &dest);
+        } else {
+            std::fs::copy(e.path(), dest).unwrap();
+        }
+    }
+}
+
+/// The `omniloc simulate` command for the built-in lab, to `out`: one day's run (`seed`) along a tour
+/// (`path_seed`) under `condition`, with `extra` flags.
+pub fn simulate_cmd(
+    out: &Path,
+    condition: &str,
+    seed: &str,
+    path_seed: &str,
+    frames: &str,
+    extra: &[&str],
+) {
+    let mut args = vec![
+        "simulate",
+        "--lab",
+        "builtin",
+        "--condition",
+        condition,
+        "--seed",
+        seed,
+        "--path-seed",
+        path_seed,
+        "--frames",
+        frames,
+        "-o",
+        s(out),
+    ];
+    args.extend_from_slice(extra);
+    ok(&run_omniloc(args));
+}
+
 /// Renders and ingests; returns the log path.
 pub fn rendered_log(dir: &Path, name: &str, params: &SimParams) -> PathBuf {
     let folder = render(dir, name, params);
