@@ -290,6 +290,13 @@ fn describe_one(
     for w in &report.warnings {
         eprintln!("warning: {}", crate::flags::with_flags(w));
     }
+    let (outside, cells) = report.cells_outside;
+    if outside > 0 {
+        println!(
+            "panorama: {outside} of {cells} cells ({:.1} %) look outside the image (the mirror is cut by the frame): 0 in every panorama of this camera",
+            100.0 * outside as f64 / cells as f64
+        );
+    }
     let skipped = if report.skipped_chunks > 0 {
         format!(
             "; skipped {} damaged chunk(s), {} frame(s) lost",

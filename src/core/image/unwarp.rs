@@ -404,4 +404,41 @@ mod tests {
             })
         ));
     }
+
+    #[test]
+    fn a_rim_cut_by_the_frame_leaves_cells_outside_and_they_are_zero() {
+        // The VMR set's geometry: the rim past the top and bottom of a 1024 x 768 frame.
+        let calib = Calibration {
+            center_x: 517.4,
+            center_y: 384.6,
+            inner_radius: 79.8,
+            outer_radius: 452.5,
+            ..Calibration::centred(1024, 768)
+        };
+        let size = PanoramaSize {
+            rows: 32,
+            columns: 128,
+        };
+        let u = Unwarper::new(&calib, size).unwrap();
+        let outside = u.cells_outside();
+        // Only outer rows, around the top and bottom of the frame, see past it.
+        assert!(
+            outside > 0 && outside < size.rows * size.columns / 4,
+            "{outside}"
+        );
+        assert!(u.outside()[(size.rows - 1) * size.columns..]
+            .iter()
+            .all(|o| !o));
+        let white = RgbImage::from_pixel(1024, 768, image::Rgb([255, 255, 255]));
+        let pano = u.unwarp(&white).unwrap();
+        for (v, off) in pano.data.iter().zip(u.outside()) {
+            assert_eq!(*v == 0.0, *off);
+        }
+        assert_eq!(
+            Unwarper::new(&Calibration::centred(1024, 768), size)
+                .unwrap()
+                .cells_outside(),
+            0
+        );
+    }
 }

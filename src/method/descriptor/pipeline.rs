@@ -188,6 +188,9 @@ pub struct DescribeReport {
     /// Damaged chunks skipped under `--skip-bad`, and the frames of the log's count lost with them.
     pub skipped_chunks: usize,
     pub lost_frames: usize,
+    /// Panorama cells that look outside the image (a mirror cut by the frame: 0 in every
+    /// panorama), and the cells of a panorama.
+    pub cells_outside: (usize, usize),
 }
 
 /// An error of a [`DescribeObserver`], whatever it writes to.
@@ -307,6 +310,10 @@ pub fn describe_log(
         warnings: log.read_warnings(),
         skipped_chunks: log.skipped_chunks().len(),
         lost_frames: info.frames.saturating_sub(count),
+        cells_outside: (
+            describer.unwarper.cells_outside(),
+            describer.unwarper.outside().len(),
+        ),
     })
 }
 
