@@ -154,6 +154,24 @@ fn describe_reads_the_trained_network_in_colour_with_its_own_defaults() {
     let from_grey = describer.descriptor.describe(&grey).unwrap();
     let cosine: f32 = values.iter().zip(&from_grey).map(|(a, b)| a * b).sum();
     assert!(cosine < 0.999, "colour made no difference: cosine {cosine}");
+    // A grey camera's frame (one-component JPEG of the same frame's Rec. 601 luma): the network
+    // takes its grey three times, and describes it as it does the colour frame's grey panorama.
+    let rgb = omniloc::image::decode_rgb(&frame.jpeg).unwrap();
+    let luma = image::GrayImage::from_fn(rgb.width(), rgb.height(), |x, y| {
+        let p = rgb.get_pixel(x, y);
+        let v = 0.299 * f32::from(p[0]) + 0.587 * f32::from(p[1]) + 0.114 * f32::from(p[2]);
+        image::Luma([v.round() as u8])
+    });
+    let mut grey_jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut grey_jpeg, 95)
+        .encode_image(&luma)
+        .unwrap();
+    let (grey_pano, from_grey_camera) = describer.describe_jpeg(&grey_jpeg).unwrap();
+    let planes = grey_pano.color.as_ref().expect("the colour planes the network reads");
+    let n = grey_pano.data.len();
+    assert!(planes[..n] == planes[n..2 * n] && planes[n..2 * n] == planes[2 * n..]);
+    let cosine: f32 = from_grey_camera.iter().zip(&from_grey).map(|(a, b)| a * b).sum();
+    assert!(cosine > 0.99, "a grey camera's frame against the grey panorama: cosine {cosine}");
     // An explicit flag wins over the model's default.
     let pool = dir.path().join("pool");
     assert!(describe(&["--layer", "pool", "--npy", s(&pool)]).contains("(1280 values each)"));
