@@ -186,17 +186,11 @@ pub fn run(a: Args) -> Result<()> {
     if recording {
         return run_recording(&a, calibration);
     }
-    for (given, flag) in [
-        (a.camera_topic.is_some(), "--camera-topic"),
-        (a.pose_topic.is_some(), "--pose-topic"),
-        (a.pose_tf.is_some(), "--pose-tf"),
-        (a.odom_topic.is_some(), "--odom-topic"),
-        (a.rooms.is_some(), "--rooms"),
-    ] {
-        if given {
-            bail!("{flag} is for recordings (bags, MCAP); COLD folders carry poses in their image names and rooms in places.lst");
-        }
-    }
+    refuse_recording_flags(
+        &a,
+        true,
+        "COLD folders carry poses in their image names and rooms in places.lst",
+    )?;
     let params = folder_params(&a, calibration)?;
     let bar = crate::progress::bar("ingest");
     let report = ingest(&a.folders, &a.output, &params, &bar)?;
@@ -217,24 +211,33 @@ fn folder_params(a: &Args, calibration: Option<Calibration>) -> Result<Checked<I
     .check()?)
 }
 
-/// A folder of JPEGs with a pose table.
-fn run_posed(a: &Args, poses: &std::path::Path, calibration: Option<Calibration>) -> Result<()> {
-    let [folder] = a.folders.as_slice() else {
-        bail!("--poses takes one folder of images");
-    };
+/// Refuses the flags that only a recording (bag, MCAP) reads, saying where the folder's poses
+/// come from instead; `--rooms` too where the folder has its own rooms.
+fn refuse_recording_flags(a: &Args, rooms_too: bool, instead: &str) -> Result<()> {
     for (given, flag) in [
         (a.camera_topic.is_some(), "--camera-topic"),
         (a.pose_topic.is_some(), "--pose-topic"),
         (a.pose_tf.is_some(), "--pose-tf"),
         (a.odom_topic.is_some(), "--odom-topic"),
+        (rooms_too && a.rooms.is_some(), "--rooms"),
     ] {
         if given {
-            bail!(
-                "{flag} is for recordings (bags, MCAP); with --poses the poses come from {}",
-                poses.display()
-            );
+            bail!("{flag} is for recordings (bags, MCAP); {instead}");
         }
     }
+    Ok(())
+}
+
+/// A folder of JPEGs with a pose table.
+fn run_posed(a: &Args, poses: &std::path::Path, calibration: Option<Calibration>) -> Result<()> {
+    let [folder] = a.folders.as_slice() else {
+        bail!("--poses takes one folder of images");
+    };
+    refuse_recording_flags(
+        a,
+        false,
+        &format!("with --poses the poses come from {}", poses.display()),
+    )?;
     let params = folder_params(a, calibration)?;
     let posed = PosedParams {
         poses: poses.to_path_buf(),

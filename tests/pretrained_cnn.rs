@@ -167,11 +167,21 @@ fn describe_reads_the_trained_network_in_colour_with_its_own_defaults() {
         .encode_image(&luma)
         .unwrap();
     let (grey_pano, from_grey_camera) = describer.describe_jpeg(&grey_jpeg).unwrap();
-    let planes = grey_pano.color.as_ref().expect("the colour planes the network reads");
+    let planes = grey_pano
+        .color
+        .as_ref()
+        .expect("the colour planes the network reads");
     let n = grey_pano.data.len();
     assert!(planes[..n] == planes[n..2 * n] && planes[n..2 * n] == planes[2 * n..]);
-    let cosine: f32 = from_grey_camera.iter().zip(&from_grey).map(|(a, b)| a * b).sum();
-    assert!(cosine > 0.99, "a grey camera's frame against the grey panorama: cosine {cosine}");
+    let cosine: f32 = from_grey_camera
+        .iter()
+        .zip(&from_grey)
+        .map(|(a, b)| a * b)
+        .sum();
+    assert!(
+        cosine > 0.99,
+        "a grey camera's frame against the grey panorama: cosine {cosine}"
+    );
     // An explicit flag wins over the model's default.
     let pool = dir.path().join("pool");
     assert!(describe(&["--layer", "pool", "--npy", s(&pool)]).contains("(1280 values each)"));

@@ -750,17 +750,20 @@ pub fn image_dir_of(root: &Path) -> PathBuf {
     }
 }
 
+/// Whether a path names a JPEG (`.jpg` or `.jpeg`, any case).
+pub fn is_jpeg_name(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("jpeg") || e.eq_ignore_ascii_case("jpg"))
+}
+
 /// The JPEG files in `dir`, sorted by name (COLD names sort by time within a sequence).
 pub fn jpeg_files(dir: &Path) -> Result<Vec<PathBuf>, ColdError> {
     let mut files = Vec::new();
     for entry in std::fs::read_dir(dir).map_err(io_err(dir))? {
         let entry = entry.map_err(io_err(dir))?;
         let path = entry.path();
-        let is_jpeg = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .is_some_and(|e| e.eq_ignore_ascii_case("jpeg") || e.eq_ignore_ascii_case("jpg"));
-        if is_jpeg && path.is_file() {
+        if is_jpeg_name(&path) && path.is_file() {
             files.push(path);
         }
     }

@@ -66,6 +66,19 @@ impl IngestParams {
     pub fn check(self) -> Result<Checked<Self>, IngestError> {
         Checked::new(self)
     }
+
+    /// The lab, part and condition given, in place of what the folders say.
+    pub(crate) fn override_facts(&self, facts: &mut SequenceFacts) {
+        for (given, field) in [
+            (&self.lab, &mut facts.lab),
+            (&self.part, &mut facts.part),
+            (&self.condition, &mut facts.condition),
+        ] {
+            if let Some(v) = given {
+                *field = v.clone();
+            }
+        }
+    }
 }
 
 impl Validate for IngestParams {
@@ -111,6 +124,18 @@ pub(crate) struct PlannedFrame {
     pub room: String,
 }
 
+/// Of entries sorted by time (seconds), the one nearest `t`, if it is at most `tolerance` away.
+pub(crate) fn nearest_in_time<T>(sorted: &[(f64, T)], t: f64, tolerance: f64) -> Option<&T> {
+    let k = sorted.partition_point(|(s, _)| *s < t);
+    [k.checked_sub(1), Some(k)]
+        .into_iter()
+        .flatten()
+        .filter_map(|i| sorted.get(i))
+        .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+        .filter(|(s, _)| (s - t).abs() <= tolerance)
+        .map(|(_, v)| v)
+}
+
 /// Matches images to labels: by name first, else the nearest label in time within the tolerance.
 fn plan_folder(
     folder: &SequenceFolder,
@@ -151,15 +176,9 @@ fn plan_folder(
                 Some(p) => *p,
                 None => {
                     let t = image.time.seconds();
-                    let k = by_time.partition_point(|(s, _)| *s < t);
-                    let near = [k.checked_sub(1), Some(k)]
-                        .into_iter()
-                        .flatten()
-                        .filter_map(|i| by_time.get(i))
-                        .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()));
-                    match near {
-                        Some((s, p)) if (s - t).abs() <= params.match_tolerance_s => *p,
-                        _ => {
+                    match nearest_in_time(&by_time, t, params.match_tolerance_s) {
+                        Some(p) => *p,
+                        None => {
                             return Err(format!(
                                 "no room label: not in {} and no entry within {} s of its time",
                                 folder.places.display(),
@@ -285,15 +304,7 @@ pub fn ingest(
     }
     let calibration = calibration.ok_or_else(|| IngestError::Params("no calibration".into()))?;
     let mut facts = facts.unwrap_or_default();
-    if let Some(v) = &params.lab {
-        facts.lab = v.clone();
-    }
-    if let Some(v) = &params.part {
-        facts.part = v.clone();
-    }
-    if let Some(v) = &params.condition {
-        facts.condition = v.clone();
-    }
+    params.override_facts(&mut facts);
     let sources = folders.iter().map(|p| p.display().to_string()).collect();
     write_log(
         Planned {
@@ -445,17 +456,11 @@ fn ring_failed(source: &Path, why: String) -> IngestError {
     }
 }
 
-fn is_jpeg_file(path: &Path) -> bool {
-    path.extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("jpg") || e.eq_ignore_ascii_case("jpeg"))
-}
-
 /// The luma sums [`estimate_ring`] reads (for pictures of the mean image also where no ring is
 /// found).
 pub fn ring_stats(source: &Path) -> Result<RingStats, IngestError> {
     let failed = |why: String| ring_failed(source, why);
-    let jpegs: Vec<Vec<u8>> = if is_jpeg_file(source) {
+    let jpegs: Vec<Vec<u8>> = if cold::is_jpeg_name(source) {
         vec![std::fs::read(source).map_err(|e| failed(e.to_string()))?]
     } else if source.is_dir() {
         let files =
@@ -495,7 +500,7 @@ pub fn turning_pairs(source: &Path) -> Result<Vec<TurningPair>, IngestError> {
     const PAIRS: usize = 60;
     let turn = |a: f64, b: f64| crate::cold::wrap_angle(b - a);
     let mut out = Vec::new();
-    if is_jpeg_file(source) {
+    if cold::is_jpeg_name(source) {
         // One image: no pair to check the turning against.
     } else if source.is_dir() {
         let files = cold::jpeg_files(&cold::image_dir_of(source))?;

@@ -16,7 +16,8 @@ use std::path::{Path, PathBuf};
 
 use crate::cold::{self, Calibration, ColdTime, ImageName, Pose2, SequenceFacts};
 use crate::ingest::{
-    estimate_ring, write_log, IngestError, IngestParams, IngestReport, Planned, PlannedFrame,
+    estimate_ring, nearest_in_time, write_log, IngestError, IngestParams, IngestReport, Planned,
+    PlannedFrame,
 };
 use crate::params::Checked;
 use crate::progress::Progress;
@@ -299,23 +300,15 @@ pub fn ingest_posed(
                     "matching by time needs image names that are their time (seconds, or ns, us or ms as a whole number: 1699999999.25.jpg), as {} has no image column",
                     posed.poses.display()
                 )),
-                Some(t) => {
-                    let k = by_time.partition_point(|(s, _)| *s < t);
-                    [k.checked_sub(1), Some(k)]
-                        .into_iter()
-                        .flatten()
-                        .filter_map(|i| by_time.get(i))
-                        .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
-                        .filter(|(s, _)| (s - t).abs() <= posed.max_pose_gap_s)
-                        .map(|&(_, i)| (i, t))
-                        .ok_or_else(|| {
-                            format!(
-                                "no row of {} within {} s of its time {t}",
-                                posed.poses.display(),
-                                posed.max_pose_gap_s
-                            )
-                        })
-                }
+                Some(t) => nearest_in_time(&by_time, t, posed.max_pose_gap_s)
+                    .map(|&i| (i, t))
+                    .ok_or_else(|| {
+                        format!(
+                            "no row of {} within {} s of its time {t}",
+                            posed.poses.display(),
+                            posed.max_pose_gap_s
+                        )
+                    }),
             }
         };
         let (i, time) = match matched {
@@ -375,15 +368,7 @@ pub fn ingest_posed(
     };
     let mut facts = SequenceFacts::guess(folder);
     facts.source = format!("images with a pose table ({})", posed.poses.display());
-    for (given, field) in [
-        (&params.lab, &mut facts.lab),
-        (&params.part, &mut facts.part),
-        (&params.condition, &mut facts.condition),
-    ] {
-        if let Some(v) = given {
-            *field = v.clone();
-        }
-    }
+    params.override_facts(&mut facts);
     let mut report = write_log(
         Planned {
             frames,
