@@ -79,12 +79,30 @@ pub struct Args {
     /// drifting twice as fast.
     #[arg(long)]
     track: bool,
-    /// Instead of the descriptor tables, measure how hard the twin's images are: render the world
-    /// grown around the real Freiburg trajectories (seq2 + seq1 cloudy for training, seq1 + seq2
-    /// under each light for testing) and score gist (m1=8 m2=2 k2=16) with the parameter-free
-    /// nearest representative, beside the method's figure on real COLD Freiburg.
+    /// Instead of the descriptor tables, the twin on the method's own protocol, beside every
+    /// published figure for real COLD Freiburg: render the route (--route, the paper's path 2) as
+    /// a cloudy training run thinned to --thin, test on the rest of that run and on two other
+    /// days' runs (night, sunny), and print Table 1's classifiers (gist, with HOG and the CNN
+    /// beside), Table 4's mean errors (the method, the visual compass) and global nearest
+    /// neighbour with HOG and gist, each within its bound or not.
     #[arg(long)]
     twin_difficulty: bool,
+    /// --twin-difficulty: the real COLD sequence whose route is rendered (a folder of --cold:
+    /// seq2_cloudy1 is the paper's Freiburg part A path 2; seq1_cloudy1 and seq3_cloudy1, path 1
+    /// and part B, were not calibrated on).
+    #[arg(long, default_value = "seq2_cloudy1")]
+    route: String,
+    /// --twin-difficulty: only the rows the twin is calibrated to (the nearest representative
+    /// and the SVM with gist, the method, the compass, global NN).
+    #[arg(long)]
+    quick: bool,
+    /// --twin-difficulty: the visual compass localizes every N-th test image (0 skips it).
+    #[arg(long, default_value_t = 8)]
+    compass_stride: usize,
+    /// --twin-difficulty: render only N frames of the night and sunny runs, spread over the
+    /// route (quicker, noisier figures).
+    #[arg(long, value_name = "N")]
+    test_frames: Option<usize>,
     /// Ingest of a ROS 2 bag (rosbag2, MCAP storage) of N rendered 640x480 frames, written by
     /// rosbags, beside rosbags reading and deserialising every message of it (needs a python with
     /// rosbags: --python).
@@ -237,7 +255,26 @@ pub fn run(mut a: Args) -> Result<()> {
     };
     let sets = &sets_dir;
     if a.twin_difficulty {
-        return crate::bench_twin::run(&a.cold, sets, a.thin, a.profile);
+        let cnn = if a.params.model.is_some() || omniloc::descriptor::cnn::default_model().is_some()
+        {
+            Some(DescriptorConfig::new(
+                omniloc::image::PanoramaSize::default(),
+                DescriptorKind::Cnn(a.params.cnn()?),
+            ))
+        } else {
+            None
+        };
+        return crate::bench_twin::run(&crate::bench_twin::TwinArgs {
+            cold: &a.cold,
+            sets,
+            thin: a.thin,
+            profile: a.profile,
+            route: &a.route,
+            quick: a.quick,
+            compass_stride: a.compass_stride,
+            cnn,
+            test_frames: a.test_frames,
+        });
     }
     if let Some(recordings) = a.fleet {
         let me = std::env::current_exe()?;

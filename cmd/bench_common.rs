@@ -108,6 +108,7 @@ pub fn localize_all(
         method,
         min_confidence: None,
         limit,
+        skip_map_images: false,
         allow_other_camera: false,
         track: None,
         read: Default::default(),

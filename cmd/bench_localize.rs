@@ -173,6 +173,7 @@ fn long_recording(map: &Map, frames: usize, dir: &Path) -> Result<()> {
             method: Method::Hierarchical,
             min_confidence: None,
             limit: None,
+            skip_map_images: false,
             allow_other_camera: false,
             track: None,
             read: Default::default(),

@@ -138,6 +138,7 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
             method: Method::Hierarchical,
             min_confidence: None,
             limit: None,
+            skip_map_images: false,
             allow_other_camera: false,
             track: Some(
                 omniloc::track::TrackParams::default()

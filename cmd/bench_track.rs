@@ -32,6 +32,7 @@ fn run_log(
         method: Method::Hierarchical,
         min_confidence: None,
         limit: None,
+        skip_map_images: false,
         allow_other_camera: false,
         track: Some(track.clone().check()?),
         read: Default::default(),

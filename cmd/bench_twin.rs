@@ -1,34 +1,91 @@
-//! `omniloc bench --twin-difficulty`: how hard the twin's images are, measured with the method's
-//! parameter-free baseline on the world grown around the real Freiburg trajectories, beside the
-//! method's own figure on real COLD Freiburg. The baseline has nothing to tune, so the comparison
-//! says whether the renderer's conditions are as hard as the real recordings.
+//! `omniloc bench --twin-difficulty`: the twin on the method's own protocol (its section 5),
+//! every published figure for real COLD Freiburg beside the twin's.
+//!
+//! The protocol, as the method's paper ran it on real COLD Freiburg part A, path 2:
+//! - training: one cloudy run, thinned to one image per 0.3 m (`map build --thin 0.3`);
+//! - the cloudy test: the other images of that same run (`localize --skip-map-images`);
+//! - the night and sunny tests: runs of the same route on other days (`simulate` with other
+//!   seeds: another day's light, furniture, people and the robot's own way along the route).
+//!
+//! Everything here is what the plain commands give: `simulate --trajectory seq2 --seed 1/2/3`,
+//! `ingest`, `describe`, `map build`, and localization of the descriptors.
 
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use omniloc::descriptor::{describe_records, DescriptorConfig, DescriptorKind, GistParams};
+use omniloc::descriptor::{
+    describe_log, describe_records, DescribeOutputs, Describer, DescriptorConfig, DescriptorKind,
+    GistParams,
+};
 use omniloc::eval::map_quality;
 use omniloc::fine::FineKind;
-use omniloc::image::PanoramaSize;
-use omniloc::localize::{locate, Method, Query};
+use omniloc::image::{decode_rgb, PanoramaSize};
+use omniloc::localize::{locate, query_of_image, Method, Query};
 use omniloc::log::DescriptorRecord;
 use omniloc::rough::RoughKind;
 use omniloc::sim::{Condition, Lab, ProfileName, SimParams};
 use omniloc::zones::ZoneMethod;
-use omniloc::{build_map, Map, MapParams};
+use omniloc::{build_map, Log, Map, MapParams};
 use rayon::prelude::*;
 
-/// The method's Table 1 on real COLD Freiburg, "Nearest Neigh" (nearest representative, gist
-/// m1 = 8, m2 = 2, k2 = 16): train cloudy, test cloudy / night / sunny, room hit %.
-const METHOD_NEAREST_REPRESENTATIVE: [f64; 3] = [80.9, 70.6, 70.1];
-/// How close the twin should come (points), per condition.
-const TOLERANCE: f64 = 4.0;
+const CONDITIONS: [Condition; 3] = [Condition::Cloudy, Condition::Night, Condition::Sunny];
+
+/// The method's Table 1 on real COLD Freiburg (gist m1 = 8, m2 = 2, k2 = 16; train cloudy, test
+/// cloudy / night / sunny): room hit %, per classifier.
+const TABLE_1: [(RoughKind, [f64; 3]); 6] = [
+    (RoughKind::Nearest, [80.89, 70.58, 70.10]),
+    (RoughKind::Nb, [86.74, 75.66, 70.10]),
+    (RoughKind::Svm, [98.61, 84.63, 85.03]),
+    (RoughKind::Rf, [79.15, 76.43, 45.06]),
+    (RoughKind::Lda, [90.79, 65.61, 46.53]),
+    (RoughKind::Mlp, [98.57, 83.55, 82.61]),
+];
+/// The method's Table 4: the whole method (SVM + gist, retrieval) and the visual compass (e-NSAD
+/// retrieval), mean error in cm.
+const METHOD_ERROR_CM: [f64; 3] = [5.09, 52.74, 77.32];
+const COMPASS_ERROR_CM: [f64; 3] = [6.82, 101.21, 74.02];
+/// The same group's later work (Cabrera et al., Artificial Intelligence Review 57:198, 2024; the
+/// README of github.com/juanjo-cabrera/IndoorLocalizationSNN): global nearest neighbour over a
+/// cloudy map of path 2, mean error in cm.
+const GLOBAL_NN_HOG_CM: [f64; 3] = [16.3, 45.1, 82.0];
+const GLOBAL_NN_GIST_CM: [f64; 3] = [5.2, 106.5, 88.4];
+
+/// How close the twin must come: room hits in points, mean errors as a factor either way.
+const HIT_POINTS: f64 = 4.0;
+const METHOD_FACTOR: f64 = 1.5;
+const GLOBAL_NN_FACTOR: f64 = 2.0;
+
+/// The seeds of the three runs: the training day (cloudy) and two other days.
+const SEEDS: [u64; 3] = [1, 2, 3];
+
+pub struct TwinArgs<'a> {
+    pub cold: &'a Path,
+    pub sets: &'a Path,
+    pub thin: f64,
+    pub profile: ProfileName,
+    /// The route: a COLD Freiburg sequence folder name (seq2_cloudy1 is the paper's path 2).
+    pub route: &'a str,
+    /// Only the rows the calibration is held to (nearest representative and SVM, the method,
+    /// the compass, global NN), not every classifier and descriptor.
+    pub quick: bool,
+    /// Every N-th test image for the visual compass (it is slow by nature); 0 skips it.
+    pub compass_stride: usize,
+    /// The trained CNN, when it is installed: its rows beside HOG and gist.
+    pub cnn: Option<DescriptorConfig>,
+    /// Render only this many frames of the other days' runs, spread over the route (a quicker,
+    /// noisier figure); the training run is always whole, as the map and the cloudy test need.
+    pub test_frames: Option<usize>,
+}
 
 fn places(cold: &Path, sequence: &str) -> Result<PathBuf> {
-    let p = cold
-        .join("freiburg")
-        .join(sequence)
-        .join("localization/places.lst");
+    let lab = if sequence.starts_with("seq4") {
+        "saarbruecken"
+    } else {
+        "freiburg"
+    };
+    let p = cold.join(lab).join(sequence).join("localization/places.lst");
     if !p.is_file() {
         bail!(
             "{}: no such file (the real COLD trajectories; give --cold DIR)",
@@ -38,58 +95,8 @@ fn places(cold: &Path, sequence: &str) -> Result<PathBuf> {
     Ok(p)
 }
 
-fn render(
-    dir: &Path,
-    name: &str,
-    trajectories: Vec<PathBuf>,
-    condition: Condition,
-    profile: ProfileName,
-    seed: u64,
-) -> Result<PathBuf> {
-    let params = SimParams {
-        lab: Lab::Trajectories(trajectories),
-        condition,
-        profile,
-        seed,
-        force: true,
-        ..SimParams::default()
-    };
-    crate::bench_common::render_and_ingest(dir, name, params)
-}
-
-/// Room hit of global nearest neighbour over the map's images (the map's own `GlobalNn`).
-fn global_nearest_neighbour(map: &Map, test: &[DescriptorRecord]) -> f64 {
-    let hits = test
-        .par_iter()
-        .filter(|q| {
-            let query = Query {
-                raw: q.values.clone(),
-                edges: None,
-                signature: None,
-            };
-            locate(map, Method::GlobalNn, &query)
-                .is_ok_and(|l| map.document.image_rooms[l.map_image] == q.room)
-        })
-        .count();
-    100.0 * hits as f64 / test.len().max(1) as f64
-}
-
-pub fn run(cold: &Path, sets: &Path, thin: f64, profile: ProfileName) -> Result<()> {
-    let (seq1, seq2) = (places(cold, "seq1_cloudy1")?, places(cold, "seq2_cloudy1")?);
-    println!(
-        "twin difficulty: the world grown around Freiburg seq1 + seq2 (../shared/cold), 640x480;\n\
-         train: --trajectory seq2 --trajectory seq1 --seed 1, cloudy, one image per {thin} m;\n\
-         test: --trajectory seq1 --trajectory seq2 --seed 2 under each light; gist m1=8 m2=2 k2=16"
-    );
-    let train_log = render(
-        sets,
-        "train-cloudy",
-        vec![seq2.clone(), seq1.clone()],
-        Condition::Cloudy,
-        profile,
-        1,
-    )?;
-    let config = DescriptorConfig::new(
+fn gist() -> DescriptorConfig {
+    DescriptorConfig::new(
         PanoramaSize::default(),
         DescriptorKind::Gist(GistParams {
             orientations: 8,
@@ -97,13 +104,18 @@ pub fn run(cold: &Path, sets: &Path, thin: f64, profile: ProfileName) -> Result<
             blocks: 16,
             ..GistParams::default()
         }),
-    );
-    // The nearest representative is the map's rough step `nearest` on room zones: one mean
-    // descriptor per room, the closest wins; its rough hit is the room hit.
-    let params = MapParams {
-        descriptor: config.clone(),
+    )
+}
+
+fn hog() -> DescriptorConfig {
+    MapParams::default().descriptor
+}
+
+fn map_params(descriptor: &DescriptorConfig, rough: RoughKind, thin: f64) -> MapParams {
+    MapParams {
+        descriptor: descriptor.clone(),
         zones: ZoneMethod::Rooms,
-        rough: RoughKind::Nearest,
+        rough,
         fine: FineKind::Retrieval,
         augment: None,
         augment_classifier: false,
@@ -111,67 +123,391 @@ pub fn run(cold: &Path, sets: &Path, thin: f64, profile: ProfileName) -> Result<
         seed: 1,
         keep_panoramas: false,
     }
-    .check()?;
-    let map = build_map(&[train_log], &params, &omniloc::progress::silent)
-        .context("building the map of the training tour")?;
-    let mut representative = Vec::new();
-    let mut global = Vec::new();
-    let mut by_room = Vec::new();
-    for condition in [Condition::Cloudy, Condition::Night, Condition::Sunny] {
-        let name = format!("test-{}", condition.name());
-        let log = render(
-            sets,
-            &name,
-            vec![seq1.clone(), seq2.clone()],
-            condition,
-            profile,
-            2,
-        )?;
-        let test = describe_records(&log, &config).with_context(|| format!("describing {name}"))?;
-        let quality = map_quality(&map, &test);
-        representative.push(100.0 * quality.rough_hit_ratio);
-        by_room.push(quality.zone_hit_ratio);
-        global.push(global_nearest_neighbour(&map, &test));
+}
+
+/// One descriptor's test sets: the training run's images not in the map, then the other days'.
+struct Described {
+    name: String,
+    /// The descriptor log of the training run, which maps are built from.
+    train_log: PathBuf,
+    tests: [Vec<DescriptorRecord>; 3],
+}
+
+fn describe_sets(
+    sets: &Path,
+    config: &DescriptorConfig,
+    logs: &[PathBuf; 3],
+    in_map: &HashSet<String>,
+) -> Result<Described> {
+    let name = config.name().to_string();
+    let train_log = sets.join(format!("train-{name}.mcap"));
+    describe_log(
+        &logs[0],
+        config,
+        DescribeOutputs {
+            mcap: Some(train_log.clone()),
+            ..Default::default()
+        },
+        Default::default(),
+        &omniloc::progress::Silent,
+    )
+    .with_context(|| format!("describing {} with {name}", logs[0].display()))?;
+    let mut tests: [Vec<DescriptorRecord>; 3] = Default::default();
+    for (k, log) in logs.iter().enumerate() {
+        let mut records = describe_records(log, config)
+            .with_context(|| format!("describing {} with {name}", log.display()))?;
+        if k == 0 {
+            records.retain(|r| !in_map.contains(&r.image_name));
+        }
+        tests[k] = records;
     }
-    println!(
-        "\n| room hit %, train cloudy ({} images) | cloudy | night | sunny |",
-        map.poses.len()
-    );
-    println!("|---|---|---|---|");
-    let row = |name: &str, v: &[f64]| {
-        println!("| {name} | {:.1} | {:.1} | {:.1} |", v[0], v[1], v[2]);
-    };
-    row(
-        "the method on real COLD Freiburg, nearest representative (its Table 1)",
-        &METHOD_NEAREST_REPRESENTATIVE,
-    );
-    let twin = format!("the twin (--profile {})", profile.name());
-    row(&format!("{twin}, nearest representative"), &representative);
-    row(&format!("{twin}, global nearest neighbour"), &global);
-    println!("\nnearest representative by true room (cloudy / night / sunny):");
-    for room in by_room[0].keys() {
-        let v: Vec<String> = by_room
-            .iter()
-            .map(|m| {
-                m.get(room)
-                    .map_or("-".into(), |h| format!("{:.1}", 100.0 * h))
-            })
-            .collect();
-        println!("  {room:8} {}", v.join(" / "));
-    }
-    let off: Vec<String> = representative
-        .iter()
-        .zip(METHOD_NEAREST_REPRESENTATIVE)
-        .zip(["cloudy", "night", "sunny"])
-        .filter(|((t, m), _)| (*t - m).abs() > TOLERANCE)
-        .map(|((t, m), c)| format!("{c} {:+.1}", t - m))
+    Ok(Described {
+        name,
+        train_log,
+        tests,
+    })
+}
+
+/// Global nearest neighbour over the map's images: mean position error, cm.
+fn global_nn_error_cm(map: &Map, test: &[DescriptorRecord]) -> f64 {
+    let errors: Vec<f64> = test
+        .par_iter()
+        .filter_map(|q| {
+            let query = Query {
+                raw: q.values.clone(),
+                edges: None,
+                signature: None,
+            };
+            let l = locate(map, Method::GlobalNn, &query).ok()?;
+            Some(100.0 * (l.x - q.pose.x).hypot(l.y - q.pose.y))
+        })
         .collect();
-    if off.is_empty() {
-        println!("\nthe twin is within {TOLERANCE} points of real COLD under every light");
+    errors.iter().sum::<f64>() / errors.len().max(1) as f64
+}
+
+/// The mean distance from each test image to the nearest map image by true position: what a
+/// perfect retrieval would err by.
+fn floor_cm(map: &Map, test: &[DescriptorRecord]) -> f64 {
+    let d: f64 = test
+        .par_iter()
+        .map(|q| {
+            map.poses
+                .iter()
+                .map(|p| (p.x - q.pose.x).hypot(p.y - q.pose.y))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .sum();
+    100.0 * d / test.len().max(1) as f64
+}
+
+/// The visual compass on every `stride`-th test image (the training run's skipping the map's),
+/// against a map of the training run's images that keeps the panoramas: mean error, cm.
+fn compass_error_cm(
+    map: &Map,
+    log_path: &Path,
+    stride: usize,
+    in_map: &HashSet<String>,
+) -> Result<(f64, usize)> {
+    let log = Log::open(log_path)?;
+    let info = log.info()?.clone();
+    let describer = Describer::new(&map.document.config.descriptor, &info, log_path)?;
+    let frames: Vec<omniloc::Frame> = log
+        .frames()?
+        .filter(|f| f.as_ref().map_or(true, |f| !in_map.contains(&f.image_name)))
+        .step_by(stride.max(1))
+        .collect::<Result<_, _>>()?;
+    let errors: Vec<f64> = frames
+        .par_iter()
+        .map(|f| -> Result<f64> {
+            let rgb = decode_rgb(&f.jpeg)?;
+            let (query, _, _) = query_of_image(&describer, &rgb)?;
+            let l = locate(map, Method::VisualCompass, &query)?;
+            Ok(100.0 * (l.x - f.pose.x).hypot(l.y - f.pose.y))
+        })
+        .collect::<Result<_>>()?;
+    Ok((
+        errors.iter().sum::<f64>() / errors.len().max(1) as f64,
+        errors.len(),
+    ))
+}
+
+fn render(
+    dir: &Path,
+    name: &str,
+    route: &Path,
+    condition: Condition,
+    profile: ProfileName,
+    seed: u64,
+    frames: Option<usize>,
+) -> Result<PathBuf> {
+    let params = SimParams {
+        lab: Lab::Trajectories(vec![route.to_path_buf()]),
+        condition,
+        profile,
+        seed,
+        frames,
+        force: true,
+        ..SimParams::default()
+    };
+    crate::bench_common::render_and_ingest(dir, name, params)
+}
+
+/// A row: the twin's three figures beside COLD's, and whether each is within its bound.
+struct Row {
+    name: String,
+    twin: [f64; 3],
+    cold: Option<[f64; 3]>,
+    bound: Bound,
+}
+
+#[derive(Clone, Copy)]
+enum Bound {
+    /// Room hit %, within this many points.
+    Points(f64),
+    /// Mean error, within this factor either way.
+    Factor(f64),
+    /// Reported beside, no bound.
+    None,
+}
+
+impl Row {
+    fn misses(&self) -> Vec<String> {
+        let Some(cold) = self.cold else {
+            return Vec::new();
+        };
+        let mut out = Vec::new();
+        for k in 0..3 {
+            let (t, c) = (self.twin[k], cold[k]);
+            let off = match self.bound {
+                Bound::Points(p) => (t - c).abs() > p,
+                Bound::Factor(f) => t > c * f || t < c / f,
+                Bound::None => false,
+            };
+            if off {
+                out.push(format!(
+                    "{} {}: {t:.1} against {c:.1}",
+                    self.name,
+                    CONDITIONS[k].name()
+                ));
+            }
+        }
+        out
+    }
+
+    fn print(&self, unit: &str) {
+        let cell = |k: usize| match self.cold {
+            Some(c) => format!("{:.1} / {:.1}", self.twin[k], c[k]),
+            None => format!("{:.1} / -", self.twin[k]),
+        };
+        let bound = match self.bound {
+            Bound::Points(p) => format!("±{p} points"),
+            Bound::Factor(f) => format!("{f}x"),
+            Bound::None => "-".into(),
+        };
+        println!(
+            "| {} ({unit}) | {} | {} | {} | {bound} |",
+            self.name,
+            cell(0),
+            cell(1),
+            cell(2)
+        );
+    }
+}
+
+pub fn run(a: &TwinArgs<'_>) -> Result<()> {
+    let started = Instant::now();
+    let route = places(a.cold, a.route)?;
+    println!(
+        "the twin on the method's protocol (its section 5): the world grown around {} ({}), 640x480, --profile {};\n\
+         train: simulate --trajectory {0} --condition cloudy --seed 1, map thinned to one image per {} m;\n\
+         cloudy test: the rest of that run; night and sunny: --seed 2 and --seed 3 (other days on the same route)",
+        a.route,
+        route.display(),
+        a.profile.name(),
+        a.thin
+    );
+    let mut logs: Vec<PathBuf> = Vec::new();
+    for (condition, seed) in CONDITIONS.into_iter().zip(SEEDS) {
+        let name = format!("{}-{}", a.route, condition.name());
+        let frames = a.test_frames.filter(|_| condition != Condition::Cloudy);
+        logs.push(render(a.sets, &name, &route, condition, a.profile, seed, frames)?);
+        eprintln!(
+            "rendered {name} ({:.0} s)",
+            started.elapsed().as_secs_f64()
+        );
+    }
+    let logs: [PathBuf; 3] = [logs[0].clone(), logs[1].clone(), logs[2].clone()];
+
+    // The thinning is the descriptor's and classifier's alike: one map's names serve all.
+    let gist = gist();
+    let probe = build_map(
+        &[logs[0].clone()],
+        &map_params(&gist, RoughKind::Nearest, a.thin).check()?,
+        &omniloc::progress::silent,
+    )
+    .context("building the map of the training run")?;
+    let in_map: HashSet<String> = probe.document.image_names.iter().cloned().collect();
+
+    let mut descriptors = vec![gist.clone(), hog()];
+    if let Some(cnn) = &a.cnn {
+        if !a.quick {
+            descriptors.push(cnn.clone());
+        }
+    }
+    let mut described = Vec::new();
+    for config in &descriptors {
+        described.push(describe_sets(a.sets, config, &logs, &in_map)?);
+        eprintln!(
+            "described with {} ({:.0} s)",
+            config.name(),
+            started.elapsed().as_secs_f64()
+        );
+    }
+    let images: Vec<usize> = described[0].tests.iter().map(Vec::len).collect();
+
+    let kinds: Vec<RoughKind> = if a.quick {
+        vec![RoughKind::Nearest, RoughKind::Svm]
+    } else {
+        RoughKind::ALL.to_vec()
+    };
+    let mut hit_rows = Vec::new();
+    let mut error_rows = Vec::new();
+    let mut by_room = Vec::new();
+    for (d, set) in described.iter().enumerate() {
+        for &rough in &kinds {
+            let map = build_map(
+                &[set.train_log.clone()],
+                &map_params(&descriptors[d], rough, a.thin).check()?,
+                &omniloc::progress::silent,
+            )
+            .with_context(|| format!("building the {} {} map", set.name, rough.name()))?;
+            let q: Vec<_> = set.tests.iter().map(|t| map_quality(&map, t)).collect();
+            let hits = [0, 1, 2].map(|k| 100.0 * q[k].rough_hit_ratio);
+            let published = TABLE_1.iter().find(|(r, _)| *r == rough).map(|(_, v)| *v);
+            let held = matches!(rough, RoughKind::Nearest | RoughKind::Svm);
+            hit_rows.push(Row {
+                name: format!("{} {}", set.name, rough.name()),
+                twin: hits,
+                cold: published.filter(|_| d == 0),
+                bound: if d == 0 && held {
+                    Bound::Points(HIT_POINTS)
+                } else {
+                    Bound::None
+                },
+            });
+            if d == 0 && rough == RoughKind::Svm {
+                error_rows.push(Row {
+                    name: "the whole method (gist, SVM, retrieval)".into(),
+                    twin: [0, 1, 2].map(|k| q[k].mean_error_cm),
+                    cold: Some(METHOD_ERROR_CM),
+                    bound: Bound::Factor(METHOD_FACTOR),
+                });
+                by_room = q.iter().map(|q| q.zone_hit_ratio.clone()).collect();
+                let floor = [0, 1, 2].map(|k| floor_cm(&map, &set.tests[k]));
+                error_rows.push(Row {
+                    name: "the floor: the nearest map image by true position".into(),
+                    twin: floor,
+                    cold: None,
+                    bound: Bound::None,
+                });
+            }
+            if rough == RoughKind::Nearest && d < 2 {
+                error_rows.push(Row {
+                    name: format!("global nearest neighbour, {}", set.name),
+                    twin: [0, 1, 2].map(|k| global_nn_error_cm(&map, &set.tests[k])),
+                    cold: Some(if d == 0 {
+                        GLOBAL_NN_GIST_CM
+                    } else {
+                        GLOBAL_NN_HOG_CM
+                    }),
+                    bound: Bound::Factor(GLOBAL_NN_FACTOR),
+                });
+            }
+            eprintln!(
+                "{} {}: {:.1} / {:.1} / {:.1} ({:.0} s)",
+                set.name,
+                rough.name(),
+                hits[0],
+                hits[1],
+                hits[2],
+                started.elapsed().as_secs_f64()
+            );
+        }
+    }
+
+    if a.compass_stride > 0 {
+        let mut params = map_params(&gist, RoughKind::Nearest, a.thin);
+        params.keep_panoramas = true;
+        let map = build_map(
+            &[logs[0].clone()],
+            &params.check()?,
+            &omniloc::progress::silent,
+        )
+        .context("building the compass's map")?;
+        let mut twin = [0.0; 3];
+        let mut counted = 0;
+        for k in 0..3 {
+            let skip = if k == 0 { &in_map } else { &HashSet::new() };
+            let (e, n) = compass_error_cm(&map, &logs[k], a.compass_stride, skip)?;
+            twin[k] = e;
+            counted += n;
+        }
+        eprintln!(
+            "visual compass on {counted} images ({:.0} s)",
+            started.elapsed().as_secs_f64()
+        );
+        error_rows.push(Row {
+            name: format!("the visual compass (every {}th test image)", a.compass_stride),
+            twin,
+            cold: Some(COMPASS_ERROR_CM),
+            bound: Bound::Factor(METHOD_FACTOR),
+        });
+    }
+
+    println!(
+        "\nmap: {} images; tests: {} / {} / {} images\n",
+        in_map.len(),
+        images[0],
+        images[1],
+        images[2]
+    );
+    println!("| twin / real COLD | cloudy | night | sunny | bound |");
+    println!("|---|---|---|---|---|");
+    for r in &hit_rows {
+        r.print("room hit %");
+    }
+    for r in &error_rows {
+        r.print("mean error, cm");
+    }
+    println!("\nroom hit by true room, gist SVM (cloudy / night / sunny):");
+    if let Some(first) = by_room.first() {
+        for room in first.keys() {
+            let v: Vec<String> = by_room
+                .iter()
+                .map(|m| {
+                    m.get(room)
+                        .map_or("-".into(), |h| format!("{:.1}", 100.0 * h))
+                })
+                .collect();
+            println!("  {room:8} {}", v.join(" / "));
+        }
+    }
+    let misses: Vec<String> = hit_rows
+        .iter()
+        .chain(&error_rows)
+        .flat_map(Row::misses)
+        .collect();
+    if misses.is_empty() {
+        println!(
+            "\nthe twin is within every bound ({HIT_POINTS} points, {METHOD_FACTOR}x, {GLOBAL_NN_FACTOR}x) under every light ({:.0} s)",
+            started.elapsed().as_secs_f64()
+        );
     } else {
         println!(
-            "\nthe twin is off real COLD by more than {TOLERANCE} points: {} (positive: easier than COLD)",
-            off.join(", ")
+            "\nthe twin is outside {} of its bounds ({:.0} s):\n  {}",
+            misses.len(),
+            started.elapsed().as_secs_f64(),
+            misses.join("\n  ")
         );
     }
     Ok(())

@@ -25,17 +25,15 @@ pub struct Args {
     /// Frames per test log the visual compass localizes, for its speed ratio.
     #[arg(long, default_value_t = 5)]
     compass_frames: usize,
-}
-
-/// The method's published figures on real COLD Freiburg (train cloudy): SVM + gist rough hit, and
-/// the full pipeline's mean error (cm).
-fn published(condition: &str) -> Option<(f64, f64)> {
-    match condition {
-        "cloudy" => Some((98.6, 5.1)),
-        "night" => Some((84.6, 52.7)),
-        "sunny" => Some((85.0, 77.3)),
-        _ => None,
-    }
+    /// Instead, the method's own protocol on the twin beside every published figure for real COLD
+    /// (`bench --twin-difficulty --quick`): render the real Freiburg route of --cold as a cloudy
+    /// training run and two other days' runs, and compare like with like (about 5 minutes on 2
+    /// cores).
+    #[arg(long)]
+    paper_protocol: bool,
+    /// --paper-protocol: the folder of real COLD places.lst files.
+    #[arg(long, default_value = "../shared/cold")]
+    cold: PathBuf,
 }
 
 fn logs_in(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
@@ -54,6 +52,20 @@ fn logs_in(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    if a.paper_protocol {
+        let sets = tempfile::tempdir()?;
+        return crate::bench_twin::run(&crate::bench_twin::TwinArgs {
+            cold: &a.cold,
+            sets: sets.path(),
+            thin: 0.3,
+            profile: omniloc::sim::ProfileName::Cold,
+            route: "seq2_cloudy1",
+            quick: true,
+            compass_stride: 12,
+            cnn: None,
+            test_frames: None,
+        });
+    }
     let start = Instant::now();
     let train = logs_in(&a.logs, "train-")?;
     let tests = logs_in(&a.logs, "test-")?;
@@ -82,6 +94,7 @@ pub fn run(a: Args) -> Result<()> {
         method: Method::Hierarchical,
         min_confidence: None,
         limit: None,
+        skip_map_images: false,
         allow_other_camera: false,
         track: Some(TrackParams::default().check()?),
         read: Default::default(),
@@ -91,6 +104,7 @@ pub fn run(a: Args) -> Result<()> {
     let compass = LocalizeParams {
         method: Method::VisualCompass,
         limit: Some(a.compass_frames),
+        skip_map_images: false,
         track: None,
         ..(*hierarchical).clone()
     }
@@ -202,8 +216,9 @@ fn compass_times(
     Ok(compass_ms)
 }
 
-/// The demo's table: per test log, single-image figures beside the compass's time, the method's
-/// published figures and the tracked ones.
+/// The demo's table: per test log, single-image figures beside the compass's time and the
+/// tracked ones. The sample tours test other paths than the training tour's, which the method's
+/// paper did not: its figures stand beside the paper's protocol (`--paper-protocol`), not here.
 fn print_table(
     single: &[Estimate],
     tracked: &[Estimate],
@@ -214,7 +229,10 @@ fn print_table(
     let reps = reports(single);
     let tracked_reps = reports(tracked);
     println!(
-        "\n{:<10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>9} {:>11} | {:>9} {:>11} | {:>10} {:>10}",
+        "\nother paths: test tours on other paths than the training tour's (what the paper did not test)"
+    );
+    println!(
+        "{:<10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>9} {:>11} | {:>10} {:>10}",
         "test",
         "rough %",
         "hit %",
@@ -223,8 +241,6 @@ fn print_table(
         "head deg",
         "ms/image",
         "x compass",
-        "paper %",
-        "paper cm",
         "tracked %",
         "tracked cm"
     );
@@ -235,9 +251,8 @@ fn print_table(
         .zip(compass_ms)
         .zip(&tracked_reps)
     {
-        let p = published(cond);
         println!(
-            "{:<10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>9.2} {:>10.0}x | {:>9} {:>11} | {:>10} {:>10}",
+            "{:<10} {:>8} {:>8} {:>10} {:>10} {:>10} {:>9.2} {:>10.0}x | {:>10} {:>10}",
             cond,
             o(r.rough_hit_ratio),
             o(r.hit_ratio),
@@ -246,13 +261,12 @@ fn print_table(
             o(r.median_heading_error_deg),
             r.ms_per_image.total,
             cms / r.ms_per_image.total.max(1e-9),
-            o(p.map(|p| p.0)),
-            o(p.map(|p| p.1)),
             o(tr.hit_ratio),
             o(tr.median_error_cm)
         );
     }
     println!(
-        "(ms/image: decode to pose on one thread per frame; x compass: the visual compass's time per image on {compass_frames} frames per log over the hierarchy's; paper: the method on real COLD Freiburg, SVM + gist rough hit and full-pipeline mean error; tracked: `localize --track`, the same images with the log's odometry, hit and median error)",
+        "(ms/image: decode to pose on one thread per frame; x compass: the visual compass's time per image on {compass_frames} frames per log over the hierarchy's; tracked: `localize --track`, the same images with the log's odometry, hit and median error)\n\
+         the paper's protocol (one route: the rest of the training run, and other days), the twin beside every published figure for real COLD: `omniloc demo --paper-protocol` (about 5 minutes; docs/twin.md)",
     );
 }

@@ -69,6 +69,11 @@ pub struct Args {
     /// Localize only the first N frames of each log.
     #[arg(long, value_name = "N")]
     limit: Option<usize>,
+    /// Pass over the images the map was built from (by name), so that the rest of a training
+    /// run is its own test set: the method's protocol, whose cloudy test is the training run's
+    /// other images (`map build --thin 0.3 RUN.mcap`, then `localize --skip-map-images` of RUN).
+    #[arg(long)]
+    skip_map_images: bool,
     /// Go on with a warning when a log's camera (image size, mirror ring) differs from the map's.
     #[arg(long)]
     allow_other_camera: bool,
@@ -347,6 +352,7 @@ fn localize_params(a: &Args) -> Result<(Checked<LocalizeParams>, Option<Checked<
         method: a.method,
         min_confidence: a.min_confidence,
         limit: a.limit,
+        skip_map_images: a.skip_map_images,
         allow_other_camera: a.allow_other_camera,
         track: track.clone(),
         read: a.read.options(),

@@ -18,13 +18,18 @@ pub struct Args {
     /// Illumination: cloudy (soft daylight), night (lamps only) or sunny (saturated windows, sun patches).
     #[arg(long, value_enum, default_value = "cloudy")]
     condition: Condition,
-    /// What else differs between recordings: "cold" (calibrated against real COLD Freiburg with
-    /// `bench --twin-difficulty`: furniture and doors moved per --seed, the sun where the time of
-    /// day puts it, auto-exposure, blooming, soft optics) or "clean" (the first renderer, easier:
-    /// the same furniture in every recording, a fixed sun, a fixed-gain sharp camera).
+    /// What else differs between recordings: "cold" (calibrated against real COLD Freiburg on the
+    /// method's protocol with `bench --twin-difficulty`: per --seed another day, a little of the
+    /// furniture, doors and posters changed, people about, the sun where the time of day puts it,
+    /// and along a real --trajectory the robot's own way, as two real runs of one route differ;
+    /// auto-exposure, blooming, soft optics), "cold-v1" (the first calibration, kept for
+    /// comparison) or "clean" (the first renderer, easier: the same furniture in every recording,
+    /// a fixed sun, a fixed-gain sharp camera, a trajectory's poses exactly).
     #[arg(long, value_enum, default_value = "cold")]
     profile: ProfileName,
-    /// Draws what changes between recordings: people, chairs and boxes, sensor noise.
+    /// Draws what changes between recordings: people, chairs and boxes, sensor noise; with
+    /// --trajectory and the cold profile, the robot's own way along the route (another seed is
+    /// another day's run of the same route).
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Draws the tour through the built-in lab; test sequences should use another than training.

@@ -25,7 +25,8 @@ fn the_demo_runs_the_whole_method_and_writes_its_recording() {
         "cloudy",
         "night",
         "sunny",
-        "paper %",
+        "other paths",
+        "--paper-protocol",
         "rerun",
         "omniloc eval --train",
     ] {

@@ -613,3 +613,53 @@ fn the_kubernetes_recipe_runs_as_written_and_describe_shards_alike() {
         &["--out-dir"],
     );
 }
+
+/// The method's protocol tests a training run on its own other images: `localize
+/// --skip-map-images` passes over the images the map holds (by name), from an image log or a
+/// descriptor log alike, and localizes every other one.
+#[test]
+fn the_rest_of_a_training_run_is_its_own_test_set() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let m = map(d, &["--descriptor", "gist", "--thin", "0.3"]);
+    let in_map: std::collections::HashSet<String> = Map::load(&m)
+        .unwrap()
+        .document
+        .image_names
+        .into_iter()
+        .collect();
+    let train = sample("train-cloudy.mcap");
+    let frames = Log::open(&train).unwrap().info().unwrap().frames;
+    assert!(in_map.len() > 50 && in_map.len() < frames / 2, "{} of {frames}", in_map.len());
+    let desc = d.join("train-gist.mcap");
+    ok(&run_omniloc([
+        "describe",
+        s(&train),
+        "--descriptor",
+        "gist",
+        "-o",
+        s(&desc),
+    ]));
+    for (input, skip) in [(&train, true), (&desc, true), (&train, false)] {
+        let (csv, est) = (d.join("e.csv"), d.join("e.mcap"));
+        let mut args = vec!["localize", s(&m), s(input), "-o", s(&est), "--csv", s(&csv)];
+        if skip {
+            args.push("--skip-map-images");
+        }
+        ok(&run_omniloc(args));
+        let text = fs::read_to_string(&csv).unwrap();
+        let names: Vec<&str> = text
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').next().unwrap())
+            .collect();
+        let kept = names.iter().filter(|n| in_map.contains(**n)).count();
+        if skip {
+            assert_eq!(kept, 0, "{}: a map image was localized", input.display());
+            assert_eq!(names.len(), frames - in_map.len(), "{}", input.display());
+        } else {
+            assert_eq!(kept, in_map.len());
+            assert_eq!(names.len(), frames);
+        }
+    }
+}

@@ -187,10 +187,13 @@ fn a_world_grown_around_real_seq2_keeps_every_pose_and_label() {
     let Some(cold) = shared_cold() else { return };
     let lst = cold.join("freiburg/seq2_cloudy1/localization/places.lst");
     let dir = tempfile::tempdir().unwrap();
+    // The clean profile drives the route exactly as recorded (the calibrated one drives it as
+    // another day would: the next test).
     let p = SimParams {
         lab: Lab::Trajectories(vec![lst.clone()]),
         width: 128,
         height: 96,
+        profile: ProfileName::Clean,
         ..small_sim(1, Condition::Cloudy, 0, 0)
     };
     let p = SimParams { frames: None, ..p };
@@ -382,4 +385,58 @@ fn the_cold_profile_moves_furniture_between_recordings_and_exposes_the_night() {
         cold_night > 1.5 * clean_night && cold_night > 0.6 * cold_day,
         "night mean grey: clean {clean_night:.1}, cold {cold_night:.1}; cold cloudy {cold_day:.1}"
     );
+}
+
+/// Two days' runs of one real route differ as two real COLD runs do: seq1 and seq2 of Freiburg
+/// share a stretch of route, and where they do, one lies 11.8 cm (standard deviation) to the side
+/// of the other, correlated over about a metre. The twin's runs (other seeds) differ by about as
+/// much, stay on the free floor of their labelled room, and are named by where they were
+/// rendered; the same seed drives the same run.
+#[test]
+fn another_days_run_of_a_real_route_differs_as_real_runs_do() {
+    let Some(cold) = shared_cold() else { return };
+    let lst = cold.join("freiburg/seq2_cloudy1/localization/places.lst");
+    let scene = |seed| {
+        build_scene(
+            &SimParams {
+                lab: Lab::Trajectories(vec![lst.clone()]),
+                frames: None,
+                ..small_sim(1, Condition::Cloudy, seed, 0)
+            }
+            .check()
+            .unwrap(),
+        )
+        .unwrap()
+    };
+    let (a, b) = (scene(2), scene(3));
+    let real = read_places(&lst).unwrap();
+    assert_eq!(a.shots.len(), real.len());
+    let mut apart = Vec::new();
+    for ((sa, sb), place) in a.shots.iter().zip(&b.shots).zip(&real) {
+        for s in [sa, sb] {
+            assert_eq!(s.room, place.room);
+            let cell = a.world.cell_at(s.name.pose.x, s.name.pose.y);
+            assert_eq!(cell.kind, Kind::Free, "{} stands in {:?}", s.file_name, cell.kind);
+            assert_eq!(s.file_name, s.name.format(), "named by the rendered pose");
+            assert_eq!(s.name.time, place.image.time);
+        }
+        apart.push((sa.name.pose.x - sb.name.pose.x).hypot(sa.name.pose.y - sb.name.pose.y));
+    }
+    let moved = a
+        .shots
+        .iter()
+        .zip(&real)
+        .filter(|(s, p)| s.name.pose != p.image.pose)
+        .count();
+    assert!(moved > real.len() * 9 / 10, "only {moved} poses moved");
+    // Per axis, two runs differ by sqrt(2) x 8.3 cm: 16.6 cm apart on average in the plane.
+    let mean = apart.iter().sum::<f64>() / apart.len() as f64;
+    assert!((0.08..0.25).contains(&mean), "runs {mean:.3} m apart on average");
+    assert!(apart.iter().all(|d| *d < 0.8), "a pose jumped {:.2} m", apart.iter().cloned().fold(0.0, f64::max));
+    let again = scene(2);
+    assert!(again
+        .shots
+        .iter()
+        .zip(&a.shots)
+        .all(|(x, y)| x.file_name == y.file_name));
 }

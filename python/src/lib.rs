@@ -383,6 +383,7 @@ fn localize_params(
         method: method(method_name)?,
         min_confidence,
         limit,
+        skip_map_images: false,
         allow_other_camera,
         track,
         read: omniloc::ReadOptions::default(),

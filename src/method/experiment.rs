@@ -396,6 +396,7 @@ fn compass_baseline(
             method,
             min_confidence: None,
             limit: Some(grid.compass_frames),
+            skip_map_images: false,
             allow_other_camera: true,
             track: None,
             read: Default::default(),

@@ -468,6 +468,9 @@ pub struct LocalizeParams {
     pub min_confidence: Option<f64>,
     /// Localize only the first N frames of each log.
     pub limit: Option<usize>,
+    /// Pass over the images the map was built from (by name): the rest of a training run is
+    /// its own test set, as in the method's protocol (its cloudy test).
+    pub skip_map_images: bool,
     /// Go on (with a warning) when the log's camera differs from the map's.
     pub allow_other_camera: bool,
     /// Also track the recording as a sequence: after the single-image estimates of a log, its
@@ -803,6 +806,19 @@ impl SingleImages<'_> {
     }
 
     /// A descriptor log of the map's descriptor configuration.
+    /// The names of the map's images, when they are to be passed over; else none.
+    fn map_images(&self) -> std::collections::HashSet<&str> {
+        if !self.params.skip_map_images {
+            return Default::default();
+        }
+        self.map
+            .document
+            .image_names
+            .iter()
+            .map(String::as_str)
+            .collect()
+    }
+
     fn of_descriptor_log(
         &self,
         sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
@@ -825,7 +841,13 @@ impl SingleImages<'_> {
         let limit = params.limit.unwrap_or(usize::MAX);
         let mut kept = Vec::new();
         let mut frames = 0usize;
-        let mut records = self.log.descriptors()?.take(limit).enumerate();
+        let in_map = self.map_images();
+        let mut records = self
+            .log
+            .descriptors()?
+            .enumerate()
+            .filter(|(_, r)| !r.as_ref().is_ok_and(|r| in_map.contains(r.image_name.as_str())))
+            .take(limit);
         loop {
             // A batch of records, up to the first that cannot be read: the ones before it are
             // delivered, then its error returned.
@@ -876,7 +898,12 @@ impl SingleImages<'_> {
     ) -> Result<Localized, LocalizeError> {
         let (map, params, log_path) = (self.map, self.params, self.log_path);
         let describer = Describer::new(&map.document.config.descriptor, info, log_path)?;
-        let mut stream = self.log.frames()?.take(params.limit.unwrap_or(usize::MAX));
+        let in_map = self.map_images();
+        let mut stream = self
+            .log
+            .frames()?
+            .filter(|f| !f.as_ref().is_ok_and(|f| in_map.contains(f.image_name.as_str())))
+            .take(params.limit.unwrap_or(usize::MAX));
         let mut kept = Vec::new();
         let mut frames = 0usize;
         loop {

@@ -244,7 +244,7 @@ pub fn build_scene(params: &Checked<SimParams>) -> Result<Scene, SimError> {
     });
     match &params.lab {
         Lab::Builtin => {
-            let world = builtin_lab_laid_out(layout, profile.shared_furniture, profile.open_plan);
+            let world = builtin_lab_laid_out(layout, profile.furnishing(), profile.open_plan);
             let tour = path::builtin_tour(&world, params.path_seed);
             let picked = path::spread(tour.len(), params.frames);
             let mut shots = Vec::with_capacity(picked.len());
@@ -331,9 +331,15 @@ pub fn build_scene(params: &Checked<SimParams>) -> Result<Scene, SimError> {
                 &paths,
                 layout,
                 profile.open_plan,
-                profile.shared_furniture,
+                profile.furnishing(),
             );
             let first = &lists[0];
+            let driven = path::drive_route(
+                &world,
+                first,
+                f64::from(profile.route_sigma),
+                params.seed,
+            );
             let picked = path::spread(first.len(), params.frames);
             let shots = picked
                 .iter()
@@ -344,11 +350,26 @@ pub fn build_scene(params: &Checked<SimParams>) -> Result<Scene, SimError> {
                     } else {
                         0.0
                     };
-                    Shot {
-                        name: p.image.clone(),
-                        file_name: p.name.clone(),
-                        room: p.room.clone(),
-                        turn,
+                    match driven[i] {
+                        // The real file name, byte for byte, where the robot is where it was.
+                        None => Shot {
+                            name: p.image.clone(),
+                            file_name: p.name.clone(),
+                            room: p.room.clone(),
+                            turn,
+                        },
+                        Some(pose) => {
+                            let name = ImageName {
+                                time: p.image.time,
+                                pose,
+                            };
+                            Shot {
+                                file_name: name.format(),
+                                name,
+                                room: p.room.clone(),
+                                turn,
+                            }
+                        }
                     }
                 })
                 .collect();
@@ -464,7 +485,15 @@ impl<'a> Renderer<'a> {
 
     /// The frame at `pose` without sensor noise or JPEG: what tests compare.
     pub fn render_clean(&self, pose: &Pose2, t: f64, turn: f64) -> CleanFrame {
-        let dynamic = dynamic_objects(&self.scene.world, self.seed, t);
+        let mut dynamic = dynamic_objects(&self.scene.world, &self.scene.profile, self.seed, t);
+        // People step aside for the robot: none comes nearer than the profile lets them.
+        let keep_away = f64::from(self.scene.profile.people_keep_away);
+        if keep_away > 0.0 {
+            dynamic.retain(|d| {
+                !matches!(d.look, render::Look::Person { .. })
+                    || (d.x - pose.x).hypot(d.y - pose.y) >= keep_away
+            });
+        }
         let day = Day {
             profile: &self.scene.profile,
             seed: self.seed,

@@ -1,6 +1,7 @@
 //! Robot paths: tours of the built-in lab, and real COLD trajectories.
 
-use super::world::{freiburg_rooms, World};
+use super::profile::ROUTE_CORRELATION_M;
+use super::world::{freiburg_rooms, Kind, World};
 use crate::cold::{wrap_angle, Pose2};
 use crate::rng::Rng;
 
@@ -153,4 +154,59 @@ pub fn spread(total: usize, n: Option<usize>) -> Vec<usize> {
         Some(n) if n < total && n > 0 => (0..n).map(|k| k * (total - 1) / (n - 1).max(1)).collect(),
         _ => (0..total).collect(),
     }
+}
+
+/// Another day's run of a real route: each pose moved by a smooth offset, an Ornstein-Uhlenbeck
+/// process in x and in y along the path's length (standard deviation `sigma` metres per axis,
+/// correlated over [`ROUTE_CORRELATION_M`]) drawn from `seed`: the robot drives a little to the
+/// side, and its frames fall at other places along the way. An offset that would leave the
+/// labelled room's free floor, or come within 0.2 m of an obstacle where the route kept more, is
+/// shrunk until it does not. `None` where the pose stays (no variation).
+pub fn drive_route(
+    world: &World,
+    route: &[crate::cold::Place],
+    sigma: f64,
+    seed: u64,
+) -> Vec<Option<Pose2>> {
+    if sigma <= 0.0 || route.is_empty() {
+        return vec![None; route.len()];
+    }
+    let label_of = |x: f64, y: f64| {
+        let c = world.cell_at(x, y);
+        (c.kind == Kind::Free)
+            .then(|| world.rooms.get(c.room as usize).map(|r| r.label.as_str()))
+            .flatten()
+    };
+    let clearance = |x: f64, y: f64| world.index(x, y).map_or(0.0, |i| world.clearance[i]);
+    let mut rng = Rng::keyed(&[seed, 0x0207E]);
+    let mut offset = [sigma * rng.normal(), sigma * rng.normal()];
+    let mut out = Vec::with_capacity(route.len());
+    for (i, place) in route.iter().enumerate() {
+        let p = place.image.pose;
+        if i > 0 {
+            let q = route[i - 1].image.pose;
+            let keep = (-(p.x - q.x).hypot(p.y - q.y) / ROUTE_CORRELATION_M).exp();
+            let fresh = sigma * (1.0 - keep * keep).sqrt();
+            for o in &mut offset {
+                *o = *o * keep + fresh * rng.normal();
+            }
+        }
+        let own = clearance(p.x, p.y);
+        let mut o = offset.map(|v| v.clamp(-3.0 * sigma, 3.0 * sigma));
+        let mut moved = None;
+        for _ in 0..6 {
+            let (x, y) = (p.x + o[0], p.y + o[1]);
+            if label_of(x, y) == Some(place.room.as_str()) && clearance(x, y) >= own.min(0.2) {
+                moved = Some(Pose2 {
+                    x,
+                    y,
+                    heading: p.heading,
+                });
+                break;
+            }
+            o = o.map(|v| v * 0.5);
+        }
+        out.push(moved);
+    }
+    out
 }

@@ -2,21 +2,30 @@
 //!
 //! The first renderer drew every recording of a world with the same furniture, closed doors, a sun
 //! fixed in the sky that only lit floors, and a camera with a fixed gain: its images were 11 to 24
-//! points easier than real COLD for the method's parameter-free baseline (issue 13). The `cold`
-//! profile adds what makes real recordings hard: rooms that look alike and run into each other,
-//! what changes between days, and the camera; each effect was measured by `omniloc bench
-//! --twin-difficulty` (the README's calibration table). `clean` is the first renderer, byte for
-//! byte.
+//! points easier than real COLD for the method's parameter-free baseline (issue 13). The first
+//! calibration (`cold-v1`) matched that one figure per light and was 3-9x off real COLD's
+//! position errors under night and sun (issue 39): it changed too much between days and hid
+//! where in a room the robot was. The `cold` profile is calibrated on the method's own
+//! protocol against every published figure (`omniloc bench --twin-difficulty`, docs/twin.md).
+//! `clean` is the first renderer, byte for byte; `cold-v1` the first calibration, byte for byte.
 
 /// A named profile (`simulate --profile`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum ProfileName {
-    /// Calibrated against real COLD Freiburg (`bench --twin-difficulty`): rooms furnished alike,
-    /// an open-plan corridor, furniture, doors and posters changed between recordings, lamps off
-    /// by day, bounce light at night, the sun where the time of day puts it (walls and furniture
-    /// too), the camera's auto-exposure, blooming, soft optics, and the robot's rocking.
+    /// Calibrated on the method's own protocol against real COLD Freiburg (`bench
+    /// --twin-difficulty`): rooms furnished alike but each place its own outline, an open-plan
+    /// corridor, a tenth of the furniture and a few doors and posters changed between days, the
+    /// robot's own way along a real route, people who step aside, lamps off by day, burnt-out
+    /// windows, the sun where the time of day puts it, the camera's auto-exposure, blooming, soft
+    /// optics, and the robot's rocking.
     #[default]
     Cold,
+    /// The first calibration (issue 13): held to one figure per light, the nearest
+    /// representative's room hit. Under night and sun its positions were 3-9x real COLD's
+    /// errors: furniture half rearranged between days, every door and a third of the posters
+    /// drawn anew, people beside the robot, dim daylight windows. Kept for comparison.
+    #[value(name = "cold-v1")]
+    ColdV1,
     /// The first renderer: the same furniture in every recording, doors shut, a fixed sun on the
     /// floor only, a fixed-gain sharp camera. Easier than COLD; kept for comparison.
     Clean,
@@ -26,6 +35,7 @@ impl ProfileName {
     pub fn name(self) -> &'static str {
         match self {
             ProfileName::Cold => "cold",
+            ProfileName::ColdV1 => "cold-v1",
             ProfileName::Clean => "clean",
         }
     }
@@ -34,6 +44,7 @@ impl ProfileName {
         match self {
             ProfileName::Clean => Profile::CLEAN,
             ProfileName::Cold => Profile::COLD,
+            ProfileName::ColdV1 => Profile::COLD_V1,
         }
     }
 }
@@ -44,8 +55,11 @@ pub struct Profile {
     /// Share of furniture segments drawn anew for each recording (from the room style's menu:
     /// moved, swapped for another piece or taken away), as people rearrange offices between days.
     pub rearranged: f32,
-    /// Chance that a door along the corridor stands open in a recording.
+    /// Chance that a door along the corridor stands open.
     pub doors_open: f32,
+    /// Chance per recording that a door's state is drawn anew (1: every door, every recording;
+    /// below, the others keep the building's state).
+    pub doors_changed: f32,
     /// Share of the posters and boards on the walls replaced between recordings.
     pub posters_changed: f32,
     /// How far the per-room colour shift is kept (1: as drawn; 0: rooms of one style share one
@@ -87,12 +101,44 @@ pub struct Profile {
     pub optics_blur: f32,
     /// Sensor noise as a multiple of the clean renderer's.
     pub noise: f32,
+    /// Real trajectories: each recording drives the route its own way, off the given poses by a
+    /// smooth sideways offset of this standard deviation (m), drawn from the seed, correlated
+    /// over [`ROUTE_CORRELATION_M`] of path (two real COLD runs of one route differ by twice
+    /// its variance).
+    pub route_sigma: f32,
+    /// Chance that each of a room's people (two in the corridor, one elsewhere) is about in a
+    /// recording, walking to and fro.
+    pub people: f64,
+    /// People keep this far (m) from the robot: they step aside, as people do around a robot.
+    pub people_keep_away: f32,
+    /// How far (m, either way in x and y) each chair stands from its desk in a recording.
+    pub chairs_moved: f64,
+    /// Daylight through the windows as the camera sees it, a multiple of the clean renderer's:
+    /// a real camera exposed for the room sees the sky burnt out white, its edge sharp against
+    /// the wall by day as it is dark against the lit wall at night.
+    pub window_gain: f32,
+    /// Shelves and cabinets differ in height from segment to segment by up to this share of
+    /// their height (either way, half of it).
+    pub furniture_heights: f32,
 }
 
+/// The distance along the path over which a run's sideways offset from the route decorrelates
+/// (m; measured between real COLD Freiburg seq1 and seq2, where they share the route: the
+/// correlation of their offset falls to 0.35 over 1 m).
+pub const ROUTE_CORRELATION_M: f64 = 1.0;
+
 impl Profile {
+    pub fn furnishing(&self) -> super::world::Furnishing {
+        super::world::Furnishing {
+            shared: self.shared_furniture,
+            height_variation: self.furniture_heights,
+        }
+    }
+
     pub const CLEAN: Profile = Profile {
         rearranged: 0.0,
         doors_open: 0.0,
+        doors_changed: 0.0,
         posters_changed: 0.0,
         room_tint: 1.0,
         style_contrast: 1.0,
@@ -110,11 +156,51 @@ impl Profile {
         bloom_radius: 0.0,
         optics_blur: 0.0,
         noise: 1.0,
+        route_sigma: 0.0,
+        people: 0.45,
+        people_keep_away: 0.0,
+        chairs_moved: 0.35,
+        window_gain: 1.0,
+        furniture_heights: 0.0,
     };
 
+    /// Calibrated on the method's own protocol (`bench --twin-difficulty`, docs/twin.md):
+    /// what stays between days stays (a tenth of the furniture moved, doors and posters mostly
+    /// as they were), people step aside, the robot drives the route its own way, windows are
+    /// burnt out by day, and rooms furnished alike differ place by place in their outline.
     pub const COLD: Profile = Profile {
+        rearranged: 0.1,
+        doors_open: 0.5,
+        doors_changed: 0.15,
+        posters_changed: 0.05,
+        room_tint: 0.2,
+        style_contrast: 0.1,
+        shared_furniture: 0.9,
+        open_plan: true,
+        night_ambient: 0.26,
+        lights_off: 0.15,
+        tilt_degrees: 1.5,
+        sun_moves: true,
+        sun_on_walls: true,
+        sun_gain: 2.5,
+        auto_exposure: 0.8,
+        exposure_target: 0.45,
+        bloom: 0.5,
+        bloom_radius: 8.0,
+        optics_blur: 1.0,
+        noise: 1.0,
+        route_sigma: 0.083,
+        people: 0.45,
+        people_keep_away: 1.2,
+        chairs_moved: 0.25,
+        window_gain: 2.0,
+        furniture_heights: 0.8,
+    };
+
+    pub const COLD_V1: Profile = Profile {
         rearranged: 0.5,
         doors_open: 0.5,
+        doors_changed: 1.0,
         posters_changed: 0.3,
         room_tint: 0.5,
         style_contrast: 0.4,
@@ -132,5 +218,11 @@ impl Profile {
         bloom_radius: 8.0,
         optics_blur: 1.0,
         noise: 1.0,
+        route_sigma: 0.0,
+        people: 0.45,
+        people_keep_away: 0.0,
+        chairs_moved: 0.35,
+        window_gain: 1.0,
+        furniture_heights: 0.0,
     };
 }

@@ -152,11 +152,12 @@ pub enum Look {
 
 /// The dynamic objects at time `t` (seconds from the start) for recording seed `seed`: chairs pushed
 /// away from their desks, a few boxes, and people walking back and forth in some rooms.
-pub fn dynamic_objects(world: &World, seed: u64, t: f64) -> Vec<Dynamic> {
+pub fn dynamic_objects(world: &World, profile: &Profile, seed: u64, t: f64) -> Vec<Dynamic> {
     let mut out = Vec::new();
     let mut rng = Rng::keyed(&[seed, 0xC4A1]);
+    let push = profile.chairs_moved;
     for &[x, y] in &world.chairs {
-        let (dx, dy) = (rng.range(-0.35, 0.35), rng.range(-0.35, 0.35));
+        let (dx, dy) = (rng.range(-push, push), rng.range(-push, push));
         if rng.uniform() < 0.85 {
             out.push(Dynamic {
                 x: x + dx,
@@ -197,7 +198,7 @@ pub fn dynamic_objects(world: &World, seed: u64, t: f64) -> Vec<Dynamic> {
         let people = if room.style == Style::Corridor { 2 } else { 1 };
         for k in 0..people {
             let mut pr = Rng::keyed(&[seed, 0x9E0F, r as u64, k]);
-            if pr.uniform() > 0.45 {
+            if pr.uniform() > profile.people {
                 continue;
             }
             let (ax, ay) = pick(&mut pr);
@@ -401,9 +402,16 @@ fn wall_albedo(day: &Day, light: &Light, style: Style, room: u8, u: f64, z: f32)
                 return [0.35, 0.33, 0.30];
             }
             let door = fast_floor(uf / 3.2) as i64;
+            // A door keeps the world's state unless this recording draws it anew.
+            let redrawn = lattice(door, i64::from(room), hash64(day.seed ^ 0xD00C))
+                < day.profile.doors_changed;
+            let key = if redrawn {
+                hash64(day.seed ^ 0xD00B)
+            } else {
+                0xD00B_5EED
+            };
             if day.profile.doors_open > 0.0
-                && lattice(door, i64::from(room), hash64(day.seed ^ 0xD00B))
-                    < day.profile.doors_open
+                && lattice(door, i64::from(room), key) < day.profile.doors_open
             {
                 // Open: the office beyond, its desk dark and its window bright (by day) at the
                 // back, a blur at this distance, dimmed by the distance and the door frame.
@@ -678,6 +686,9 @@ pub fn render_panorama(
     let mut light = Light::of(condition);
     if condition == Condition::Night {
         light.ambient = day.profile.night_ambient;
+    } else if condition == Condition::Cloudy {
+        // The sun's windows are burnt out already.
+        light.window = mul(light.window, day.profile.window_gain);
     }
     let shading = Shading {
         world,

@@ -271,9 +271,9 @@ impl World {
 
     /// Windows, furniture, lamps, daylight and clearance, derived from rooms and walls alike for
     /// every world. `keep_free` marks cells (doors, the robot's path) that must stay walkable.
-    fn finish(&mut self, keep_free: &[bool], layout: Option<Layout>, shared_furniture: f32) {
+    fn finish(&mut self, keep_free: &[bool], layout: Option<Layout>, furnishing: Furnishing) {
         self.place_windows();
-        self.furnish(keep_free, layout, shared_furniture);
+        self.furnish(keep_free, layout, furnishing);
         self.place_lamps();
         self.lamp_light = (0..self.cells.len())
             .map(|i| {
@@ -358,7 +358,8 @@ impl World {
     }
 
     /// Furniture along the walls by room style, in 1.6 m segments chosen by a hash of room and place.
-    fn furnish(&mut self, keep_free: &[bool], layout: Option<Layout>, shared_furniture: f32) {
+    fn furnish(&mut self, keep_free: &[bool], layout: Option<Layout>, furnishing: Furnishing) {
+        let shared_furniture = furnishing.shared;
         let cells = &self.cells;
         let keep_sources = (0..cells.len()).filter(|&i| keep_free[i]);
         let near_keep = self.bfs(keep_sources, |_| true, 0.9);
@@ -457,6 +458,12 @@ impl World {
                 Furniture::Desk if (u / 0.8).rem_euclid(1.0) < 0.5 && f64::from(dist[i]) < 0.25 => {
                     1.05
                 } // monitors
+                // Shelves and cabinets of one kind differ in height from segment to segment,
+                // as real ones do: a place's outline is its own, a room's average is not.
+                k @ (Furniture::Shelf | Furniture::Cabinet) if furnishing.height_variation > 0.0 => {
+                    let v = lattice(segment, c.room as i64, salt ^ 0x4E16) - 0.5;
+                    (k.height() * (1.0 + furnishing.height_variation * v)).min(CEILING - 0.3)
+                }
                 k => k.height(),
             };
             updates.push((i, kind, height));
@@ -667,6 +674,15 @@ pub fn freiburg_rooms() -> Vec<LabRoom> {
 /// high in the south-south-west.
 pub const FIXED_SUN: (f64, f64) = (-100.0, 35.0);
 
+/// How rooms are furnished: the chance per wall segment of the building's common furniture
+/// instead of the room style's own, and how much shelves and cabinets vary in height (a share of
+/// their height, either way half of it).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Furnishing {
+    pub shared: f32,
+    pub height_variation: f32,
+}
+
 /// Furniture drawn anew for one recording: each segment with chance `share`, by `seed`.
 #[derive(Debug, Clone, Copy)]
 pub struct Layout {
@@ -676,15 +692,15 @@ pub struct Layout {
 
 /// Rasterises the built-in lab.
 pub fn builtin_lab() -> World {
-    builtin_lab_laid_out(None, 0.0, false)
+    builtin_lab_laid_out(None, Furnishing::default(), false)
 }
 
-/// The built-in lab with furniture rearranged per `layout`, and with chance `shared_furniture`
-/// per wall segment the building's common furniture instead of the room style's; `open_plan`
+/// The built-in lab with furniture rearranged per `layout`, furnished per `furnishing` (the
+/// building's common furniture instead of the room style's, shelves of varied heights); `open_plan`
 /// opens the printer and stairs areas onto the corridor along their whole width.
 pub fn builtin_lab_laid_out(
     layout: Option<Layout>,
-    shared_furniture: f32,
+    furnishing: Furnishing,
     open_plan: bool,
 ) -> World {
     let mut rooms = freiburg_rooms();
@@ -755,7 +771,7 @@ pub fn builtin_lab_laid_out(
             *k = true;
         }
     }
-    w.finish(&keep, layout, shared_furniture);
+    w.finish(&keep, layout, furnishing);
     w
 }
 
@@ -777,7 +793,7 @@ pub fn grown_world(
     paths: &[Vec<PathPoint>],
     layout: Option<Layout>,
     open_plan: bool,
-    shared_furniture: f32,
+    furnishing: Furnishing,
 ) -> World {
     let all = paths.iter().flatten();
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
@@ -880,7 +896,7 @@ pub fn grown_world(
     let keep: Vec<bool> = (0..n)
         .map(|i| near_path[i] <= 0.35 || near_door[i] <= 0.6)
         .collect();
-    w.finish(&keep, layout, shared_furniture);
+    w.finish(&keep, layout, furnishing);
     w
 }
 
