@@ -111,11 +111,7 @@ fn search_against_map_size(map: &Map, test: &Path, one: &rayon::ThreadPool) -> R
         omniloc::descriptor::describe_records(test, &map.document.config.descriptor)?
             .into_iter()
             .take(40)
-            .map(|r| Query {
-                raw: r.values,
-                edges: None,
-                signature: None,
-            })
+            .map(|r| Query::of_descriptor(r.values))
             .collect();
     println!(
         "\nquery time against map size (rough + fine step only, one thread, {} queries):",

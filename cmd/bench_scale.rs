@@ -50,11 +50,7 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
         omniloc::descriptor::describe_records(test, &map.document.config.descriptor)?
             .into_iter()
             .take(queries)
-            .map(|r| Query {
-                raw: r.values,
-                edges: None,
-                signature: None,
-            })
+            .map(|r| Query::of_descriptor(r.values))
             .collect();
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     println!(

@@ -85,7 +85,10 @@ fn places(cold: &Path, sequence: &str) -> Result<PathBuf> {
     } else {
         "freiburg"
     };
-    let p = cold.join(lab).join(sequence).join("localization/places.lst");
+    let p = cold
+        .join(lab)
+        .join(sequence)
+        .join("localization/places.lst");
     if !p.is_file() {
         bail!(
             "{}: no such file (the real COLD trajectories; give --cold DIR)",
@@ -173,11 +176,7 @@ fn global_nn_error_cm(map: &Map, test: &[DescriptorRecord]) -> f64 {
     let errors: Vec<f64> = test
         .par_iter()
         .filter_map(|q| {
-            let query = Query {
-                raw: q.values.clone(),
-                edges: None,
-                signature: None,
-            };
+            let query = Query::of_descriptor(q.values.clone());
             let l = locate(map, Method::GlobalNn, &query).ok()?;
             Some(100.0 * (l.x - q.pose.x).hypot(l.y - q.pose.y))
         })
@@ -330,11 +329,10 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
     for (condition, seed) in CONDITIONS.into_iter().zip(SEEDS) {
         let name = format!("{}-{}", a.route, condition.name());
         let frames = a.test_frames.filter(|_| condition != Condition::Cloudy);
-        logs.push(render(a.sets, &name, &route, condition, a.profile, seed, frames)?);
-        eprintln!(
-            "rendered {name} ({:.0} s)",
-            started.elapsed().as_secs_f64()
-        );
+        logs.push(render(
+            a.sets, &name, &route, condition, a.profile, seed, frames,
+        )?);
+        eprintln!("rendered {name} ({:.0} s)", started.elapsed().as_secs_f64());
     }
     let logs: [PathBuf; 3] = [logs[0].clone(), logs[1].clone(), logs[2].clone()];
 
@@ -376,7 +374,7 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
     for (d, set) in described.iter().enumerate() {
         for &rough in &kinds {
             let map = build_map(
-                &[set.train_log.clone()],
+                std::slice::from_ref(&set.train_log),
                 &map_params(&descriptors[d], rough, a.thin).check()?,
                 &omniloc::progress::silent,
             )
@@ -457,7 +455,10 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
             started.elapsed().as_secs_f64()
         );
         error_rows.push(Row {
-            name: format!("the visual compass (every {}th test image)", a.compass_stride),
+            name: format!(
+                "the visual compass (every {}th test image)",
+                a.compass_stride
+            ),
             twin,
             cold: Some(COMPASS_ERROR_CM),
             bound: Bound::Factor(METHOD_FACTOR),

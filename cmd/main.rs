@@ -73,7 +73,7 @@ enum Command {
     /// omniloc.fleet, with this binary as the unit of work).
     Fleet(fleet::Args),
     /// Measure descriptor speed and nearest-neighbour quality; prints tables.
-    Bench(bench::Args),
+    Bench(Box<bench::Args>),
 }
 
 fn main() -> ExitCode {
@@ -92,7 +92,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => simulate::run(a),
         Command::Rooms(a) => rooms::run(a),
         Command::Describe(a) => describe::run(a),
-        Command::Bench(a) => bench::run(a),
+        Command::Bench(a) => bench::run(*a),
         Command::Map(a) => map::run(a),
         Command::Localize(a) => localize::run(a),
         Command::Report(a) => report::run(a),

@@ -338,7 +338,16 @@ fn a_grey_camera_localizes_and_tracks_as_its_colour_twin() {
     // The sample logs' recipe (sample-logs/regenerate.sh), rendered by a monochrome camera.
     let render = |name: &str, condition: &str, seed: &str, path_seed: &str, frames: &str| {
         let folder = d.join(name);
-        let grey = ["--size", "320x240", "--quality", "80", "--grey"];
+        // The sample logs' settings (sample-logs/regenerate.sh), their profile included.
+        let grey = [
+            "--size",
+            "320x240",
+            "--quality",
+            "80",
+            "--profile",
+            "cold-v1",
+            "--grey",
+        ];
         simulate_cmd(&folder, condition, seed, path_seed, frames, &grey);
         let first = omniloc::cold::jpeg_files(&folder.join("omni_cam")).unwrap()[0].clone();
         let header = omniloc::image::check_jpeg(&fs::read(first).unwrap()).unwrap();

@@ -630,7 +630,12 @@ fn the_rest_of_a_training_run_is_its_own_test_set() {
         .collect();
     let train = sample("train-cloudy.mcap");
     let frames = Log::open(&train).unwrap().info().unwrap().frames;
-    assert!(in_map.len() > 50 && in_map.len() < frames / 2, "{} of {frames}", in_map.len());
+    // The sample tour's 200 frames are spread over the whole tour, most 0.3 m or more apart.
+    assert!(
+        in_map.len() > 50 && in_map.len() < frames,
+        "{} of {frames}",
+        in_map.len()
+    );
     let desc = d.join("train-gist.mcap");
     ok(&run_omniloc([
         "describe",

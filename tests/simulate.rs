@@ -416,7 +416,13 @@ fn another_days_run_of_a_real_route_differs_as_real_runs_do() {
         for s in [sa, sb] {
             assert_eq!(s.room, place.room);
             let cell = a.world.cell_at(s.name.pose.x, s.name.pose.y);
-            assert_eq!(cell.kind, Kind::Free, "{} stands in {:?}", s.file_name, cell.kind);
+            assert_eq!(
+                cell.kind,
+                Kind::Free,
+                "{} stands in {:?}",
+                s.file_name,
+                cell.kind
+            );
             assert_eq!(s.file_name, s.name.format(), "named by the rendered pose");
             assert_eq!(s.name.time, place.image.time);
         }
@@ -431,8 +437,15 @@ fn another_days_run_of_a_real_route_differs_as_real_runs_do() {
     assert!(moved > real.len() * 9 / 10, "only {moved} poses moved");
     // Per axis, two runs differ by sqrt(2) x 8.3 cm: 16.6 cm apart on average in the plane.
     let mean = apart.iter().sum::<f64>() / apart.len() as f64;
-    assert!((0.08..0.25).contains(&mean), "runs {mean:.3} m apart on average");
-    assert!(apart.iter().all(|d| *d < 0.8), "a pose jumped {:.2} m", apart.iter().cloned().fold(0.0, f64::max));
+    assert!(
+        (0.08..0.25).contains(&mean),
+        "runs {mean:.3} m apart on average"
+    );
+    assert!(
+        apart.iter().all(|d| *d < 0.8),
+        "a pose jumped {:.2} m",
+        apart.iter().cloned().fold(0.0, f64::max)
+    );
     let again = scene(2);
     assert!(again
         .shots

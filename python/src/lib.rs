@@ -612,16 +612,7 @@ impl NativeMap {
         let a = descriptors.as_array();
         let queries: Vec<(Query, StepTimes)> = a
             .outer_iter()
-            .map(|row| {
-                (
-                    Query {
-                        raw: row.to_vec(),
-                        edges: None,
-                        signature: None,
-                    },
-                    StepTimes::default(),
-                )
-            })
+            .map(|row| (Query::of_descriptor(row.to_vec()), StepTimes::default()))
             .collect();
         let params = localize_params(method, min_confidence, None, false, None)?;
         py.detach(|| {

@@ -101,11 +101,7 @@ pub fn map_quality(map: &crate::map::Map, test: &[DescriptorRecord]) -> MapQuali
     let results: Vec<Scored> = test
         .par_iter()
         .filter_map(|q| {
-            let query = Query {
-                raw: q.values.clone(),
-                edges: None,
-                signature: None,
-            };
+            let query = Query::of_descriptor(q.values.clone());
             let l = locate(map, Method::Hierarchical, &query).ok()?;
             let truth = map.zones.true_zone(&q.room, &q.pose, &map.poses);
             Some(Scored {

@@ -846,7 +846,10 @@ impl SingleImages<'_> {
             .log
             .descriptors()?
             .enumerate()
-            .filter(|(_, r)| !r.as_ref().is_ok_and(|r| in_map.contains(r.image_name.as_str())))
+            .filter(|(_, r)| {
+                !r.as_ref()
+                    .is_ok_and(|r| in_map.contains(r.image_name.as_str()))
+            })
             .take(limit);
         loop {
             // A batch of records, up to the first that cannot be read: the ones before it are
@@ -861,11 +864,7 @@ impl SingleImages<'_> {
                         image_name: r.image_name,
                         truth: r.truth.then_some(r.pose),
                         room: r.room,
-                        query: Query {
-                            raw: r.values,
-                            edges: None,
-                            signature: None,
-                        },
+                        query: Query::of_descriptor(r.values),
                         micros: StepTimes::default(),
                     }),
                     Err(e) => {
@@ -902,7 +901,10 @@ impl SingleImages<'_> {
         let mut stream = self
             .log
             .frames()?
-            .filter(|f| !f.as_ref().is_ok_and(|f| in_map.contains(f.image_name.as_str())))
+            .filter(|f| {
+                !f.as_ref()
+                    .is_ok_and(|f| in_map.contains(f.image_name.as_str()))
+            })
             .take(params.limit.unwrap_or(usize::MAX));
         let mut kept = Vec::new();
         let mut frames = 0usize;

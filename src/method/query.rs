@@ -6,3 +6,15 @@ pub struct Query {
     pub edges: Option<Vec<u8>>,
     pub signature: Option<Vec<f32>>,
 }
+
+impl Query {
+    /// A query of a descriptor alone (from a descriptor log or a caller's array): no image, so no
+    /// edge image or signature for the visual compass.
+    pub fn of_descriptor(raw: Vec<f32>) -> Self {
+        Self {
+            raw,
+            edges: None,
+            signature: None,
+        }
+    }
+}

@@ -334,12 +334,8 @@ pub fn build_scene(params: &Checked<SimParams>) -> Result<Scene, SimError> {
                 profile.furnishing(),
             );
             let first = &lists[0];
-            let driven = path::drive_route(
-                &world,
-                first,
-                f64::from(profile.route_sigma),
-                params.seed,
-            );
+            let driven =
+                path::drive_route(&world, first, f64::from(profile.route_sigma), params.seed);
             let picked = path::spread(first.len(), params.frames);
             let shots = picked
                 .iter()

@@ -169,32 +169,22 @@ impl Profile {
     /// as they were), people step aside, the robot drives the route its own way, windows are
     /// burnt out by day, and rooms furnished alike differ place by place in their outline.
     pub const COLD: Profile = Profile {
+        // What stays between days stays.
         rearranged: 0.1,
-        doors_open: 0.5,
         doors_changed: 0.15,
         posters_changed: 0.05,
+        lights_off: 0.15,
+        // Rooms alike in paint, each place its own outline.
         room_tint: 0.2,
         style_contrast: 0.1,
-        shared_furniture: 0.9,
-        open_plan: true,
-        night_ambient: 0.26,
-        lights_off: 0.15,
-        tilt_degrees: 1.5,
-        sun_moves: true,
-        sun_on_walls: true,
-        sun_gain: 2.5,
-        auto_exposure: 0.8,
-        exposure_target: 0.45,
-        bloom: 0.5,
-        bloom_radius: 8.0,
-        optics_blur: 1.0,
-        noise: 1.0,
+        furniture_heights: 0.8,
+        // Another day's run of the route; people step aside; chairs stay near their desks.
         route_sigma: 0.083,
-        people: 0.45,
         people_keep_away: 1.2,
         chairs_moved: 0.25,
+        // Daylight windows burnt out, as the camera exposed for the room sees them.
         window_gain: 2.0,
-        furniture_heights: 0.8,
+        ..Profile::COLD_V1
     };
 
     pub const COLD_V1: Profile = Profile {

@@ -460,7 +460,9 @@ impl World {
                 } // monitors
                 // Shelves and cabinets of one kind differ in height from segment to segment,
                 // as real ones do: a place's outline is its own, a room's average is not.
-                k @ (Furniture::Shelf | Furniture::Cabinet) if furnishing.height_variation > 0.0 => {
+                k @ (Furniture::Shelf | Furniture::Cabinet)
+                    if furnishing.height_variation > 0.0 =>
+                {
                     let v = lattice(segment, c.room as i64, salt ^ 0x4E16) - 0.5;
                     (k.height() * (1.0 + furnishing.height_variation * v)).min(CEILING - 0.3)
                 }
