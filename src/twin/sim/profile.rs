@@ -208,11 +208,7 @@ impl Profile {
         bloom_radius: 8.0,
         optics_blur: 1.0,
         noise: 1.0,
-        route_sigma: 0.0,
-        people: 0.45,
-        people_keep_away: 0.0,
-        chairs_moved: 0.35,
-        window_gain: 1.0,
-        furniture_heights: 0.0,
+        // What came later is the first renderer's.
+        ..Profile::CLEAN
     };
 }
