@@ -19,10 +19,10 @@ use omniloc::descriptor::{
     describe_log, describe_records, DescribeOutputs, Describer, DescriptorConfig, DescriptorKind,
     GistParams,
 };
-use omniloc::eval::map_quality;
+use omniloc::eval::{map_quality, method_quality};
 use omniloc::fine::FineKind;
 use omniloc::image::{decode_rgb, PanoramaSize};
-use omniloc::localize::{locate, query_of_image, Method, Query};
+use omniloc::localize::{locate, query_of_image, Method};
 use omniloc::log::DescriptorRecord;
 use omniloc::rough::RoughKind;
 use omniloc::sim::{Condition, Lab, ProfileName, SimParams};
@@ -155,33 +155,21 @@ fn describe_sets(
         &omniloc::progress::Silent,
     )
     .with_context(|| format!("describing {} with {name}", logs[0].display()))?;
-    let mut tests: [Vec<DescriptorRecord>; 3] = Default::default();
-    for (k, log) in logs.iter().enumerate() {
-        let mut records = describe_records(log, config)
+    // The cloudy test is the training run's descriptor log just written, less the map's images.
+    let mut cloudy: Vec<DescriptorRecord> = Log::open(&train_log)?
+        .descriptors()?
+        .collect::<Result<_, _>>()?;
+    cloudy.retain(|r| !in_map.contains(&r.image_name));
+    let mut tests: [Vec<DescriptorRecord>; 3] = [cloudy, Vec::new(), Vec::new()];
+    for (k, log) in logs.iter().enumerate().skip(1) {
+        tests[k] = describe_records(log, config)
             .with_context(|| format!("describing {} with {name}", log.display()))?;
-        if k == 0 {
-            records.retain(|r| !in_map.contains(&r.image_name));
-        }
-        tests[k] = records;
     }
     Ok(Described {
         name,
         train_log,
         tests,
     })
-}
-
-/// Global nearest neighbour over the map's images: mean position error, cm.
-fn global_nn_error_cm(map: &Map, test: &[DescriptorRecord]) -> f64 {
-    let errors: Vec<f64> = test
-        .par_iter()
-        .filter_map(|q| {
-            let query = Query::of_descriptor(q.values.clone());
-            let l = locate(map, Method::GlobalNn, &query).ok()?;
-            Some(100.0 * (l.x - q.pose.x).hypot(l.y - q.pose.y))
-        })
-        .collect();
-    errors.iter().sum::<f64>() / errors.len().max(1) as f64
 }
 
 /// The mean distance from each test image to the nearest map image by true position: what a
@@ -336,15 +324,18 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
     }
     let logs: [PathBuf; 3] = [logs[0].clone(), logs[1].clone(), logs[2].clone()];
 
-    // The thinning is the descriptor's and classifier's alike: one map's names serve all.
+    // The thinning is the descriptor's and classifier's alike: one map's names serve all, and
+    // the same map (with its panoramas) is the visual compass's.
     let gist = gist();
-    let probe = build_map(
-        &[logs[0].clone()],
-        &map_params(&gist, RoughKind::Nearest, a.thin).check()?,
+    let mut params = map_params(&gist, RoughKind::Nearest, a.thin);
+    params.keep_panoramas = a.compass_stride > 0;
+    let image_map = build_map(
+        std::slice::from_ref(&logs[0]),
+        &params.check()?,
         &omniloc::progress::silent,
     )
     .context("building the map of the training run")?;
-    let in_map: HashSet<String> = probe.document.image_names.iter().cloned().collect();
+    let in_map: HashSet<String> = image_map.document.image_names.iter().cloned().collect();
 
     let mut descriptors = vec![gist.clone(), hog()];
     if let Some(cnn) = &a.cnn {
@@ -412,7 +403,9 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
             if rough == RoughKind::Nearest && d < 2 {
                 error_rows.push(Row {
                     name: format!("global nearest neighbour, {}", set.name),
-                    twin: [0, 1, 2].map(|k| global_nn_error_cm(&map, &set.tests[k])),
+                    twin: [0, 1, 2].map(|k| {
+                        method_quality(&map, Method::GlobalNn, &set.tests[k]).mean_error_cm
+                    }),
                     cold: Some(if d == 0 {
                         GLOBAL_NN_GIST_CM
                     } else {
@@ -434,19 +427,11 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
     }
 
     if a.compass_stride > 0 {
-        let mut params = map_params(&gist, RoughKind::Nearest, a.thin);
-        params.keep_panoramas = true;
-        let map = build_map(
-            &[logs[0].clone()],
-            &params.check()?,
-            &omniloc::progress::silent,
-        )
-        .context("building the compass's map")?;
         let mut twin = [0.0; 3];
         let mut counted = 0;
         for k in 0..3 {
             let skip = if k == 0 { &in_map } else { &HashSet::new() };
-            let (e, n) = compass_error_cm(&map, &logs[k], a.compass_stride, skip)?;
+            let (e, n) = compass_error_cm(&image_map, &logs[k], a.compass_stride, skip)?;
             twin[k] = e;
             counted += n;
         }

@@ -85,7 +85,17 @@ pub struct MapQuality {
 
 /// The hierarchical method ([`crate::localize::locate`]) on every test descriptor.
 pub fn map_quality(map: &crate::map::Map, test: &[DescriptorRecord]) -> MapQuality {
-    use crate::localize::{locate, Method, Query};
+    method_quality(map, crate::localize::Method::Hierarchical, test)
+}
+
+/// `method` (one that needs no image: not the visual compass) on every test descriptor, scored
+/// as [`map_quality`]; the zone is the one the method lands in.
+pub fn method_quality(
+    map: &crate::map::Map,
+    method: crate::localize::Method,
+    test: &[DescriptorRecord],
+) -> MapQuality {
+    use crate::localize::{locate, Query};
     use rayon::prelude::*;
     let rooms = &map.document.image_rooms;
     struct Scored {
@@ -102,7 +112,7 @@ pub fn map_quality(map: &crate::map::Map, test: &[DescriptorRecord]) -> MapQuali
         .par_iter()
         .filter_map(|q| {
             let query = Query::of_descriptor(q.values.clone());
-            let l = locate(map, Method::Hierarchical, &query).ok()?;
+            let l = locate(map, method, &query).ok()?;
             let truth = map.zones.true_zone(&q.room, &q.pose, &map.poses);
             Some(Scored {
                 rough_hit: truth == Some(l.zone),

@@ -805,7 +805,6 @@ impl SingleImages<'_> {
         Ok(())
     }
 
-    /// A descriptor log of the map's descriptor configuration.
     /// The names of the map's images, when they are to be passed over; else none.
     fn map_images(&self) -> std::collections::HashSet<&str> {
         if !self.params.skip_map_images {
@@ -819,6 +818,7 @@ impl SingleImages<'_> {
             .collect()
     }
 
+    /// A descriptor log of the map's descriptor configuration.
     fn of_descriptor_log(
         &self,
         sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,

@@ -161,7 +161,8 @@ pub fn spread(total: usize, n: Option<usize>) -> Vec<usize> {
 /// correlated over [`ROUTE_CORRELATION_M`]) drawn from `seed`: the robot drives a little to the
 /// side, and its frames fall at other places along the way. An offset that would leave the
 /// labelled room's free floor, or come within 0.2 m of an obstacle where the route kept more, is
-/// shrunk until it does not. `None` where the pose stays (no variation).
+/// shrunk until it does not. `None` where the pose stays (no variation, or none of the shrunk
+/// offsets keeps to the room's floor).
 pub fn drive_route(
     world: &World,
     route: &[crate::cold::Place],

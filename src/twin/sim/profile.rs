@@ -102,9 +102,9 @@ pub struct Profile {
     /// Sensor noise as a multiple of the clean renderer's.
     pub noise: f32,
     /// Real trajectories: each recording drives the route its own way, off the given poses by a
-    /// smooth sideways offset of this standard deviation (m), drawn from the seed, correlated
-    /// over [`ROUTE_CORRELATION_M`] of path (two real COLD runs of one route differ by twice
-    /// its variance).
+    /// smooth offset of this standard deviation (m) in x and in y, drawn from the seed,
+    /// correlated over [`ROUTE_CORRELATION_M`] of path (two real COLD runs of one route differ
+    /// by twice its variance).
     pub route_sigma: f32,
     /// Chance that each of a room's people (two in the corridor, one elsewhere) is about in a
     /// recording, walking to and fro.
