@@ -7,12 +7,9 @@ use omniloc::descriptor::{
     HogParams,
 };
 use omniloc::eval::nearest_neighbour_quality;
-use omniloc::image::{decode_rgb, Unwarper};
 use omniloc::ingest::{ingest, IngestParams};
 use omniloc::log::DescriptorRecord;
 use omniloc::sim::{Condition, ProfileName, SimParams};
-use omniloc::Log;
-use rayon::prelude::*;
 
 use crate::bench_common::{label, peak_rss_mb, rendered};
 use crate::describe::DescriptorArgs;
@@ -366,7 +363,7 @@ pub fn run(mut a: Args) -> Result<()> {
     ];
     defaults.extend(cnn_configs(&a, panorama, temp.path())?);
     if !a.quality_only {
-        speed(&a.train, a.images, &defaults)?;
+        crate::bench_speed::run(&a.train, a.images, &defaults, a.thin)?;
     }
     if !a.speed_only {
         let mut configs = defaults;
@@ -489,7 +486,7 @@ fn cnn_configs(
         .collect())
 }
 
-fn params_text(c: &DescriptorConfig) -> String {
+pub fn params_text(c: &DescriptorConfig) -> String {
     match &c.descriptor {
         DescriptorKind::Hog(p) => format!(
             "k1={} b={}{} lcn={} sm={}",
@@ -519,141 +516,6 @@ fn params_text(c: &DescriptorConfig) -> String {
             } + if p.standardise { " stretched" } else { "" }
         ),
     }
-}
-
-fn time_per_image<T: Sync>(items: &[T], parallel: bool, f: impl Fn(&T) + Sync) -> f64 {
-    // Repeat until at least ~0.3 s have passed so short stages are measured, not the clock.
-    let start = Instant::now();
-    let mut rounds = 0usize;
-    while rounds == 0 || start.elapsed().as_secs_f64() < 0.3 {
-        if parallel {
-            items.par_iter().for_each(&f);
-        } else {
-            items.iter().for_each(&f);
-        }
-        rounds += 1;
-    }
-    start.elapsed().as_secs_f64() * 1000.0 / (rounds * items.len()) as f64
-}
-
-fn speed(train: &Path, images: usize, configs: &[DescriptorConfig]) -> Result<()> {
-    let log = Log::open(train)?;
-    let info = log.info()?.clone();
-    let jpegs: Vec<Vec<u8>> = log
-        .frames()?
-        .take(images.max(1))
-        .map(|f| f.map(|f| f.jpeg))
-        .collect::<Result<_, _>>()?;
-    let decoded: Vec<_> = jpegs
-        .iter()
-        .map(|j| decode_rgb(j))
-        .collect::<Result<_, _>>()
-        .map_err(anyhow::Error::msg)?;
-    let unwarper =
-        Unwarper::new(&info.calibration, configs[0].panorama).map_err(anyhow::Error::msg)?;
-    let panoramas: Vec<_> = decoded
-        .iter()
-        .map(|d| unwarper.unwarp(d))
-        .collect::<Result<_, _>>()
-        .map_err(anyhow::Error::msg)?;
-    // A CNN trained on colour reads the colour panorama (the unwarp keeps it for it).
-    let colour_panoramas: Vec<_> = decoded
-        .iter()
-        .map(|d| unwarper.unwarp_with_color(d))
-        .collect::<Result<_, _>>()
-        .map_err(anyhow::Error::msg)?;
-    let threads = rayon::current_num_threads();
-    println!(
-        "speed: {} images of {}x{} from {}, panorama {}x{}, {} threads ({} cores)",
-        jpegs.len(),
-        info.calibration.width,
-        info.calibration.height,
-        train.display(),
-        unwarper.size().rows,
-        unwarper.size().columns,
-        threads,
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    );
-    println!(
-        "{:<28} {:>14} {:>14} {:>10} {:>12}",
-        "stage", "ms/img 1 thr", "ms/img all", "speed-up", "x decode"
-    );
-    let decode_1 = time_per_image(&jpegs, false, |j| {
-        let _ = decode_rgb(j);
-    });
-    let row = |name: String, one: f64, all: f64| {
-        println!(
-            "{name:<28} {one:>14.3} {all:>14.3} {:>9.2}x {:>11.2}x",
-            one / all,
-            one / decode_1
-        )
-    };
-    let decode_all = time_per_image(&jpegs, true, |j| {
-        let _ = decode_rgb(j);
-    });
-    row("decode JPEG (baseline)".into(), decode_1, decode_all);
-    // What verifying a log costs: the reader checks a CRC-32 over every decompressed chunk (the
-    // frames' bytes) as it streams; here the same checksum over the same bytes, beside streaming
-    // the whole log (decompression, CRCs, decoding the messages) per frame.
-    let crc_1 = time_per_image(&jpegs, false, |j| {
-        let _ = crc32fast::hash(j);
-    });
-    let crc_all = time_per_image(&jpegs, true, |j| {
-        let _ = crc32fast::hash(j);
-    });
-    row("CRC-32 of the frame (check)".into(), crc_1, crc_all);
-    let t = Instant::now();
-    let streamed = Log::open(train)?
-        .frames()?
-        .try_fold(0usize, |n, f| f.map(|_| n + 1))?;
-    let stream_ms = t.elapsed().as_secs_f64() * 1000.0 / streamed.max(1) as f64;
-    println!(
-        "{:<28} {:>14.3} {:>14} {:>10} {:>11.2}x   (the CRC is {:.1} % of it)",
-        "stream the log, verified",
-        stream_ms,
-        "-",
-        "-",
-        stream_ms / decode_1,
-        100.0 * crc_1 / stream_ms
-    );
-    let u1 = time_per_image(&decoded, false, |d| {
-        let _ = unwarper.unwarp(d);
-    });
-    let ua = time_per_image(&decoded, true, |d| {
-        let _ = unwarper.unwarp(d);
-    });
-    row("unwarp".into(), u1, ua);
-    let u1 = time_per_image(&decoded, false, |d| {
-        let _ = unwarper.unwarp_with_color(d);
-    });
-    let ua = time_per_image(&decoded, true, |d| {
-        let _ = unwarper.unwarp_with_color(d);
-    });
-    row("unwarp keeping colour".into(), u1, ua);
-    for c in configs {
-        let panoramas = if c.reads_color() {
-            &colour_panoramas
-        } else {
-            &panoramas
-        };
-        let d = c
-            .build()
-            .with_context(|| format!("building {}", c.name()))?;
-        let one = time_per_image(panoramas, false, |p| {
-            let _ = d.describe(p);
-        });
-        let all = time_per_image(panoramas, true, |p| {
-            let _ = d.describe(p);
-        });
-        row(
-            format!("{} {} ({})", c.name(), params_text(c), d.len()),
-            one,
-            all,
-        );
-    }
-    Ok(())
 }
 
 fn describe_all(path: &Path, config: &DescriptorConfig) -> Result<Vec<DescriptorRecord>> {

@@ -21,8 +21,8 @@ use omniloc::descriptor::{
 };
 use omniloc::eval::{map_quality, method_quality};
 use omniloc::fine::FineKind;
-use omniloc::image::{decode_rgb, PanoramaSize};
-use omniloc::localize::{locate, query_of_image, Method};
+use omniloc::image::PanoramaSize;
+use omniloc::localize::{locate, query_of_jpeg, Method};
 use omniloc::log::DescriptorRecord;
 use omniloc::rough::RoughKind;
 use omniloc::sim::{Condition, Lab, ProfileName, SimParams};
@@ -206,8 +206,7 @@ fn compass_error_cm(
     let errors: Vec<f64> = frames
         .par_iter()
         .map(|f| -> Result<f64> {
-            let rgb = decode_rgb(&f.jpeg)?;
-            let (query, _, _) = query_of_image(&describer, &rgb)?;
+            let (query, _, _) = query_of_jpeg(&describer, &f.jpeg)?;
             let l = locate(map, Method::VisualCompass, &query)?;
             Ok(100.0 * (l.x - f.pose.x).hypot(l.y - f.pose.y))
         })

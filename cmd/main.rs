@@ -6,6 +6,7 @@ mod bench_common;
 mod bench_localize;
 mod bench_recordings;
 mod bench_scale;
+mod bench_speed;
 mod bench_track;
 mod bench_twin;
 mod bench_update;

@@ -23,12 +23,19 @@ pub const SIGNATURE_LEN: usize = BANDS * COLUMNS;
 pub fn edge_image(p: &Panorama) -> Vec<u8> {
     let mut small = vec![0f32; EDGE_LEN];
     let mut count = vec![0f32; EDGE_LEN];
+    // Which small column each panorama column falls in, worked out once, not per pixel.
+    let small_column: Vec<usize> = (0..p.columns)
+        .map(|c| c * COLUMNS / p.columns.max(1))
+        .collect();
     for r in 0..p.rows {
         let sr = r * ROWS / p.rows.max(1);
-        for c in 0..p.columns {
-            let sc = c * COLUMNS / p.columns.max(1);
-            small[sr * COLUMNS + sc] += p.data[r * p.columns + c];
-            count[sr * COLUMNS + sc] += 1.0;
+        let (sums, counts) = (
+            &mut small[sr * COLUMNS..(sr + 1) * COLUMNS],
+            &mut count[sr * COLUMNS..(sr + 1) * COLUMNS],
+        );
+        for (&sc, v) in small_column.iter().zip(&p.data[r * p.columns..]) {
+            sums[sc] += v;
+            counts[sc] += 1.0;
         }
     }
     for (v, n) in small.iter_mut().zip(&count) {
@@ -170,8 +177,8 @@ pub fn check_turning(
     let unwarper =
         crate::image::Unwarper::new(calibration, crate::image::PanoramaSize::default()).ok()?;
     let signature = |j: &[u8]| -> Option<Vec<f32>> {
-        let img = crate::image::decode_rgb(j).ok()?;
-        let pano = unwarper.unwarp(&img).ok()?;
+        let img = crate::image::decode_grey(j).ok()?;
+        let pano = unwarper.unwarp_grey(&img).ok()?;
         Some(signature(&edge_image(&pano)))
     };
     let xy: Vec<(f64, f64)> = pairs

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use crate::cold::{wrap_angle, Pose2};
 use crate::compass;
 use crate::descriptor::{DescribeError, Describer, DescriptorConfig, FrameError};
-use crate::image::{decode_rgb, Panorama};
+use crate::image::Panorama;
 use crate::log::{JsonTime, Log, LogError, LogInfo, ReadOptions};
 use crate::map::Map;
 use crate::odometry::{Motion, OdometryTrack};
@@ -612,8 +612,26 @@ fn estimate_of(
     Ok((e, params.track.is_some().then_some(p.query)))
 }
 
-/// The query of one decoded image: unwarped, described, with its compass edge image and
-/// signature; and the time each step took.
+/// The query of one JPEG, decoded as the descriptor reads it ([`Describer::decode`]): unwarped,
+/// described, with its compass edge image and signature; and the time each step took.
+pub fn query_of_jpeg(
+    describer: &Describer,
+    jpeg: &[u8],
+) -> Result<(Query, Panorama, StepTimes), FrameError> {
+    let t = Instant::now();
+    let image = describer.decode(jpeg)?;
+    let decode = t.elapsed().as_secs_f64() * 1e6;
+    let t = Instant::now();
+    let pano = describer.unwarp_decoded(&image)?;
+    let unwarp = t.elapsed().as_secs_f64() * 1e6;
+    let (query, pano, mut micros) = query_of_panorama(describer, pano)?;
+    micros.decode = decode;
+    micros.unwarp = unwarp;
+    Ok((query, pano, micros))
+}
+
+/// The query of one decoded colour image (a caller's arrays of images): as
+/// [`query_of_jpeg`], from the decoded image.
 pub fn query_of_image(
     describer: &Describer,
     rgb: &image::RgbImage,
@@ -621,6 +639,15 @@ pub fn query_of_image(
     let t = Instant::now();
     let pano = describer.unwarp(rgb)?;
     let unwarp = t.elapsed().as_secs_f64() * 1e6;
+    let (query, pano, mut micros) = query_of_panorama(describer, pano)?;
+    micros.unwarp = unwarp;
+    Ok((query, pano, micros))
+}
+
+fn query_of_panorama(
+    describer: &Describer,
+    pano: Panorama,
+) -> Result<(Query, Panorama, StepTimes), FrameError> {
     let t = Instant::now();
     let raw = describer.descriptor.describe(&pano)?;
     let edges = compass::edge_image(&pano);
@@ -632,7 +659,6 @@ pub fn query_of_image(
         signature: Some(signature),
     };
     let micros = StepTimes {
-        unwarp,
         descriptor,
         ..Default::default()
     };
@@ -922,12 +948,7 @@ impl SingleImages<'_> {
                         image: f.image_name.clone(),
                         why,
                     };
-                    let t = Instant::now();
-                    let rgb = decode_rgb(&f.jpeg).map_err(|e| bad(e.into()))?;
-                    let decode = t.elapsed().as_secs_f64() * 1e6;
-                    let (query, pano, mut micros) =
-                        query_of_image(&describer, &rgb).map_err(bad)?;
-                    micros.decode = decode;
+                    let (query, pano, micros) = query_of_jpeg(&describer, &f.jpeg).map_err(bad)?;
                     let p = Prepared {
                         index: f.index,
                         time: f.time.into(),

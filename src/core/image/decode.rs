@@ -1,6 +1,8 @@
 //! JPEG checks and decoding.
 
-use image::RgbImage;
+use image::{GrayImage, RgbImage};
+use zune_core::colorspace::ColorSpace;
+use zune_core::options::DecoderOptions;
 
 use super::ImageError;
 
@@ -118,6 +120,65 @@ fn jpeg_structure(bytes: &[u8]) -> Result<JpegInfo, String> {
 /// as it would a grey photograph); 12-bit, CMYK or otherwise unusual images are refused with the
 /// reason.
 pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, ImageError> {
+    check_readable(bytes)?;
+    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Jpeg)
+        .map_err(|e| ImageError::Unsupported(format!("JPEG decode failed: {e}")))?;
+    match img {
+        image::DynamicImage::ImageRgb8(rgb) => Ok(rgb),
+        image::DynamicImage::ImageLuma8(grey) => {
+            Ok(image::DynamicImage::ImageLuma8(grey).to_rgb8())
+        }
+        other => Err(ImageError::Unsupported(format!(
+            "decoded as {:?}, expected 8-bit RGB or grey",
+            other.color()
+        ))),
+    }
+}
+
+/// Decodes a JPEG to its grey alone: the luma plane (Y) of a colour JPEG, or a grey JPEG's one
+/// channel. JFIF's Y is Rec. 601 luma, the grey HOG, gist and the compass read, so this is what
+/// [`decode_rgb`] followed by the luma gives, to within its rounding (a level of 255), at less
+/// cost: the chroma planes are entropy-decoded but neither transformed, upsampled nor converted
+/// (measured in `bench --speed-only`). A three-component JPEG stored as RGB (no YCbCr) is decoded
+/// in colour and its luma taken.
+pub fn decode_grey(bytes: &[u8]) -> Result<GrayImage, ImageError> {
+    let header = check_readable(bytes)?;
+    let failed = |e: zune_jpeg::errors::DecodeErrors| {
+        ImageError::Unsupported(format!("JPEG decode failed: {e}"))
+    };
+    // The options `image` decodes colour with, so that the grey and the colour decode accept
+    // and refuse the same files.
+    let options = DecoderOptions::default()
+        .set_strict_mode(false)
+        .set_max_width(usize::MAX)
+        .set_max_height(usize::MAX)
+        .jpeg_set_out_colorspace(ColorSpace::Luma);
+    let mut decoder = zune_jpeg::JpegDecoder::new_with_options(
+        zune_core::bytestream::ZCursor::new(bytes),
+        options,
+    );
+    decoder.decode_headers().map_err(failed)?;
+    if !matches!(
+        decoder.input_colorspace(),
+        Some(ColorSpace::YCbCr | ColorSpace::Luma)
+    ) {
+        let rgb = decode_rgb(bytes)?;
+        return Ok(GrayImage::from_fn(rgb.width(), rgb.height(), |x, y| {
+            let p = rgb.get_pixel(x, y).0.map(f32::from);
+            image::Luma([super::unwarp::luma(p).round().clamp(0.0, 255.0) as u8])
+        }));
+    }
+    let pixels = decoder.decode().map_err(failed)?;
+    GrayImage::from_raw(header.width, header.height, pixels).ok_or_else(|| {
+        ImageError::Unsupported(format!(
+            "JPEG decode gave fewer pixels than its {}x{} frame header",
+            header.width, header.height
+        ))
+    })
+}
+
+/// The header checks both decodes make: a whole JPEG, 8-bit, grey or three components.
+fn check_readable(bytes: &[u8]) -> Result<JpegInfo, ImageError> {
     let header = check_jpeg(bytes)?;
     if header.precision != 8 {
         return Err(ImageError::Unsupported(format!(
@@ -131,18 +192,7 @@ pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, ImageError> {
             header.components
         )));
     }
-    let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Jpeg)
-        .map_err(|e| ImageError::Unsupported(format!("JPEG decode failed: {e}")))?;
-    match img {
-        image::DynamicImage::ImageRgb8(rgb) => Ok(rgb),
-        image::DynamicImage::ImageLuma8(grey) => {
-            Ok(image::DynamicImage::ImageLuma8(grey).to_rgb8())
-        }
-        other => Err(ImageError::Unsupported(format!(
-            "decoded as {:?}, expected 8-bit RGB or grey",
-            other.color()
-        ))),
-    }
+    Ok(header)
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@ pub mod filter;
 pub mod ring;
 pub mod unwarp;
 
-pub use decode::{check_jpeg, decode_rgb, JpegInfo};
+pub use decode::{check_jpeg, decode_grey, decode_rgb, JpegInfo};
 pub use unwarp::{Panorama, PanoramaSize, Unwarper};
 
 /// What is wrong with an image's bytes, with an image against its calibration, or with a

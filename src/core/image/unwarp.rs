@@ -5,7 +5,7 @@
 //! `-d W / 2 pi` columns. Row 0 is the outer radius of the mirror ring (highest elevation), the last
 //! row the inner radius (the floor next to the robot).
 
-use image::RgbImage;
+use image::{GrayImage, RgbImage};
 use serde::{Deserialize, Serialize};
 
 use crate::cold::{Calibration, CameraModel};
@@ -278,15 +278,38 @@ impl Unwarper {
         self.unwarp_keeping(image, true)
     }
 
-    fn unwarp_keeping(&self, image: &RgbImage, keep_color: bool) -> Result<Panorama, ImageError> {
-        if image.width() != self.width || image.height() != self.height {
+    /// Unwarps a decoded grey image ([`super::decode_grey`]): the same taps, one channel, so a
+    /// quarter of the reads of a colour unwarp and no luma to compute. The weights stay `f32`:
+    /// the four reads per cell are what it costs, not the arithmetic, and fixed-point weights
+    /// would move every panorama by their rounding.
+    pub fn unwarp_grey(&self, image: &GrayImage) -> Result<Panorama, ImageError> {
+        self.check_size(image.width(), image.height())?;
+        let raw = image.as_raw();
+        let data = self
+            .taps
+            .iter()
+            .map(|(i, w)| {
+                let at = |t: usize| f32::from(raw[i[t] as usize]);
+                (w[0] * at(0) + w[1] * at(1) + w[2] * at(2) + w[3] * at(3)) / 255.0
+            })
+            .collect();
+        Ok(Panorama::grey(self.size.rows, self.size.columns, data))
+    }
+
+    fn check_size(&self, width: u32, height: u32) -> Result<(), ImageError> {
+        if width != self.width || height != self.height {
             return Err(ImageError::Size {
-                width: image.width(),
-                height: image.height(),
+                width,
+                height,
                 expected_width: self.width,
                 expected_height: self.height,
             });
         }
+        Ok(())
+    }
+
+    fn unwarp_keeping(&self, image: &RgbImage, keep_color: bool) -> Result<Panorama, ImageError> {
+        self.check_size(image.width(), image.height())?;
         // One pass over the taps, sampling the three channels where the panorama looks; the grey
         // is the luma of the sampled colour (sampling is linear: the sampled luma up to rounding,
         // without converting the whole image first).

@@ -82,7 +82,7 @@ impl GistParams {
                 let columns = panorama.columns >> s;
                 // Rows are mirrored to twice their number so the FFT's wrap-around joins like edges.
                 let padded = rows * 2;
-                let filters = (0..self.orientations)
+                let filters: Vec<Vec<f32>> = (0..self.orientations)
                     .map(|k| {
                         gabor(
                             padded,
@@ -93,6 +93,7 @@ impl GistParams {
                         )
                     })
                     .collect();
+                let filters = filters.iter().map(|f| Support::new(f, padded)).collect();
                 Level {
                     rows,
                     columns,
@@ -154,7 +155,50 @@ struct Level {
     row_inv: Arc<dyn Fft<f32>>,
     col_fwd: Arc<dyn Fft<f32>>,
     col_inv: Arc<dyn Fft<f32>>,
-    filters: Vec<Vec<f32>>,
+    filters: Vec<Support>,
+}
+
+/// Below this a filter's gain is taken as zero: a Gabor filter is a Gaussian in frequency, and
+/// at 1e-10 of its peak what it lets through is far below a float's rounding of the response
+/// (2^-24 of it), while most of the spectrum lies outside.
+const NEGLIGIBLE_GAIN: f32 = 1e-10;
+
+/// A filter where it is not negligible: per spectrum column, the one circular run of rows
+/// that holds every gain above [`NEGLIGIBLE_GAIN`] (the Gaussian is unimodal along a column),
+/// its gains stored one run after another.
+struct Support {
+    /// Per column: (first row, rows, where its gains start in `gains`); no rows where the
+    /// filter is negligible throughout.
+    runs: Vec<(usize, usize, usize)>,
+    gains: Vec<f32>,
+}
+
+impl Support {
+    /// From a dense filter, column-major (`x * padded + y`).
+    fn new(dense: &[f32], padded: usize) -> Self {
+        let mut runs = Vec::new();
+        let mut gains = Vec::new();
+        for column in dense.chunks_exact(padded) {
+            let above: Vec<usize> = (0..padded)
+                .filter(|&y| column[y] >= NEGLIGIBLE_GAIN)
+                .collect();
+            let Some(&last) = above.last() else {
+                runs.push((0, 0, gains.len()));
+                continue;
+            };
+            // The run is the circle less its longest gap between rows above the threshold.
+            let (mut start, mut gap) = (above[0], above[0] + padded - last);
+            for w in above.windows(2) {
+                if w[1] - w[0] > gap {
+                    (start, gap) = (w[1], w[1] - w[0]);
+                }
+            }
+            let len = padded + 1 - gap;
+            runs.push((start, len, gains.len()));
+            gains.extend((0..len).map(|j| column[(start + j) % padded]));
+        }
+        Self { runs, gains }
+    }
 }
 
 pub struct Gist {
@@ -187,6 +231,44 @@ fn halve(p: &[f32], rows: usize, columns: usize) -> Vec<f32> {
     out
 }
 
+/// The complex images of one describe, kept per thread from one panorama to the next: at
+/// 256 x 512 each is 1 MB, and allocated afresh each one cost its pages faulted in and zeroed.
+#[derive(Default)]
+struct Buffers {
+    /// The mirror-padded image, row-major, transformed along its rows.
+    rows: Vec<Complex32>,
+    /// Its spectrum, column-major (x * padded + y), so that every later pass reads in order.
+    spectrum: Vec<Complex32>,
+    /// One filter's response, column-major, transformed back along its columns.
+    work: Vec<Complex32>,
+    /// `work` row-major, its unpadded rows transformed back along the rows.
+    response: Vec<Complex32>,
+    scratch: Vec<Complex32>,
+}
+
+thread_local! {
+    static BUFFERS: std::cell::RefCell<Buffers> = std::cell::RefCell::new(Buffers::default());
+}
+
+/// Sum of the magnitudes of `values`, in lanes that vectorise (the order of the additions, and
+/// so the last bit of the sum, differs from one running sum's).
+fn magnitude_sum(values: &[Complex32]) -> f32 {
+    const LANES: usize = 8;
+    let mut lanes = [0.0f32; LANES];
+    let mut chunks = values.chunks_exact(LANES);
+    for chunk in chunks.by_ref() {
+        for (l, z) in lanes.iter_mut().zip(chunk) {
+            *l += (z.re * z.re + z.im * z.im).sqrt();
+        }
+    }
+    let rest: f32 = chunks
+        .remainder()
+        .iter()
+        .map(|z| (z.re * z.re + z.im * z.im).sqrt())
+        .sum();
+    lanes.iter().sum::<f32>() + rest
+}
+
 impl Descriptor for Gist {
     fn len(&self) -> usize {
         self.params.orientations * self.params.scales * self.params.blocks
@@ -194,6 +276,15 @@ impl Descriptor for Gist {
 
     fn describe(&self, p: &Panorama) -> Result<Vec<f32>, DescriptorError> {
         check_size(self.panorama, p)?;
+        let mut buffers = BUFFERS.with(|b| std::mem::take(&mut *b.borrow_mut()));
+        let out = self.describe_with(p, &mut buffers);
+        BUFFERS.with(|b| *b.borrow_mut() = buffers);
+        Ok(out)
+    }
+}
+
+impl Gist {
+    fn describe_with(&self, p: &Panorama, b: &mut Buffers) -> Vec<f32> {
         let mut out = Vec::with_capacity(self.len());
         let mut image = if self.params.prefilter_radius > 0 {
             local_contrast(p, self.params.prefilter_radius).data
@@ -201,11 +292,6 @@ impl Descriptor for Gist {
             p.data.clone()
         };
         let (mut rows, mut columns) = (p.rows, p.columns);
-        let mut spectrum = Vec::new();
-        let mut work = Vec::new();
-        let mut row = Vec::new();
-        let mut rows_buf = Vec::new();
-        let mut scratch = Vec::new();
         for (s, level) in self.levels.iter().enumerate() {
             if s > 0 {
                 image = halve(&image, rows, columns);
@@ -215,64 +301,48 @@ impl Descriptor for Gist {
             debug_assert_eq!((rows, columns), (level.rows, level.columns));
             // Zero-mean, so the DC term (overall brightness) does not leak into the filters.
             let mean = image.iter().sum::<f32>() / image.len() as f32;
-            // Forward: rows (mirror-padded below), then columns; the spectrum is kept column-major
-            // (x * padded + y) so every later pass reads memory in order.
+            // Forward: rows (mirror-padded below), then columns.
             let padded = level.padded;
-            let fwd_scratch = level
-                .row_fwd
-                .get_inplace_scratch_len()
-                .max(level.col_fwd.get_inplace_scratch_len());
-            let inv_scratch = level
-                .row_inv
-                .get_inplace_scratch_len()
-                .max(level.col_inv.get_inplace_scratch_len());
-            scratch.resize(fwd_scratch.max(inv_scratch), Complex32::default());
-            rows_buf.clear();
-            rows_buf.resize(padded * columns, Complex32::default());
+            let scratch_len = [&level.row_fwd, &level.col_fwd, &level.row_inv, &level.col_inv]
+                .iter()
+                .map(|f| f.get_inplace_scratch_len())
+                .max()
+                .unwrap_or(0);
+            b.scratch.resize(scratch_len, Complex32::default());
+            b.rows.clear();
             for y in 0..padded {
                 let src = if y < rows { y } else { 2 * rows - 1 - y };
-                for x in 0..columns {
-                    rows_buf[y * columns + x] =
-                        Complex32::new(image[src * columns + x] - mean, 0.0);
-                }
+                b.rows.extend(
+                    image[src * columns..(src + 1) * columns]
+                        .iter()
+                        .map(|v| Complex32::new(v - mean, 0.0)),
+                );
             }
-            level
-                .row_fwd
-                .process_with_scratch(&mut rows_buf, &mut scratch[..fwd_scratch]);
-            spectrum.clear();
-            spectrum.resize(padded * columns, Complex32::default());
-            for y in 0..padded {
-                for x in 0..columns {
-                    spectrum[x * padded + y] = rows_buf[y * columns + x];
-                }
-            }
+            level.row_fwd.process_with_scratch(&mut b.rows, &mut b.scratch);
+            b.spectrum.resize(padded * columns, Complex32::default());
+            // Transposes by the crate rustfft transposes with: tiled, so that neither side
+            // takes a cache line per element (the strides are powers of two).
+            transpose::transpose(&b.rows, &mut b.spectrum, columns, padded);
             level
                 .col_fwd
-                .process_with_scratch(&mut spectrum, &mut scratch[..fwd_scratch]);
+                .process_with_scratch(&mut b.spectrum, &mut b.scratch);
             let scale = 1.0 / (padded * columns) as f32;
             let blocks = self.params.blocks;
-            row.resize(columns, Complex32::default());
-            for filter in &level.filters {
-                // Inverse: columns, then only the rows that are not mirror padding.
-                work.clear();
-                work.extend(spectrum.iter().zip(filter).map(|(a, g)| a * g));
-                level
-                    .col_inv
-                    .process_with_scratch(&mut work, &mut scratch[..inv_scratch]);
+            b.response.resize(rows * columns, Complex32::default());
+            b.work.resize(
+                COLUMN_BATCH * (padded + WORK_PADDING),
+                Complex32::default(),
+            );
+            for k in 0..level.filters.len() {
+                inverse_columns(level, k, b);
+                // Then along the rows, a few at a time so that each is summed while in cache.
                 let mut sums = vec![0.0f32; blocks];
-                for y in 0..rows {
-                    for (x, r) in row.iter_mut().enumerate() {
-                        *r = work[x * padded + y];
+                for (band, chunk) in b.response.chunks_mut(ROW_BATCH * columns).enumerate() {
+                    level.row_inv.process_with_scratch(chunk, &mut b.scratch);
+                    for (i, row) in chunk.chunks_exact(columns).enumerate() {
+                        let y = band * ROW_BATCH + i;
+                        sums[y * blocks / rows] += magnitude_sum(row) * scale;
                     }
-                    level
-                        .row_inv
-                        .process_with_scratch(&mut row, &mut scratch[..inv_scratch]);
-                    let b = y * blocks / rows;
-                    sums[b] += row
-                        .iter()
-                        .map(|z| (z.re * z.re + z.im * z.im).sqrt())
-                        .sum::<f32>()
-                        * scale;
                 }
                 for (b, sum) in sums.iter().enumerate() {
                     let count = ((b + 1) * rows).div_ceil(blocks) - (b * rows).div_ceil(blocks);
@@ -281,9 +351,56 @@ impl Descriptor for Gist {
             }
         }
         l2_normalise(&mut out);
-        Ok(out)
+        out
+    }
+
+}
+
+/// Filter `k`'s response transformed back along its columns, into `b.response` row-major
+/// without the padding rows. A few columns at a time: multiplied by the filter where it is not
+/// negligible, transformed and put in place while they are in cache (the whole response, 1 MB
+/// at 256 x 512, made each pass a trip to memory).
+fn inverse_columns(level: &Level, k: usize, b: &mut Buffers) {
+    let (rows, columns, padded) = (level.rows, level.columns, level.padded);
+    let filter = &level.filters[k];
+    // Columns apart by a little more than a power of two: at exactly 2 KB apart, the reads
+    // across them below all fell in the same few cache sets.
+    let stride = padded + WORK_PADDING;
+    for x0 in (0..columns).step_by(COLUMN_BATCH) {
+        let x1 = (x0 + COLUMN_BATCH).min(columns);
+        for (i, x) in (x0..x1).enumerate() {
+            let column = &mut b.work[i * stride..i * stride + padded];
+            column.fill(Complex32::default());
+            let (start, len, at) = filter.runs[x];
+            if len == 0 {
+                continue;
+            }
+            let spectrum = &b.spectrum[x * padded..(x + 1) * padded];
+            let gains = &filter.gains[at..at + len];
+            // The run, wrapping past the last row to the first.
+            let first = len.min(padded - start);
+            for (y, g) in (start..start + first).zip(&gains[..first]) {
+                column[y] = spectrum[y] * g;
+            }
+            for (y, g) in gains[first..].iter().enumerate() {
+                column[y] = spectrum[y] * g;
+            }
+            level.col_inv.process_with_scratch(column, &mut b.scratch);
+        }
+        for (y, row) in b.response.chunks_exact_mut(columns).take(rows).enumerate() {
+            for (i, r) in row[x0..x1].iter_mut().enumerate() {
+                *r = b.work[i * stride + y];
+            }
+        }
     }
 }
+
+/// Extra elements between the columns of the batch in [`inverse_columns`].
+const WORK_PADDING: usize = 8;
+/// Columns of a response transformed back and put in place together ([`Gist::inverse_columns`]).
+const COLUMN_BATCH: usize = 16;
+/// Rows of a response transformed back and summed together.
+const ROW_BATCH: usize = 8;
 
 #[cfg(test)]
 mod tests {

@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{check_size, l2_normalise, Descriptor, DescriptorError};
-use crate::image::filter::{box_mean, local_contrast};
+use crate::image::filter::{box_mean_into, local_contrast_into, scratch};
 use crate::image::{Panorama, PanoramaSize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -75,45 +75,79 @@ impl Descriptor for Hog {
 
     fn describe(&self, p: &Panorama) -> Result<Vec<f32>, DescriptorError> {
         check_size(self.panorama, p)?;
-        let mut filtered = None;
+        let (rows, cols) = (p.rows, p.columns);
+        let mut contrast = scratch::take(0);
+        let mut smooth = scratch::take(0);
+        let mut image: &[f32] = &p.data;
         if self.params.prefilter_radius > 0 {
-            filtered = Some(local_contrast(p, self.params.prefilter_radius));
+            contrast.resize(image.len(), 0.0);
+            local_contrast_into(image, rows, cols, self.params.prefilter_radius, &mut contrast);
+            image = &contrast;
         }
         if self.params.smoothing > 0 {
-            filtered = Some(box_mean(
-                filtered.as_ref().unwrap_or(p),
-                self.params.smoothing,
-            ));
+            smooth.resize(image.len(), 0.0);
+            box_mean_into(image, rows, cols, self.params.smoothing, &mut smooth);
+            image = &smooth;
         }
-        let p = filtered.as_ref().unwrap_or(p);
-        let (rows, cols) = (p.rows, p.columns);
         let (cells, bins) = (self.params.cells, self.params.bins);
         let mut out = vec![0.0f32; cells * bins];
         let bin_width = std::f32::consts::PI / bins as f32;
+        // One row at a time: gradients, then each pixel's two bins and weights, then the votes.
+        // The first two passes have no branches and no index arithmetic (the row's wrap-around
+        // is two edge cases), so they vectorise; only the votes are serial.
+        let mut gx = vec![0.0f32; cols];
+        let mut gy = vec![0.0f32; cols];
+        let mut bin = vec![0u32; cols];
+        let mut weight = vec![[0.0f32; 2]; cols];
+        let mut lanes = vec![0.0f32; LANES * bins];
         for r in 0..rows {
+            let up = &image[r.saturating_sub(1) * cols..][..cols];
+            let down = &image[(r + 1).min(rows - 1) * cols..][..cols];
+            let row = &image[r * cols..(r + 1) * cols];
+            // Central differences; columns wrap around (the panorama is a full circle).
+            gx[0] = row[1 % cols] - row[cols - 1];
+            for ((g, right), left) in gx[1..cols - 1].iter_mut().zip(&row[2..]).zip(row) {
+                *g = right - left;
+            }
+            gx[cols - 1] = row[0] - row[cols.saturating_sub(2)];
+            for ((g, d), u) in gy.iter_mut().zip(down).zip(up) {
+                *g = d - u;
+            }
+            for (((b, w), &gx), &gy) in bin.iter_mut().zip(&mut weight).zip(&gx).zip(&gy) {
+                // The length as hypot gives it to within a rounding, without libm's care for
+                // overflow (gradients of [0, 1] values, or a few local deviations, are small).
+                // A zero gradient votes zero.
+                let mag = (gx * gx + gy * gy).sqrt();
+                // Linear interpolation between the two nearest bin centres: pos is in
+                // [-0.5, bins - 0.5), its floor -1 (the last bin, wrapping) up to bins - 1,
+                // taken without floorf (a libm call where SSE4.1 is not assumed).
+                let pos = unsigned_orientation(gx, gy) / bin_width - 0.5;
+                let lo = (pos as i32) - i32::from(pos < 0.0);
+                let frac = pos - lo as f32;
+                *b = if lo < 0 { bins as u32 - 1 } else { lo as u32 };
+                *w = [mag * (1.0 - frac), mag * frac];
+            }
+            // Votes go round-robin into LANES histograms, summed into the cell's at the row's
+            // end: neighbouring pixels often share a bin, and one histogram made each vote wait
+            // for the one before it. The sums then differ from one histogram's by rounding.
+            for (column, (&lo, &[w_lo, w_hi])) in bin.iter().zip(&weight).enumerate() {
+                let lane = &mut lanes[(column % LANES) * bins..][..bins];
+                let lo = lo as usize;
+                let hi = if lo + 1 == bins { 0 } else { lo + 1 };
+                lane[lo] += w_lo;
+                lane[hi] += w_hi;
+            }
             let cell = r * cells / rows;
             let hist = &mut out[cell * bins..(cell + 1) * bins];
-            let up = r.saturating_sub(1);
-            let down = (r + 1).min(rows - 1);
-            let row = &p.data[r * cols..(r + 1) * cols];
-            for c in 0..cols {
-                // Central differences; columns wrap around (the panorama is a full circle).
-                let gx = row[(c + 1) % cols] - row[(c + cols - 1) % cols];
-                let gy = p.data[down * cols + c] - p.data[up * cols + c];
-                let mag = gx.hypot(gy);
-                if mag <= 0.0 {
-                    continue;
+            for lane in lanes.chunks_exact_mut(bins) {
+                for (h, v) in hist.iter_mut().zip(lane.iter_mut()) {
+                    *h += *v;
+                    *v = 0.0;
                 }
-                let angle = unsigned_orientation(gx, gy);
-                // Linear interpolation between the two nearest bin centres.
-                let pos = angle / bin_width - 0.5;
-                let lo = pos.floor();
-                let frac = pos - lo;
-                let lo = (lo as isize).rem_euclid(bins as isize) as usize;
-                hist[lo] += mag * (1.0 - frac);
-                hist[(lo + 1) % bins] += mag * frac;
             }
         }
+        scratch::give(contrast);
+        scratch::give(smooth);
         if self.params.normalise_cells {
             out.chunks_mut(bins).for_each(l2_normalise);
         }
@@ -124,15 +158,22 @@ impl Descriptor for Hog {
 
 /// Gradient orientation folded into [0, pi), by a rational approximation of atan (max error about
 /// 0.005 rad, far below a bin): libm's atan2 was most of HOG's time.
-#[inline]
+/// Histograms a row's votes are spread over (see `describe`).
+const LANES: usize = 4;
+
+#[inline(always)]
 fn unsigned_orientation(gx: f32, gy: f32) -> f32 {
     use std::f32::consts::{FRAC_PI_2, PI};
+    // Written as selects, not branches: gradient signs and which component is larger change
+    // from pixel to pixel at random, and mispredicted branches were most of HOG's time.
     let (ax, ay) = (gx.abs(), gy.abs());
-    let (t, swapped) = if ax >= ay {
-        (ay / ax.max(f32::MIN_POSITIVE), false)
+    let swapped = ax < ay;
+    let (num, den) = if swapped {
+        (ax, ay)
     } else {
-        (ax / ay, true)
+        (ay, ax.max(f32::MIN_POSITIVE))
     };
+    let t = num / den;
     // atan(t) for t in [0, 1].
     let a = t * (std::f32::consts::FRAC_PI_4 + 0.273 * (1.0 - t));
     let a = if swapped { FRAC_PI_2 - a } else { a };

@@ -17,7 +17,7 @@ pub use gist::{Gist, GistParams};
 pub use hog::{Hog, HogParams};
 pub use pipeline::{
     describe_log, describe_records, DescribeError, DescribeObserver, DescribeOutputs,
-    DescribeReport, Describer, FrameError, ObserverError,
+    DescribeReport, Decoded, Describer, FrameError, ObserverError,
 };
 
 use crate::image::{Panorama, PanoramaSize};

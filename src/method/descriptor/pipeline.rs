@@ -10,7 +10,7 @@ use rayon::prelude::*;
 
 use super::{Descriptor, DescriptorConfig, DescriptorError};
 use crate::fsio::{write_atomic, AtomicOutput, OutputError};
-use crate::image::{decode_rgb, ImageError, Panorama, Unwarper};
+use crate::image::{decode_grey, decode_rgb, ImageError, Panorama, Unwarper};
 use crate::log::{
     DescriptorRecord, Frame, Log, LogError, LogInfo, LogWriter, ReadOptions, DESCRIPTOR_METADATA,
 };
@@ -56,6 +56,12 @@ pub enum FrameError {
     Image(#[from] ImageError),
     #[error(transparent)]
     Descriptor(#[from] DescriptorError),
+}
+
+/// A JPEG decoded as a describer reads it ([`Describer::decode`]).
+pub enum Decoded {
+    Grey(image::GrayImage),
+    Colour(image::RgbImage),
 }
 
 /// Frames decoded at once: enough to keep every core busy, few enough to bound memory.
@@ -115,10 +121,27 @@ impl Describer {
         }
     }
 
+    /// Decodes a JPEG as the descriptor reads it: the grey alone (the JPEG's luma plane), or the
+    /// colour for a descriptor that reads colour.
+    pub fn decode(&self, jpeg: &[u8]) -> Result<Decoded, ImageError> {
+        Ok(if self.config.reads_color() {
+            Decoded::Colour(decode_rgb(jpeg)?)
+        } else {
+            Decoded::Grey(decode_grey(jpeg)?)
+        })
+    }
+
+    /// The panorama of an image from [`Describer::decode`].
+    pub fn unwarp_decoded(&self, image: &Decoded) -> Result<Panorama, ImageError> {
+        match image {
+            Decoded::Grey(grey) => self.unwarper.unwarp_grey(grey),
+            Decoded::Colour(rgb) => self.unwarp(rgb),
+        }
+    }
+
     /// One image: decode, unwarp, describe.
     pub fn describe_jpeg(&self, jpeg: &[u8]) -> Result<(Panorama, Vec<f32>), FrameError> {
-        let rgb = decode_rgb(jpeg)?;
-        let pano = self.unwarp(&rgb)?;
+        let pano = self.unwarp_decoded(&self.decode(jpeg)?)?;
         let values = self.descriptor.describe(&pano)?;
         Ok((pano, values))
     }
