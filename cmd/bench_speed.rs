@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use omniloc::compass;
-use omniloc::descriptor::{DescriptorConfig, DescriptorKind, Describer};
+use omniloc::descriptor::{Describer, DescriptorConfig, DescriptorKind};
 use omniloc::image::{decode_grey, decode_rgb, Unwarper};
 use omniloc::localize::{locate, query_of_jpeg, Method};
 use omniloc::{build_map, Log, MapParams};
@@ -46,19 +46,24 @@ fn timed<T: Sync>(items: &[T], f: impl Fn(&T) + Sync) -> (f64, f64) {
     )
 }
 
+/// ms per image: the fastest of at least five passes over the items (and as many as fit in
+/// about 0.3 s). On a shared machine a pass is only ever slowed by others, so the fastest is the
+/// stage's own cost; every row, the baseline included, is measured alike.
 fn time_per_image<T: Sync>(items: &[T], parallel: bool, f: impl Fn(&T) + Sync) -> f64 {
-    // Repeat until at least ~0.3 s have passed so short stages are measured, not the clock.
     let start = Instant::now();
-    let mut rounds = 0usize;
-    while rounds == 0 || start.elapsed().as_secs_f64() < 0.3 {
+    let mut fastest = f64::MAX;
+    let mut passes = 0usize;
+    while passes < 5 || start.elapsed().as_secs_f64() < 0.3 {
+        let pass = Instant::now();
         if parallel {
             items.par_iter().for_each(&f);
         } else {
             items.iter().for_each(&f);
         }
-        rounds += 1;
+        fastest = fastest.min(pass.elapsed().as_secs_f64());
+        passes += 1;
     }
-    start.elapsed().as_secs_f64() * 1000.0 / (rounds * items.len()) as f64
+    fastest * 1000.0 / items.len().max(1) as f64
 }
 
 pub fn run(train: &Path, images: usize, configs: &[DescriptorConfig], thin: f64) -> Result<()> {
@@ -233,7 +238,10 @@ fn decode_to_pose(
     let gist = configs
         .iter()
         .find(|c| matches!(c.descriptor, DescriptorKind::Gist(_)));
-    for (name, descriptor) in [("default map (hog, lda, retrieval)", None), ("gist map", gist)] {
+    for (name, descriptor) in [
+        ("default map (hog, lda, retrieval)", None),
+        ("gist map", gist),
+    ] {
         let mut params = MapParams {
             thin_metres: thin,
             ..MapParams::default()

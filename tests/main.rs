@@ -6,6 +6,7 @@ mod common;
 
 mod calibrate;
 mod corruption;
+mod decode;
 mod describe;
 mod eval;
 mod ingest;

@@ -13,7 +13,7 @@ pub fn local_contrast(p: &Panorama, radius: usize) -> Panorama {
 }
 
 /// [`local_contrast`] of `rows x cols` values into `out`, its intermediate images in this
-/// thread's [`Scratch`].
+/// thread's [`scratch`] buffers.
 pub fn local_contrast_into(v: &[f32], rows: usize, cols: usize, radius: usize, out: &mut [f32]) {
     let n = v.len();
     let (mut horizontal, mut squares) = (scratch::take(n), scratch::take(n));

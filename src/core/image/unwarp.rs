@@ -176,16 +176,67 @@ fn equirect_pixel(calib: &Calibration, azimuth: f64, elevation_deg: f64) -> (f64
     (x, (90.0 - elevation_deg) / 180.0 * h)
 }
 
-/// A precomputed unwarp: for each panorama cell, four source pixels and bilinear weights.
+/// A precomputed unwarp: for each panorama cell, where it reads the image and its bilinear
+/// weights.
+///
+/// Most cells read a 2 x 2 block of pixels, so they keep only the block's first pixel and the
+/// two fractions the four weights are made from (12 bytes a cell, where four indices and four
+/// weights took 32: the table is read once per image, and its size was the unwarp's cost). The
+/// few cells at the image's edge (their block clamped, or an equirectangular frame's columns
+/// wrapping) and those that look outside it keep their four taps apart, in `edge_cells`.
 #[derive(Debug, Clone)]
 pub struct Unwarper {
     size: PanoramaSize,
     width: u32,
     height: u32,
-    taps: Vec<([u32; 4], [f32; 4])>,
+    /// Per cell, the block's top-left pixel (row-major index); 0 for an edge cell.
+    block: Vec<u32>,
+    /// Per cell, the sample's offset (x, y) inside its block, in [0, 1) as fixed point
+    /// (units of 1 / [`FRACTION_ONE`] pixel).
+    fraction: Vec<[u16; 2]>,
+    /// Cells whose four taps are not one 2 x 2 block: (cell, taps, weights).
+    edge_cells: Vec<(u32, [u32; 4], [f32; 4])>,
     /// Panorama cells that look outside the image (a mirror cut by the frame): their taps weigh
     /// nothing, so they are 0 in every panorama of the camera alike.
     outside: Vec<bool>,
+}
+
+/// A pixel in the fixed-point fractions of the table: a sample's position is kept to 1/2048
+/// of a pixel (a shift of at most 0.0003 pixel, and in grey 0.06 of a level of 255 at the
+/// steepest edge), and a grey sample, 255 x 2048 x 2048 at most, is an integer below 2^31.
+const FRACTION_BITS: u32 = 11;
+const FRACTION_ONE: u32 = 1 << FRACTION_BITS;
+
+/// The fixed-point fraction of an offset in [0, 1].
+fn fixed(offset: f64) -> u16 {
+    (offset * f64::from(FRACTION_ONE))
+        .round()
+        .min(f64::from(FRACTION_ONE)) as u16
+}
+
+/// A grey sample of a 2 x 2 block (top-left, top-right, bottom-left, bottom-right) at a
+/// fixed-point offset, in [0, 1]: integer arithmetic, one conversion to float.
+#[inline(always)]
+fn grey_sample(block: [u8; 4], [ax, ay]: [u16; 2]) -> f32 {
+    let (ax, ay) = (u32::from(ax), u32::from(ay));
+    let [a, b, c, d] = block.map(u32::from);
+    let top = a * (FRACTION_ONE - ax) + b * ax;
+    let bottom = c * (FRACTION_ONE - ax) + d * ax;
+    let sum = top * (FRACTION_ONE - ay) + bottom * ay;
+    sum as f32 * (1.0 / (255.0 * (FRACTION_ONE * FRACTION_ONE) as f32))
+}
+
+/// The four bilinear weights of a sample at a fixed-point offset inside its 2 x 2 block:
+/// top-left, top-right, bottom-left, bottom-right.
+#[inline(always)]
+fn bilinear(at: [u16; 2]) -> [f32; 4] {
+    let [ax, ay] = at.map(|a| f32::from(a) / FRACTION_ONE as f32);
+    [
+        (1.0 - ax) * (1.0 - ay),
+        ax * (1.0 - ay),
+        (1.0 - ax) * ay,
+        ax * ay,
+    ]
 }
 
 impl Unwarper {
@@ -198,9 +249,19 @@ impl Unwarper {
                 size.rows, size.columns
             )));
         }
+        // An edge cell reads through block 0 (then overwritten): a 2 x 2 block must fit.
+        if calib.width < 2 || calib.height < 2 {
+            return Err(ImageError::Geometry(format!(
+                "a {}x{} image is too small to unwarp",
+                calib.width, calib.height
+            )));
+        }
         let (w, h) = (calib.width as i64, calib.height as i64);
-        let mut taps = Vec::with_capacity(size.rows * size.columns);
-        let mut outside = Vec::with_capacity(size.rows * size.columns);
+        let cells = size.rows * size.columns;
+        let mut block = Vec::with_capacity(cells);
+        let mut fraction = Vec::with_capacity(cells);
+        let mut edge_cells = Vec::new();
+        let mut outside = Vec::with_capacity(cells);
         for r in 0..size.rows {
             for c in 0..size.columns {
                 let (x, y) = panorama_to_image(calib, size, r as f64, c as f64);
@@ -210,7 +271,7 @@ impl Unwarper {
                 // Pixel centres are at integer + 0.5.
                 let (fx, fy) = (x - 0.5, y - 0.5);
                 let (x0, y0) = (fx.floor(), fy.floor());
-                let (ax, ay) = ((fx - x0) as f32, (fy - y0) as f32);
+                let at = [fixed(fx - x0), fixed(fy - y0)];
                 let clamp = |v: i64, hi: i64| v.clamp(0, hi - 1) as u32;
                 // An equirectangular frame's columns wrap around; the mirror's edge does not.
                 let wrap = calib.camera == CameraModel::Equirect;
@@ -223,31 +284,39 @@ impl Unwarper {
                 };
                 let (x0, y0) = (x0 as i64, y0 as i64);
                 let idx = |xx: i64, yy: i64| clamp(yy, h) * calib.width + column(xx);
-                taps.push((
-                    [
-                        idx(x0, y0),
-                        idx(x0 + 1, y0),
-                        idx(x0, y0 + 1),
-                        idx(x0 + 1, y0 + 1),
-                    ],
-                    if off {
-                        [0.0; 4]
-                    } else {
-                        [
-                            (1.0 - ax) * (1.0 - ay),
-                            ax * (1.0 - ay),
-                            (1.0 - ax) * ay,
-                            ax * ay,
+                let taps = [
+                    idx(x0, y0),
+                    idx(x0 + 1, y0),
+                    idx(x0, y0 + 1),
+                    idx(x0 + 1, y0 + 1),
+                ];
+                let first = taps[0];
+                if !off
+                    && taps
+                        == [
+                            first,
+                            first + 1,
+                            first + calib.width,
+                            first + calib.width + 1,
                         ]
-                    },
-                ));
+                {
+                    block.push(first);
+                    fraction.push(at);
+                } else {
+                    let cell = (r * size.columns + c) as u32;
+                    edge_cells.push((cell, taps, if off { [0.0; 4] } else { bilinear(at) }));
+                    block.push(0);
+                    fraction.push([0; 2]);
+                }
             }
         }
         Ok(Self {
             size,
             width: calib.width,
             height: calib.height,
-            taps,
+            block,
+            fraction,
+            edge_cells,
             outside,
         })
     }
@@ -285,14 +354,25 @@ impl Unwarper {
     pub fn unwarp_grey(&self, image: &GrayImage) -> Result<Panorama, ImageError> {
         self.check_size(image.width(), image.height())?;
         let raw = image.as_raw();
-        let data = self
-            .taps
+        let w = self.width as usize;
+        let sample = |taps: [usize; 4], weights: [f32; 4]| {
+            let at = |t: usize| f32::from(raw[taps[t]]);
+            (weights[0] * at(0) + weights[1] * at(1) + weights[2] * at(2) + weights[3] * at(3))
+                / 255.0
+        };
+        let mut data: Vec<f32> = self
+            .block
             .iter()
-            .map(|(i, w)| {
-                let at = |t: usize| f32::from(raw[i[t] as usize]);
-                (w[0] * at(0) + w[1] * at(1) + w[2] * at(2) + w[3] * at(3)) / 255.0
+            .zip(&self.fraction)
+            .map(|(&first, &at)| {
+                // One bounds check for the block's two rows, not four.
+                let rows = &raw[first as usize..][..w + 2];
+                grey_sample([rows[0], rows[1], rows[w], rows[w + 1]], at)
             })
             .collect();
+        for &(cell, taps, weights) in &self.edge_cells {
+            data[cell as usize] = sample(taps.map(|t| t as usize), weights);
+        }
         Ok(Panorama::grey(self.size.rows, self.size.columns, data))
     }
 
@@ -310,29 +390,45 @@ impl Unwarper {
 
     fn unwarp_keeping(&self, image: &RgbImage, keep_color: bool) -> Result<Panorama, ImageError> {
         self.check_size(image.width(), image.height())?;
-        // One pass over the taps, sampling the three channels where the panorama looks; the grey
-        // is the luma of the sampled colour (sampling is linear: the sampled luma up to rounding,
-        // without converting the whole image first).
+        // One pass over the cells, sampling the three channels where the panorama looks; the
+        // grey is the luma of the sampled colour (sampling is linear: the sampled luma up to
+        // rounding, without converting the whole image first).
         let raw = image.as_raw();
-        let n = self.taps.len();
+        let w = self.width as usize;
+        let n = self.block.len();
         let mut color = if keep_color {
             vec![0.0f32; 3 * n]
         } else {
             Vec::new()
         };
-        let mut data = Vec::with_capacity(n);
-        for (k, (i, w)) in self.taps.iter().enumerate() {
+        let mut data = vec![0.0f32; n];
+        let mut put = |k: usize, taps: [usize; 4], weights: [f32; 4]| {
             let mut rgb = [0.0f32; 3];
             for (c, v) in rgb.iter_mut().enumerate() {
-                let at = |t: usize| f32::from(raw[3 * i[t] as usize + c]);
-                *v = (w[0] * at(0) + w[1] * at(1) + w[2] * at(2) + w[3] * at(3)) / 255.0;
+                let at = |t: usize| f32::from(raw[3 * taps[t] + c]);
+                *v = (weights[0] * at(0)
+                    + weights[1] * at(1)
+                    + weights[2] * at(2)
+                    + weights[3] * at(3))
+                    / 255.0;
             }
             if keep_color {
                 for (c, v) in rgb.iter().enumerate() {
                     color[c * n + k] = *v;
                 }
             }
-            data.push(luma(rgb));
+            data[k] = luma(rgb);
+        };
+        for (k, (&first, &at)) in self.block.iter().zip(&self.fraction).enumerate() {
+            let first = first as usize;
+            put(
+                k,
+                [first, first + 1, first + w, first + w + 1],
+                bilinear(at),
+            );
+        }
+        for &(cell, taps, weights) in &self.edge_cells {
+            put(cell as usize, taps.map(|t| t as usize), weights);
         }
         Ok(Panorama {
             rows: self.size.rows,

@@ -303,11 +303,16 @@ impl Gist {
             let mean = image.iter().sum::<f32>() / image.len() as f32;
             // Forward: rows (mirror-padded below), then columns.
             let padded = level.padded;
-            let scratch_len = [&level.row_fwd, &level.col_fwd, &level.row_inv, &level.col_inv]
-                .iter()
-                .map(|f| f.get_inplace_scratch_len())
-                .max()
-                .unwrap_or(0);
+            let scratch_len = [
+                &level.row_fwd,
+                &level.col_fwd,
+                &level.row_inv,
+                &level.col_inv,
+            ]
+            .iter()
+            .map(|f| f.get_inplace_scratch_len())
+            .max()
+            .unwrap_or(0);
             b.scratch.resize(scratch_len, Complex32::default());
             b.rows.clear();
             for y in 0..padded {
@@ -318,7 +323,9 @@ impl Gist {
                         .map(|v| Complex32::new(v - mean, 0.0)),
                 );
             }
-            level.row_fwd.process_with_scratch(&mut b.rows, &mut b.scratch);
+            level
+                .row_fwd
+                .process_with_scratch(&mut b.rows, &mut b.scratch);
             b.spectrum.resize(padded * columns, Complex32::default());
             // Transposes by the crate rustfft transposes with: tiled, so that neither side
             // takes a cache line per element (the strides are powers of two).
@@ -329,10 +336,8 @@ impl Gist {
             let scale = 1.0 / (padded * columns) as f32;
             let blocks = self.params.blocks;
             b.response.resize(rows * columns, Complex32::default());
-            b.work.resize(
-                COLUMN_BATCH * (padded + WORK_PADDING),
-                Complex32::default(),
-            );
+            b.work
+                .resize(COLUMN_BATCH * (padded + WORK_PADDING), Complex32::default());
             for k in 0..level.filters.len() {
                 inverse_columns(level, k, b);
                 // Then along the rows, a few at a time so that each is summed while in cache.
@@ -353,7 +358,6 @@ impl Gist {
         l2_normalise(&mut out);
         out
     }
-
 }
 
 /// Filter `k`'s response transformed back along its columns, into `b.response` row-major

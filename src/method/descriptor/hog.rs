@@ -81,7 +81,13 @@ impl Descriptor for Hog {
         let mut image: &[f32] = &p.data;
         if self.params.prefilter_radius > 0 {
             contrast.resize(image.len(), 0.0);
-            local_contrast_into(image, rows, cols, self.params.prefilter_radius, &mut contrast);
+            local_contrast_into(
+                image,
+                rows,
+                cols,
+                self.params.prefilter_radius,
+                &mut contrast,
+            );
             image = &contrast;
         }
         if self.params.smoothing > 0 {

@@ -16,8 +16,8 @@ pub use cnn::{Cnn, CnnParams};
 pub use gist::{Gist, GistParams};
 pub use hog::{Hog, HogParams};
 pub use pipeline::{
-    describe_log, describe_records, DescribeError, DescribeObserver, DescribeOutputs,
-    DescribeReport, Decoded, Describer, FrameError, ObserverError,
+    describe_log, describe_records, Decoded, DescribeError, DescribeObserver, DescribeOutputs,
+    DescribeReport, Describer, FrameError, ObserverError,
 };
 
 use crate::image::{Panorama, PanoramaSize};
