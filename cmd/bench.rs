@@ -11,7 +11,7 @@ use omniloc::ingest::{ingest, IngestParams};
 use omniloc::log::DescriptorRecord;
 use omniloc::sim::{Condition, ProfileName, SimParams};
 
-use crate::bench_common::{label, peak_rss_mb, rendered};
+use crate::bench_common::{label, params_text, peak_rss_mb, rendered};
 use crate::describe::DescriptorArgs;
 
 #[derive(clap::Args)]
@@ -484,38 +484,6 @@ fn cnn_configs(
             })
         })
         .collect())
-}
-
-pub fn params_text(c: &DescriptorConfig) -> String {
-    match &c.descriptor {
-        DescriptorKind::Hog(p) => format!(
-            "k1={} b={}{} lcn={} sm={}",
-            p.cells,
-            p.bins,
-            if p.normalise_cells { " cellnorm" } else { "" },
-            p.prefilter_radius,
-            p.smoothing
-        ),
-        DescriptorKind::Gist(p) => format!(
-            "m1={} m2={} k2={} lcn={}",
-            p.orientations, p.scales, p.blocks, p.prefilter_radius
-        ),
-        DescriptorKind::Cnn(p) => format!(
-            "{} @ {} {}x{}{}",
-            Path::new(&p.model)
-                .file_stem()
-                .and_then(|n| n.to_str())
-                .unwrap_or(""),
-            p.layer,
-            p.input_width,
-            p.input_height,
-            if p.tiles > 1 {
-                format!(" tiles {}", p.tiles)
-            } else {
-                String::new()
-            } + if p.standardise { " stretched" } else { "" }
-        ),
-    }
 }
 
 fn describe_all(path: &Path, config: &DescriptorConfig) -> Result<Vec<DescriptorRecord>> {

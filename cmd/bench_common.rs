@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Result;
+use omniloc::descriptor::{DescriptorConfig, DescriptorKind};
 use omniloc::ingest::{ingest, IngestParams};
 use omniloc::localize::{localize_log, Estimate, LocalizeParams, Method};
 use omniloc::sim::{simulate, Condition, ProfileName, SimParams};
@@ -234,5 +235,38 @@ pub fn tiled_with(map: &Map, factor: usize, copies: Copies) -> Map {
         index: None,
         graphs: None,
         search_kind: map.search_kind,
+    }
+}
+
+/// A descriptor configuration in a table row: its parameters, short.
+pub fn params_text(c: &DescriptorConfig) -> String {
+    match &c.descriptor {
+        DescriptorKind::Hog(p) => format!(
+            "k1={} b={}{} lcn={} sm={}",
+            p.cells,
+            p.bins,
+            if p.normalise_cells { " cellnorm" } else { "" },
+            p.prefilter_radius,
+            p.smoothing
+        ),
+        DescriptorKind::Gist(p) => format!(
+            "m1={} m2={} k2={} lcn={}",
+            p.orientations, p.scales, p.blocks, p.prefilter_radius
+        ),
+        DescriptorKind::Cnn(p) => format!(
+            "{} @ {} {}x{}{}",
+            Path::new(&p.model)
+                .file_stem()
+                .and_then(|n| n.to_str())
+                .unwrap_or(""),
+            p.layer,
+            p.input_width,
+            p.input_height,
+            if p.tiles > 1 {
+                format!(" tiles {}", p.tiles)
+            } else {
+                String::new()
+            } + if p.standardise { " stretched" } else { "" }
+        ),
     }
 }

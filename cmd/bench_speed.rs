@@ -13,7 +13,7 @@ use omniloc::localize::{locate, query_of_jpeg, Method};
 use omniloc::{build_map, Log, MapParams};
 use rayon::prelude::*;
 
-use crate::bench::params_text;
+use crate::bench_common::params_text;
 
 /// Per image, ms, on one thread and on all; `x decode` is against the full colour decode.
 struct Table {
@@ -155,6 +155,8 @@ fn reading(table: &Table, train: &Path, jpegs: &[Vec<u8>]) -> Result<()> {
     Ok(())
 }
 
+/// The unwarps, each timed on an image decoded just before it, as in the pipeline: the decoded
+/// image is then in cache (timed over a hundred decoded images in turn, each came from memory).
 fn unwarps(
     table: &Table,
     calibration: &omniloc::cold::Calibration,
@@ -162,32 +164,57 @@ fn unwarps(
     jpegs: &[Vec<u8>],
 ) -> Result<()> {
     let unwarper = Unwarper::new(calibration, configs[0].panorama).map_err(anyhow::Error::msg)?;
-    let grey: Vec<_> = jpegs
-        .iter()
-        .map(|j| decode_grey(j))
-        .collect::<Result<_, _>>()
-        .map_err(anyhow::Error::msg)?;
-    let colour: Vec<_> = jpegs
-        .iter()
-        .map(|j| decode_rgb(j))
-        .collect::<Result<_, _>>()
-        .map_err(anyhow::Error::msg)?;
-    let unwarp = |name: &str, f: &(dyn Fn(&Unwarper, usize) + Sync)| {
-        table.row(
-            name,
-            timed(&(0..grey.len()).collect::<Vec<_>>(), |i| f(&unwarper, *i)),
-        )
-    };
-    unwarp("unwarp the grey (the pipeline's)", &|u, i| {
-        let _ = u.unwarp_grey(&grey[i]);
-    });
-    unwarp("unwarp the colour to grey", &|u, i| {
-        let _ = u.unwarp(&colour[i]);
-    });
-    unwarp("unwarp keeping colour (a CNN)", &|u, i| {
-        let _ = u.unwarp_with_color(&colour[i]);
-    });
+    let grey = |j: &Vec<u8>| decode_grey(j).ok();
+    let colour = |j: &Vec<u8>| decode_rgb(j).ok();
+    table.row(
+        "unwarp the grey (the pipeline's)",
+        timed_after(jpegs, grey, |g| {
+            g.as_ref().map(|g| unwarper.unwarp_grey(g));
+        }),
+    );
+    table.row(
+        "unwarp the colour to grey",
+        timed_after(jpegs, colour, |c| {
+            c.as_ref().map(|c| unwarper.unwarp(c));
+        }),
+    );
+    table.row(
+        "unwarp keeping colour (a CNN)",
+        timed_after(jpegs, colour, |c| {
+            c.as_ref().map(|c| unwarper.unwarp_with_color(c));
+        }),
+    );
     Ok(())
+}
+
+/// One and all threads of a stage timed alone on what `before` makes of each item just before
+/// it (untimed): the fastest of five passes, ms per image; on all threads the stage's time summed
+/// over the images and shared by the threads.
+fn timed_after<T: Sync, U>(
+    items: &[T],
+    before: impl Fn(&T) -> U + Sync,
+    stage: impl Fn(&U) + Sync,
+) -> (f64, f64) {
+    let alone = |item: &T| {
+        let input = before(item);
+        let t = Instant::now();
+        stage(&input);
+        t.elapsed().as_secs_f64()
+    };
+    let fastest = |parallel: bool| {
+        (0..5)
+            .map(|_| {
+                if parallel {
+                    items.par_iter().map(alone).sum::<f64>() / rayon::current_num_threads() as f64
+                } else {
+                    items.iter().map(alone).sum::<f64>()
+                }
+            })
+            .fold(f64::MAX, f64::min)
+            * 1000.0
+            / items.len().max(1) as f64
+    };
+    (fastest(false), fastest(true))
 }
 
 /// Each descriptor on the panoramas the pipeline gives it (grey, or colour for a CNN trained on

@@ -10,9 +10,10 @@ trap 'rm -rf "$work"' EXIT
 "$bin" describe "$work/seq.mcap" -o "$work/desc.mcap" >/dev/null
 "$bin" map build "$work/desc.mcap" --thin 0 -o "$work/map.omap" >/dev/null
 c=fuzz/corpus
-mkdir -p $c/image_name $c/places_lst $c/odom_tdf $c/calibration $c/log $c/map
+mkdir -p $c/image_name $c/places_lst $c/odom_tdf $c/calibration $c/log $c/map $c/jpeg
 ls "$work/seq/omni_cam" | grep jpeg | head -3 | while read -r n; do printf '%s' "$n" > "$c/image_name/$n"; done
 cp "$work/seq/localization/places.lst" $c/places_lst/seed
+ls "$work/seq/omni_cam" | grep jpeg | head -2 | while read -r n; do cp "$work/seq/omni_cam/$n" "$c/jpeg/$n"; done
 cp "$work/seq/odom_scans/odom.tdf" $c/odom_tdf/seed
 cp "$work/seq/omni_cam/omni_calib.json" $c/calibration/seed
 cp "$work/seq.mcap" $c/log/images.mcap

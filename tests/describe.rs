@@ -9,7 +9,7 @@ use omniloc::cold::{Calibration, Pose2};
 use omniloc::descriptor::{
     cnn::tiny_network, CnnParams, DescriptorConfig, DescriptorKind, GistParams, HogParams,
 };
-use omniloc::image::{decode_rgb, Panorama, PanoramaSize, Unwarper};
+use omniloc::image::{decode_grey, Panorama, PanoramaSize, Unwarper};
 use omniloc::sim::render::expose;
 use omniloc::sim::{build_scene, Condition, Renderer};
 use omniloc::Log;
@@ -284,7 +284,7 @@ fn describe_writes_mcap_npy_csv_and_rrd_deterministically() {
             PanoramaSize::default(),
         )
         .unwrap()
-        .unwarp(&decode_rgb(&f.jpeg).unwrap())
+        .unwarp_grey(&decode_grey(&f.jpeg).unwrap())
         .unwrap();
         let again = DescriptorConfig::new(
             PanoramaSize::default(),
