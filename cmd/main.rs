@@ -85,6 +85,16 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    // Every image's decoded frame and panorama are a few hundred KB: above glibc's threshold for
+    // serving an allocation from its own mapping, so each was mapped, faulted in page by page,
+    // zeroed and unmapped again per image (measured: a tenth of describing). Kept in the heap
+    // instead, freed memory is reused.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: allocator settings changed before any thread starts or allocates in parallel.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 64 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 256 << 20);
+    }
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Inspect(a) => inspect::run(a),

@@ -59,10 +59,11 @@ pub mod scratch {
         static FREE: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
     }
 
-    /// A buffer of `len` zeros, from this thread's kept buffers where it has one.
+    /// A buffer of `len` values, from this thread's kept buffers where it has one: what an
+    /// earlier user left in it (each user writes every value before it reads one), zeros only
+    /// where it grew.
     pub fn take(len: usize) -> Vec<f32> {
         let mut v = FREE.with(|f| f.borrow_mut().pop()).unwrap_or_default();
-        v.clear();
         v.resize(len, 0.0);
         v
     }

@@ -76,11 +76,10 @@ impl Descriptor for Hog {
     fn describe(&self, p: &Panorama) -> Result<Vec<f32>, DescriptorError> {
         check_size(self.panorama, p)?;
         let (rows, cols) = (p.rows, p.columns);
-        let mut contrast = scratch::take(0);
-        let mut smooth = scratch::take(0);
+        let mut contrast = scratch::take(p.data.len());
+        let mut smooth = scratch::take(p.data.len());
         let mut image: &[f32] = &p.data;
         if self.params.prefilter_radius > 0 {
-            contrast.resize(image.len(), 0.0);
             local_contrast_into(
                 image,
                 rows,
@@ -91,7 +90,6 @@ impl Descriptor for Hog {
             image = &contrast;
         }
         if self.params.smoothing > 0 {
-            smooth.resize(image.len(), 0.0);
             box_mean_into(image, rows, cols, self.params.smoothing, &mut smooth);
             image = &smooth;
         }
