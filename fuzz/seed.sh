@@ -14,6 +14,8 @@ mkdir -p $c/image_name $c/places_lst $c/odom_tdf $c/calibration $c/log $c/map $c
 ls "$work/seq/omni_cam" | grep jpeg | head -3 | while read -r n; do printf '%s' "$n" > "$c/image_name/$n"; done
 cp "$work/seq/localization/places.lst" $c/places_lst/seed
 ls "$work/seq/omni_cam" | grep jpeg | head -2 | while read -r n; do cp "$work/seq/omni_cam/$n" "$c/jpeg/$n"; done
+"$bin" simulate --frames 2 --size 64x64 --quality 50 --seed 1 --grey -o "$work/grey" >/dev/null
+ls "$work/grey/omni_cam" | grep jpeg | head -1 | while read -r n; do cp "$work/grey/omni_cam/$n" "$c/jpeg/grey-$n"; done
 cp "$work/seq/odom_scans/odom.tdf" $c/odom_tdf/seed
 cp "$work/seq/omni_cam/omni_calib.json" $c/calibration/seed
 cp "$work/seq.mcap" $c/log/images.mcap

@@ -315,17 +315,17 @@ impl Gist {
             .unwrap_or(0);
             b.scratch.resize(scratch_len, Complex32::default());
             b.rows.clear();
-            for y in 0..padded {
-                let src = if y < rows { y } else { 2 * rows - 1 - y };
-                b.rows.extend(
-                    image[src * columns..(src + 1) * columns]
-                        .iter()
-                        .map(|v| Complex32::new(v - mean, 0.0)),
-                );
-            }
+            b.rows
+                .extend(image.iter().map(|v| Complex32::new(v - mean, 0.0)));
             level
                 .row_fwd
                 .process_with_scratch(&mut b.rows, &mut b.scratch);
+            // The mirror padding's rows are the image's rows in reverse, so their transforms
+            // are the ones just made, copied.
+            for y in rows..padded {
+                let from = (2 * rows - 1 - y) * columns;
+                b.rows.extend_from_within(from..from + columns);
+            }
             b.spectrum.resize(padded * columns, Complex32::default());
             // Transposes by the crate rustfft transposes with: tiled, so that neither side
             // takes a cache line per element (the strides are powers of two).
