@@ -8,6 +8,7 @@ mod calibrate;
 mod corruption;
 mod decode;
 mod describe;
+mod docs;
 mod eval;
 mod ingest;
 mod layers;
