@@ -239,9 +239,9 @@ struct Buffers {
     rows: Vec<Complex32>,
     /// Its spectrum, column-major (x * padded + y), so that every later pass reads in order.
     spectrum: Vec<Complex32>,
-    /// One filter's response, column-major, transformed back along its columns.
+    /// A batch of one filter's response columns, transformed back along them.
     work: Vec<Complex32>,
-    /// `work` row-major, its unpadded rows transformed back along the rows.
+    /// The response's unpadded rows, row-major, transformed back along the rows.
     response: Vec<Complex32>,
     scratch: Vec<Complex32>,
 }
