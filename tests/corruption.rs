@@ -424,6 +424,16 @@ fn fuzz_findings_are_refused() {
         Ok((frames, skipped)) => assert!(frames.is_empty() && !skipped.is_empty()),
         Err(e) => assert!(e.contains("log-huge-inner-record.mcap"), "{e}"),
     }
+    // A JPEG of 853 bytes whose frame header claims 64,001 x 16,448 pixels: the grey decode
+    // (zune-jpeg, asked for no limit) allocated it and the process ran out of memory.
+    let jpeg = std::fs::read(dir.join("jpeg-huge-frame.jpeg")).unwrap();
+    for refused in [
+        omniloc::image::decode_grey(&jpeg).map(|_| ()),
+        omniloc::image::decode_rgb(&jpeg).map(|_| ()),
+    ] {
+        let why = refused.expect_err("refused").to_string();
+        assert!(why.contains("16448x64001"), "{why}");
+    }
 }
 
 /// The clauses of an error line (split at ": " and "; "), each said once.

@@ -177,9 +177,24 @@ pub fn decode_grey(bytes: &[u8]) -> Result<GrayImage, ImageError> {
     })
 }
 
-/// The header checks both decodes make: a whole JPEG, 8-bit, grey or three components.
+/// The largest decoded colour frame, bytes: `image`'s own allocation limit, kept for both
+/// decodes so that they refuse the same files (178 Mpx; an 11K 360 frame is 61 Mpx).
+const LARGEST_FRAME_BYTES: u64 = 512 << 20;
+
+/// The header checks both decodes make: a whole JPEG, 8-bit, grey or three components, and a
+/// frame small enough to decode. The size is checked before a decoder allocates: a header can
+/// claim 64,001 x 16,448 pixels in a file of 853 bytes (found by the `jpeg` fuzz target).
 fn check_readable(bytes: &[u8]) -> Result<JpegInfo, ImageError> {
     let header = check_jpeg(bytes)?;
+    let colour_bytes = u64::from(header.width) * u64::from(header.height) * 3;
+    if colour_bytes > LARGEST_FRAME_BYTES {
+        return Err(ImageError::Unsupported(format!(
+            "the frame header says {}x{} pixels: larger than omniloc decodes ({} MiB of colour at most)",
+            header.width,
+            header.height,
+            LARGEST_FRAME_BYTES >> 20
+        )));
+    }
     if header.precision != 8 {
         return Err(ImageError::Unsupported(format!(
             "{}-bit JPEG; omniloc reads 8-bit grey or colour images",
