@@ -100,7 +100,7 @@ pub fn run(train: &Path, images: usize, configs: &[DescriptorConfig], thin: f64)
     reading(&table, train, &jpegs)?;
     unwarps(&table, &info.calibration, configs, &jpegs)?;
     descriptors(&table, &info.calibration, configs, &jpegs)?;
-    decode_to_pose(&table, train, &jpegs, configs, thin)?;
+    decode_to_pose(&table, train, &info.calibration, &jpegs, configs, thin)?;
     Ok(())
 }
 
@@ -257,11 +257,11 @@ fn descriptors(
 fn decode_to_pose(
     table: &Table,
     train: &Path,
+    calibration: &omniloc::cold::Calibration,
     jpegs: &[Vec<u8>],
     configs: &[DescriptorConfig],
     thin: f64,
 ) -> Result<()> {
-    let info = Log::open(train)?.info()?.clone();
     let gist = configs
         .iter()
         .find(|c| matches!(c.descriptor, DescriptorKind::Gist(_)));
@@ -282,7 +282,7 @@ fn decode_to_pose(
             &omniloc::progress::silent,
         )
         .with_context(|| format!("building the {name}"))?;
-        let describer = Describer::for_camera(&map.document.config.descriptor, &info.calibration)?;
+        let describer = Describer::for_camera(&map.document.config.descriptor, calibration)?;
         let to_pose = |j: &Vec<u8>| {
             if let Ok((query, _, _)) = query_of_jpeg(&describer, j) {
                 let _ = locate(&map, Method::Hierarchical, &query);

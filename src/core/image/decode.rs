@@ -137,7 +137,8 @@ pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, ImageError> {
 
 /// Decodes a JPEG to its grey alone: the luma plane (Y) of a colour JPEG, or a grey JPEG's one
 /// channel. JFIF's Y is Rec. 601 luma, the grey HOG, gist and the compass read, so this is what
-/// [`decode_rgb`] followed by the luma gives, to within its rounding (a level of 255), at less
+/// [`decode_rgb`] followed by the luma gives, to within its rounding (on the real Kaidan images
+/// a fifth of a level on average, a few levels where a saturated colour clips in RGB), at less
 /// cost: the chroma planes are entropy-decoded but neither transformed, upsampled nor converted
 /// (measured in `bench --speed-only`). A three-component JPEG stored as RGB (no YCbCr) is decoded
 /// in colour and its luma taken.

@@ -180,8 +180,8 @@ fn equirect_pixel(calib: &Calibration, azimuth: f64, elevation_deg: f64) -> (f64
 /// weights.
 ///
 /// Most cells read a 2 x 2 block of pixels, so they keep only the block's first pixel and the
-/// two fractions the four weights are made from (12 bytes a cell, where four indices and four
-/// weights took 32: the table is read once per image, and its size was the unwarp's cost). The
+/// two fixed-point fractions the four weights are made from (8 bytes a cell, where four indices
+/// and four weights took 32: the table is read once per image). The
 /// few cells at the image's edge (their block clamped, or an equirectangular frame's columns
 /// wrapping) and those that look outside it keep their four taps apart, in `edge_cells`.
 #[derive(Debug, Clone)]
@@ -347,10 +347,9 @@ impl Unwarper {
         self.unwarp_keeping(image, true)
     }
 
-    /// Unwarps a decoded grey image ([`super::decode_grey`]): the same taps, one channel, so a
-    /// quarter of the reads of a colour unwarp and no luma to compute. The weights stay `f32`:
-    /// the four reads per cell are what it costs, not the arithmetic, and fixed-point weights
-    /// would move every panorama by their rounding.
+    /// Unwarps a decoded grey image ([`super::decode_grey`]): the same table, one channel, so a
+    /// third of the reads of a colour unwarp and no luma to compute; a block's cells are
+    /// sampled in integers (`grey_sample`), the edge cells with their float weights.
     pub fn unwarp_grey(&self, image: &GrayImage) -> Result<Panorama, ImageError> {
         self.check_size(image.width(), image.height())?;
         let raw = image.as_raw();

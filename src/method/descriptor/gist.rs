@@ -401,7 +401,7 @@ fn inverse_columns(level: &Level, k: usize, b: &mut Buffers) {
 
 /// Extra elements between the columns of the batch in [`inverse_columns`].
 const WORK_PADDING: usize = 8;
-/// Columns of a response transformed back and put in place together ([`Gist::inverse_columns`]).
+/// Columns of a response transformed back and put in place together ([`inverse_columns`]).
 const COLUMN_BATCH: usize = 16;
 /// Rows of a response transformed back and summed together.
 const ROW_BATCH: usize = 8;
