@@ -94,9 +94,10 @@ def main(argv):
             True,
         ),
     }
-    out = {"test_images": int(len(test_zone)), "accuracy": {}, "chosen": {}}
+    out = {"test_images": int(len(test_zone)), "accuracy": {}, "seed_accuracies": {}, "chosen": {}}
     nc = NearestCentroid().fit(raw, zone)
     out["accuracy"]["nearest"] = float((nc.predict(test_raw) == test_zone).mean())
+    out["seed_accuracies"]["nearest"] = [out["accuracy"]["nearest"]]
     for name, (model, grid, standardised) in grids.items():
         accuracies = []
         for k in range(seeds if "random_state" in model.get_params() else 1):
@@ -106,6 +107,7 @@ def main(argv):
             pred = search.predict(test_x if standardised else test_raw)
             accuracies.append(float((pred == test_zone).mean()))
         out["accuracy"][name] = float(np.mean(accuracies))
+        out["seed_accuracies"][name] = accuracies
         out["chosen"][name] = {k: (v if isinstance(v, (int, float, str)) else str(v)) for k, v in search.best_params_.items()}
     if spectral:
         from sklearn.cluster import SpectralClustering
