@@ -608,7 +608,7 @@ fn maps(
         let mut line = format!(
             "{name:<44} {seconds:>8.2} {:>8.1}x {mb:>7.2} {:>6.1}",
             seconds / nearest_seconds,
-            map.document.rough.cv_accuracy * 100.0
+            map.document().rough.cv_accuracy * 100.0
         );
         for recs in &test_records {
             let q = map_quality(&map, recs);
@@ -623,21 +623,22 @@ fn maps(
         if first_map.is_none() {
             println!(
                 "({} training images kept of {} frames)",
-                map.document.images, map.document.sources[0].frames
+                map.document().images,
+                map.document().sources[0].frames
             );
             first_map = Some(map);
         }
     }
     // The same thinned training images, searched whole: the global nearest-neighbour baseline.
     if let Some(map) = first_map {
-        let train_records: Vec<DescriptorRecord> = (0..map.document.images)
+        let train_records: Vec<DescriptorRecord> = (0..map.document().images)
             .map(|i| DescriptorRecord {
                 timestamp: omniloc::log::JsonTime { sec: 0, nsec: 0 },
-                image_name: map.document.image_names[i].clone(),
-                room: map.document.image_rooms[i].clone(),
-                pose: map.poses[i],
+                image_name: map.document().image_names[i].clone(),
+                room: map.document().image_rooms[i].clone(),
+                pose: map.poses()[i],
                 truth: true,
-                values: map.descriptors.row(i).to_vec(),
+                values: map.descriptors().row(i).to_vec(),
             })
             .collect();
         let mut line = format!(

@@ -152,8 +152,8 @@ pub enum Copies {
 }
 
 pub fn tiled_with(map: &Map, factor: usize, copies: Copies) -> Map {
-    let n = map.poses.len();
-    let len = map.descriptors.ncols();
+    let n = map.poses().len();
+    let len = map.descriptors().ncols();
     let mut rng = omniloc::rng::Rng::new(7);
     let permutations: Vec<Vec<usize>> = (0..factor)
         .map(|c| {
@@ -165,77 +165,15 @@ pub fn tiled_with(map: &Map, factor: usize, copies: Copies) -> Map {
         })
         .collect();
     let descriptors = ndarray::Array2::from_shape_fn((n * factor, len), |(i, j)| {
-        map.descriptors.row(i % n)[permutations[i / n][j]]
+        map.descriptors().row(i % n)[permutations[i / n][j]]
             + if i >= n {
                 0.002 * rng.normal() as f32
             } else {
                 0.0
             }
     });
-    let poses = (0..n * factor)
-        .map(|i| {
-            let p = map.poses[i % n];
-            omniloc::cold::Pose2 {
-                x: p.x + 100.0 * (i / n) as f64,
-                ..p
-            }
-        })
-        .collect();
-    let mut zones = map.zones.clone();
-    zones.assignment = (0..n * factor)
-        .map(|i| map.zones.assignment[i % n])
-        .collect();
-    let members = (0..zones.len())
-        .map(|z| {
-            (0..n * factor)
-                .filter(|&i| zones.assignment[i] == z)
-                .collect()
-        })
-        .collect();
-    let mut document = map.document.clone();
-    document.image_names = (0..n * factor)
-        .map(|i| document.image_names[i % n].clone())
-        .collect();
-    document.image_rooms = (0..n * factor)
-        .map(|i| document.image_rooms[i % n].clone())
-        .collect();
-    document.images = n * factor;
-    document.zone_sizes = zones.sizes();
-    Map {
-        document,
-        descriptors: descriptors.into(),
-        poses,
-        source: vec![0; n * factor],
-        block: vec![0; n * factor],
-        zones,
-        standardiser: map.standardiser.clone(),
-        rough: omniloc::rough::FittedRough {
-            model: omniloc::rough::load_model(
-                map.document.rough.kind,
-                &{
-                    let mut s = omniloc::store::Store::new();
-                    let _ = map.rough.model.save(&mut s, "rough");
-                    s
-                },
-                "rough",
-                &map.document.rough.model,
-                map.zones.len(),
-                len,
-            )
-            .expect("the map's own classifier reloads"),
-            report: map.document.rough.clone(),
-        },
-        members,
-        regressors: Vec::new(),
-        edges: None,
-        signatures: None,
-        odometry_steps: map.odometry_steps.clone(),
-        odometry_source: map.odometry_source.clone(),
-        search: Default::default(),
-        index: None,
-        graphs: None,
-        search_kind: map.search_kind,
-    }
+    map.tiled(factor, 100.0, descriptors)
+        .expect("descriptors of the tiled map's shape, and the map's own classifier")
 }
 
 /// A descriptor configuration in a table row: its parameters, short.

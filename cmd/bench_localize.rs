@@ -23,7 +23,7 @@ pub fn run(
     println!(
         "localize: map from {} ({} images, lda + retrieval, HOG), test {}; compass on the first {compass_frames} frames of each",
         label(train),
-        map.document.images,
+        map.document().images,
         tests.iter().map(|t| label(t)).collect::<Vec<_>>().join(", ")
     );
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
@@ -108,7 +108,7 @@ fn methods(
 /// descriptors precomputed.
 fn search_against_map_size(map: &Map, test: &Path, one: &rayon::ThreadPool) -> Result<()> {
     let queries: Vec<Query> =
-        omniloc::descriptor::describe_records(test, &map.document.config.descriptor)?
+        omniloc::descriptor::describe_records(test, &map.document().config.descriptor)?
             .into_iter()
             .take(40)
             .map(|r| Query::of_descriptor(r.values))
@@ -122,7 +122,7 @@ fn search_against_map_size(map: &Map, test: &Path, one: &rayon::ThreadPool) -> R
         "map images", "hierarchical ms", "global-nn ms", "ratio"
     );
     for target in [500usize, 5_000, 50_000] {
-        let big = tiled(map, target.div_ceil(map.poses.len()));
+        let big = tiled(map, target.div_ceil(map.poses().len()));
         big.search();
         let time = |m: Method| {
             let t = Instant::now();
@@ -134,7 +134,7 @@ fn search_against_map_size(map: &Map, test: &Path, one: &rayon::ThreadPool) -> R
         let (h, g) = one.install(|| (time(Method::Hierarchical), time(Method::GlobalNn)));
         println!(
             "{:>10} {:>18.3} {:>16.3} {:>7.2}x",
-            big.poses.len(),
+            big.poses().len(),
             h,
             g,
             g / h
@@ -152,7 +152,7 @@ fn long_recording(map: &Map, frames: usize, dir: &Path) -> Result<()> {
         std::slice::from_ref(&log),
         &MapParams {
             thin_metres: 1.0,
-            ..map.document.config.clone()
+            ..map.document().config.clone()
         }
         .check()?,
         &omniloc::progress::silent,

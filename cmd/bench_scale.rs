@@ -19,7 +19,7 @@ use crate::bench_common::{default_map, heap_mb, peak_rss_mb, reset_peak_rss, til
 
 /// The nearest of `rows` to `q`, every image compared (what a search without an index does).
 fn exact_nearest(map: &omniloc::Map, rows: &[usize], q: &[f32]) -> Option<usize> {
-    omniloc::fine::retrieval::retrieve(map.descriptors.view(), &map.poses, rows, q)
+    omniloc::fine::retrieval::retrieve(map.descriptors().view(), map.poses(), rows, q)
         .map(|f| f.map_image)
 }
 
@@ -47,7 +47,7 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
         None => default_map(train, thin, temp.path())?.0,
     };
     let queries: Vec<Query> =
-        omniloc::descriptor::describe_records(test, &map.document.config.descriptor)?
+        omniloc::descriptor::describe_records(test, &map.document().config.descriptor)?
             .into_iter()
             .take(queries)
             .map(|r| Query::of_descriptor(r.values))
@@ -55,7 +55,7 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     println!(
         "search against map size: {} tiled ({} copies), {} queries of {}, one thread; an index (IVF, about {} candidates a query) for sets of {}+ images",
-        map.poses.len(),
+        map.poses().len(),
         format!("{copies:?}").to_lowercase(),
         queries.len(),
         test.display(),
@@ -112,7 +112,7 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
             }
             None => temp.path().join("scale.omap"),
         };
-        let tiled = tiled_with(&map, target.div_ceil(map.poses.len()), copies);
+        let tiled = tiled_with(&map, target.div_ceil(map.poses().len()), copies);
         let t = Instant::now();
         tiled.save(&path)?;
         let save_s = t.elapsed().as_secs_f64();
@@ -164,7 +164,7 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
         if keep.is_none() {
             std::fs::remove_file(&path)?;
         }
-        let all: Vec<usize> = (0..big.poses.len()).collect();
+        let all: Vec<usize> = (0..big.poses().len()).collect();
         let per_query = |f: &dyn Fn(&Query)| -> f64 {
             let t = Instant::now();
             for q in &queries {
@@ -183,8 +183,8 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
         };
         // The zone the classifier gives a query.
         let zone_of = |map: &omniloc::Map, q: &Query| {
-            let x = map.standardiser.apply(&q.raw);
-            omniloc::rough::argmax(&map.rough.probabilities(&q.raw, &x))
+            let x = map.standardiser().apply(&q.raw);
+            omniloc::rough::argmax(&map.rough().probabilities(&q.raw, &x))
         };
         // recall@1 of the hierarchy's and global NN's search against the exact scans.
         let recalls = |map: &omniloc::Map| {
@@ -192,11 +192,11 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
             for q in &queries {
                 let z = zone_of(map, q);
                 let found = map.retrieve_in_zone(z, &q.raw).map(|f| f.map_image);
-                hier_hits += usize::from(found == exact_nearest(map, &map.members[z], &q.raw));
+                hier_hits += usize::from(found == exact_nearest(map, &map.members()[z], &q.raw));
                 let found = map
                     .search()
                     .global
-                    .nearest(map.descriptors.view(), &q.raw, 1);
+                    .nearest(map.descriptors().view(), &q.raw, 1);
                 global_hits +=
                     usize::from(found.first().map(|f| f.0) == exact_nearest(map, &all, &q.raw));
             }
@@ -211,7 +211,7 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
             });
             // The same sets scanned exactly: the zone the classifier gives, and the whole map.
             let hier_exact = per_query(&|q| {
-                std::hint::black_box(exact_nearest(&big, &big.members[zone_of(&big, q)], &q.raw));
+                std::hint::black_box(exact_nearest(&big, &big.members()[zone_of(&big, q)], &q.raw));
             });
             let global_exact = per_query(&|q| {
                 std::hint::black_box(exact_nearest(&big, &all, &q.raw));
@@ -219,7 +219,7 @@ pub fn run(train: &Path, map: Option<&Path>, test: &Path, thin: f64, scale: Scal
             let (hier_recall, global_recall) = recalls(&big);
             Ok(format!(
                 "{:>9} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>8.3} {:>8.3} {:>9.2} {:>9.2} {:>9.2} {:>9.1} {:>9.0} {:>9.0} {:>9.0}",
-                big.poses.len(),
+                big.poses().len(),
                 hier,
                 hier_exact,
                 hier_recall,

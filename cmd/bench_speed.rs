@@ -282,7 +282,7 @@ fn decode_to_pose(
             &omniloc::progress::silent,
         )
         .with_context(|| format!("building the {name}"))?;
-        let describer = Describer::for_camera(&map.document.config.descriptor, calibration)?;
+        let describer = Describer::for_camera(&map.document().config.descriptor, calibration)?;
         let to_pose = |j: &Vec<u8>| {
             if let Ok((query, _, _)) = query_of_jpeg(&describer, j) {
                 let _ = locate(&map, Method::Hierarchical, &query);

@@ -84,12 +84,12 @@ fn ceiling(map: &Map, es: &[Estimate]) -> f64 {
             let (Some(t), Some(room)) = (e.truth, e.room.as_ref()) else {
                 return false;
             };
-            let nearest = (0..map.poses.len()).min_by(|&a, &b| {
-                map.poses[a]
+            let nearest = (0..map.poses().len()).min_by(|&a, &b| {
+                map.poses()[a]
                     .distance(&t)
-                    .total_cmp(&map.poses[b].distance(&t))
+                    .total_cmp(&map.poses()[b].distance(&t))
             });
-            nearest.is_some_and(|i| &map.document.image_rooms[i] == room)
+            nearest.is_some_and(|i| &map.document().image_rooms[i] == room)
         })
         .count();
     100.0 * hits as f64 / es.len().max(1) as f64
@@ -209,12 +209,12 @@ pub fn run(train: &Path, sets: &TrackSets, thin: f64, track: &TrackParams) -> Re
     println!(
         "track: map from {} ({} images, lda + retrieval, HOG); {} particles, temperature {} x the map's neighbour distance, seed {}",
         label(train),
-        map.document.images,
+        map.document().images,
         track.particles,
         track.temperature,
         track.seed
     );
-    match &map.document.odometry_noise {
+    match &map.document().odometry_noise {
         Some(n) => println!("odometry from the training log: {}", n.describe()),
         None => println!("the training log has no odometry: every step uses the wide model"),
     }

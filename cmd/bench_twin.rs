@@ -178,7 +178,7 @@ fn floor_cm(map: &Map, test: &[DescriptorRecord]) -> f64 {
     let d: f64 = test
         .par_iter()
         .map(|q| {
-            map.poses
+            map.poses()
                 .iter()
                 .map(|p| (p.x - q.pose.x).hypot(p.y - q.pose.y))
                 .fold(f64::INFINITY, f64::min)
@@ -197,7 +197,7 @@ fn compass_error_cm(
 ) -> Result<(f64, usize)> {
     let log = Log::open(log_path)?;
     let info = log.info()?.clone();
-    let describer = Describer::new(&map.document.config.descriptor, &info, log_path)?;
+    let describer = Describer::new(&map.document().config.descriptor, &info, log_path)?;
     let frames: Vec<omniloc::Frame> = log
         .frames()?
         .filter(|f| f.as_ref().map_or(true, |f| !in_map.contains(&f.image_name)))
@@ -334,7 +334,7 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
         &omniloc::progress::silent,
     )
     .context("building the map of the training run")?;
-    let in_map: HashSet<String> = image_map.document.image_names.iter().cloned().collect();
+    let in_map: HashSet<String> = image_map.document().image_names.iter().cloned().collect();
 
     let mut descriptors = vec![gist.clone(), hog()];
     if let Some(cnn) = &a.cnn {

@@ -113,7 +113,7 @@ pub fn run(dir: &Path, recordings: usize, frames: usize, thin: f64, repeats: usi
 
     println!(
         "map update: a map of {recordings} rendered recordings ({} images) + 1 sunny recording ({} frames), lda + retrieval, HOG, thinned every {thin} m; best of {repeats}",
-        first.document.images,
+        first.document().images,
         frames
     );
     println!(
@@ -142,7 +142,7 @@ pub fn run(dir: &Path, recordings: usize, frames: usize, thin: f64, repeats: usi
             } else {
                 format!("{s:.2}")
             },
-            map.document.images,
+            map.document().images,
             hit(map, path, &test_added)?,
             hit(map, path, &test_other)?
         );

@@ -80,7 +80,7 @@ pub fn run(a: Args) -> Result<()> {
     let temp = tempfile::tempdir()?;
     let map_path = temp.path().join("demo.omap");
     map.save(&map_path)?;
-    let d = &map.document;
+    let d = map.document();
     println!(
         "map: {} images of {} thinned to one per 0.3 m, {} zones (rooms), {} {} {}, retrieval",
         d.images,
@@ -127,7 +127,7 @@ pub fn run(a: Args) -> Result<()> {
         &a.svg,
         omniloc::plot::run_view(
             "omniloc demo: map images, truth and estimates (cloudy, night, sunny)",
-            &map.poses,
+            map.poses(),
             &pairs,
         )
         .as_bytes(),
@@ -159,7 +159,7 @@ fn localize_and_record(
     let rec = Recorder::create_with_layout(
         rrd,
         "omniloc_demo",
-        omniloc::viz::localize_blueprint(&map.poses),
+        omniloc::viz::localize_blueprint(map.poses()),
     )?;
     record_map(&rec, map)?;
     let mut all: Vec<Estimate> = Vec::new();

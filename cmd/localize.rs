@@ -198,9 +198,7 @@ fn already_done(out: &Path, map_sha: &str, input: &Path) -> bool {
 }
 
 fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
-    let map = Map::load(&a.map)?;
-    let kind = a.search.unwrap_or(map.search_kind);
-    let map = map.with_search_kind(kind);
+    let map = Map::open(&a.map, a.search)?;
     let (params, track) = localize_params(a)?;
     let mut writer = open_output(a, logs, output)?;
     let recorder = a
@@ -210,7 +208,7 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
             Recorder::create_with_layout(
                 p,
                 "omniloc_localize",
-                omniloc::viz::localize_blueprint(&map.poses),
+                omniloc::viz::localize_blueprint(map.poses()),
             )
         })
         .transpose()?;

@@ -180,7 +180,7 @@ fn build(a: BuildArgs) -> Result<()> {
     if let Some(rrd) = &a.rrd {
         omniloc::viz::record_map_overview(&map, rrd)?;
     }
-    let d = &map.document;
+    let d = map.document();
     if d.silhouettes.len() > 1 {
         let list: Vec<String> = d
             .silhouettes
@@ -212,7 +212,7 @@ fn build(a: BuildArgs) -> Result<()> {
 fn info(a: InfoArgs) -> Result<()> {
     let map = Map::load(&a.map)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&map.document)?);
+        println!("{}", serde_json::to_string_pretty(map.document())?);
     } else {
         let bytes = std::fs::metadata(&a.map).map(|m| m.len()).ok();
         print!("{}", map.summary(bytes));
@@ -259,7 +259,7 @@ fn update(a: UpdateArgs) -> Result<()> {
         map = map.with_search_kind(kind);
     }
     map.save(&a.output)?;
-    let d = &map.document;
+    let d = map.document();
     let changed = if summary.changed_zones.is_empty() {
         "none".to_string()
     } else {

@@ -289,3 +289,34 @@ fn the_binary_uses_the_library_only_through_its_facade() {
         }
     }
 }
+
+/// The fields of `struct NAME { ... }` in `text` that are public (`pub` or `pub(...)`), or None
+/// where the struct is not there.
+fn public_fields(text: &str, name: &str) -> Option<Vec<String>> {
+    let start = text.find(&format!("pub struct {name} {{"))?;
+    let body = &text[start..];
+    let end = body.find("\n}")?;
+    Some(
+        body[..end]
+            .lines()
+            .skip(1)
+            .map(str::trim)
+            .filter(|l| l.starts_with("pub ") || l.starts_with("pub("))
+            .map(str::to_string)
+            .collect(),
+    )
+}
+
+#[test]
+fn the_map_is_read_through_its_methods() {
+    let text = std::fs::read_to_string(Path::new(ROOT).join("src/method/map/mod.rs"))
+        .expect("read the map module");
+    let fields = public_fields(&text, "Map").expect("the map module defines `pub struct Map`");
+    assert!(fields.is_empty(), "public fields on Map: {fields:?}");
+    // The check itself sees a public field.
+    let open = "pub struct Map {\n    pub model: Model,\n    searchers: Searchers,\n}\n";
+    assert_eq!(
+        public_fields(open, "Map"),
+        Some(vec!["pub model: Model,".into()])
+    );
+}

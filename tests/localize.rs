@@ -192,7 +192,7 @@ fn confidence_is_calibrated_and_rejects_what_it_should() {
     let m = map(d, &[]);
     // On held-out training images, confidence >= p is right at least p of the time.
     let loaded = Map::load(&m).unwrap();
-    for r in &loaded.document.rough.reliability {
+    for r in &loaded.document().rough.reliability {
         assert!(r.coverage == 0.0 || r.accuracy >= r.min_confidence, "{r:?}");
     }
     let all = localize(d, &m, "hierarchical", &["test-night.mcap"], &[]);
@@ -624,9 +624,10 @@ fn the_rest_of_a_training_run_is_its_own_test_set() {
     let m = map(d, &["--descriptor", "gist", "--thin", "0.3"]);
     let in_map: std::collections::HashSet<String> = Map::load(&m)
         .unwrap()
-        .document
+        .document()
         .image_names
-        .into_iter()
+        .iter()
+        .cloned()
         .collect();
     let train = sample("train-cloudy.mcap");
     let frames = Log::open(&train).unwrap().info().unwrap().frames;

@@ -63,7 +63,7 @@ fn a_map_places_test_tours_under_every_light_and_says_how_it_was_made() {
     assert_eq!(json["config"]["descriptor"]["descriptor"]["kind"], "hog");
 
     let map = Map::load(&path).unwrap();
-    let config = &map.document.config.descriptor;
+    let config = &map.document().config.descriptor;
     let nearest_map = {
         let (p, o) = build(
             dir.path(),
@@ -98,7 +98,7 @@ fn a_map_places_test_tours_under_every_light_and_says_how_it_was_made() {
     }
     // Calibration: on held-out training images, the temperature-scaled probabilities are not
     // overconfident where it matters (the confidence of the chosen zone is a usable number).
-    assert!(map.document.rough.temperature > 0.0);
+    assert!(map.document().rough.temperature > 0.0);
     if let Some(rerun) = rerun_cli() {
         run_ok(Command::new(rerun).args(["rrd", "verify", s(&dir.path().join("map.rrd"))]));
     }
@@ -152,7 +152,7 @@ fn the_same_inputs_and_seed_give_the_same_bytes() {
         "the seed changes nothing"
     );
     let m = Map::load(&a).unwrap();
-    assert_eq!(m.document.augmented_images, 2 * m.document.images);
+    assert_eq!(m.document().augmented_images, 2 * m.document().images);
     // The forest and the clustering restarts draw from the seed too.
     let forest = ["--rough", "rf", "--zones", "spectral:auto"];
     let (f1, o) = build(dir.path(), "f1.omap", &forest);
@@ -164,7 +164,7 @@ fn the_same_inputs_and_seed_give_the_same_bytes() {
         fs::read(&f2).unwrap(),
         "two forests with one seed differ"
     );
-    assert_eq!(m.regressors.len(), 9);
+    assert_eq!(m.regressors().len(), 9);
 }
 
 #[test]
@@ -193,16 +193,16 @@ fn a_descriptor_log_gives_the_map_its_image_log_gives() {
         Map::load(&from_desc).unwrap(),
         Map::load(&from_images).unwrap(),
     );
-    assert_eq!(a.descriptors, b.descriptors);
+    assert_eq!(a.descriptors(), b.descriptors());
     // A loaded map reads its descriptors in place from the file (memory-mapped).
-    assert!(a.descriptors.is_mapped() && b.descriptors.is_mapped());
-    assert_eq!(a.document.rough, b.document.rough);
-    assert_eq!(a.document.sources[0].kind, "descriptors");
-    assert_eq!(b.document.sources[0].kind, "images");
+    assert!(a.descriptors().is_mapped() && b.descriptors().is_mapped());
+    assert_eq!(a.document().rough, b.document().rough);
+    assert_eq!(a.document().sources[0].kind, "descriptors");
+    assert_eq!(b.document().sources[0].kind, "images");
     assert!(
-        a.document.images < 200,
+        a.document().images < 200,
         "thinning to 0.3 m kept all {} images",
-        a.document.images
+        a.document().images
     );
 }
 
@@ -224,16 +224,16 @@ fn spectral_zones_keep_every_silhouette_and_agree_with_scikit_learn() {
     let out = ok(&o);
     assert!(out.contains("silhouette by number of zones: 2:"), "{out}");
     let m = Map::load(&auto).unwrap();
-    assert_eq!(m.document.silhouettes.len(), 14);
+    assert_eq!(m.document().silhouettes.len(), 14);
     let best = m
-        .document
+        .document()
         .silhouettes
         .iter()
         .map(|s| s.1)
         .fold(f64::MIN, f64::max);
-    let k = m.zones.len();
+    let k = m.zones().len();
     assert!(m
-        .document
+        .document()
         .silhouettes
         .iter()
         .any(|&(n, v)| n == k && v == best));
@@ -243,7 +243,7 @@ fn spectral_zones_keep_every_silhouette_and_agree_with_scikit_learn() {
         &["--zones", "spectral:9", "--rough", "nearest", "--thin", "0"],
     );
     ok(&o);
-    assert_eq!(Map::load(&nine).unwrap().zones.len(), 9);
+    assert_eq!(Map::load(&nine).unwrap().zones().len(), 9);
     if let Some(python) = python_with(&["numpy", "sklearn", "safetensors"]) {
         let (rooms, o) = build(
             dir.path(),
@@ -328,7 +328,7 @@ fn classifiers_agree_with_scikit_learn() {
             for t in tests {
                 let recs = describe_records(
                     &sample(&format!("{t}.mcap")),
-                    &map.document.config.descriptor,
+                    &map.document().config.descriptor,
                 )
                 .unwrap();
                 let q = map_quality(&map, &recs);
@@ -474,16 +474,24 @@ fn bad_input_is_refused_naming_what_and_leaves_no_map() {
         &run_omniloc(["map", "info", s(&flipped)]),
         &["flipped.omap", "checksum mismatch"],
     );
-    let mut map = Map::load(&good).unwrap();
-    map.document.format_version = 2;
+    // A map of another format version: the file's own document, its version changed.
+    let (store, document) =
+        omniloc::store::Store::read(&good, "omniloc", "an omniloc map").unwrap();
+    let mut document: serde_json::Value = serde_json::from_str(&document).unwrap();
+    document["format_version"] = 2.into();
     let v2 = d.join("v2.omap");
-    map.save(&v2).unwrap();
+    store.write(&v2, "omniloc", &document.to_string()).unwrap();
     refused(
         &run_omniloc(["map", "info", s(&v2)]),
         &["v2.omap", "format version 2", "rebuild"],
     );
     // Descriptor logs: NaN, empty, two configurations, augmentation without images.
-    let config = map.document.config.descriptor.clone();
+    let config = Map::load(&good)
+        .unwrap()
+        .document()
+        .config
+        .descriptor
+        .clone();
     let config_json = serde_json::to_string(&config).unwrap();
     let mut recs = describe_records(&sample("test-night.mcap"), &config).unwrap();
     let nan = d.join("nan.mcap");
@@ -658,8 +666,8 @@ fn a_map_grows_by_a_recording_and_gives_it_back() {
     ]));
     assert!(out.contains("tuned again"), "{out}");
     assert_eq!(
-        Map::load(&retuned).unwrap().document.images,
-        Map::load(&updated).unwrap().document.images
+        Map::load(&retuned).unwrap().document().images,
+        Map::load(&updated).unwrap().document().images
     );
 
     // Refusals, each in one line, leaving no map: a recording already in it, another camera,
@@ -777,11 +785,11 @@ fn a_tiled_map_is_searched_through_its_index_as_exactly_as_the_scan() {
     );
     assert!(info(&kept.join("scale-150.omap")).contains("search: every set exact"));
     let map = omniloc::Map::load(&large).unwrap();
-    let index = map.index.as_ref().expect("read back");
-    let (n, length) = map.descriptors.dim();
-    assert_eq!(index.check(n, length, &map.members), Ok(()));
+    let index = map.stored_index().expect("read back");
+    let (n, length) = map.descriptors().dim();
+    assert_eq!(index.check(n, length, map.members()), Ok(()));
     // The same index against a map of one image less: its order is not that map's.
-    let e = index.check(n - 1, length, &map.members).unwrap_err();
+    let e = index.check(n - 1, length, map.members()).unwrap_err();
     assert!(e.starts_with("search.global.starts"), "{e}");
 }
 

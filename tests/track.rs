@@ -56,7 +56,7 @@ fn the_map_carries_the_odometry_error_of_its_training_log() {
     let dir = tempfile::tempdir().unwrap();
     let m = Map::load(&map(dir.path())).unwrap();
     let noise = m
-        .document
+        .document()
         .odometry_noise
         .as_ref()
         .expect("a training log with odometry gives a noise estimate");

@@ -442,14 +442,7 @@ impl NativeMap {
     fn load(py: Python<'_>, path: PathBuf, search: Option<&str>) -> PyResult<NativeMap> {
         let kind: Option<omniloc::search::SearchKind> =
             search.map(str::parse).transpose().map_err(input)?;
-        let map = py.detach(|| {
-            Map::load(&path)
-                .map(|m| {
-                    let kind = kind.unwrap_or(m.search_kind);
-                    m.with_search_kind(kind)
-                })
-                .map_err(map_error)
-        })?;
+        let map = py.detach(|| Map::open(&path, kind).map_err(map_error))?;
         Ok(NativeMap {
             map,
             path: std::sync::Mutex::new(Some(path)),
@@ -496,7 +489,7 @@ impl NativeMap {
 
     /// The map's JSON document (configuration, sources, zones, chosen hyperparameters).
     fn document(&self) -> PyResult<String> {
-        to_json(&self.map.document)
+        to_json(self.map.document())
     }
 
     /// What `omniloc map info` prints.
@@ -513,13 +506,13 @@ impl NativeMap {
 
     /// The map's descriptor configuration (JSON).
     fn descriptor_config(&self) -> PyResult<String> {
-        to_json(&self.map.document.config.descriptor)
+        to_json(&self.map.document().config.descriptor)
     }
 
     /// The calibration of the map's camera (JSON), when its sources were image logs.
     fn calibration(&self) -> PyResult<Option<String>> {
         self.map
-            .document
+            .document()
             .sources
             .iter()
             .find_map(|s| s.calibration)
@@ -581,7 +574,10 @@ impl NativeMap {
     ) -> PyResult<String> {
         let imgs = images_view(&images)?;
         check_image_size(&imgs, calibration)?;
-        let d = describer(&to_json(&self.map.document.config.descriptor)?, calibration)?;
+        let d = describer(
+            &to_json(&self.map.document().config.descriptor)?,
+            calibration,
+        )?;
         let params = localize_params(method, min_confidence, None, false, None)?;
         let map_path = self.path();
         py.detach(|| {
@@ -626,14 +622,14 @@ impl NativeMap {
     fn arrays<'py>(&self, py: Python<'py>) -> PyResult<MapArrays<'py>> {
         let poses: Vec<f64> = self
             .map
-            .poses
+            .poses()
             .iter()
             .flat_map(|p| [p.x, p.y, p.heading])
             .collect();
-        let poses = Array2::from_shape_vec((self.map.poses.len(), 3), poses)
+        let poses = Array2::from_shape_vec((self.map.poses().len(), 3), poses)
             .map_err(|e| OmnilocError::new_err(e.to_string()))?;
         // The library's ndarray is not numpy's: the rows cross as one standard-layout buffer.
-        let d = &self.map.descriptors;
+        let d = self.map.descriptors();
         let descriptors = Array2::from_shape_vec(d.dim(), d.as_slice().to_vec())
             .map_err(|e| OmnilocError::new_err(e.to_string()))?;
         Ok((descriptors.into_pyarray(py), poses.into_pyarray(py)))

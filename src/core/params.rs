@@ -31,6 +31,23 @@ impl<P> Checked<P> {
     }
 }
 
+/// Parameters whose [`Validate::validate`] checks a `Q` made from them ([`Contains::part`]), so
+/// that the checked whole gives the checked part ([`Checked::part`]) without a second check.
+/// Implement it only where `validate` checks exactly what `part` returns.
+pub trait Contains<Q> {
+    fn part(&self) -> Q;
+}
+
+impl<P> Checked<P> {
+    /// The checked part of checked parameters: checked when they were.
+    pub fn part<Q>(&self) -> Checked<Q>
+    where
+        P: Contains<Q>,
+    {
+        Checked(self.0.part())
+    }
+}
+
 impl<P> Deref for Checked<P> {
     type Target = P;
     fn deref(&self) -> &P {

@@ -97,7 +97,7 @@ pub fn method_quality(
 ) -> MapQuality {
     use crate::localize::{locate, Query};
     use rayon::prelude::*;
-    let rooms = &map.document.image_rooms;
+    let rooms = &map.document().image_rooms;
     struct Scored {
         rough_hit: bool,
         hit: bool,
@@ -113,7 +113,7 @@ pub fn method_quality(
         .filter_map(|q| {
             let query = Query::of_descriptor(q.values.clone());
             let l = locate(map, method, &query).ok()?;
-            let truth = map.zones.true_zone(&q.room, &q.pose, &map.poses);
+            let truth = map.zones().true_zone(&q.room, &q.pose, map.poses());
             Some(Scored {
                 rough_hit: truth == Some(l.zone),
                 hit: rooms[l.map_image] == q.room,
@@ -131,7 +131,7 @@ pub fn method_quality(
     let mut zones: std::collections::BTreeMap<String, (f64, usize, usize)> = Default::default();
     for r in &results {
         if let Some(t) = r.true_zone {
-            let z = zones.entry(map.zones.names[t].clone()).or_default();
+            let z = zones.entry(map.zones().names[t].clone()).or_default();
             z.0 += r.error_cm;
             z.1 += 1;
             z.2 += usize::from(r.rough_hit);

@@ -354,9 +354,9 @@ fn run_configuration(
         zones,
         rough,
         fine,
-        zone_count: map.zones.len(),
-        silhouettes: map.document.silhouettes.clone(),
-        cv_accuracy: map.document.rough.cv_accuracy,
+        zone_count: map.zones().len(),
+        silhouettes: map.document().silhouettes.clone(),
+        cv_accuracy: map.document().rough.cv_accuracy,
         build_seconds,
         tests: grid
             .test

@@ -209,12 +209,12 @@ fn margin(
     matched: usize,
     found: Option<&[(usize, f32)]>,
 ) -> Option<f64> {
-    let d1 = f64::from(sq(map.descriptors.row(matched), raw)).sqrt();
-    let here = map.poses[matched];
-    let far = |i: usize| map.poses[i].distance(&here) > 1.0;
+    let d1 = f64::from(sq(map.descriptors().row(matched), raw)).sqrt();
+    let here = map.poses()[matched];
+    let far = |i: usize| map.poses()[i].distance(&here) > 1.0;
     let search_far = || {
         searcher
-            .nearest_where(map.descriptors.view(), raw, 1, far)
+            .nearest_where(map.descriptors().view(), raw, 1, far)
             .first()
             .map(|f| f.1)
     };
@@ -233,11 +233,11 @@ fn margin(
 }
 
 fn heading_from_signature(map: &Map, q: &Query, matched: usize) -> Option<f64> {
-    let sigs = map.signatures.as_ref()?;
+    let sigs = map.signatures()?;
     let qs = q.signature.as_ref()?;
     let m = &sigs[matched * compass::SIGNATURE_LEN..(matched + 1) * compass::SIGNATURE_LEN];
     Some(wrap_angle(
-        map.poses[matched].heading + compass::shift_to_radians(compass::heading_shift(qs, m)),
+        map.poses()[matched].heading + compass::shift_to_radians(compass::heading_shift(qs, m)),
     ))
 }
 
@@ -287,19 +287,27 @@ impl SearchedSet {
 
 fn route(map: &Map, method: Method, q: &Query) -> Routed {
     let t0 = Instant::now();
-    let x = map.standardiser.apply(&q.raw);
-    let probabilities = map.rough.probabilities(&q.raw, &x);
+    let x = map.standardiser().apply(&q.raw);
+    let probabilities = map.rough().probabilities(&q.raw, &x);
     let zone = match method {
         Method::Hierarchical => Some(argmax(&probabilities)),
         Method::NearestRepresentative => Some(
-            (0..map.zones.len())
+            (0..map.zones().len())
                 .min_by(|a, b| {
                     let da = sq(
-                        map.zones.representatives.row(*a).as_slice().unwrap_or(&[]),
+                        map.zones()
+                            .representatives
+                            .row(*a)
+                            .as_slice()
+                            .unwrap_or(&[]),
                         &q.raw,
                     );
                     let db = sq(
-                        map.zones.representatives.row(*b).as_slice().unwrap_or(&[]),
+                        map.zones()
+                            .representatives
+                            .row(*b)
+                            .as_slice()
+                            .unwrap_or(&[]),
                         &q.raw,
                     );
                     da.total_cmp(&db)
@@ -309,7 +317,7 @@ fn route(map: &Map, method: Method, q: &Query) -> Routed {
         Method::GlobalNn | Method::VisualCompass => None,
     };
     let set = match (method, zone) {
-        (Method::Hierarchical, Some(z)) if map.regressors.get(z).is_some() => None,
+        (Method::Hierarchical, Some(z)) if map.regressors().get(z).is_some() => None,
         (Method::Hierarchical | Method::NearestRepresentative, Some(z)) => {
             Some(SearchedSet::Zone(z))
         }
@@ -352,7 +360,7 @@ pub fn locate_batch(
         let asked: Vec<&[f32]> = members.iter().map(|&j| queries[j].raw.as_slice()).collect();
         let answers =
             set.searcher(map)
-                .nearest_batch(map.descriptors.view(), &asked, MARGIN_CANDIDATES);
+                .nearest_batch(map.descriptors().view(), &asked, MARGIN_CANDIDATES);
         let share = t.elapsed().as_secs_f64() * 1e6 / members.len() as f64;
         for (j, a) in members.into_iter().zip(answers) {
             found[j] = Some((a, share));
@@ -388,7 +396,7 @@ fn finish(
     let mut nearest = |s: &Searcher| {
         in_batch
             .take()
-            .unwrap_or_else(|| s.nearest(map.descriptors.view(), &q.raw, MARGIN_CANDIDATES))
+            .unwrap_or_else(|| s.nearest(map.descriptors().view(), &q.raw, MARGIN_CANDIDATES))
     };
     let (zone, x_pos, y_pos, map_image, heading, margin_value) = match method {
         Method::Hierarchical | Method::NearestRepresentative => {
@@ -396,7 +404,7 @@ fn finish(
             let searcher = &map.search().zones[zone];
             let found = set.map(|_| nearest(searcher));
             let fine = match found.as_deref().map(|f| f.first()) {
-                Some(Some(&(i, d))) => crate::fine::FineEstimate::matched(&map.poses, i, d),
+                Some(Some(&(i, d))) => crate::fine::FineEstimate::matched(map.poses(), i, d),
                 Some(None) if method == Method::NearestRepresentative => {
                     return Err(LocateError::EmptyZone(zone))
                 }
@@ -421,9 +429,9 @@ fn finish(
             let global = &map.search().global;
             let found = nearest(global);
             let (i, d) = *found.first().ok_or(LocateError::EmptyMap)?;
-            let fine = crate::fine::FineEstimate::matched(&map.poses, i, d);
+            let fine = crate::fine::FineEstimate::matched(map.poses(), i, d);
             let m = margin(map, global, &q.raw, i, Some(&found));
-            let zone = map.zones.assignment[fine.map_image];
+            let zone = map.zones().assignment[fine.map_image];
             (
                 zone,
                 fine.x,
@@ -434,14 +442,14 @@ fn finish(
             )
         }
         Method::VisualCompass => {
-            let edges = map.edges.as_ref().ok_or(LocateError::NoPanoramas)?;
+            let edges = map.edges().ok_or(LocateError::NoPanoramas)?;
             let query = q.edges.as_ref().ok_or(LocateError::NoQueryImage)?;
             let (i, shift, _) = compass::best_match(query, edges).ok_or(LocateError::EmptyMap)?;
-            let heading = wrap_angle(map.poses[i].heading + compass::shift_to_radians(shift));
+            let heading = wrap_angle(map.poses()[i].heading + compass::shift_to_radians(shift));
             (
-                map.zones.assignment[i],
-                map.poses[i].x,
-                map.poses[i].y,
+                map.zones().assignment[i],
+                map.poses()[i].x,
+                map.poses()[i].y,
                 i,
                 Some(heading),
                 None,
@@ -567,11 +575,11 @@ fn estimate_of(
         image: p.image_name.clone(),
         why,
     })?;
-    let zone_name = map.zones.names[located.zone].clone();
+    let zone_name = map.zones().names[located.zone].clone();
     let true_zone = p
         .truth
         .as_ref()
-        .and_then(|t| map.zones.true_zone(&p.room, t, &map.poses));
+        .and_then(|t| map.zones().true_zone(&p.room, t, map.poses()));
     let error_cm = p
         .truth
         .map(|t| (located.x - t.x).hypot(located.y - t.y) * 100.0);
@@ -598,12 +606,12 @@ fn estimate_of(
         rejected: params
             .min_confidence
             .is_some_and(|m| located.confidence < m),
-        map_image: map.document.image_names[located.map_image].clone(),
-        landed_room: map.document.image_rooms[located.map_image].clone(),
+        map_image: map.document().image_names[located.map_image].clone(),
+        landed_room: map.document().image_rooms[located.map_image].clone(),
         truth: p.truth,
         // An empty room is no room (a recording without a floor plan): no room hit to score.
         room: p.truth.filter(|_| !p.room.is_empty()).map(|_| p.room),
-        true_zone: true_zone.map(|z| map.zones.names[z].clone()),
+        true_zone: true_zone.map(|z| map.zones().names[z].clone()),
         error_cm,
         heading_error_deg,
         micros,
@@ -674,7 +682,7 @@ pub fn localize_queries(
     queries: Vec<(Query, StepTimes)>,
 ) -> Result<Vec<Estimate>, LocalizeError> {
     if params.method == Method::VisualCompass
-        && (map.edges.is_none() || queries.iter().any(|(q, _)| q.edges.is_none()))
+        && (map.edges().is_none() || queries.iter().any(|(q, _)| q.edges.is_none()))
     {
         return Err(LocalizeError::Input {
             log: source.into(),
@@ -682,7 +690,7 @@ pub fn localize_queries(
                 .into(),
         });
     }
-    let expected = map.descriptors.ncols();
+    let expected = map.descriptors().ncols();
     if let Some((i, (q, _))) = queries
         .iter()
         .enumerate()
@@ -730,7 +738,7 @@ pub fn localize_log(
     let log = Log::open_with(log_path, params.read)?;
     let mut warnings: Vec<String> = Vec::new();
     let mut notes: Vec<String> = Vec::new();
-    if params.method == Method::VisualCompass && map.edges.is_none() {
+    if params.method == Method::VisualCompass && map.edges().is_none() {
         return Err(LocalizeError::Map {
             map: map_path.into(),
             why: "the visual compass needs the map's panoramas: build it from image logs, keeping them".into(),
@@ -837,7 +845,7 @@ impl SingleImages<'_> {
             return Default::default();
         }
         self.map
-            .document
+            .document()
             .image_names
             .iter()
             .map(String::as_str)
@@ -850,7 +858,7 @@ impl SingleImages<'_> {
         sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
     ) -> Result<Localized, LocalizeError> {
         let (map, params) = (self.map, self.params);
-        let config: &DescriptorConfig = &map.document.config.descriptor;
+        let config: &DescriptorConfig = &map.document().config.descriptor;
         let json = self.log.descriptor_config()?;
         let theirs: DescriptorConfig = serde_json::from_str(json)
             .map_err(|e| self.input(format!("descriptor configuration: {e}")))?;
@@ -922,7 +930,7 @@ impl SingleImages<'_> {
         sink: &mut dyn FnMut(Sighting<'_>) -> Result<(), LocalizeError>,
     ) -> Result<Localized, LocalizeError> {
         let (map, params, log_path) = (self.map, self.params, self.log_path);
-        let describer = Describer::new(&map.document.config.descriptor, info, log_path)?;
+        let describer = Describer::new(&map.document().config.descriptor, info, log_path)?;
         let in_map = self.map_images();
         let mut stream = self
             .log
@@ -1009,7 +1017,7 @@ fn track_log(
     } else {
         None
     };
-    let noise = map.document.odometry_noise.as_ref();
+    let noise = map.document().odometry_noise.as_ref();
     match (&odometry, noise) {
         (None, _) if params.strict => {
             return Err(LocalizeError::Input {
@@ -1083,12 +1091,12 @@ fn track_log(
             x: t.pose.x,
             y: t.pose.y,
             heading: Some(t.pose.heading),
-            zone: map.zones.names[zone].clone(),
+            zone: map.zones().names[zone].clone(),
             confidence: t.confidence,
             margin: None,
             rejected: localize.min_confidence.is_some_and(|m| t.confidence < m),
-            map_image: map.document.image_names[nearest].clone(),
-            landed_room: map.document.image_rooms[nearest].clone(),
+            map_image: map.document().image_names[nearest].clone(),
+            landed_room: map.document().image_rooms[nearest].clone(),
             error_cm: truth.map(|p| (t.pose.x - p.x).hypot(t.pose.y - p.y) * 100.0),
             heading_error_deg: truth
                 .map(|p| wrap_angle(t.pose.heading - p.heading).abs().to_degrees()),

@@ -340,7 +340,7 @@ fn distance(a: &[f32], b: &[f32]) -> f32 {
 impl<'a> Appearance<'a> {
     pub fn new(map: &'a Map, temperature: f64) -> Appearance<'a> {
         use rayon::prelude::*;
-        let n = map.poses.len();
+        let n = map.poses().len();
         // The median over at most 400 evenly spread map images: enough for a scale, and linear
         // rather than quadratic in the map's size.
         let step = n.div_ceil(400).max(1);
@@ -351,17 +351,17 @@ impl<'a> Appearance<'a> {
             .collect::<Vec<_>>()
             .par_iter()
             .map(|&i| {
-                let a = map.descriptors.row(i);
+                let a = map.descriptors().row(i);
                 if global.is_approximate() {
                     return global
-                        .nearest(map.descriptors.view(), a, 2)
+                        .nearest(map.descriptors().view(), a, 2)
                         .into_iter()
                         .find(|(j, _)| *j != i)
                         .map_or(f32::INFINITY, |(_, d2)| d2.sqrt());
                 }
                 (0..n)
                     .filter(|&j| j != i)
-                    .map(|j| distance(a, map.descriptors.row(j)))
+                    .map(|j| distance(a, map.descriptors().row(j)))
                     .fold(f32::INFINITY, f32::min)
             })
             .filter(|d| d.is_finite())
@@ -374,7 +374,7 @@ impl<'a> Appearance<'a> {
             map,
             tau: temperature * neighbour_distance,
             neighbour_distance,
-            grid: PlaceGrid::new(&map.poses),
+            grid: PlaceGrid::new(map.poses()),
         }
     }
 
@@ -386,13 +386,13 @@ impl<'a> Appearance<'a> {
         let global = &map.search().global;
         let d: Vec<(usize, f32)> = if global.is_approximate() {
             global
-                .nearest(map.descriptors.view(), &q.raw, MAX_PLACES)
+                .nearest(map.descriptors().view(), &q.raw, MAX_PLACES)
                 .into_iter()
                 .map(|(i, d2)| (i, d2.sqrt()))
                 .collect()
         } else {
-            (0..map.poses.len())
-                .map(|i| (i, distance(&q.raw, map.descriptors.row(i))))
+            (0..map.poses().len())
+                .map(|i| (i, distance(&q.raw, map.descriptors().row(i))))
                 .collect()
         };
         let best = d.iter().map(|p| p.1).fold(f32::INFINITY, f32::min);
@@ -413,16 +413,16 @@ impl<'a> Appearance<'a> {
                 .then(a.image.cmp(&b.image))
         });
         places.truncate(MAX_PLACES);
-        if let (Some(sigs), Some(qs)) = (map.signatures.as_ref(), q.signature.as_ref()) {
+        if let (Some(sigs), Some(qs)) = (map.signatures(), q.signature.as_ref()) {
             for p in places.iter_mut().take(HEADED_PLACES) {
                 let i = p.image as usize;
                 let m = &sigs[i * compass::SIGNATURE_LEN..(i + 1) * compass::SIGNATURE_LEN];
                 let shift = compass::shift_to_radians(compass::heading_shift(qs, m));
-                p.heading = Some(wrap_angle(map.poses[i].heading + shift) as f32);
+                p.heading = Some(wrap_angle(map.poses()[i].heading + shift) as f32);
             }
         }
-        let x = map.standardiser.apply(&q.raw);
-        let zones = map.rough.probabilities(&q.raw, &x);
+        let x = map.standardiser().apply(&q.raw);
+        let zones = map.rough().probabilities(&q.raw, &x);
         Observation {
             places,
             zones,
@@ -505,8 +505,8 @@ impl<'a> Filter<'a> {
             w_fast: 0.0,
             updates: 0,
             backwards: false,
-            likelihood: vec![0.0; map.poses.len()],
-            heading: vec![f32::NAN; map.poses.len()],
+            likelihood: vec![0.0; map.poses().len()],
+            heading: vec![f32::NAN; map.poses().len()],
             scratch: Vec::new(),
         }
     }
@@ -523,7 +523,7 @@ impl<'a> Filter<'a> {
                 break;
             }
         }
-        let at = self.map.poses[pick.image as usize];
+        let at = self.map.poses()[pick.image as usize];
         Particle {
             x: at.x + PLACE_SIGMA * self.rng.normal(),
             y: at.y + PLACE_SIGMA * self.rng.normal(),
@@ -536,8 +536,8 @@ impl<'a> Filter<'a> {
 
     /// A particle anywhere on the map, any heading.
     fn anywhere(&mut self) -> Particle {
-        let n = self.map.poses.len();
-        let at = self.map.poses[((self.rng.uniform() * n as f64) as usize).min(n - 1)];
+        let n = self.map.poses().len();
+        let at = self.map.poses()[((self.rng.uniform() * n as f64) as usize).min(n - 1)];
         Particle {
             x: at.x + PLACE_SIGMA * self.rng.normal(),
             y: at.y + PLACE_SIGMA * self.rng.normal(),
@@ -617,7 +617,7 @@ impl<'a> Filter<'a> {
             .near(p.x, p.y, (WIDE_RADIUS / GRID_CELL).ceil() as i64, &mut near);
         let (mut num, mut den, mut wide_num, mut wide_den) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
         for &i in &near {
-            let at = self.map.poses[i as usize];
+            let at = self.map.poses()[i as usize];
             let r2 = (at.x - p.x).powi(2) + (at.y - p.y).powi(2);
             if r2 > WIDE_RADIUS * WIDE_RADIUS {
                 continue;
@@ -817,11 +817,11 @@ fn answer(
     grid: &PlaceGrid,
     obs: &Observation,
 ) -> Answer {
-    let zones = map.zones.names.len().max(1);
+    let zones = map.zones().names.len().max(1);
     let mut mass = vec![0.0f64; zones];
     let zone_of: Vec<usize> = particles
         .iter()
-        .map(|p| map.zones.assignment[grid.nearest(p.x, p.y, &map.poses)])
+        .map(|p| map.zones().assignment[grid.nearest(p.x, p.y, map.poses())])
         .collect();
     for (z, w) in zone_of.iter().zip(weights) {
         mass[*z] += w;
@@ -844,7 +844,7 @@ fn answer(
         })
         .map(|(_, w)| w)
         .sum();
-    let d = |i: usize| (map.poses[i].x - pose.x).powi(2) + (map.poses[i].y - pose.y).powi(2);
+    let d = |i: usize| (map.poses()[i].x - pose.x).powi(2) + (map.poses()[i].y - pose.y).powi(2);
     let best_match = obs
         .places
         .iter()
@@ -853,7 +853,7 @@ fn answer(
             let i = p.image as usize;
             let zone_p = obs
                 .zones
-                .get(map.zones.assignment[i])
+                .get(map.zones().assignment[i])
                 .copied()
                 .unwrap_or(1.0);
             (i, f64::from(p.likelihood) * zone_p)
@@ -861,16 +861,16 @@ fn answer(
         .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)))
         .map(|(i, _)| i);
     let map_image = best_match.unwrap_or_else(|| {
-        map.members[zone]
+        map.members()[zone]
             .iter()
             .copied()
             .min_by(|&a, &b| d(a).total_cmp(&d(b)))
-            .unwrap_or_else(|| grid.nearest(pose.x, pose.y, &map.poses))
+            .unwrap_or_else(|| grid.nearest(pose.x, pose.y, map.poses()))
     });
     Answer {
         pose,
         confidence: if total > 0.0 { near / total } else { 0.0 },
-        zone: map.zones.assignment[map_image],
+        zone: map.zones().assignment[map_image],
         map_image,
     }
 }
@@ -955,7 +955,7 @@ pub fn track(
     steps: &[Step],
 ) -> Vec<Tracked> {
     let n = observations.len();
-    if n == 0 || map.poses.is_empty() {
+    if n == 0 || map.poses().is_empty() {
         return Vec::new();
     }
     let grid = &appearance.grid;

@@ -117,7 +117,7 @@ pub struct UpdateSummary {
 
 /// The index of the source `which` names, if exactly one.
 fn find_source(map: &Map, which: &str) -> Result<usize, UpdateError> {
-    let sources = &map.document.sources;
+    let sources = &map.document().sources;
     let file_name = |s: &str| {
         Path::new(s)
             .file_name()
@@ -169,13 +169,13 @@ fn refuse_inputs(
         })?;
         if let Some(&i) = kept_sources
             .iter()
-            .find(|&&i| map.document.sources[i].sha256 == sha)
+            .find(|&&i| map.document().sources[i].sha256 == sha)
         {
             return Err(UpdateError::Refused {
                 path: path.clone(),
                 why: format!(
                     "already in the map, as source {}",
-                    map.document.sources[i].name
+                    map.document().sources[i].name
                 ),
             });
         }
@@ -207,38 +207,38 @@ fn training_of(map: &Map, kept_sources: &[usize]) -> TrainingSet {
             .position(|&k| k == s as usize)
             .map(|p| p as u32)
     };
-    let rows: Vec<usize> = (0..map.poses.len())
-        .filter(|&i| renumber(map.source[i]).is_some())
+    let rows: Vec<usize> = (0..map.poses().len())
+        .filter(|&i| renumber(map.image_sources()[i]).is_some())
         .collect();
-    let steps: Vec<usize> = (0..map.odometry_steps.len())
-        .filter(|&i| renumber(map.odometry_source[i]).is_some())
+    let steps: Vec<usize> = (0..map.odometry_steps().len())
+        .filter(|&i| renumber(map.odometry_sources()[i]).is_some())
         .collect();
-    let d = &map.document;
+    let d = map.document();
     let edge = crate::compass::EDGE_LEN;
     TrainingSet {
         config: d.config.descriptor.clone(),
-        descriptors: map.descriptors.view().select(Axis(0), &rows),
-        poses: rows.iter().map(|&i| map.poses[i]).collect(),
+        descriptors: map.descriptors().view().select(Axis(0), &rows),
+        poses: rows.iter().map(|&i| map.poses()[i]).collect(),
         rooms: rows.iter().map(|&i| d.image_rooms[i].clone()).collect(),
         names: rows.iter().map(|&i| d.image_names[i].clone()).collect(),
         source: rows
             .iter()
-            .filter_map(|&i| renumber(map.source[i]))
+            .filter_map(|&i| renumber(map.image_sources()[i]))
             .collect(),
         block: Vec::new(),
-        edges: map.edges.as_ref().map(|e| {
+        edges: map.edges().map(|e| {
             rows.iter()
                 .flat_map(|&i| e[i * edge..(i + 1) * edge].iter().copied())
                 .collect()
         }),
-        augmented: Array2::zeros((0, map.descriptors.ncols())),
+        augmented: Array2::zeros((0, map.descriptors().ncols())),
         augmented_of: Vec::new(),
         sources: kept_sources.iter().map(|&i| d.sources[i].clone()).collect(),
         odometry_noise: None,
-        odometry_steps: steps.iter().map(|&i| map.odometry_steps[i]).collect(),
+        odometry_steps: steps.iter().map(|&i| map.odometry_steps()[i]).collect(),
         odometry_source: steps
             .iter()
-            .filter_map(|&i| renumber(map.odometry_source[i]))
+            .filter_map(|&i| renumber(map.odometry_sources()[i]))
             .collect(),
     }
 }
@@ -246,7 +246,7 @@ fn training_of(map: &Map, kept_sources: &[usize]) -> TrainingSet {
 /// The signatures of the kept rows, for maps that hold them.
 fn kept_signatures(map: &Map, ts_rows: &[usize]) -> Option<Vec<f32>> {
     let len = crate::compass::SIGNATURE_LEN;
-    map.signatures.as_ref().map(|s| {
+    map.signatures().map(|s| {
         ts_rows
             .iter()
             .flat_map(|&i| s[i * len..(i + 1) * len].iter().copied())
@@ -284,8 +284,8 @@ pub fn update_map(
     params: &Checked<UpdateParams>,
     bar: &crate::progress::ProgressFactory,
 ) -> Result<(Map, UpdateSummary), UpdateError> {
-    let config = map.document.config.clone();
-    let old_search_kind = map.search_kind;
+    let config = map.document().config.clone();
+    let old_search_kind = map.search_kind();
     if config.augment.is_some() {
         return Err(UpdateError::Augmented);
     }
@@ -297,7 +297,7 @@ pub fn update_map(
         }
         removed.push(i);
     }
-    let kept_sources: Vec<usize> = (0..map.document.sources.len())
+    let kept_sources: Vec<usize> = (0..map.document().sources.len())
         .filter(|i| !removed.contains(i))
         .collect();
     if kept_sources.is_empty() && params.add.is_empty() {
@@ -305,8 +305,8 @@ pub fn update_map(
     }
     let added_sha256 = refuse_inputs(map, &kept_sources, params)?;
 
-    let old_rows: Vec<usize> = (0..map.poses.len())
-        .filter(|&i| kept_sources.contains(&(map.source[i] as usize)))
+    let old_rows: Vec<usize> = (0..map.poses().len())
+        .filter(|&i| kept_sources.contains(&(map.image_sources()[i] as usize)))
         .collect();
     let mut ts = training_of(map, &kept_sources);
     let mut signatures = kept_signatures(map, &old_rows);
@@ -364,7 +364,7 @@ pub fn update_map(
     let standardiser = if params.retune || config.fine != FineKind::Regression {
         Standardiser::fit(ts.descriptors.view())
     } else {
-        map.standardiser.clone()
+        map.standardiser().clone()
     };
     let zones = updated_zones(map, &ts, &old_rows, &standardiser, params.retune)?;
     // A zone changed when an image came or went: compare its members' names, by zone name.
@@ -378,9 +378,9 @@ pub fn update_map(
         .names
         .iter()
         .enumerate()
-        .filter(|(z, name)| match map.zones.index(name) {
+        .filter(|(z, name)| match map.zones().index(name) {
             Some(old) => {
-                members_named(&map.document.image_names, &map.zones.assignment, old)
+                members_named(&map.document().image_names, &map.zones().assignment, old)
                     != members_named(&ts.names, &zones.assignment, *z)
             }
             None => true,
@@ -388,7 +388,7 @@ pub fn update_map(
         .map(|(_, n)| n.clone())
         .collect();
     let (old_document, old_zones, regressors, rough) =
-        (&map.document, &map.zones, &map.regressors, &map.rough);
+        (map.document(), map.zones(), map.regressors(), map.rough());
     let kept_regressors: Vec<_> = zones
         .names
         .iter()
@@ -415,7 +415,7 @@ pub fn update_map(
         zones_after: zones.len(),
         retuned: params.retune,
     };
-    let mut map = fit_map_keeping(
+    let map = fit_map_keeping(
         ts,
         config.check()?,
         Some(Kept {
@@ -423,10 +423,10 @@ pub fn update_map(
             standardiser,
             rough: rough_report,
             regressors: kept_regressors,
+            signatures,
         }),
         bar,
     )?;
-    map.signatures = signatures;
     // Searched (and saved) as the map it came from: a map that kept its graphs keeps them.
     Ok((map.with_search_kind(old_search_kind), summary))
 }
@@ -442,11 +442,11 @@ fn updated_zones(
     standardiser: &Standardiser,
     retune: bool,
 ) -> Result<Zones, UpdateError> {
-    let method = map.zones.method;
+    let method = map.zones().method;
     let zones = match method {
         ZoneMethod::Rooms => {
             if retune {
-                let seed = map.document.config.seed;
+                let seed = map.document().config.seed;
                 return Ok(
                     fit_zones(ZoneMethod::Rooms, ts.descriptors.view(), &ts.rooms, seed)
                         .map_err(MapError::from)?,
@@ -458,25 +458,27 @@ fn updated_zones(
                 names,
                 assignment,
                 ts.descriptors.view(),
-                map.zones.silhouettes.clone(),
-                map.zones.bandwidth,
+                map.zones().silhouettes.clone(),
+                map.zones().bandwidth,
             )
         }
         ZoneMethod::Spectral { .. } => {
-            let mut assignment: Vec<usize> =
-                old_rows.iter().map(|&i| map.zones.assignment[i]).collect();
+            let mut assignment: Vec<usize> = old_rows
+                .iter()
+                .map(|&i| map.zones().assignment[i])
+                .collect();
             for i in old_rows.len()..ts.len() {
                 let raw = ts.descriptors.row(i).to_vec();
                 let x = standardiser.apply(&raw);
-                assignment.push(argmax(&map.rough.model.scores(&raw, &x)));
+                assignment.push(argmax(&map.rough().model.scores(&raw, &x)));
             }
             Zones::from_assignment(
                 method,
-                map.zones.names.clone(),
+                map.zones().names.clone(),
                 assignment,
                 ts.descriptors.view(),
-                map.zones.silhouettes.clone(),
-                map.zones.bandwidth,
+                map.zones().silhouettes.clone(),
+                map.zones().bandwidth,
             )
         }
     };

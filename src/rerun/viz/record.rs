@@ -15,22 +15,22 @@ use crate::track::Belief;
 /// silhouette against the number of zones, and the classifier's out-of-fold confusion matrix.
 pub fn record_map_overview(map: &Map, path: &Path) -> Result<(), VizError> {
     let rec = Recorder::create(path, "omniloc_map")?;
-    let names = &map.zones.names;
+    let names = &map.zones().names;
     let labels: Vec<String> = map
-        .zones
+        .zones()
         .assignment
         .iter()
         .map(|z| names[*z].clone())
         .collect();
-    rec.log_places("map/images", &map.poses, &labels, 0.05, false)?;
+    rec.log_places("map/images", map.poses(), &labels, 0.05, false)?;
     let centres: Vec<Pose2> = map
-        .members
+        .members()
         .iter()
         .map(|m| {
             let n = m.len().max(1) as f64;
             Pose2 {
-                x: m.iter().map(|i| map.poses[*i].x).sum::<f64>() / n,
-                y: m.iter().map(|i| map.poses[*i].y).sum::<f64>() / n,
+                x: m.iter().map(|i| map.poses()[*i].x).sum::<f64>() / n,
+                y: m.iter().map(|i| map.poses()[*i].y).sum::<f64>() / n,
                 heading: 0.0,
             }
         })
@@ -38,10 +38,10 @@ pub fn record_map_overview(map: &Map, path: &Path) -> Result<(), VizError> {
     rec.log_places("map/representatives", &centres, names, 0.25, true)?;
     // All representatives in one picture: one band of rows per zone (top to bottom in zone
     // order), one column per descriptor value, brightness = value / largest value.
-    let (k, len) = map.zones.representatives.dim();
+    let (k, len) = map.zones().representatives.dim();
     let band = 12;
     let top = map
-        .zones
+        .zones()
         .representatives
         .iter()
         .copied()
@@ -49,18 +49,18 @@ pub fn record_map_overview(map: &Map, path: &Path) -> Result<(), VizError> {
         .max(1e-12);
     let picture: Vec<f32> = (0..k * band)
         .flat_map(|r| (0..len).map(move |c| (r / band, c)))
-        .map(|(z, c)| map.zones.representatives[[z, c]] / top)
+        .map(|(z, c)| map.zones().representatives[[z, c]] / top)
         .collect();
     rec.log_static_gray("map/representative_descriptors", len, k * band, &picture)?;
-    for (k, s) in &map.document.silhouettes {
+    for (k, s) in &map.document().silhouettes {
         rec.log_series_point("map/silhouette", "zones", *k as i64, *s)?;
     }
-    let confusion = &map.document.rough.confusion;
+    let confusion = &map.document().rough.confusion;
     rec.log_confusion("map/confusion", confusion, 24)?;
     let mut table = format!(
         "**{} out-of-fold confusion** (rows: true zone, columns: predicted), cross-validated accuracy {:.1} %\n\n| |",
-        map.document.rough.kind,
-        map.document.rough.cv_accuracy * 100.0
+        map.document().rough.kind,
+        map.document().rough.cv_accuracy * 100.0
     );
     for n in names {
         table += &format!(" {n} |");
@@ -81,12 +81,12 @@ pub fn record_map_overview(map: &Map, path: &Path) -> Result<(), VizError> {
 /// A localization run in rerun, static part: the map's positions coloured by zone.
 pub fn record_map(rec: &Recorder, map: &Map) -> Result<(), VizError> {
     let labels: Vec<String> = map
-        .zones
+        .zones()
         .assignment
         .iter()
-        .map(|z| map.zones.names[*z].clone())
+        .map(|z| map.zones().names[*z].clone())
         .collect();
-    rec.log_places("world/map", &map.poses, &labels, 0.04, false)
+    rec.log_places("world/map", map.poses(), &labels, 0.04, false)
 }
 
 /// One frame of a log as ingested: the robot's pose (where the frame has ground truth) and the
