@@ -53,18 +53,17 @@ fn logs_in(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
 
 pub fn run(a: Args) -> Result<()> {
     if a.paper_protocol {
-        let sets = tempfile::tempdir()?;
-        return crate::bench_twin::run(&crate::bench_twin::TwinArgs {
-            cold: &a.cold,
-            sets: sets.path(),
-            thin: 0.3,
-            profile: omniloc::sim::ProfileName::Cold,
-            route: "seq2_cloudy1",
-            quick: true,
-            compass_stride: 12,
-            cnn: None,
-            test_frames: None,
-        });
+        let mut args: Vec<std::ffi::OsString> = [
+            "--twin-difficulty",
+            "--quick",
+            "--compass-stride",
+            "12",
+            "--cold",
+        ]
+        .map(Into::into)
+        .into();
+        args.push(a.cold.into());
+        return crate::forward::bench(&args);
     }
     let start = Instant::now();
     let train = logs_in(&a.logs, "train-")?;
@@ -76,7 +75,7 @@ pub fn run(a: Args) -> Result<()> {
         );
     }
     let params = MapParams::default().check()?;
-    let map = build_map(&train[..1], &params, &crate::progress::boxed)?;
+    let map = build_map(&train[..1], &params, &omniloc_cli::progress::boxed)?;
     let temp = tempfile::tempdir()?;
     let map_path = temp.path().join("demo.omap");
     map.save(&map_path)?;
@@ -171,7 +170,7 @@ fn localize_and_record(
             .map(|i| i.facts.condition.clone())
             .unwrap_or_default();
         conditions.push(condition);
-        let bar = crate::progress::bar("localize");
+        let bar = omniloc_cli::progress::bar("localize");
         bar.set_message("then tracking");
         let mut frames = 0usize;
         localize_log(map, map_path, t, params, &bar, &mut |s| {

@@ -7,7 +7,7 @@ use omniloc::fine::FineKind;
 use omniloc::image::augment::AugmentParams;
 use omniloc::rough::RoughKind;
 
-use crate::describe::{DescriptorArgs, Which};
+use omniloc_cli::descriptor::{DescriptorArgs, Which};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -134,12 +134,12 @@ pub fn run(a: Args) -> Result<()> {
         grid.test.len(),
         a.output.display()
     );
-    let bar = crate::progress::bar("eval");
+    let bar = omniloc_cli::progress::bar("eval");
     let start = std::time::Instant::now();
     let (results, _, warnings) = run_grid(&grid, &a.output, shard, &bar)?;
     bar.finish_and_clear();
     for w in &warnings {
-        eprintln!("warning: {}", crate::flags::with_flags(w));
+        eprintln!("warning: {}", omniloc_cli::flags::with_flags(w));
     }
     if shard != omniloc::batch::Shard::WHOLE {
         let mine = (0..configs)

@@ -192,7 +192,7 @@ pub fn run(a: Args) -> Result<()> {
         "COLD folders carry poses in their image names and rooms in places.lst",
     )?;
     let params = folder_params(&a, calibration)?;
-    let bar = crate::progress::bar("ingest");
+    let bar = omniloc_cli::progress::bar("ingest");
     let report = ingest(&a.folders, &a.output, &params, &bar)?;
     bar.finish_and_clear();
     summarise(&a, &report)
@@ -244,7 +244,7 @@ fn run_posed(a: &Args, poses: &std::path::Path, calibration: Option<Calibration>
         max_pose_gap_s: a.max_pose_gap,
         rooms: a.rooms.clone(),
     };
-    let bar = crate::progress::bar("ingest");
+    let bar = omniloc_cli::progress::bar("ingest");
     let report = ingest_posed(folder, &posed, &a.output, &params, &bar)?;
     bar.finish_and_clear();
     summarise(a, &report)
@@ -295,12 +295,12 @@ fn run_recording(a: &Args, calibration: Option<Calibration>) -> Result<()> {
         skip_bad: a.skip_bad,
     }
     .check()
-    .map_err(|e| anyhow::anyhow!(crate::flags::with_flags(&e.to_string())))?;
-    let bar = crate::progress::bar("ingest");
+    .map_err(|e| anyhow::anyhow!(omniloc_cli::flags::with_flags(&e.to_string())))?;
+    let bar = omniloc_cli::progress::bar("ingest");
     let report = ingest_recording(path, &a.output, &params, &bar)?;
     bar.finish_and_clear();
     for r in &report.reasons {
-        println!("{}", crate::flags::with_flags(r));
+        println!("{}", omniloc_cli::flags::with_flags(r));
     }
     if let Some(ring) = &report.estimated_ring {
         println!(

@@ -76,9 +76,11 @@ pub fn run(a: Args) -> Result<()> {
                 "camera_topic": s.camera.name,
                 "truth": s.truth,
                 "odometry_topic": s.odometry.as_ref().map(|t| &t.name),
-                "reasons": s.reasons.iter().map(|r| crate::flags::with_flags(r)).collect::<Vec<_>>(),
+                "reasons": s.reasons.iter().map(|r| omniloc_cli::flags::with_flags(r)).collect::<Vec<_>>(),
             }),
-            Err(e) => serde_json::json!({ "error": crate::flags::with_flags(&e.to_string()) }),
+            Err(e) => {
+                serde_json::json!({ "error": omniloc_cli::flags::with_flags(&e.to_string()) })
+            }
         };
         println!(
             "{}",
@@ -128,12 +130,12 @@ pub fn run(a: Args) -> Result<()> {
         Ok(s) => {
             println!("ingest takes:");
             for r in &s.reasons {
-                println!("  {}", crate::flags::with_flags(r));
+                println!("  {}", omniloc_cli::flags::with_flags(r));
             }
         }
         Err(e) => println!(
             "ingest cannot choose: {}",
-            crate::flags::with_flags(&e.to_string())
+            omniloc_cli::flags::with_flags(&e.to_string())
         ),
     }
     Ok(())

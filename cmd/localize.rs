@@ -78,7 +78,7 @@ pub struct Args {
     #[arg(long)]
     allow_other_camera: bool,
     #[command(flatten)]
-    read: crate::describe::ReadArgs,
+    read: omniloc_cli::descriptor::ReadArgs,
     /// Also track each log as a sequence: a particle filter (Monte Carlo localization) over
     /// (x, y, heading) moved by the log's odometry with the map's odometry noise and weighed by
     /// the images' descriptor distances to the map. causal (the default): each estimate from the
@@ -223,7 +223,7 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
     let mut offset = 0usize;
     let mut skipped_chunks = 0usize;
     for log in logs {
-        let bar = crate::progress::bar("localize");
+        let bar = omniloc_cli::progress::bar("localize");
         if let Ok(l) = omniloc::Log::open(log) {
             let frames = l.info().map(|i| i.frames).unwrap_or(0);
             bar.set_length(a.limit.map_or(frames, |n| n.min(frames)) as u64);
@@ -274,7 +274,7 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
         offset += frames_here;
         bar.finish_and_clear();
         for w in &summary.warnings {
-            eprintln!("warning: {}", crate::flags::with_flags(w));
+            eprintln!("warning: {}", omniloc_cli::flags::with_flags(w));
         }
         for n in &summary.notes {
             println!("{n}");
@@ -343,7 +343,7 @@ fn localize_params(a: &Args) -> Result<(Checked<LocalizeParams>, Option<Checked<
                 seed: a.seed,
             }
             .check()
-            .map_err(crate::flags::flag_error)
+            .map_err(omniloc_cli::flags::flag_error)
         })
         .transpose()?;
     let params = LocalizeParams {
@@ -356,7 +356,7 @@ fn localize_params(a: &Args) -> Result<(Checked<LocalizeParams>, Option<Checked<
         read: a.read.options(),
     }
     .check()
-    .map_err(crate::flags::flag_error)?;
+    .map_err(omniloc_cli::flags::flag_error)?;
     Ok((params, track))
 }
 

@@ -1,26 +1,16 @@
 //! The `omniloc` command: argument parsing and wiring only; the work is in the library.
 
 mod batch;
-mod bench;
-mod bench_common;
-mod bench_localize;
-mod bench_recordings;
-mod bench_scale;
-mod bench_speed;
-mod bench_track;
-mod bench_twin;
-mod bench_update;
 mod calibrate;
 mod demo;
 mod describe;
 mod eval;
-mod flags;
 mod fleet;
+mod forward;
 mod ingest;
 mod inspect;
 mod localize;
 mod map;
-mod progress;
 mod report;
 mod rooms;
 mod simulate;
@@ -73,54 +63,33 @@ enum Command {
     /// Batch localization and the experiment grid as Ray tasks (the Python package's
     /// omniloc.fleet, with this binary as the unit of work).
     Fleet(fleet::Args),
-    /// Measure descriptor speed and nearest-neighbour quality; prints tables.
-    Bench(Box<bench::Args>),
+    /// Measure descriptor speed and nearest-neighbour quality, maps, localization, search against
+    /// map size, the twin on the paper's protocol; prints tables (runs omniloc-bench, the
+    /// benchmarks' own binary, beside this one: `omniloc bench --help` lists its flags).
+    Bench(forward::Args),
 }
 
 fn main() -> ExitCode {
-    // Rust ignores SIGPIPE, so printing into a closed pipe (`| head`) would panic; a command-line
-    // tool should end quietly instead, as the shell's own tools do.
-    #[cfg(unix)]
-    // SAFETY: setting a signal's disposition to the default before any thread starts.
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
-    // Every image's decoded frame and panorama are a few hundred KB: above glibc's threshold for
-    // serving an allocation from its own mapping, so each was mapped, faulted in page by page,
-    // zeroed and unmapped again per image (measured: a tenth of describing). Kept in the heap
-    // instead, freed memory is reused.
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: allocator settings changed before any thread starts or allocates in parallel.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_THRESHOLD, 64 << 20);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, 256 << 20);
-    }
-    let cli = Cli::parse();
-    let result = match cli.command {
+    omniloc_cli::main(
+        || run(Cli::parse().command),
+        |e| e.downcast_ref::<batch::BatchFailed>().map(|b| b.failure),
+    )
+}
+
+fn run(command: Command) -> anyhow::Result<()> {
+    match command {
         Command::Inspect(a) => inspect::run(a),
         Command::Ingest(a) => ingest::run(a),
         Command::Calibrate(a) => calibrate::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::Rooms(a) => rooms::run(a),
         Command::Describe(a) => describe::run(a),
-        Command::Bench(a) => bench::run(*a),
+        Command::Bench(a) => forward::bench(&a.args),
         Command::Map(a) => map::run(a),
         Command::Localize(a) => localize::run(a),
         Command::Report(a) => report::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Fleet(a) => fleet::run(a),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {}", flags::with_flags(&flags::error_chain(&e)));
-            // What a scheduler should do: 65 the input is bad (do not retry), 75 retry.
-            let failure = match e.downcast_ref::<batch::BatchFailed>() {
-                Some(b) => b.failure,
-                None => omniloc::batch::Failure::of(e.as_ref()),
-            };
-            ExitCode::from(failure.exit_code())
-        }
     }
 }

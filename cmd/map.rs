@@ -8,7 +8,7 @@ use omniloc::search::SearchKind;
 use omniloc::zones::ZoneMethod;
 use omniloc::{build_map, Map, MapParams};
 
-use crate::describe::{DescriptorArgs, Which};
+use omniloc_cli::descriptor::{DescriptorArgs, Which};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -165,7 +165,7 @@ fn build(a: BuildArgs) -> Result<()> {
     // The library names what is wrong with a value; here it gets the flag that sets it.
     let params = params.check().map_err(|e| match e {
         omniloc::map::MapError::Train(omniloc::train::TrainError::Thin(_)) => {
-            crate::flags::flag_error(e)
+            omniloc_cli::flags::flag_error(e)
         }
         omniloc::map::MapError::ClassifierWithoutCopies => {
             anyhow::anyhow!(
@@ -175,7 +175,8 @@ fn build(a: BuildArgs) -> Result<()> {
         other => other.into(),
     })?;
     let start = std::time::Instant::now();
-    let map = build_map(&a.logs, &params, &crate::progress::boxed)?.with_search_kind(a.search);
+    let map =
+        build_map(&a.logs, &params, &omniloc_cli::progress::boxed)?.with_search_kind(a.search);
     map.save(&a.output)?;
     if let Some(rrd) = &a.rrd {
         omniloc::viz::record_map_overview(&map, rrd)?;
@@ -254,7 +255,8 @@ fn update(a: UpdateArgs) -> Result<()> {
         _ => anyhow::Error::new(e),
     })?;
     // The updated map is searched as the input was, unless --search says otherwise.
-    let (mut map, summary) = omniloc::update::update_map(&map, &params, &crate::progress::boxed)?;
+    let (mut map, summary) =
+        omniloc::update::update_map(&map, &params, &omniloc_cli::progress::boxed)?;
     if let Some(kind) = a.search {
         map = map.with_search_kind(kind);
     }

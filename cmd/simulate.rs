@@ -163,7 +163,7 @@ pub fn run(a: Args) -> Result<()> {
         Some(_) => staging.path().join("sequence"),
         None => a.output.clone(),
     };
-    let bar = crate::progress::bar("render");
+    let bar = omniloc_cli::progress::bar("render");
     let report = simulate(&params, &folder, &bar).map_err(|e| match e {
         SimError::Exists(path) => anyhow::anyhow!("{} exists; --force replaces it", path.display()),
         other => other.into(),

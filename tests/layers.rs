@@ -320,3 +320,56 @@ fn the_map_is_read_through_its_methods() {
         Some(vec!["pub model: Model,".into()])
     );
 }
+
+/// Whether Rust source `text` names crate `lib`: a path through it (`lib::`, not `other::lib::`),
+/// or the crate as a string (`#[serde(with = "serde_bytes")]`).
+fn names_crate(text: &str, lib: &str) -> bool {
+    let path = format!("{lib}::");
+    let as_path = text.match_indices(&path).any(|(at, _)| {
+        let before = text[..at].chars().next_back();
+        !before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':')
+    });
+    as_path || text.contains(&format!("\"{lib}\""))
+}
+
+/// Each `[dependencies]` entry of each crate is named by that crate's sources: a dependency
+/// nothing names only costs build time (the root package once listed 23).
+#[test]
+fn every_crate_names_each_dependency_it_declares() {
+    let root = Path::new(ROOT);
+    let mut crates: Vec<(&str, Vec<PathBuf>)> = vec![(
+        ".",
+        [sources(&root.join("cmd")), vec![root.join("src/lib.rs")]].concat(),
+    )];
+    for dir in [
+        "src/core",
+        "src/twin",
+        "src/method",
+        "src/rerun",
+        "src/cli",
+        "bench",
+        "python",
+    ] {
+        crates.push((dir, sources(&root.join(dir))));
+    }
+    // A package's name where its library's differs from it with dashes made underscores.
+    let lib_name = |dep: &str| match dep {
+        "md-5" => "md5".to_string(),
+        other => other.replace('-', "_"),
+    };
+    for (dir, files) in crates {
+        assert!(!files.is_empty(), "{dir}: no sources found");
+        let text: String = files
+            .iter()
+            .map(|f| std::fs::read_to_string(f).expect("read a source file"))
+            .collect();
+        for dep in dependencies(&root.join(dir).join("Cargo.toml")) {
+            assert!(
+                names_crate(&text, &lib_name(&dep)),
+                "{dir}/Cargo.toml declares {dep}, which none of its sources names"
+            );
+        }
+    }
+    assert!(names_crate("use rayon::prelude::*;", "rayon"));
+    assert!(!names_crate("omniloc::image::decode(x)", "image"));
+}

@@ -10,7 +10,7 @@ use omniloc::report::{reports, Report};
 use omniloc::track::{TrackMode, TrackParams};
 use omniloc::{Log, Map};
 
-use crate::bench_common::{default_map, label};
+use crate::common::{default_map, label};
 
 /// The test logs of one run: under each light, and what the tracker is tried on besides.
 pub struct TrackSets {

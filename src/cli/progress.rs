@@ -2,7 +2,7 @@
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-/// A terminal progress bar, as the library's [`omniloc::progress::Progress`].
+/// A terminal progress bar, as the library's [`omniloc_core::progress::Progress`].
 pub struct Bar(pub ProgressBar);
 
 impl std::ops::Deref for Bar {
@@ -12,7 +12,7 @@ impl std::ops::Deref for Bar {
     }
 }
 
-impl omniloc::progress::Progress for Bar {
+impl omniloc_core::progress::Progress for Bar {
     fn set_length(&self, steps: u64) {
         self.0.set_length(steps);
     }
@@ -39,6 +39,6 @@ pub fn bar(what: &str) -> Bar {
 }
 
 /// A bar per named part of a longer job, for the library's progress factories.
-pub fn boxed(what: &str) -> Box<dyn omniloc::progress::Progress> {
+pub fn boxed(what: &str) -> Box<dyn omniloc_core::progress::Progress> {
     Box::new(bar(what))
 }

@@ -15,7 +15,7 @@ use omniloc::localize::{locate, Method, Query};
 use omniloc::search::SearchKind;
 use omniloc::track::Appearance;
 
-use crate::bench_common::{default_map, heap_mb, peak_rss_mb, reset_peak_rss, tiled_with, Copies};
+use crate::common::{default_map, heap_mb, peak_rss_mb, reset_peak_rss, tiled_with, Copies};
 
 /// The nearest of `rows` to `q`, every image compared (what a search without an index does).
 fn exact_nearest(map: &omniloc::Map, rows: &[usize], q: &[f32]) -> Option<usize> {

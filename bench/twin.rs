@@ -235,7 +235,7 @@ fn render(
         force: true,
         ..SimParams::default()
     };
-    crate::bench_common::render_and_ingest(dir, name, params)
+    crate::common::render_and_ingest(dir, name, params)
 }
 
 /// A row: the twin's three figures beside COLD's, and whether each is within its bound.

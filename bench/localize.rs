@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::bench_common::{default_map, label, localize_all, tiled};
+use crate::common::{default_map, label, localize_all, tiled};
 use anyhow::Result;
 use omniloc::image::decode_rgb;
 use omniloc::localize::{localize_log, locate, LocalizeParams, Method, Query};
@@ -158,7 +158,7 @@ fn long_recording(map: &Map, frames: usize, dir: &Path) -> Result<()> {
         &omniloc::progress::silent,
     )?;
     small.save(&small_map_path)?;
-    let before = crate::bench_common::peak_rss_mb();
+    let before = crate::common::peak_rss_mb();
     let mut count = 0usize;
     let start = Instant::now();
     localize_log(
@@ -185,7 +185,7 @@ fn long_recording(map: &Map, frames: usize, dir: &Path) -> Result<()> {
         "\nlong log: {count} frames localized in {:.1} s; peak resident memory {:.0} MB before, {:.0} MB after",
         start.elapsed().as_secs_f64(),
         before,
-        crate::bench_common::peak_rss_mb()
+        crate::common::peak_rss_mb()
     );
     Ok(())
 }
@@ -195,7 +195,7 @@ fn long_recording(map: &Map, frames: usize, dir: &Path) -> Result<()> {
 fn render_long_log(n: usize, dir: &Path) -> Result<PathBuf> {
     let mut folders = Vec::new();
     let mut rendered = 0usize;
-    let bar = crate::progress::bar("render");
+    let bar = omniloc_cli::progress::bar("render");
     bar.set_length(n as u64);
     while rendered < n {
         let folder = dir.join(format!("long-{}", folders.len()));

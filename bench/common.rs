@@ -16,7 +16,7 @@ use omniloc::{build_map, Map, MapParams};
 pub fn render_and_ingest(dir: &Path, name: &str, params: SimParams) -> Result<PathBuf> {
     let params = params.check()?;
     let folder = dir.join(name);
-    let bar = crate::progress::bar(name);
+    let bar = omniloc_cli::progress::bar(name);
     simulate(&params, &folder, &bar)?;
     bar.finish_and_clear();
     let log = dir.join(format!("{name}.mcap"));
@@ -207,4 +207,17 @@ pub fn params_text(c: &DescriptorConfig) -> String {
             } + if p.standardise { " stretched" } else { "" }
         ),
     }
+}
+
+/// The `omniloc` binary beside this one (as cargo builds them), for what runs it as its unit of
+/// work (`--fleet`).
+pub fn omniloc_binary() -> Result<std::path::PathBuf> {
+    let name = format!("omniloc{}", std::env::consts::EXE_SUFFIX);
+    let beside = std::env::current_exe()?.with_file_name(name);
+    anyhow::ensure!(
+        beside.is_file(),
+        "{}: no omniloc binary beside omniloc-bench (build both: cargo build --release)",
+        beside.display()
+    );
+    Ok(beside)
 }

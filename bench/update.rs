@@ -13,7 +13,7 @@ use omniloc::sim::{Condition, ProfileName};
 use omniloc::update::{update_map, UpdateParams};
 use omniloc::{build_map, Map, MapParams};
 
-use crate::bench_common::{localize_all, rendered};
+use crate::common::{localize_all, rendered};
 
 fn hit(map: &Map, path: &Path, test: &Path) -> Result<f64> {
     let (estimates, _) =

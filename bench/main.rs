@@ -1,3 +1,18 @@
+//! `omniloc-bench` (and `omniloc bench`, which runs it): the benchmarks, in their own crate so
+//! that the product binary carries none of them. Figures are ratios against a baseline measured
+//! in the same run (the machines are noisy); docs/measurements.md says what each measured.
+
+mod common;
+mod localize;
+mod recordings;
+mod scale;
+mod speed;
+mod track;
+mod twin;
+mod update;
+
+use clap::Parser;
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -11,10 +26,18 @@ use omniloc::ingest::{ingest, IngestParams};
 use omniloc::log::DescriptorRecord;
 use omniloc::sim::{Condition, ProfileName, SimParams};
 
-use crate::bench_common::{label, params_text, peak_rss_mb, rendered};
-use crate::describe::DescriptorArgs;
+use crate::common::{label, params_text, peak_rss_mb, rendered};
+use omniloc_cli::descriptor::DescriptorArgs;
 
-#[derive(clap::Args)]
+/// Measure descriptor speed and nearest-neighbour quality, maps, localization, tracking, search
+/// against map size, updates, recordings and the twin on the paper's protocol; prints tables.
+/// `omniloc bench ARGS` runs this binary with the same arguments.
+#[derive(clap::Parser)]
+#[command(
+    name = "omniloc-bench",
+    version,
+    after_help = "Exit status: 0 done; 65 bad input (a damaged or missing file, a wrong value); 75 a failure worth retrying (I/O, disk full); 2 a usage error."
+)]
 pub struct Args {
     /// Training log (the map side of nearest-neighbour quality; also the images timed).
     #[arg(long, default_value = "sample-logs/train-cloudy.mcap")]
@@ -124,7 +147,7 @@ pub struct Args {
     scale_queries: usize,
     /// --scale: the tiled map's copies: near twins of its places, or other places.
     #[arg(long, value_enum, default_value = "perturbed")]
-    scale_copies: crate::bench_common::Copies,
+    scale_copies: crate::common::Copies,
     /// --scale: this map instead of one built from --train (yours, or a large rendered one):
     /// sizes up to its own are the map as it is, larger ones tile it.
     #[arg(long, value_name = "MAP.omap")]
@@ -174,14 +197,14 @@ pub struct Args {
 /// The tracking benchmark's logs: training and three test tours (as --render), the same tours with
 /// the odometry's drift doubled (only the odometry file rewritten and ingested again), and a
 /// kidnap: the cloudy test tour's first half, then another cloudy tour's second half.
-fn track_sets(dir: &Path, n: usize, a: &mut Args) -> Result<crate::bench_track::TrackSets> {
+fn track_sets(dir: &Path, n: usize, a: &mut Args) -> Result<crate::track::TrackSets> {
     a.train = rendered(dir, "train-cloudy", a.profile, Condition::Cloudy, 1, 0, n)?;
     let tests = [
         ("test-cloudy", Condition::Cloudy, 2, 1),
         ("test-night", Condition::Night, 3, 2),
         ("test-sunny", Condition::Sunny, 4, 3),
     ];
-    let mut out = crate::bench_track::TrackSets {
+    let mut out = crate::track::TrackSets {
         tests: Vec::new(),
         drift_doubled: Vec::new(),
         kidnap: None,
@@ -261,7 +284,7 @@ pub fn run(mut a: Args) -> Result<()> {
         } else {
             None
         };
-        return crate::bench_twin::run(&crate::bench_twin::TwinArgs {
+        return crate::twin::run(&crate::twin::TwinArgs {
             cold: &a.cold,
             sets,
             thin: a.thin,
@@ -274,7 +297,7 @@ pub fn run(mut a: Args) -> Result<()> {
         });
     }
     if let Some(recordings) = a.fleet {
-        let me = std::env::current_exe()?;
+        let me = crate::common::omniloc_binary()?;
         let status = std::process::Command::new(&a.python)
             .args(["-m", "omniloc.fleet", "bench", "--recordings"])
             .arg(recordings.to_string())
@@ -293,12 +316,12 @@ pub fn run(mut a: Args) -> Result<()> {
     }
     if let Some(sizes) = &a.scale {
         let test = a.test.first().cloned().unwrap_or_else(|| a.train.clone());
-        return crate::bench_scale::run(
+        return crate::scale::run(
             &a.train,
             a.scale_map.as_deref(),
             &test,
             a.thin,
-            crate::bench_scale::Scale {
+            crate::scale::Scale {
                 sizes,
                 queries: a.scale_queries,
                 copies: a.scale_copies,
@@ -308,10 +331,10 @@ pub fn run(mut a: Args) -> Result<()> {
         );
     }
     if let Some(n) = a.update {
-        return crate::bench_update::run(sets, n, a.update_frames, a.thin, a.repeats.max(1));
+        return crate::update::run(sets, n, a.update_frames, a.thin, a.repeats.max(1));
     }
     if let Some(frames) = a.recordings {
-        return crate::bench_recordings::run(sets, frames, &a.python, a.repeats.max(1));
+        return crate::recordings::run(sets, frames, &a.python, a.repeats.max(1));
     }
     if a.track {
         let track = omniloc::track::TrackParams {
@@ -320,16 +343,16 @@ pub fn run(mut a: Args) -> Result<()> {
             ..Default::default()
         }
         .check()
-        .map_err(crate::flags::flag_error)?;
+        .map_err(omniloc_cli::flags::flag_error)?;
         let track_sets = match a.render {
             Some(n) => track_sets(sets, n, &mut a)?,
-            None => crate::bench_track::TrackSets {
+            None => crate::track::TrackSets {
                 tests: a.test.clone(),
                 drift_doubled: Vec::new(),
                 kidnap: None,
             },
         };
-        return crate::bench_track::run(&a.train, &track_sets, a.thin, &track);
+        return crate::track::run(&a.train, &track_sets, a.thin, &track);
     }
     if let Some(n) = a.render {
         a.train = rendered(sets, "train-cloudy", a.profile, Condition::Cloudy, 1, 0, n)?;
@@ -348,7 +371,7 @@ pub fn run(mut a: Args) -> Result<()> {
         ];
     }
     if a.localize {
-        return crate::bench_localize::run(&a.train, &a.test, a.thin, a.compass_frames, a.long_log);
+        return crate::localize::run(&a.train, &a.test, a.thin, a.compass_frames, a.long_log);
     }
     if a.maps {
         let config =
@@ -363,7 +386,7 @@ pub fn run(mut a: Args) -> Result<()> {
     ];
     defaults.extend(cnn_configs(&a, panorama, temp.path())?);
     if !a.quality_only {
-        crate::bench_speed::run(&a.train, a.images, &defaults, a.thin)?;
+        crate::speed::run(&a.train, a.images, &defaults, a.thin)?;
     }
     if !a.speed_only {
         let mut configs = defaults;
@@ -501,7 +524,7 @@ fn quality(train: &Path, tests: &[PathBuf], configs: &[DescriptorConfig]) -> Res
         print!(" {:>22}", label(t));
     }
     println!();
-    let bar = crate::progress::bar("quality");
+    let bar = omniloc_cli::progress::bar("quality");
     bar.set_length(configs.len() as u64);
     for c in configs {
         let map = describe_all(train, c)?;
@@ -658,4 +681,8 @@ fn maps(
     }
     println!("peak resident memory: {:.0} MB", peak_rss_mb());
     Ok(())
+}
+
+fn main() -> std::process::ExitCode {
+    omniloc_cli::main(|| run(Args::parse()), |_| None)
 }

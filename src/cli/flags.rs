@@ -16,7 +16,7 @@ fn flag(name: &str) -> String {
 
 /// A library message with its parameters (`name`) written as this command line's flags.
 pub fn with_flags(message: &str) -> String {
-    omniloc::params::name_parameters(message, flag)
+    omniloc_core::params::name_parameters(message, flag)
 }
 
 /// An error and its causes in one line, each said once: the library's errors name their cause in

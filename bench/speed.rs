@@ -13,7 +13,7 @@ use omniloc::localize::{locate, query_of_jpeg, Method};
 use omniloc::{build_map, Log, MapParams};
 use rayon::prelude::*;
 
-use crate::bench_common::params_text;
+use crate::common::params_text;
 
 /// Per image, ms, on one thread and on all; `x decode` is against the full colour decode.
 struct Table {
