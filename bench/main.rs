@@ -275,44 +275,10 @@ pub fn run(mut a: Args) -> Result<()> {
     };
     let sets = &sets_dir;
     if a.twin_difficulty {
-        let cnn = if a.params.model.is_some() || omniloc::descriptor::cnn::default_model().is_some()
-        {
-            Some(DescriptorConfig::new(
-                omniloc::image::PanoramaSize::default(),
-                DescriptorKind::Cnn(a.params.cnn()?),
-            ))
-        } else {
-            None
-        };
-        return crate::twin::run(&crate::twin::TwinArgs {
-            cold: &a.cold,
-            sets,
-            thin: a.thin,
-            profile: a.profile,
-            route: &a.route,
-            quick: a.quick,
-            compass_stride: a.compass_stride,
-            cnn,
-            test_frames: a.test_frames,
-        });
+        return twin_difficulty(&a, sets);
     }
     if let Some(recordings) = a.fleet {
-        let me = crate::common::omniloc_binary()?;
-        let status = std::process::Command::new(&a.python)
-            .args(["-m", "omniloc.fleet", "bench", "--recordings"])
-            .arg(recordings.to_string())
-            .arg("--train")
-            .arg(&a.train)
-            .env("OMNILOC_BIN", &me)
-            .status()
-            .with_context(|| format!("running {}", a.python.display()))?;
-        if !status.success() {
-            anyhow::bail!(
-                "{} -m omniloc.fleet bench failed (pip install './python[fleet]' into it?)",
-                a.python.display()
-            );
-        }
-        return Ok(());
+        return fleet(&a, recordings);
     }
     if let Some(sizes) = &a.scale {
         let test = a.test.first().cloned().unwrap_or_else(|| a.train.clone());
@@ -378,59 +344,115 @@ pub fn run(mut a: Args) -> Result<()> {
             DescriptorConfig::new(a.params.panorama(), DescriptorKind::Hog(a.params.hog()));
         return maps(&a.train, &a.test, &config, a.thin, &a.augment);
     }
+    descriptors(&a)
+}
+
+/// --twin-difficulty: the paper's protocol on the twin.
+fn twin_difficulty(a: &Args, sets: &Path) -> Result<()> {
+    let cnn = if a.params.model.is_some() || omniloc::descriptor::cnn::default_model().is_some() {
+        Some(DescriptorConfig::new(
+            omniloc::image::PanoramaSize::default(),
+            DescriptorKind::Cnn(a.params.cnn()?),
+        ))
+    } else {
+        None
+    };
+    crate::twin::run(&crate::twin::TwinArgs {
+        cold: &a.cold,
+        sets,
+        thin: a.thin,
+        profile: a.profile,
+        route: &a.route,
+        quick: a.quick,
+        compass_stride: a.compass_stride,
+        cnn,
+        test_frames: a.test_frames,
+    })
+}
+
+/// --fleet: Ray workers against the serial command (the Python package's bench, with the
+/// omniloc binary beside this one as the unit of work).
+fn fleet(a: &Args, recordings: usize) -> Result<()> {
+    let me = crate::common::omniloc_binary()?;
+    let status = std::process::Command::new(&a.python)
+        .args(["-m", "omniloc.fleet", "bench", "--recordings"])
+        .arg(recordings.to_string())
+        .arg("--train")
+        .arg(&a.train)
+        .env("OMNILOC_BIN", &me)
+        .status()
+        .with_context(|| format!("running {}", a.python.display()))?;
+    if !status.success() {
+        anyhow::bail!(
+            "{} -m omniloc.fleet bench failed (pip install './python[fleet]' into it?)",
+            a.python.display()
+        );
+    }
+    Ok(())
+}
+
+/// The default mode: each descriptor's speed, and its nearest-neighbour quality (with --sweep,
+/// over a grid of HOG and gist settings).
+fn descriptors(a: &Args) -> Result<()> {
     let panorama = a.params.panorama();
     let temp = tempfile::tempdir()?;
     let mut defaults = vec![
         DescriptorConfig::new(panorama, DescriptorKind::Hog(a.params.hog())),
         DescriptorConfig::new(panorama, DescriptorKind::Gist(a.params.gist())),
     ];
-    defaults.extend(cnn_configs(&a, panorama, temp.path())?);
+    defaults.extend(cnn_configs(a, panorama, temp.path())?);
     if !a.quality_only {
         crate::speed::run(&a.train, a.images, &defaults, a.thin)?;
     }
     if !a.speed_only {
         let mut configs = defaults;
         if a.sweep {
-            // Cell normalisation lost in every setting of an earlier, wider sweep; smoothing is
-            // the axis that matters at night.
-            for cells in [8, 16, 32] {
-                for bins in [8, 16] {
-                    for prefilter_radius in [0, 6] {
-                        for smoothing in [0, 1, 2, 3] {
-                            let hog = HogParams {
-                                cells,
-                                bins,
-                                prefilter_radius,
-                                smoothing,
-                                normalise_cells: false,
-                            };
-                            configs.push(DescriptorConfig::new(panorama, DescriptorKind::Hog(hog)));
-                        }
-                    }
-                }
-            }
-            for orientations in [4, 8] {
-                for scales in [1, 2, 3] {
-                    for blocks in [4, 8, 16] {
-                        for prefilter_radius in [0, 6] {
-                            configs.push(DescriptorConfig::new(
-                                panorama,
-                                DescriptorKind::Gist(GistParams {
-                                    orientations,
-                                    scales,
-                                    blocks,
-                                    frequency: 0.18,
-                                    prefilter_radius,
-                                }),
-                            ));
-                        }
-                    }
-                }
-            }
+            configs.extend(sweep(panorama));
         }
         quality(&a.train, &a.test, &configs)?;
     }
     Ok(())
+}
+
+/// --sweep's settings. Cell normalisation lost in every setting of an earlier, wider sweep;
+/// smoothing is the axis that matters at night.
+fn sweep(panorama: omniloc::image::PanoramaSize) -> Vec<DescriptorConfig> {
+    let mut configs = Vec::new();
+    for cells in [8, 16, 32] {
+        for bins in [8, 16] {
+            for prefilter_radius in [0, 6] {
+                for smoothing in [0, 1, 2, 3] {
+                    let hog = HogParams {
+                        cells,
+                        bins,
+                        prefilter_radius,
+                        smoothing,
+                        normalise_cells: false,
+                    };
+                    configs.push(DescriptorConfig::new(panorama, DescriptorKind::Hog(hog)));
+                }
+            }
+        }
+    }
+    for orientations in [4, 8] {
+        for scales in [1, 2, 3] {
+            for blocks in [4, 8, 16] {
+                for prefilter_radius in [0, 6] {
+                    configs.push(DescriptorConfig::new(
+                        panorama,
+                        DescriptorKind::Gist(GistParams {
+                            orientations,
+                            scales,
+                            blocks,
+                            frequency: 0.18,
+                            prefilter_radius,
+                        }),
+                    ));
+                }
+            }
+        }
+    }
+    configs
 }
 
 /// The CNN rows: the trained network (a `--model`, else models/efficientnet-lite0.onnx) at each
@@ -551,12 +573,10 @@ fn maps(
     thin: f64,
     augment: &omniloc::image::augment::AugmentParams,
 ) -> Result<()> {
+    use omniloc::build_map;
     use omniloc::descriptor::{describe_log, DescribeOutputs};
     use omniloc::eval::map_quality;
-    use omniloc::fine::FineKind;
     use omniloc::rough::RoughKind;
-    use omniloc::zones::ZoneMethod;
-    use omniloc::{build_map, MapParams};
     let temp = tempfile::tempdir()?;
     // Describe once; every retrieval map is built from the descriptor log.
     let train_desc = temp.path().join("train-descriptors.mcap");
@@ -574,35 +594,7 @@ fn maps(
         .iter()
         .map(|t| describe_all(t, config))
         .collect::<Result<_>>()?;
-    let params = |rough, fine, augment: Option<omniloc::image::augment::AugmentParams>| MapParams {
-        descriptor: config.clone(),
-        zones: ZoneMethod::Rooms,
-        rough,
-        fine,
-        augment,
-        augment_classifier: false,
-        thin_metres: thin,
-        seed: 1,
-        keep_panoramas: true,
-    };
-    let mut runs = Vec::new();
-    for kind in RoughKind::ALL {
-        runs.push((
-            format!("{kind} + retrieval"),
-            train_desc.clone(),
-            params(kind, FineKind::Retrieval, None),
-        ));
-    }
-    runs.push((
-        "lda + regression, no augmentation".to_string(),
-        train_desc.clone(),
-        params(RoughKind::Lda, FineKind::Regression, None),
-    ));
-    runs.push((
-        format!("lda + regression, augment {augment}"),
-        train.to_path_buf(),
-        params(RoughKind::Lda, FineKind::Regression, Some(augment.clone())),
-    ));
+    let runs = map_runs(train, &train_desc, config, thin, augment);
     println!(
         "maps: train {} thinned to one image per {thin} m, test {}; {} {}; per test log: rough hit % / final hit % / mean error cm",
         label(train),
@@ -624,7 +616,7 @@ fn maps(
         let start = Instant::now();
         let map = build_map(&[log], &p.clone().check()?, &omniloc::progress::silent)?;
         let seconds = start.elapsed().as_secs_f64();
-        if p.rough == RoughKind::Nearest {
+        if p.rough == RoughKind::NEAREST {
             nearest_seconds = seconds;
         }
         let mb = map.to_bytes()?.len() as f64 / 1e6;
@@ -652,35 +644,83 @@ fn maps(
             first_map = Some(map);
         }
     }
-    // The same thinned training images, searched whole: the global nearest-neighbour baseline.
     if let Some(map) = first_map {
-        let train_records: Vec<DescriptorRecord> = (0..map.document().images)
-            .map(|i| DescriptorRecord {
-                timestamp: omniloc::log::JsonTime { sec: 0, nsec: 0 },
-                image_name: map.document().image_names[i].clone(),
-                room: map.document().image_rooms[i].clone(),
-                pose: map.poses()[i],
-                truth: true,
-                values: map.descriptors().row(i).to_vec(),
-            })
-            .collect();
-        let mut line = format!(
-            "{:<44} {:>8} {:>9} {:>7} {:>6}",
-            "global nearest neighbour (no zones)", "-", "-", "-", "-"
-        );
-        for recs in &test_records {
-            let q = nearest_neighbour_quality(&train_records, recs);
-            line += &format!(
-                " {:>7} {:>7.1} {:>8.0}",
-                "-",
-                q.room_hit_ratio * 100.0,
-                q.mean_error_cm
-            );
-        }
-        println!("{line}");
+        println!("{}", global_nn_line(&map, &test_records));
     }
     println!("peak resident memory: {:.0} MB", peak_rss_mb());
     Ok(())
+}
+
+/// The maps --maps builds: each classifier with retrieval, and LDA with regression, without and
+/// with augmentation (from the images: the copies are of them).
+fn map_runs(
+    train: &Path,
+    train_desc: &Path,
+    config: &DescriptorConfig,
+    thin: f64,
+    augment: &omniloc::image::augment::AugmentParams,
+) -> Vec<(String, PathBuf, omniloc::MapParams)> {
+    use omniloc::fine::FineKind;
+    use omniloc::rough::RoughKind;
+    let params =
+        |rough, fine, augment: Option<omniloc::image::augment::AugmentParams>| omniloc::MapParams {
+            descriptor: config.clone(),
+            zones: omniloc::zones::ZoneMethod::Rooms,
+            rough,
+            fine,
+            augment,
+            augment_classifier: false,
+            thin_metres: thin,
+            seed: 1,
+            keep_panoramas: true,
+        };
+    let mut runs = Vec::new();
+    for kind in RoughKind::all() {
+        runs.push((
+            format!("{kind} + retrieval"),
+            train_desc.to_path_buf(),
+            params(kind, FineKind::Retrieval, None),
+        ));
+    }
+    runs.push((
+        "lda + regression, no augmentation".to_string(),
+        train_desc.to_path_buf(),
+        params(RoughKind::LDA, FineKind::Regression, None),
+    ));
+    runs.push((
+        format!("lda + regression, augment {augment}"),
+        train.to_path_buf(),
+        params(RoughKind::LDA, FineKind::Regression, Some(augment.clone())),
+    ));
+    runs
+}
+
+/// The same thinned training images, searched whole: the global nearest-neighbour baseline.
+fn global_nn_line(map: &omniloc::Map, test_records: &[Vec<DescriptorRecord>]) -> String {
+    let train_records: Vec<DescriptorRecord> = (0..map.document().images)
+        .map(|i| DescriptorRecord {
+            timestamp: omniloc::log::JsonTime { sec: 0, nsec: 0 },
+            image_name: map.document().image_names[i].clone(),
+            room: map.document().image_rooms[i].clone(),
+            pose: map.poses()[i],
+            truth: true,
+            values: map.descriptors().row(i).to_vec(),
+        })
+        .collect();
+    let mut line = format!(
+        "{:<44} {:>8} {:>9} {:>7} {:>6}",
+        "global nearest neighbour (no zones)", "-", "-", "-", "-"
+    );
+    for recs in test_records {
+        let q = nearest_neighbour_quality(&train_records, recs);
+        line += &format!(
+            " {:>7} {:>7.1} {:>8.0}",
+            "-",
+            q.room_hit_ratio * 100.0,
+            q.mean_error_cm
+        );
+    }
+    line
 }
 
 fn main() -> std::process::ExitCode {

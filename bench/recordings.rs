@@ -32,6 +32,70 @@ print(n, best)
 "#;
 
 pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<()> {
+    let (params, folder, bag) = twin_bag(sets, frames, python)?;
+    let calibration = folder
+        .join("omni_cam")
+        .join(omniloc::Calibration::FILE_NAME);
+    let ingest_params = RecordingParams {
+        calibration: Some(omniloc::Calibration::read(&calibration)?),
+        ..RecordingParams::default()
+    }
+    .check()?;
+    let (decoded, decode_best) = decode_every_message(&bag, repeats)?;
+    let mut omniloc_best = f64::INFINITY;
+    let mut images = 0;
+    for k in 0..repeats {
+        let log = sets.join(format!("recording-{k}.mcap"));
+        let t = Instant::now();
+        let report = ingest_recording(&bag, &log, &ingest_params, &omniloc::progress::Silent)?;
+        omniloc_best = omniloc_best.min(t.elapsed().as_secs_f64());
+        images = report.source.images;
+    }
+    let (messages, rosbags_s) = rosbags_read(python, &bag, repeats)?;
+    let mb = std::fs::read_dir(&bag)?
+        .filter_map(|e| e.ok())
+        .filter_map(|e| e.metadata().ok())
+        .map(|m| m.len())
+        .sum::<u64>() as f64
+        / 1e6;
+    println!(
+        "ROS 2 bag (rosbag2, MCAP storage): {images} images of {}x{}, {messages} messages, {mb:.1} MB; best of {repeats}",
+        params.width, params.height
+    );
+    println!(
+        "{:<58} {:>9} {:>10} {:>8}",
+        "", "seconds", "MB/s", "x rosbags"
+    );
+    for (what, seconds) in [
+        (
+            "rosbags: read and deserialise every message".to_string(),
+            rosbags_s,
+        ),
+        (
+            format!("omniloc: read and decode every message ({decoded})"),
+            decode_best,
+        ),
+        (
+            "omniloc ingest: choose, decode, interpolate, write the log".to_string(),
+            omniloc_best,
+        ),
+    ] {
+        println!(
+            "{what:<58} {seconds:>9.3} {:>10.0} {:>8.1}",
+            mb / seconds,
+            rosbags_s / seconds
+        );
+    }
+    Ok(())
+}
+
+/// The twin rendered (`frames` frames) and written as a rosbag2 by rosbags
+/// (scripts/twin_to_bags.py): its parameters, its folder and the bag.
+fn twin_bag(
+    sets: &Path,
+    frames: usize,
+    python: &Path,
+) -> Result<(omniloc::Checked<SimParams>, PathBuf, PathBuf)> {
     let folder = sets.join("recording-twin");
     let params = SimParams {
         lab: Lab::Builtin,
@@ -48,7 +112,8 @@ pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<
     );
     simulate(&params, &folder, &omniloc::progress::Silent)?;
     let bags = sets.join("recording-bags");
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/twin_to_bags.py");
+    // The workspace's scripts/, beside this crate's folder.
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scripts/twin_to_bags.py");
     let out = Command::new(python)
         .arg(&script)
         .arg(&folder)
@@ -64,27 +129,23 @@ pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<
         );
     }
     let bag: PathBuf = bags.join("ros2-mcap");
-    let calibration = folder
-        .join("omni_cam")
-        .join(omniloc::Calibration::FILE_NAME);
-    let ingest_params = RecordingParams {
-        calibration: Some(omniloc::Calibration::read(&calibration)?),
-        ..RecordingParams::default()
-    }
-    .check()?;
-    // The same work as rosbags: every message read and decoded.
+    Ok((params, folder, bag))
+}
+
+/// The same work as rosbags: every message read and decoded (how many, and the best time).
+fn decode_every_message(bag: &Path, repeats: usize) -> Result<(usize, f64)> {
     let mut decode_best = f64::INFINITY;
     let mut decoded = 0usize;
     for _ in 0..repeats {
         let t = Instant::now();
-        let rec = Recording::open(&bag)?;
+        let rec = Recording::open(bag)?;
         let names: Vec<&str> = rec.topics.iter().map(|t| t.name.as_str()).collect();
         decoded = 0;
         rec.read(&names, |m| {
             if let Some(kind) = Kind::of(&m.topic.message_type) {
                 decode(kind, &m.topic.encoding, m.data).map_err(|why| {
                     omniloc::recording::RecordingError::Message {
-                        path: bag.clone(),
+                        path: bag.to_path_buf(),
                         topic: m.topic.name.clone(),
                         index: m.index,
                         why: why.0,
@@ -96,18 +157,14 @@ pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<
         })?;
         decode_best = decode_best.min(t.elapsed().as_secs_f64());
     }
-    let mut omniloc_best = f64::INFINITY;
-    let mut images = 0;
-    for k in 0..repeats {
-        let log = sets.join(format!("recording-{k}.mcap"));
-        let t = Instant::now();
-        let report = ingest_recording(&bag, &log, &ingest_params, &omniloc::progress::Silent)?;
-        omniloc_best = omniloc_best.min(t.elapsed().as_secs_f64());
-        images = report.source.images;
-    }
+    Ok((decoded, decode_best))
+}
+
+/// rosbags reading and deserialising every message of `bag`: how many, and its best time (s).
+fn rosbags_read(python: &Path, bag: &Path, repeats: usize) -> Result<(String, f64)> {
     let out = Command::new(python)
         .args(["-c", ROSBAGS_READ])
-        .arg(&bag)
+        .arg(bag)
         .arg(repeats.to_string())
         .output()
         .with_context(|| format!("running {}", python.display()))?;
@@ -122,41 +179,5 @@ pub fn run(sets: &Path, frames: usize, python: &Path, repeats: usize) -> Result<
     let (Some(messages), Some(seconds)) = (fields.next(), fields.next()) else {
         bail!("rosbags printed {text:?}");
     };
-    let rosbags_s: f64 = seconds.parse()?;
-    let mb = std::fs::read_dir(&bag)?
-        .filter_map(|e| e.ok())
-        .filter_map(|e| e.metadata().ok())
-        .map(|m| m.len())
-        .sum::<u64>() as f64
-        / 1e6;
-    println!(
-        "ROS 2 bag (rosbag2, MCAP storage): {images} images of {}x{}, {messages} messages, {mb:.1} MB; best of {repeats}",
-        params.width, params.height
-    );
-    println!(
-        "{:<58} {:>9} {:>10} {:>8}",
-        "", "seconds", "MB/s", "x rosbags"
-    );
-    println!(
-        "{:<58} {:>9.3} {:>10.0} {:>8.1}",
-        "rosbags: read and deserialise every message",
-        rosbags_s,
-        mb / rosbags_s,
-        1.0
-    );
-    println!(
-        "{:<58} {:>9.3} {:>10.0} {:>8.1}",
-        format!("omniloc: read and decode every message ({decoded})"),
-        decode_best,
-        mb / decode_best,
-        rosbags_s / decode_best
-    );
-    println!(
-        "{:<58} {:>9.3} {:>10.0} {:>8.1}",
-        "omniloc ingest: choose, decode, interpolate, write the log",
-        omniloc_best,
-        mb / omniloc_best,
-        rosbags_s / omniloc_best
-    );
-    Ok(())
+    Ok((messages.to_string(), seconds.parse()?))
 }

@@ -35,12 +35,12 @@ const CONDITIONS: [Condition; 3] = [Condition::Cloudy, Condition::Night, Conditi
 /// The method's Table 1 on real COLD Freiburg (gist m1 = 8, m2 = 2, k2 = 16; train cloudy, test
 /// cloudy / night / sunny): room hit %, per classifier.
 const TABLE_1: [(RoughKind, [f64; 3]); 6] = [
-    (RoughKind::Nearest, [80.89, 70.58, 70.10]),
-    (RoughKind::Nb, [86.74, 75.66, 70.10]),
-    (RoughKind::Svm, [98.61, 84.63, 85.03]),
-    (RoughKind::Rf, [79.15, 76.43, 45.06]),
-    (RoughKind::Lda, [90.79, 65.61, 46.53]),
-    (RoughKind::Mlp, [98.57, 83.55, 82.61]),
+    (RoughKind::NEAREST, [80.89, 70.58, 70.10]),
+    (RoughKind::NB, [86.74, 75.66, 70.10]),
+    (RoughKind::SVM, [98.61, 84.63, 85.03]),
+    (RoughKind::RF, [79.15, 76.43, 45.06]),
+    (RoughKind::LDA, [90.79, 65.61, 46.53]),
+    (RoughKind::MLP, [98.57, 83.55, 82.61]),
 ];
 /// The method's Table 4: the whole method (SVM + gist, retrieval) and the visual compass (e-NSAD
 /// retrieval), mean error in cm.
@@ -312,21 +312,12 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
         a.profile.name(),
         a.thin
     );
-    let mut logs: Vec<PathBuf> = Vec::new();
-    for (condition, seed) in CONDITIONS.into_iter().zip(SEEDS) {
-        let name = format!("{}-{}", a.route, condition.name());
-        let frames = a.test_frames.filter(|_| condition != Condition::Cloudy);
-        logs.push(render(
-            a.sets, &name, &route, condition, a.profile, seed, frames,
-        )?);
-        eprintln!("rendered {name} ({:.0} s)", started.elapsed().as_secs_f64());
-    }
-    let logs: [PathBuf; 3] = [logs[0].clone(), logs[1].clone(), logs[2].clone()];
+    let logs = render_runs(a, &route, started)?;
 
     // The thinning is the descriptor's and classifier's alike: one map's names serve all, and
     // the same map (with its panoramas) is the visual compass's.
     let gist = gist();
-    let mut params = map_params(&gist, RoughKind::Nearest, a.thin);
+    let mut params = map_params(&gist, RoughKind::NEAREST, a.thin);
     params.keep_panoramas = a.compass_stride > 0;
     let image_map = build_map(
         std::slice::from_ref(&logs[0]),
@@ -352,15 +343,63 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
         );
     }
     let images: Vec<usize> = described[0].tests.iter().map(Vec::len).collect();
+    let mut rows = classifier_rows(a, &described, &descriptors, started)?;
+    if a.compass_stride > 0 {
+        rows.errors
+            .push(compass_row(a, &image_map, &logs, &in_map, started)?);
+    }
+    println!(
+        "\nmap: {} images; tests: {} / {} / {} images\n",
+        in_map.len(),
+        images[0],
+        images[1],
+        images[2]
+    );
+    rows.print(started);
+    Ok(())
+}
 
+/// The training run and the two other days' runs, rendered and ingested.
+fn render_runs(a: &TwinArgs<'_>, route: &Path, started: Instant) -> Result<[PathBuf; 3]> {
+    let mut logs: Vec<PathBuf> = Vec::new();
+    for (condition, seed) in CONDITIONS.into_iter().zip(SEEDS) {
+        let name = format!("{}-{}", a.route, condition.name());
+        let frames = a.test_frames.filter(|_| condition != Condition::Cloudy);
+        logs.push(render(
+            a.sets, &name, route, condition, a.profile, seed, frames,
+        )?);
+        eprintln!("rendered {name} ({:.0} s)", started.elapsed().as_secs_f64());
+    }
+    let logs: [PathBuf; 3] = [logs[0].clone(), logs[1].clone(), logs[2].clone()];
+    Ok(logs)
+}
+
+/// The table's rows: room hits, and the mean errors.
+struct Rows {
+    hits: Vec<Row>,
+    errors: Vec<Row>,
+    /// Room hit by true room of the gist SVM, under each light.
+    by_room: Vec<std::collections::BTreeMap<String, f64>>,
+}
+
+/// Each classifier's room hits with each descriptor; the whole method's, the floor's and global
+/// NN's mean errors.
+fn classifier_rows(
+    a: &TwinArgs<'_>,
+    described: &[Described],
+    descriptors: &[DescriptorConfig],
+    started: Instant,
+) -> Result<Rows> {
     let kinds: Vec<RoughKind> = if a.quick {
-        vec![RoughKind::Nearest, RoughKind::Svm]
+        vec![RoughKind::NEAREST, RoughKind::SVM]
     } else {
-        RoughKind::ALL.to_vec()
+        RoughKind::all().collect()
     };
-    let mut hit_rows = Vec::new();
-    let mut error_rows = Vec::new();
-    let mut by_room = Vec::new();
+    let mut rows = Rows {
+        hits: Vec::new(),
+        errors: Vec::new(),
+        by_room: Vec::new(),
+    };
     for (d, set) in described.iter().enumerate() {
         for &rough in &kinds {
             let map = build_map(
@@ -372,8 +411,8 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
             let q: Vec<_> = set.tests.iter().map(|t| map_quality(&map, t)).collect();
             let hits = [0, 1, 2].map(|k| 100.0 * q[k].rough_hit_ratio);
             let published = TABLE_1.iter().find(|(r, _)| *r == rough).map(|(_, v)| *v);
-            let held = matches!(rough, RoughKind::Nearest | RoughKind::Svm);
-            hit_rows.push(Row {
+            let held = rough == RoughKind::NEAREST || rough == RoughKind::SVM;
+            rows.hits.push(Row {
                 name: format!("{} {}", set.name, rough.name()),
                 twin: hits,
                 cold: published.filter(|_| d == 0),
@@ -383,24 +422,24 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
                     Bound::None
                 },
             });
-            if d == 0 && rough == RoughKind::Svm {
-                error_rows.push(Row {
+            if d == 0 && rough == RoughKind::SVM {
+                rows.errors.push(Row {
                     name: "the whole method (gist, SVM, retrieval)".into(),
                     twin: [0, 1, 2].map(|k| q[k].mean_error_cm),
                     cold: Some(METHOD_ERROR_CM),
                     bound: Bound::Factor(METHOD_FACTOR),
                 });
-                by_room = q.iter().map(|q| q.zone_hit_ratio.clone()).collect();
+                rows.by_room = q.iter().map(|q| q.zone_hit_ratio.clone()).collect();
                 let floor = [0, 1, 2].map(|k| floor_cm(&map, &set.tests[k]));
-                error_rows.push(Row {
+                rows.errors.push(Row {
                     name: "the floor: the nearest map image by true position".into(),
                     twin: floor,
                     cold: None,
                     bound: Bound::None,
                 });
             }
-            if rough == RoughKind::Nearest && d < 2 {
-                error_rows.push(Row {
+            if rough == RoughKind::NEAREST && d < 2 {
+                rows.errors.push(Row {
                     name: format!("global nearest neighbour, {}", set.name),
                     twin: [0, 1, 2].map(|k| {
                         method_quality(&map, Method::GlobalNn, &set.tests[k]).mean_error_cm
@@ -424,76 +463,84 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
             );
         }
     }
+    Ok(rows)
+}
 
-    if a.compass_stride > 0 {
-        let mut twin = [0.0; 3];
-        let mut counted = 0;
-        for k in 0..3 {
-            let skip = if k == 0 { &in_map } else { &HashSet::new() };
-            let (e, n) = compass_error_cm(&image_map, &logs[k], a.compass_stride, skip)?;
-            twin[k] = e;
-            counted += n;
-        }
-        eprintln!(
-            "visual compass on {counted} images ({:.0} s)",
-            started.elapsed().as_secs_f64()
-        );
-        error_rows.push(Row {
-            name: format!(
-                "the visual compass (every {}th test image)",
-                a.compass_stride
-            ),
-            twin,
-            cold: Some(COMPASS_ERROR_CM),
-            bound: Bound::Factor(METHOD_FACTOR),
-        });
+/// The visual compass's mean error, on every `compass_stride`-th test image.
+fn compass_row(
+    a: &TwinArgs<'_>,
+    image_map: &Map,
+    logs: &[PathBuf; 3],
+    in_map: &HashSet<String>,
+    started: Instant,
+) -> Result<Row> {
+    let mut twin = [0.0; 3];
+    let mut counted = 0;
+    for k in 0..3 {
+        let none = HashSet::new();
+        let skip = if k == 0 { in_map } else { &none };
+        let (e, n) = compass_error_cm(image_map, &logs[k], a.compass_stride, skip)?;
+        twin[k] = e;
+        counted += n;
     }
-
-    println!(
-        "\nmap: {} images; tests: {} / {} / {} images\n",
-        in_map.len(),
-        images[0],
-        images[1],
-        images[2]
+    eprintln!(
+        "visual compass on {counted} images ({:.0} s)",
+        started.elapsed().as_secs_f64()
     );
-    println!("| twin / real COLD | cloudy | night | sunny | bound |");
-    println!("|---|---|---|---|---|");
-    for r in &hit_rows {
-        r.print("room hit %");
-    }
-    for r in &error_rows {
-        r.print("mean error, cm");
-    }
-    println!("\nroom hit by true room, gist SVM (cloudy / night / sunny):");
-    if let Some(first) = by_room.first() {
-        for room in first.keys() {
-            let v: Vec<String> = by_room
-                .iter()
-                .map(|m| {
-                    m.get(room)
-                        .map_or("-".into(), |h| format!("{:.1}", 100.0 * h))
-                })
-                .collect();
-            println!("  {room:8} {}", v.join(" / "));
+    Ok(Row {
+        name: format!(
+            "the visual compass (every {}th test image)",
+            a.compass_stride
+        ),
+        twin,
+        cold: Some(COMPASS_ERROR_CM),
+        bound: Bound::Factor(METHOD_FACTOR),
+    })
+}
+
+impl Rows {
+    /// The table, room hit by true room, and the bounds missed.
+    fn print(&self, started: Instant) {
+        println!("| twin / real COLD | cloudy | night | sunny | bound |");
+        println!("|---|---|---|---|---|");
+        for r in &self.hits {
+            r.print("room hit %");
+        }
+        for r in &self.errors {
+            r.print("mean error, cm");
+        }
+        println!("\nroom hit by true room, gist SVM (cloudy / night / sunny):");
+        if let Some(first) = self.by_room.first() {
+            for room in first.keys() {
+                let v: Vec<String> = self
+                    .by_room
+                    .iter()
+                    .map(|m| {
+                        m.get(room)
+                            .map_or("-".into(), |h| format!("{:.1}", 100.0 * h))
+                    })
+                    .collect();
+                println!("  {room:8} {}", v.join(" / "));
+            }
+        }
+        let misses: Vec<String> = self
+            .hits
+            .iter()
+            .chain(&self.errors)
+            .flat_map(Row::misses)
+            .collect();
+        if misses.is_empty() {
+            println!(
+                "\nthe twin is within every bound ({HIT_POINTS} points, {METHOD_FACTOR}x, {GLOBAL_NN_FACTOR}x) under every light ({:.0} s)",
+                started.elapsed().as_secs_f64()
+            );
+        } else {
+            println!(
+                "\nthe twin is outside {} of its bounds ({:.0} s):\n  {}",
+                misses.len(),
+                started.elapsed().as_secs_f64(),
+                misses.join("\n  ")
+            );
         }
     }
-    let misses: Vec<String> = hit_rows
-        .iter()
-        .chain(&error_rows)
-        .flat_map(Row::misses)
-        .collect();
-    if misses.is_empty() {
-        println!(
-            "\nthe twin is within every bound ({HIT_POINTS} points, {METHOD_FACTOR}x, {GLOBAL_NN_FACTOR}x) under every light ({:.0} s)",
-            started.elapsed().as_secs_f64()
-        );
-    } else {
-        println!(
-            "\nthe twin is outside {} of its bounds ({:.0} s):\n  {}",
-            misses.len(),
-            started.elapsed().as_secs_f64(),
-            misses.join("\n  ")
-        );
-    }
-    Ok(())
 }

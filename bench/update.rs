@@ -3,7 +3,7 @@
 //! test tour under the added recording's light and one under another, and whether taking the
 //! recording out again gives back the first map's bytes.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Result;
@@ -36,52 +36,15 @@ fn best_of<T>(repeats: usize, mut f: impl FnMut() -> Result<T>) -> Result<(f64, 
 
 pub fn run(dir: &Path, recordings: usize, frames: usize, thin: f64, repeats: usize) -> Result<()> {
     let recordings = recordings.max(1);
-    let conditions = [Condition::Cloudy, Condition::Sunny, Condition::Night];
-    let mut logs = Vec::new();
-    for r in 0..=recordings {
-        let condition = if r == recordings {
-            Condition::Sunny
-        } else {
-            conditions[r % 3]
-        };
-        let seed = 100 + r as u64;
-        let name = format!("map-{r:02}");
-        logs.push(rendered(
-            dir,
-            &name,
-            ProfileName::Cold,
-            condition,
-            seed,
-            seed,
-            frames,
-        )?);
-    }
-    let added = logs.pop().expect("the recording to add");
-    let test_added = rendered(
-        dir,
-        "test-sunny",
-        ProfileName::Cold,
-        Condition::Sunny,
-        900,
-        900,
-        frames,
-    )?;
-    let test_other = rendered(
-        dir,
-        "test-night",
-        ProfileName::Cold,
-        Condition::Night,
-        901,
-        901,
-        frames,
-    )?;
+    let sets = render_sets(dir, recordings, frames)?;
+    let (logs, added) = (&sets.map, &sets.added);
     let params = MapParams {
         thin_metres: thin,
         ..MapParams::default()
     }
     .check()?;
     let silent = &omniloc::progress::silent;
-    let first = build_map(&logs, &params, silent)?;
+    let first = build_map(logs, &params, silent)?;
     let first_path = dir.join("first.omap");
     first.save(&first_path)?;
     let update = UpdateParams {
@@ -95,7 +58,7 @@ pub fn run(dir: &Path, recordings: usize, frames: usize, thin: f64, repeats: usi
     })?;
     let updated_path = dir.join("updated.omap");
     updated.save(&updated_path)?;
-    let mut all = logs.clone();
+    let mut all = logs.to_vec();
     all.push(added.clone());
     let (rebuild_s, rebuilt) = best_of(repeats, || Ok(build_map(&all, &params, silent)?))?;
     let rebuilt_path = dir.join("rebuilt.omap");
@@ -143,8 +106,8 @@ pub fn run(dir: &Path, recordings: usize, frames: usize, thin: f64, repeats: usi
                 format!("{s:.2}")
             },
             map.document().images,
-            hit(map, path, &test_added)?,
-            hit(map, path, &test_other)?
+            hit(map, path, &sets.test_added)?,
+            hit(map, path, &sets.test_other)?
         );
     }
     println!(
@@ -158,4 +121,63 @@ pub fn run(dir: &Path, recordings: usize, frames: usize, thin: f64, repeats: usi
         }
     );
     Ok(())
+}
+
+/// The recordings of the map, the one to add, and the tests.
+struct Sets {
+    map: Vec<PathBuf>,
+    added: PathBuf,
+    /// A sunny tour, as the added recording; a night one, as none is.
+    test_added: PathBuf,
+    test_other: PathBuf,
+}
+
+/// `recordings` rendered recordings under cloud, sun and night in turn, one sunny one to add,
+/// and the two tests.
+fn render_sets(dir: &Path, recordings: usize, frames: usize) -> Result<Sets> {
+    let conditions = [Condition::Cloudy, Condition::Sunny, Condition::Night];
+    let mut logs = Vec::new();
+    for r in 0..=recordings {
+        let condition = if r == recordings {
+            Condition::Sunny
+        } else {
+            conditions[r % 3]
+        };
+        let seed = 100 + r as u64;
+        let name = format!("map-{r:02}");
+        logs.push(rendered(
+            dir,
+            &name,
+            ProfileName::Cold,
+            condition,
+            seed,
+            seed,
+            frames,
+        )?);
+    }
+    let added = logs.pop().expect("the recording to add");
+    let test_added = rendered(
+        dir,
+        "test-sunny",
+        ProfileName::Cold,
+        Condition::Sunny,
+        900,
+        900,
+        frames,
+    )?;
+    let test_other = rendered(
+        dir,
+        "test-night",
+        ProfileName::Cold,
+        Condition::Night,
+        901,
+        901,
+        frames,
+    )?;
+    Ok(Sets {
+        map: logs,
+        added,
+        test_added,
+        test_other,
+    })
 }

@@ -69,7 +69,8 @@ pub struct Args {
     plan: bool,
 }
 
-pub fn run(a: Args) -> Result<()> {
+/// The grid the flags ask for (every descriptor, zoning, classifier and fine method).
+fn grid(a: &Args) -> Result<Grid> {
     let zones = parse_zonings(&a.zones).map_err(anyhow::Error::msg)?;
     let which = if a.descriptors.is_empty() {
         if omniloc::descriptor::cnn::default_model().is_some() {
@@ -95,7 +96,7 @@ pub fn run(a: Args) -> Result<()> {
     if descriptors.is_empty() || a.rough.is_empty() || a.fine.is_empty() || zones.is_empty() {
         bail!("an empty grid: give at least one descriptor, classifier, fine method and zoning");
     }
-    let grid = Grid {
+    Ok(Grid {
         train: a.train.iter().map(|p| p.display().to_string()).collect(),
         test: a.test.iter().map(|p| p.display().to_string()).collect(),
         descriptors,
@@ -107,7 +108,11 @@ pub fn run(a: Args) -> Result<()> {
         seed: a.seed,
         compass_frames: a.compass_frames,
         omniloc_version: env!("CARGO_PKG_VERSION").to_string(),
-    };
+    })
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let grid = grid(&a)?;
     let configs = grid.descriptors.len() * grid.zones.len() * grid.rough.len() * grid.fine.len();
     let shard = a.shard.unwrap_or(omniloc::batch::Shard::WHOLE);
     if a.plan {

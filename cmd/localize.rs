@@ -200,24 +200,7 @@ fn already_done(out: &Path, map_sha: &str, input: &Path) -> bool {
 fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
     let map = Map::open(&a.map, a.search)?;
     let (params, track) = localize_params(a)?;
-    let mut writer = open_output(a, logs, output)?;
-    let recorder = a
-        .rrd
-        .as_deref()
-        .map(|p| {
-            Recorder::create_with_layout(
-                p,
-                "omniloc_localize",
-                omniloc::viz::localize_blueprint(map.poses()),
-            )
-        })
-        .transpose()?;
-    if let Some(rec) = &recorder {
-        record_map(rec, &map)?;
-    }
-    let tracking = track.is_some();
-    let mut csv = String::from("image_name,source_log,method,track,x,y,heading,zone,confidence,margin,rejected,map_image,landed_room,truth_x,truth_y,truth_heading,room,true_zone,error_cm,heading_error_deg,us_total,truth\n");
-    let mut all: Vec<Estimate> = Vec::new();
+    let mut outputs = Outputs::open(a, logs, output, &map, track.is_some())?;
     let mut first_info: Option<LogInfo> = None;
     let start = std::time::Instant::now();
     let mut offset = 0usize;
@@ -228,48 +211,14 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
             let frames = l.info().map(|i| i.frames).unwrap_or(0);
             bar.set_length(a.limit.map_or(frames, |n| n.min(frames)) as u64);
         }
-        let mut frames_here = 0usize;
-        let mut sink = |s: Sighting<'_>| -> Result<(), omniloc::localize::LocalizeError> {
-            let e = s.estimate;
-            frames_here = frames_here.max(s.frame + 1);
-            match &mut writer {
-                Output::Omniloc(w) => {
-                    let json = serde_json::to_vec(&e)
-                        .map_err(|why| omniloc::localize::LocalizeError::Sink(why.into()))?;
-                    w.write_estimate(e.timestamp, &json, &e.pose(), e.truth.as_ref())?;
-                }
-                // With tracking, ROS gets the tracked estimates only: one pose per image.
-                Output::Ros2(w) if tracking == e.track.is_some() => {
-                    let (single_cov, var_heading) = covariance_from_confidence(e.confidence);
-                    let cov_xy = s
-                        .belief
-                        .map_or(single_cov, |b| covariance_of_points(&b.points));
-                    w.write(&RosPose {
-                        stamp_ns: e.timestamp.nanos(),
-                        x: e.x,
-                        y: e.y,
-                        heading: e.heading.unwrap_or(0.0),
-                        cov_xy,
-                        var_heading,
-                    })?;
-                }
-                Output::Ros2(_) => {}
-            }
-            if a.csv.is_some() {
-                csv.push_str(&csv_row(&e));
-            }
-            if let Some(rec) = &recorder {
-                match s.belief {
-                    Some(belief) => record_tracked(rec, offset + s.frame, &e, belief)?,
-                    None => record_estimate(rec, offset + s.frame, &e, s.panorama)?,
-                }
-            }
-            all.push(e);
-            Ok(())
-        };
         if let Some(t) = &track {
             bar.set_message(format!("then tracking ({})", t.mode));
         }
+        let mut frames_here = 0usize;
+        let mut sink = |s: Sighting<'_>| {
+            frames_here = frames_here.max(s.frame + 1);
+            outputs.take(s, offset)
+        };
         let summary = localize_log(&map, &a.map, log, &params, &bar, &mut sink)?;
         offset += frames_here;
         bar.finish_and_clear();
@@ -291,26 +240,7 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
             logs[0].display()
         );
     };
-    let meta = estimates_metadata(a, logs, track.as_ref())?;
-    match writer {
-        Output::Omniloc(mut w) => {
-            w.write_metadata(ESTIMATES_METADATA, meta)?;
-            w.finish(&LogInfo {
-                frames: all.len(),
-                ..info
-            })?;
-        }
-        Output::Ros2(w) => w.finish()?,
-    }
-    if let Some(p) = &a.csv {
-        write_atomic(p, csv.as_bytes())?;
-    }
-    if let Some(p) = &a.json {
-        write_atomic(p, pooled_json(&all)?.as_bytes())?;
-    }
-    if let Some(rec) = recorder {
-        rec.finish()?;
-    }
+    let all = outputs.finish(a, estimates_metadata(a, logs, track.as_ref())?, info)?;
     print!("{}", render(&reports(&all)));
     let tracked = track
         .as_ref()
@@ -328,6 +258,115 @@ fn run_one(a: &Args, logs: &[PathBuf], output: &Path) -> Result<()> {
         output.display()
     );
     Ok(())
+}
+
+/// Where each estimate goes: the estimates log (or ROS topic), the CSV, the rerun recording, and
+/// the list the report is made from.
+struct Outputs {
+    writer: Output,
+    csv: Option<String>,
+    recorder: Option<Recorder>,
+    /// With tracking, ROS gets the tracked estimates only: one pose per image.
+    tracking: bool,
+    all: Vec<Estimate>,
+}
+
+impl Outputs {
+    fn open(a: &Args, logs: &[PathBuf], output: &Path, map: &Map, tracking: bool) -> Result<Self> {
+        let writer = open_output(a, logs, output)?;
+        let recorder = a
+            .rrd
+            .as_deref()
+            .map(|p| {
+                Recorder::create_with_layout(
+                    p,
+                    "omniloc_localize",
+                    omniloc::viz::localize_blueprint(map.poses()),
+                )
+            })
+            .transpose()?;
+        if let Some(rec) = &recorder {
+            record_map(rec, map)?;
+        }
+        Ok(Outputs {
+            writer,
+            csv: a.csv.as_ref().map(|_| String::from("image_name,source_log,method,track,x,y,heading,zone,confidence,margin,rejected,map_image,landed_room,truth_x,truth_y,truth_heading,room,true_zone,error_cm,heading_error_deg,us_total,truth\n")),
+            recorder,
+            tracking,
+            all: Vec::new(),
+        })
+    }
+
+    /// One estimate, of frame `s.frame` of a log whose frames follow `offset` earlier ones.
+    fn take(
+        &mut self,
+        s: Sighting<'_>,
+        offset: usize,
+    ) -> Result<(), omniloc::localize::LocalizeError> {
+        let e = s.estimate;
+        match &mut self.writer {
+            Output::Omniloc(w) => {
+                let json = serde_json::to_vec(&e)
+                    .map_err(|why| omniloc::localize::LocalizeError::Sink(why.into()))?;
+                w.write_estimate(e.timestamp, &json, &e.pose(), e.truth.as_ref())?;
+            }
+            Output::Ros2(w) if self.tracking == e.track.is_some() => {
+                let (single_cov, var_heading) = covariance_from_confidence(e.confidence);
+                let cov_xy = s
+                    .belief
+                    .map_or(single_cov, |b| covariance_of_points(&b.points));
+                w.write(&RosPose {
+                    stamp_ns: e.timestamp.nanos(),
+                    x: e.x,
+                    y: e.y,
+                    heading: e.heading.unwrap_or(0.0),
+                    cov_xy,
+                    var_heading,
+                })?;
+            }
+            Output::Ros2(_) => {}
+        }
+        if let Some(csv) = &mut self.csv {
+            csv.push_str(&csv_row(&e));
+        }
+        if let Some(rec) = &self.recorder {
+            match s.belief {
+                Some(belief) => record_tracked(rec, offset + s.frame, &e, belief)?,
+                None => record_estimate(rec, offset + s.frame, &e, s.panorama)?,
+            }
+        }
+        self.all.push(e);
+        Ok(())
+    }
+
+    /// Every output closed and in place; the estimates, for the report.
+    fn finish(
+        self,
+        a: &Args,
+        meta: BTreeMap<String, String>,
+        info: LogInfo,
+    ) -> Result<Vec<Estimate>> {
+        match self.writer {
+            Output::Omniloc(mut w) => {
+                w.write_metadata(ESTIMATES_METADATA, meta)?;
+                w.finish(&LogInfo {
+                    frames: self.all.len(),
+                    ..info
+                })?;
+            }
+            Output::Ros2(w) => w.finish()?,
+        }
+        if let (Some(p), Some(csv)) = (&a.csv, &self.csv) {
+            write_atomic(p, csv.as_bytes())?;
+        }
+        if let Some(p) = &a.json {
+            write_atomic(p, pooled_json(&self.all)?.as_bytes())?;
+        }
+        if let Some(rec) = self.recorder {
+            rec.finish()?;
+        }
+        Ok(self.all)
+    }
 }
 
 /// The flags as checked localization and tracking parameters.

@@ -85,7 +85,8 @@ enum SimFormat {
     Ros1,
 }
 
-pub fn run(a: Args) -> Result<()> {
+/// The flags as checked render parameters, a wrong value named by its flag.
+fn sim_params(a: &Args) -> Result<omniloc::Checked<SimParams>> {
     let lab = if !a.trajectory.is_empty() {
         Lab::Trajectories(a.trajectory.clone())
     } else if a.lab == "builtin" {
@@ -100,7 +101,7 @@ pub fn run(a: Args) -> Result<()> {
         .ok_or_else(|| {
             anyhow::anyhow!("--size {:?}: expected WIDTHxHEIGHT, e.g. 640x480", a.size)
         })?;
-    let params = SimParams {
+    SimParams {
         lab,
         condition: a.condition,
         profile: a.profile,
@@ -141,7 +142,11 @@ pub fn run(a: Args) -> Result<()> {
             SimParamsError::NoTrajectory => "--trajectory",
         };
         anyhow::anyhow!("{flag}: {e}")
-    })?;
+    })
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let params = sim_params(&a)?;
     let bag = match a.format {
         SimFormat::Cold => None,
         SimFormat::Ros2 => Some(BagFormat::Ros2),

@@ -373,3 +373,49 @@ fn every_crate_names_each_dependency_it_declares() {
     assert!(names_crate("use rayon::prelude::*;", "rayon"));
     assert!(!names_crate("omniloc::image::decode(x)", "image"));
 }
+
+/// The functions of Rust source `text` longer than `most` lines (signature to closing brace,
+/// rustfmt's layout: the body ends at the first line that is the signature's indent and `}`).
+fn long_functions(text: &str, most: usize) -> Vec<(String, usize)> {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut out = Vec::new();
+    for (i, line) in lines.iter().enumerate() {
+        let body = line.trim_start();
+        let indent = line.len() - body.len();
+        let signature = ["fn ", "pub fn ", "pub(crate) fn ", "pub(super) fn "]
+            .iter()
+            .find_map(|p| body.strip_prefix(p));
+        let Some(rest) = signature else { continue };
+        let name: String = rest
+            .chars()
+            .take_while(|c| c.is_alphanumeric() || *c == '_')
+            .collect();
+        let close = format!("{}}}", " ".repeat(indent));
+        let end = lines[i..].iter().position(|l| {
+            l.trim_end() == close || l.trim_end().ends_with(';') && l.contains(&name)
+        });
+        if let Some(end) = end {
+            if end + 1 > most {
+                out.push((name, end + 1));
+            }
+        }
+    }
+    out
+}
+
+/// The binaries' functions stay short enough to read whole: arguments in, library calls, output.
+#[test]
+fn no_function_in_the_binaries_runs_over_100_lines() {
+    let root = Path::new(ROOT);
+    let mut long = Vec::new();
+    for file in [sources(&root.join("cmd")), sources(&root.join("bench"))].concat() {
+        let text = std::fs::read_to_string(&file).expect("read a source file");
+        for (name, lines) in long_functions(&text, 100) {
+            long.push(format!("{} {name}: {lines} lines", file.display()));
+        }
+    }
+    assert!(long.is_empty(), "functions over 100 lines: {long:#?}");
+    let body = "    let x = 1;\n".repeat(100);
+    let text = format!("fn short() {{\n}}\n\npub fn long() {{\n{body}}}\n");
+    assert_eq!(long_functions(&text, 100), vec![("long".to_string(), 102)]);
+}

@@ -154,7 +154,7 @@ fn fit_rough_step(
             Some(why) => (fit_nearest_untuned(&data)?, Some(why)),
             None => match fit_rough(params.rough, &data, &validate) {
                 Ok(fitted) => (fitted, None),
-                Err(RoughError::Fit { why, .. }) if params.rough != RoughKind::Nearest => (
+                Err(RoughError::Fit { why, .. }) if params.rough != RoughKind::NEAREST => (
                     fit_nearest_untuned(&data)?,
                     Some(format!("{} could not be fitted: {why}", params.rough)),
                 ),

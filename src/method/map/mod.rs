@@ -110,7 +110,7 @@ impl Default for MapParams {
                 crate::descriptor::DescriptorKind::Hog(crate::descriptor::hog::HogParams::default()),
             ),
             zones: ZoneMethod::Rooms,
-            rough: RoughKind::Lda,
+            rough: RoughKind::LDA,
             fine: FineKind::Retrieval,
             augment: None,
             augment_classifier: false,

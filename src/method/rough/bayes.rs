@@ -6,8 +6,15 @@ use linfa_bayes::{GaussianNb, NaiveBayes as _};
 use ndarray::{Array1, ArrayView2};
 use serde_json::{json, Value};
 
-use super::{canonical_json, Candidate, RoughData, RoughError, RoughLocalizer};
+use super::{Candidate, Classifier, RoughData, RoughError, RoughLocalizer, canonical_json};
 use crate::store::Store;
+
+pub const CLASSIFIER: Classifier = Classifier {
+    name: "nb",
+    about: "Gaussian naive Bayes (linfa).",
+    candidates: |_| candidates(),
+    load: |s| Ok(Box::new(NaiveBayes::load(s.json, s.zones)?)),
+};
 
 pub struct NaiveBayes {
     model: GaussianNb<f64, usize>,

@@ -9,9 +9,16 @@
 
 use serde_json::{json, Value};
 
-use super::{Candidate, RoughData, RoughError, RoughLocalizer};
+use super::{Candidate, Classifier, RoughData, RoughError, RoughLocalizer};
 use crate::rng::Rng;
 use crate::store::Store;
+
+pub const CLASSIFIER: Classifier = Classifier {
+    name: "rf",
+    about: "Random forest (CART trees, features drawn per split).",
+    candidates,
+    load: |s| Ok(Box::new(Forest::load(s.store, s.prefix, s.zones, s.length)?)),
+};
 
 const LEAF: u32 = u32::MAX;
 

@@ -10,8 +10,15 @@ use faer::{Mat, Side};
 use ndarray::Array2;
 use serde_json::{json, Value};
 
-use super::{Candidate, RoughData, RoughError, RoughLocalizer};
+use super::{Candidate, Classifier, RoughData, RoughError, RoughLocalizer};
 use crate::store::Store;
+
+pub const CLASSIFIER: Classifier = Classifier {
+    name: "lda",
+    about: "Linear discriminant analysis with a shrunk shared covariance.",
+    candidates: |_| candidates(),
+    load: |s| Ok(Box::new(Lda::load(s.store, s.prefix, s.zones, s.length)?)),
+};
 
 pub struct Lda {
     /// zones x length

@@ -4,9 +4,16 @@
 
 use serde_json::{json, Value};
 
-use super::{Candidate, RoughData, RoughError, RoughLocalizer};
+use super::{Candidate, Classifier, RoughData, RoughError, RoughLocalizer};
 use crate::net::{as_f32, train, Net, NetParams, Targets};
 use crate::store::Store;
+
+pub const CLASSIFIER: Classifier = Classifier {
+    name: "mlp",
+    about: "A shallow neural network: one hidden layer, softmax (candle).",
+    candidates: |_| candidates(),
+    load: |s| Ok(Box::new(Mlp::load(s.store, s.prefix, s.zones, s.length)?)),
+};
 
 pub struct Mlp {
     net: Net,

@@ -6,12 +6,18 @@
 //! images, and a softmax temperature is fitted to the out-of-fold scores so that the reported zone
 //! probabilities are calibrated. The out-of-fold predictions also give the confusion matrix.
 
-pub mod bayes;
-pub mod forest;
-pub mod lda;
-pub mod mlp;
-pub mod nearest;
-pub mod svm;
+/// Declares each classifier's module and lists it in [`CLASSIFIERS`]. A new classifier is a file
+/// here that defines `pub const CLASSIFIER: Classifier` and implements [`RoughLocalizer`], and
+/// its module's name added to this list (docs/architecture.md walks through one).
+macro_rules! classifiers {
+    ($($module:ident),+ $(,)?) => {
+        $(pub mod $module;)+
+        /// Every classifier, in the order the tables list them.
+        pub const CLASSIFIERS: &[&Classifier] = &[$(&$module::CLASSIFIER),+];
+    };
+}
+
+classifiers!(nearest, bayes, svm, forest, lda, mlp);
 
 use std::fmt;
 use std::str::FromStr;
@@ -36,42 +42,74 @@ pub enum RoughError {
     Load(String),
 }
 
-/// Which classifier does the rough step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum RoughKind {
-    /// Nearest zone representative (mean descriptor): the method's earlier hierarchy, the baseline.
-    Nearest,
-    /// Gaussian naive Bayes (linfa).
-    Nb,
-    /// Support vector machines, one per zone against the rest, RBF or linear kernel (linfa).
-    Svm,
-    /// Random forest (CART trees, features drawn per split).
-    Rf,
-    /// Linear discriminant analysis with a shrunk shared covariance.
-    Lda,
-    /// A shallow neural network: one hidden layer, softmax (candle).
-    Mlp,
+/// What a classifier is to the rest of omniloc: its name (on the command line and in the map's
+/// document), its candidate hyperparameters, and how a fitted one is read back from a map.
+pub struct Classifier {
+    pub name: &'static str,
+    /// One line on what it is, for help and docs.
+    pub about: &'static str,
+    /// The hyperparameter settings cross-validation chooses among, simplest first (the first
+    /// best is kept).
+    pub candidates: fn(&RoughData) -> Vec<Candidate>,
+    /// A fitted one, from what its [`RoughLocalizer::save`] wrote.
+    pub load: fn(&Stored<'_>) -> Result<Box<dyn RoughLocalizer>, RoughError>,
 }
 
+/// What a classifier saved in a map, for [`Classifier::load`].
+pub struct Stored<'a> {
+    pub store: &'a Store,
+    /// The arrays' names begin with it.
+    pub prefix: &'a str,
+    /// What `save` returned (kept in the map's document).
+    pub json: &'a Value,
+    pub zones: usize,
+    /// The descriptor's length.
+    pub length: usize,
+}
+
+/// Which classifier does the rough step: one of [`CLASSIFIERS`], by name in files and flags.
+#[derive(Clone, Copy)]
+pub struct RoughKind(&'static Classifier);
+
 impl RoughKind {
-    pub const ALL: [RoughKind; 6] = [
-        RoughKind::Nearest,
-        RoughKind::Nb,
-        RoughKind::Svm,
-        RoughKind::Rf,
-        RoughKind::Lda,
-        RoughKind::Mlp,
-    ];
+    /// Nearest zone representative (mean descriptor): the method's earlier hierarchy, the baseline.
+    pub const NEAREST: RoughKind = RoughKind(&nearest::CLASSIFIER);
+    /// Gaussian naive Bayes (linfa).
+    pub const NB: RoughKind = RoughKind(&bayes::CLASSIFIER);
+    /// Support vector machines, one per zone against the rest, RBF or linear kernel (linfa).
+    pub const SVM: RoughKind = RoughKind(&svm::CLASSIFIER);
+    /// Random forest (CART trees, features drawn per split).
+    pub const RF: RoughKind = RoughKind(&forest::CLASSIFIER);
+    /// Linear discriminant analysis with a shrunk shared covariance.
+    pub const LDA: RoughKind = RoughKind(&lda::CLASSIFIER);
+    /// A shallow neural network: one hidden layer, softmax (candle).
+    pub const MLP: RoughKind = RoughKind(&mlp::CLASSIFIER);
+
+    /// Every classifier, in [`CLASSIFIERS`]' order.
+    pub fn all() -> impl Iterator<Item = RoughKind> {
+        CLASSIFIERS.iter().map(|c| RoughKind(c))
+    }
+
     pub fn name(self) -> &'static str {
-        match self {
-            RoughKind::Nearest => "nearest",
-            RoughKind::Nb => "nb",
-            RoughKind::Svm => "svm",
-            RoughKind::Rf => "rf",
-            RoughKind::Lda => "lda",
-            RoughKind::Mlp => "mlp",
-        }
+        self.0.name
+    }
+
+    pub fn classifier(self) -> &'static Classifier {
+        self.0
+    }
+}
+
+impl PartialEq for RoughKind {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.name == other.0.name
+    }
+}
+
+impl Eq for RoughKind {}
+
+impl fmt::Debug for RoughKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -84,10 +122,23 @@ impl fmt::Display for RoughKind {
 impl FromStr for RoughKind {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        RoughKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| format!("{s:?}: expected one of nearest, nb, svm, rf, lda, mlp"))
+        RoughKind::all().find(|k| k.name() == s).ok_or_else(|| {
+            let names: Vec<&str> = CLASSIFIERS.iter().map(|c| c.name).collect();
+            format!("{s:?}: expected one of {}", names.join(", "))
+        })
+    }
+}
+
+impl Serialize for RoughKind {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.name())
+    }
+}
+
+impl<'de> Deserialize<'de> for RoughKind {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(deserializer)?;
+        name.parse().map_err(serde::de::Error::custom)
     }
 }
 
@@ -283,14 +334,7 @@ pub fn fold_of(block: usize) -> usize {
 }
 
 fn candidates(kind: RoughKind, data: &RoughData) -> Vec<Candidate> {
-    match kind {
-        RoughKind::Nearest => nearest::candidates(),
-        RoughKind::Nb => bayes::candidates(),
-        RoughKind::Svm => svm::candidates(data),
-        RoughKind::Rf => forest::candidates(data),
-        RoughKind::Lda => lda::candidates(),
-        RoughKind::Mlp => mlp::candidates(),
-    }
+    (kind.0.candidates)(data)
 }
 
 /// Chooses the hyperparameters by blocked cross-validation, refits on everything, calibrates.
@@ -409,7 +453,7 @@ pub fn untunable(
     validate: &[bool],
     zone_names: &[String],
 ) -> Option<String> {
-    if kind == RoughKind::Nearest {
+    if kind == RoughKind::NEAREST {
         return None;
     }
     let mut originals = vec![0usize; data.zones];
@@ -457,7 +501,7 @@ pub fn fit_nearest_untuned(data: &RoughData) -> Result<FittedRough, RoughError> 
     Ok(FittedRough {
         model,
         report: RoughReport {
-            kind: RoughKind::Nearest,
+            kind: RoughKind::NEAREST,
             hyper: Value::Object(Default::default()),
             cv: Vec::new(),
             cv_accuracy: 0.0,
@@ -526,15 +570,12 @@ pub fn load_model(
     zones: usize,
     length: usize,
 ) -> Result<Box<dyn RoughLocalizer>, RoughError> {
-    Ok(match kind {
-        RoughKind::Nearest => Box::new(nearest::NearestRepresentative::load(
-            store, prefix, zones, length,
-        )?),
-        RoughKind::Nb => Box::new(bayes::NaiveBayes::load(json, zones)?),
-        RoughKind::Svm => Box::new(svm::OneVsAllSvm::load(store, prefix, json, zones, length)?),
-        RoughKind::Rf => Box::new(forest::Forest::load(store, prefix, zones, length)?),
-        RoughKind::Lda => Box::new(lda::Lda::load(store, prefix, zones, length)?),
-        RoughKind::Mlp => Box::new(mlp::Mlp::load(store, prefix, zones, length)?),
+    (kind.0.load)(&Stored {
+        store,
+        prefix,
+        json,
+        zones,
+        length,
     })
 }
 
@@ -580,4 +621,88 @@ impl Standardiser {
 pub fn canonical_json<T: Serialize>(model: &T) -> Value {
     // serde_json's Value keeps object keys sorted (no preserve_order feature).
     serde_json::to_value(model).unwrap_or(Value::Null)
+}
+
+/// What a new classifier takes: a `Classifier` and its `RoughLocalizer` (here a toy that always
+/// says the most common zone); listed in `classifiers!`, maps and flags would name it too.
+#[cfg(test)]
+mod a_new_classifier {
+    use super::*;
+    use serde_json::json;
+
+    struct Majority {
+        zone: usize,
+        zones: usize,
+    }
+
+    impl RoughLocalizer for Majority {
+        fn scores(&self, _raw: &[f32], _x: &[f64]) -> Vec<f64> {
+            (0..self.zones)
+                .map(|z| if z == self.zone { 0.0 } else { -1.0 })
+                .collect()
+        }
+        fn save(&self, _store: &mut Store, _prefix: &str) -> Value {
+            json!({ "zone": self.zone })
+        }
+    }
+
+    const TOY: Classifier = Classifier {
+        name: "majority",
+        about: "The training set's most common zone, whatever the image.",
+        candidates: |_| {
+            vec![Candidate {
+                hyper: json!({}),
+                fit: Box::new(|d: &RoughData| {
+                    let mut counts = vec![0usize; d.zones];
+                    for z in &d.zone {
+                        counts[*z] += 1;
+                    }
+                    let zone = argmax(&counts.iter().map(|c| *c as f64).collect::<Vec<_>>());
+                    Ok(Box::new(Majority {
+                        zone,
+                        zones: d.zones,
+                    }) as Box<dyn RoughLocalizer>)
+                }),
+            }]
+        },
+        load: |s| {
+            let zone = s.json["zone"]
+                .as_u64()
+                .ok_or_else(|| RoughError::Load("majority: no zone".into()))?
+                as usize;
+            Ok(Box::new(Majority {
+                zone,
+                zones: s.zones,
+            }))
+        },
+    };
+
+    #[test]
+    fn is_tuned_calibrated_saved_and_read_back_as_the_others_are() {
+        let zone: Vec<usize> = (0..40).map(|i| usize::from(i % 4 == 0)).collect();
+        let x = Array2::from_shape_fn((40, 3), |(i, j)| (i * 3 + j) as f64);
+        let data = RoughData::from_rows(x, zone, 2, 1);
+        let kind = RoughKind(&TOY);
+        let fitted = fit_rough(kind, &data, &[true; 40]).expect("fit the toy");
+        assert_eq!(fitted.report.kind, kind);
+        assert_eq!(
+            fitted.report.cv_accuracy, 0.75,
+            "the majority zone, out of fold"
+        );
+        assert_eq!(fitted.report.confusion, vec![vec![30, 0], vec![10, 0]]);
+        let mut store = Store::new();
+        let json = fitted.model.save(&mut store, "rough");
+        let stored = Stored {
+            store: &store,
+            prefix: "rough",
+            json: &json,
+            zones: 2,
+            length: 3,
+        };
+        let back = (kind.classifier().load)(&stored).expect("read the toy back");
+        assert_eq!(back.scores(&[0.0; 3], &[0.0; 3]), vec![0.0, -1.0]);
+        // Not listed in `classifiers!`: no flag or map names it.
+        assert!("majority".parse::<RoughKind>().is_err());
+        assert!("lda".parse::<RoughKind>() == Ok(RoughKind::LDA));
+    }
 }

@@ -4,8 +4,15 @@
 use ndarray::Array2;
 use serde_json::{json, Value};
 
-use super::{Candidate, RoughData, RoughError, RoughLocalizer};
+use super::{Candidate, Classifier, RoughData, RoughError, RoughLocalizer};
 use crate::store::Store;
+
+pub const CLASSIFIER: Classifier = Classifier {
+    name: "nearest",
+    about: "Nearest zone representative (mean descriptor): the method's earlier hierarchy, the baseline.",
+    candidates: |_| candidates(),
+    load: |s| Ok(Box::new(NearestRepresentative::load(s.store, s.prefix, s.zones, s.length)?)),
+};
 
 pub struct NearestRepresentative {
     /// zones x length; a zone the fit never saw is NaN.

@@ -11,8 +11,15 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
-use super::{Candidate, RoughData, RoughError, RoughLocalizer};
+use super::{Candidate, Classifier, RoughData, RoughError, RoughLocalizer};
 use crate::store::Store;
+
+pub const CLASSIFIER: Classifier = Classifier {
+    name: "svm",
+    about: "Support vector machines, one per zone against the rest, RBF or linear kernel (linfa).",
+    candidates,
+    load: |s| Ok(Box::new(OneVsAllSvm::load(s.store, s.prefix, s.json, s.zones, s.length)?)),
+};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kernel", rename_all = "lowercase")]
