@@ -21,9 +21,9 @@ use omniloc::descriptor::{
     cnn::tiny_network, describe_records, CnnParams, DescriptorConfig, DescriptorKind, GistParams,
     HogParams,
 };
-use omniloc::eval::nearest_neighbour_quality;
 use omniloc::ingest::{ingest, IngestParams};
 use omniloc::log::DescriptorRecord;
+use omniloc::metrics::nearest_neighbour_quality;
 use omniloc::sim::{Condition, ProfileName, SimParams};
 
 use crate::common::{label, params_text, peak_rss_mb, rendered};
@@ -575,7 +575,7 @@ fn maps(
 ) -> Result<()> {
     use omniloc::build_map;
     use omniloc::descriptor::{describe_log, DescribeOutputs};
-    use omniloc::eval::map_quality;
+    use omniloc::metrics::map_quality;
     use omniloc::rough::RoughKind;
     let temp = tempfile::tempdir()?;
     // Describe once; every retrieval map is built from the descriptor log.

@@ -19,11 +19,11 @@ use omniloc::descriptor::{
     describe_log, describe_records, DescribeOutputs, Describer, DescriptorConfig, DescriptorKind,
     GistParams,
 };
-use omniloc::eval::{map_quality, method_quality};
 use omniloc::fine::FineKind;
 use omniloc::image::PanoramaSize;
 use omniloc::localize::{locate, query_of_jpeg, Method};
 use omniloc::log::DescriptorRecord;
+use omniloc::metrics::{map_quality, method_quality};
 use omniloc::rough::RoughKind;
 use omniloc::sim::{Condition, Lab, ProfileName, SimParams};
 use omniloc::zones::ZoneMethod;

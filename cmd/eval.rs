@@ -2,8 +2,8 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 use omniloc::descriptor::DescriptorConfig;
-use omniloc::experiment::{parse_zonings, run_grid, write_tables, Grid};
 use omniloc::fine::FineKind;
+use omniloc::grid::{parse_zonings, run_grid, write_tables, Grid};
 use omniloc::image::augment::AugmentParams;
 use omniloc::rough::RoughKind;
 
@@ -124,7 +124,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     if a.describe_only {
         let start = std::time::Instant::now();
-        let n = omniloc::experiment::describe_grid(&grid, &a.output, shard)?;
+        let n = omniloc::grid::describe_grid(&grid, &a.output, shard)?;
         println!(
             "described {} training and {} test logs with {n} descriptor(s) in {:.1} s -> {}",
             grid.train.len(),

@@ -12,7 +12,7 @@ pub use omniloc_core::{
     batch, cold, fsio, image, ingest, log, odometry, params, posed, progress, recording, rng, store,
 };
 pub use omniloc_method::{
-    compass, descriptor, eval, experiment, fine, localize, map, net, plot, query, report, rough,
+    compass, descriptor, fine, grid, localize, map, metrics, net, plot, query, report, rough,
     search, track, train, update, zones,
 };
 pub use omniloc_rerun::viz;

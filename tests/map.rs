@@ -7,8 +7,8 @@ use std::process::Command;
 
 use crate::common::*;
 use omniloc::descriptor::describe_records;
-use omniloc::eval::map_quality;
 use omniloc::log::{DescriptorRecord, LogWriter};
+use omniloc::metrics::map_quality;
 use omniloc::sim::Condition;
 use omniloc::{Log, Map};
 

@@ -1,8 +1,8 @@
 //! omniloc's method: global descriptors ([`descriptor`]) and the visual compass ([`compass`]);
 //! the two-layer map ([`zones`], [`rough`], [`fine`] with [`net`], trained by [`train`] into a
 //! [`map`]); single-image localization ([`localize`]) and tracking ([`track`]) of a [`query`];
-//! reports ([`report`]), evaluation ([`eval`]) and the experiment grid ([`experiment`], its
-//! plots in [`plot`]). Built on the core's formats; rerun output is a layer above.
+//! reports ([`report`]), the scores ([`metrics`]) and `omniloc eval`'s experiment grid ([`grid`],
+//! its plots in [`plot`]). Built on the core's formats; rerun output is a layer above.
 
 pub(crate) use omniloc_core::Frame;
 pub(crate) use omniloc_core::{
@@ -11,11 +11,11 @@ pub(crate) use omniloc_core::{
 
 pub mod compass;
 pub mod descriptor;
-pub mod eval;
-pub mod experiment;
 pub mod fine;
+pub mod grid;
 pub mod localize;
 pub mod map;
+pub mod metrics;
 pub mod net;
 pub mod plot;
 pub mod query;

@@ -1,4 +1,5 @@
-//! Metrics: how well descriptors place test images against a training set.
+//! The scores `omniloc eval`'s grid, the reports and the benchmarks give: how well descriptors
+//! place test images against a training set, and a map its test images.
 
 use crate::log::DescriptorRecord;
 

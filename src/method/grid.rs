@@ -1,4 +1,4 @@
-//! The method's experiments as one resumable grid (`omniloc eval`): descriptors x zonings x rough
+//! `omniloc eval`'s grid: the method's experiments as one resumable grid: descriptors x zonings x rough
 //! classifiers x fine methods, each map built once and scored on every test log; the visual
 //! compass beside the hierarchy. Results are written per configuration, atomically, so an
 //! interrupted run resumes from what is done; tables (Markdown, CSV) and SVG plots are made from
@@ -156,7 +156,7 @@ fn score(
     condition: &str,
     records: &[DescriptorRecord],
 ) -> TestScore {
-    let q = crate::eval::map_quality(map, records);
+    let q = crate::metrics::map_quality(map, records);
     TestScore {
         test: test.to_string(),
         condition: condition.to_string(),
