@@ -11,9 +11,13 @@
 
 pub mod bag_writer;
 pub mod ingest;
+mod mcap_file;
 pub mod messages;
 pub mod plan;
+mod ros1;
 pub mod ros_out;
+mod rosbag2;
+mod sqlite;
 pub mod truth;
 
 use std::collections::BTreeMap;
@@ -74,7 +78,56 @@ pub enum Container {
     Ros1Bag,
 }
 
+/// One kind of container, in its own file here: how its files' topics are listed and their
+/// messages read. A new container is a file with its `Format`, a variant of [`Container`], its
+/// line in [`Container::format`] and its recognition in [`Recording::open`].
+trait Format: Sync {
+    /// Declares the topics of one of its files ([`note`] without a time) and counts each message
+    /// (with its log time).
+    fn list(&self, file: &Path, topics: &mut BTreeMap<String, Topic>)
+        -> Result<(), RecordingError>;
+    /// Each message of one of its files, in file order: its topic, log time and bytes (`known`:
+    /// the recording's topics; `wanted`: the ones asked for, which a format may read alone).
+    fn read(
+        &self,
+        file: &Path,
+        known: &[Topic],
+        wanted: &[&str],
+        each: &mut TopicVisit,
+    ) -> Result<(), RecordingError>;
+}
+
+/// A COLD folder's frames are files, not messages: ingest reads them ([`crate::ingest`]).
+struct ColdFolder;
+
+impl Format for ColdFolder {
+    fn list(&self, _: &Path, _: &mut BTreeMap<String, Topic>) -> Result<(), RecordingError> {
+        Ok(())
+    }
+    fn read(
+        &self,
+        _: &Path,
+        _: &[Topic],
+        _: &[&str],
+        _: &mut TopicVisit,
+    ) -> Result<(), RecordingError> {
+        Ok(())
+    }
+}
+
+/// Called with each message of a file: its topic, log time and bytes.
+type TopicVisit<'a> = dyn FnMut(&str, u64, &[u8]) -> Result<(), RecordingError> + 'a;
+
 impl Container {
+    fn format(self) -> &'static dyn Format {
+        match self {
+            Container::Cold => &ColdFolder,
+            Container::Mcap | Container::Rosbag2Mcap => &mcap_file::McapFile,
+            Container::Rosbag2Sqlite => &sqlite::Sqlite,
+            Container::Ros1Bag => &ros1::Ros1,
+        }
+    }
+
     pub fn describe(self) -> &'static str {
         match self {
             Container::Cold => "COLD sequence folder",
@@ -171,20 +224,6 @@ pub struct Recording {
     pub topics: Vec<Topic>,
 }
 
-#[derive(serde::Deserialize)]
-struct Rosbag2Metadata {
-    rosbag2_bagfile_information: Rosbag2Info,
-}
-
-#[derive(serde::Deserialize)]
-struct Rosbag2Info {
-    storage_identifier: String,
-    #[serde(default)]
-    relative_file_paths: Vec<String>,
-    #[serde(default)]
-    compression_mode: String,
-}
-
 impl Recording {
     /// Opens a recording of any supported kind and lists its topics (one pass over the messages
     /// for counts and time spans; COLD folders have no topics).
@@ -196,7 +235,7 @@ impl Recording {
         let (container, files) = if path.is_dir() {
             let meta = path.join("metadata.yaml");
             if meta.is_file() {
-                rosbag2_files(path, &meta)?
+                rosbag2::rosbag2_files(path, &meta)?
             } else if crate::cold::SequenceFolder::open(path).is_ok() {
                 (Container::Cold, Vec::new())
             } else {
@@ -244,95 +283,61 @@ impl Recording {
     pub fn read(
         &self,
         wanted: &[&str],
-        mut each: impl FnMut(Message) -> Result<(), RecordingError>,
+        each: impl FnMut(Message) -> Result<(), RecordingError>,
     ) -> Result<(), RecordingError> {
-        let mut counters: BTreeMap<String, u64> = BTreeMap::new();
-        let mut deliver = |topic: &str, log_time: u64, data: &[u8]| -> Result<(), RecordingError> {
-            if !wanted.contains(&topic) {
-                return Ok(());
-            }
-            let Some(t) = self.topic(topic) else {
-                return Ok(());
-            };
-            let n = counters.entry(topic.to_string()).or_insert(0);
-            let index = *n;
-            *n += 1;
-            each(Message {
-                topic: t,
-                index,
-                log_time,
-                data,
-            })
-        };
-        for file in &self.files {
-            match self.container {
-                Container::Cold => {}
-                Container::Mcap | Container::Rosbag2Mcap => {
-                    read_mcap(file, &mut |ch, t, d| deliver(&ch.topic, t, d))?
-                }
-                Container::Rosbag2Sqlite => read_sqlite(file, &self.topics, wanted, &mut deliver)?,
-                Container::Ros1Bag => read_ros1(file, &mut |topic, t, d| deliver(topic, t, d))?,
-            }
-        }
-        Ok(())
+        messages_in(
+            self.container.format(),
+            &self.files,
+            &self.topics,
+            wanted,
+            each,
+        )
     }
 
     fn list_topics(&self) -> Result<Vec<Topic>, RecordingError> {
-        let mut topics: BTreeMap<String, Topic> = BTreeMap::new();
-        for file in &self.files {
-            match self.container {
-                Container::Cold => {}
-                Container::Mcap | Container::Rosbag2Mcap => {
-                    for (topic, ty, enc) in mcap_channels(file)? {
-                        note(&mut topics, &topic, &ty, enc, None);
-                    }
-                    read_mcap(file, &mut |ch, t, _| {
-                        let ty = ch.schema.as_ref().map_or("", |s| s.name.as_str());
-                        note(
-                            &mut topics,
-                            &ch.topic,
-                            ty,
-                            Encoding::from_mcap(&ch.message_encoding),
-                            Some(t),
-                        );
-                        Ok(())
-                    })?
-                }
-                Container::Rosbag2Sqlite => {
-                    for t in sqlite_topics(file)? {
-                        let e = topics.entry(t.name.clone()).or_insert_with(|| Topic {
-                            count: 0,
-                            ..t.clone()
-                        });
-                        if e.count == 0 {
-                            e.first_ns = t.first_ns;
-                            e.last_ns = t.last_ns;
-                        } else if t.count > 0 {
-                            e.first_ns = e.first_ns.min(t.first_ns);
-                            e.last_ns = e.last_ns.max(t.last_ns);
-                        }
-                        e.count += t.count;
-                    }
-                }
-                Container::Ros1Bag => {
-                    let connections = ros1_connections(file)?;
-                    for (topic, ty) in connections.values() {
-                        note(&mut topics, topic, ty, Encoding::Ros1, None);
-                    }
-                    let types: BTreeMap<&str, &str> = connections
-                        .values()
-                        .map(|(n, ty)| (n.as_str(), ty.as_str()))
-                        .collect();
-                    read_ros1(file, &mut |topic, t, _| {
-                        let ty = types.get(topic).copied().unwrap_or("");
-                        note(&mut topics, topic, ty, Encoding::Ros1, Some(t));
-                        Ok(())
-                    })?
-                }
-            }
-        }
-        Ok(topics.into_values().collect())
+        topics_in(self.container.format(), &self.files)
     }
+}
+
+/// The topics of a recording's `files`, with their counts and spans.
+fn topics_in(format: &dyn Format, files: &[PathBuf]) -> Result<Vec<Topic>, RecordingError> {
+    let mut topics: BTreeMap<String, Topic> = BTreeMap::new();
+    for file in files {
+        format.list(file, &mut topics)?;
+    }
+    Ok(topics.into_values().collect())
+}
+
+/// Each message of the `wanted` topics of a recording's `files`, numbered per topic.
+fn messages_in(
+    format: &dyn Format,
+    files: &[PathBuf],
+    topics: &[Topic],
+    wanted: &[&str],
+    mut each: impl FnMut(Message) -> Result<(), RecordingError>,
+) -> Result<(), RecordingError> {
+    let mut counters: BTreeMap<String, u64> = BTreeMap::new();
+    let mut deliver = |topic: &str, log_time: u64, data: &[u8]| -> Result<(), RecordingError> {
+        if !wanted.contains(&topic) {
+            return Ok(());
+        }
+        let Some(t) = topics.iter().find(|t| t.name == topic) else {
+            return Ok(());
+        };
+        let n = counters.entry(topic.to_string()).or_insert(0);
+        let index = *n;
+        *n += 1;
+        each(Message {
+            topic: t,
+            index,
+            log_time,
+            data,
+        })
+    };
+    for file in files {
+        format.read(file, topics, wanted, &mut deliver)?;
+    }
+    Ok(())
 }
 
 /// Counts one message (`t`: its log time) of a topic, or only declares the topic (`None`).
@@ -371,55 +376,7 @@ fn read_head(path: &Path) -> Result<Vec<u8>, RecordingError> {
     Ok(head)
 }
 
-fn rosbag2_files(dir: &Path, meta: &Path) -> Result<(Container, Vec<PathBuf>), RecordingError> {
-    let text = std::fs::read_to_string(meta).map_err(|source| RecordingError::Io {
-        path: meta.into(),
-        source,
-    })?;
-    let m: Rosbag2Metadata =
-        serde_yaml_ng::from_str(&text).map_err(|e| RecordingError::Container {
-            path: meta.into(),
-            why: format!("not rosbag2 metadata: {e}"),
-        })?;
-    let info = m.rosbag2_bagfile_information;
-    if !info.compression_mode.is_empty() && info.compression_mode.to_lowercase() == "file" {
-        return Err(RecordingError::Container {
-            path: meta.into(),
-            why: "whole-file compressed bag (compression_mode FILE); decompress it with `ros2 bag decompress` first".into(),
-        });
-    }
-    let container = match info.storage_identifier.as_str() {
-        "mcap" => Container::Rosbag2Mcap,
-        "sqlite3" => Container::Rosbag2Sqlite,
-        other => {
-            return Err(RecordingError::Container {
-                path: meta.into(),
-                why: format!("storage {other:?}; omniloc reads rosbag2 storage mcap and sqlite3"),
-            })
-        }
-    };
-    let files: Vec<PathBuf> = info
-        .relative_file_paths
-        .iter()
-        .map(|f| dir.join(f))
-        .collect();
-    if files.is_empty() {
-        return Err(RecordingError::Container {
-            path: meta.into(),
-            why: "lists no storage files (relative_file_paths is empty)".into(),
-        });
-    }
-    for f in &files {
-        if !f.is_file() {
-            return Err(RecordingError::Container {
-                path: meta.into(),
-                why: format!("lists {}, which is not there", f.display()),
-            });
-        }
-    }
-    Ok((container, files))
-}
-
+/// The file, memory-mapped (MCAP files and ROS 1 bags are read in place).
 fn map_file(path: &Path) -> Result<memmap2::Mmap, RecordingError> {
     let f = std::fs::File::open(path).map_err(|source| RecordingError::Io {
         path: path.into(),
@@ -433,267 +390,81 @@ fn map_file(path: &Path) -> Result<memmap2::Mmap, RecordingError> {
     })
 }
 
-/// The channels an MCAP file declares in its summary (empty when it has none).
-fn mcap_channels(path: &Path) -> Result<Vec<(String, String, Encoding)>, RecordingError> {
-    let map = map_file(path)?;
-    let summary = mcap::Summary::read(&map).ok().flatten();
-    Ok(summary
-        .map(|s| {
-            s.channels
-                .values()
-                .map(|c| {
-                    (
-                        c.topic.clone(),
-                        c.schema.as_ref().map_or(String::new(), |s| s.name.clone()),
-                        Encoding::from_mcap(&c.message_encoding),
-                    )
-                })
-                .collect()
-        })
-        .unwrap_or_default())
-}
+/// What a new container takes: a `Format` (here a toy, lines of `topic time text`); the rest of
+/// the recording machinery lists and reads it as it does the others.
+#[cfg(test)]
+mod a_new_container {
+    use super::*;
 
-/// Called with each message of a file: its channel (MCAP) or topic, log time and bytes.
-type McapVisit<'a> = dyn FnMut(&mcap::Channel, u64, &[u8]) -> Result<(), RecordingError> + 'a;
-type TopicVisit<'a> = dyn FnMut(&str, u64, &[u8]) -> Result<(), RecordingError> + 'a;
+    struct Lines;
 
-fn read_mcap(path: &Path, each: &mut McapVisit) -> Result<(), RecordingError> {
-    let map = map_file(path)?;
-    let stream = mcap::MessageStream::new(&map).map_err(|e| RecordingError::Container {
-        path: path.into(),
-        why: format!("not a readable MCAP file: {e}"),
-    })?;
-    for (n, m) in stream.enumerate() {
-        let m = m.map_err(|e| RecordingError::Container {
-            path: path.into(),
-            why: format!(
-                "after message {n}: {e}{}",
-                if matches!(
-                    e,
-                    mcap::McapError::UnexpectedEof | mcap::McapError::UnexpectedEoc
-                ) {
-                    " (the file is truncated)"
-                } else {
-                    ""
-                }
-            ),
-        })?;
-        each(&m.channel, m.log_time, &m.data)?;
-    }
-    Ok(())
-}
-
-fn sqlite_error(path: &Path, e: rusqlite::Error) -> RecordingError {
-    RecordingError::Container {
-        path: path.into(),
-        why: format!("rosbag2 SQLite storage: {e}"),
-    }
-}
-
-fn open_sqlite(path: &Path) -> Result<rusqlite::Connection, RecordingError> {
-    rusqlite::Connection::open_with_flags(
-        path,
-        rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY | rusqlite::OpenFlags::SQLITE_OPEN_NO_MUTEX,
-    )
-    .map_err(|e| sqlite_error(path, e))
-}
-
-fn sqlite_topics(path: &Path) -> Result<Vec<Topic>, RecordingError> {
-    let db = open_sqlite(path)?;
-    let mut stats: BTreeMap<i64, (u64, u64, u64)> = BTreeMap::new();
-    let mut q = db
-        .prepare("SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages GROUP BY topic_id")
-        .map_err(|e| sqlite_error(path, e))?;
-    let rows = q
-        .query_map([], |r| {
-            Ok((
-                r.get::<_, i64>(0)?,
-                r.get::<_, i64>(1)?,
-                r.get::<_, i64>(2)?,
-                r.get::<_, i64>(3)?,
-            ))
-        })
-        .map_err(|e| sqlite_error(path, e))?;
-    for row in rows {
-        let (id, n, lo, hi) = row.map_err(|e| sqlite_error(path, e))?;
-        stats.insert(id, (n.max(0) as u64, lo.max(0) as u64, hi.max(0) as u64));
-    }
-    let mut q = db
-        .prepare("SELECT id, name, type, serialization_format FROM topics ORDER BY id")
-        .map_err(|e| sqlite_error(path, e))?;
-    let rows = q
-        .query_map([], |r| {
-            Ok((
-                r.get::<_, i64>(0)?,
-                r.get::<_, String>(1)?,
-                r.get::<_, String>(2)?,
-                r.get::<_, String>(3)?,
-            ))
-        })
-        .map_err(|e| sqlite_error(path, e))?;
-    let mut out = Vec::new();
-    for row in rows {
-        let (id, name, ty, format) = row.map_err(|e| sqlite_error(path, e))?;
-        let (count, first_ns, last_ns) = stats.get(&id).copied().unwrap_or((0, 0, 0));
-        out.push(Topic {
-            name,
-            message_type: ty,
-            encoding: Encoding::from_mcap(&format),
-            count,
-            first_ns,
-            last_ns,
-        });
-    }
-    Ok(out)
-}
-
-fn read_sqlite(
-    path: &Path,
-    topics: &[Topic],
-    wanted: &[&str],
-    each: &mut TopicVisit,
-) -> Result<(), RecordingError> {
-    let db = open_sqlite(path)?;
-    let mut names: BTreeMap<i64, String> = BTreeMap::new();
-    {
-        let mut q = db
-            .prepare("SELECT id, name FROM topics")
-            .map_err(|e| sqlite_error(path, e))?;
-        let rows = q
-            .query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?)))
-            .map_err(|e| sqlite_error(path, e))?;
-        for row in rows {
-            let (id, name) = row.map_err(|e| sqlite_error(path, e))?;
-            if wanted.contains(&name.as_str()) && topics.iter().any(|t| t.name == name) {
-                names.insert(id, name);
+    impl Lines {
+        fn each(file: &Path, f: &mut dyn FnMut(&str, u64, &[u8])) {
+            let text = std::fs::read_to_string(file).expect("read the toy file");
+            for line in text.lines() {
+                let mut parts = line.splitn(3, ' ');
+                let (Some(topic), Some(t), Some(data)) = (parts.next(), parts.next(), parts.next())
+                else {
+                    continue;
+                };
+                f(topic, t.parse().expect("a time"), data.as_bytes());
             }
         }
     }
-    let mut q = db
-        .prepare("SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id")
-        .map_err(|e| sqlite_error(path, e))?;
-    let mut rows = q.query([]).map_err(|e| sqlite_error(path, e))?;
-    while let Some(row) = rows.next().map_err(|e| sqlite_error(path, e))? {
-        let id: i64 = row.get(0).map_err(|e| sqlite_error(path, e))?;
-        let Some(name) = names.get(&id) else { continue };
-        let t: i64 = row.get(1).map_err(|e| sqlite_error(path, e))?;
-        let data = row.get_ref(2).map_err(|e| sqlite_error(path, e))?;
-        let bytes = data.as_blob().map_err(|e| sqlite_error(path, e.into()))?;
-        each(name, t.max(0) as u64, bytes)?;
-    }
-    Ok(())
-}
 
-fn ros1_error(path: &Path, what: &str, e: impl std::fmt::Display) -> RecordingError {
-    RecordingError::Container {
-        path: path.into(),
-        why: format!("ROS 1 bag: {what}: {e}"),
-    }
-}
-
-fn open_ros1(path: &Path) -> Result<rosbag::RosBag, RecordingError> {
-    check_ros1_index(path)?;
-    rosbag::RosBag::new(path).map_err(|e| ros1_error(path, "cannot open", e))
-}
-
-/// The rosbag crate slices the file at the header's `index_pos` without checking it, and panics
-/// on a truncated bag: read that field first (the bag header record: a u32 length, then
-/// `len name=value` fields).
-fn check_ros1_index(path: &Path) -> Result<(), RecordingError> {
-    let map = map_file(path)?;
-    let magic = b"#ROSBAG V2.0\n";
-    let bad = |why: String| ros1_error(path, "bag header", why);
-    let body = map
-        .get(magic.len()..)
-        .ok_or_else(|| bad("the file ends inside the version line".into()))?;
-    let u32_at = |b: &[u8], at: usize| {
-        b.get(at..at + 4)
-            .map(|x| u32::from_le_bytes([x[0], x[1], x[2], x[3]]) as usize)
-    };
-    let header_len = u32_at(body, 0).ok_or_else(|| bad("the file ends inside it".into()))?;
-    let header = body
-        .get(4..4 + header_len)
-        .ok_or_else(|| bad("the file ends inside it".into()))?;
-    let mut at = 0;
-    let mut index_pos = None;
-    while at < header.len() {
-        let n = u32_at(header, at).ok_or_else(|| bad("a field runs past the header".into()))?;
-        let field = header
-            .get(at + 4..at + 4 + n)
-            .ok_or_else(|| bad("a field runs past the header".into()))?;
-        if let Some(v) = field.strip_prefix(b"index_pos=") {
-            if v.len() == 8 {
-                let mut b = [0u8; 8];
-                b.copy_from_slice(v);
-                index_pos = Some(u64::from_le_bytes(b));
-            }
+    impl Format for Lines {
+        fn list(
+            &self,
+            file: &Path,
+            topics: &mut BTreeMap<String, Topic>,
+        ) -> Result<(), RecordingError> {
+            Lines::each(file, &mut |topic, t, _| {
+                note(topics, topic, "text", Encoding::Json, Some(t))
+            });
+            Ok(())
         }
-        at += 4 + n;
-    }
-    let index_pos = index_pos.ok_or_else(|| bad("no index_pos field".into()))?;
-    let len = map.len() as u64;
-    if index_pos == 0 {
-        return Err(bad(
-            "its index position is 0: the bag was not closed (reindex it with `rosbag reindex`)"
-                .into(),
-        ));
-    }
-    if index_pos >= len {
-        return Err(bad(format!(
-            "its index starts at byte {index_pos} but the file has {len} bytes: the bag is truncated (`rosbag reindex` may recover it)"
-        )));
-    }
-    Ok(())
-}
-
-/// Connection id -> (topic, type).
-fn ros1_connections(path: &Path) -> Result<BTreeMap<u32, (String, String)>, RecordingError> {
-    let bag = open_ros1(path)?;
-    let mut out = BTreeMap::new();
-    for record in bag.index_records() {
-        if let rosbag::IndexRecord::Connection(c) = record.map_err(|e| {
-            ros1_error(
-                path,
-                "index section (the bag may be truncated or still open)",
-                e,
-            )
-        })? {
-            out.insert(c.id, (c.topic.to_string(), c.tp.to_string()));
-        }
-    }
-    Ok(out)
-}
-
-fn read_ros1(path: &Path, each: &mut TopicVisit) -> Result<(), RecordingError> {
-    let bag = open_ros1(path)?;
-    let mut topics: BTreeMap<u32, String> = BTreeMap::new();
-    let mut chunk_number = 0usize;
-    for record in bag.chunk_records() {
-        let record = record.map_err(|e| ros1_error(path, &format!("chunk {chunk_number}"), e))?;
-        let rosbag::ChunkRecord::Chunk(chunk) = record else {
-            continue;
-        };
-        for m in chunk.messages() {
-            match m.map_err(|e| ros1_error(path, &format!("chunk {chunk_number}"), e))? {
-                rosbag::MessageRecord::Connection(c) => {
-                    topics.insert(c.id, c.topic.to_string());
+        fn read(
+            &self,
+            file: &Path,
+            _: &[Topic],
+            _: &[&str],
+            each: &mut TopicVisit,
+        ) -> Result<(), RecordingError> {
+            let mut result = Ok(());
+            Lines::each(file, &mut |topic, t, d| {
+                if result.is_ok() {
+                    result = each(topic, t, d);
                 }
-                rosbag::MessageRecord::MessageData(d) => {
-                    let topic = topics.get(&d.conn_id).ok_or_else(|| {
-                        ros1_error(
-                            path,
-                            &format!("chunk {chunk_number}"),
-                            format!(
-                                "message on connection {} before its connection record",
-                                d.conn_id
-                            ),
-                        )
-                    })?;
-                    each(topic, d.time, d.data)?;
-                }
-            }
+            });
+            result
         }
-        chunk_number += 1;
     }
-    Ok(())
+
+    #[test]
+    fn is_listed_and_read_as_the_others_are() {
+        let dir = tempfile::tempdir().expect("a temporary folder");
+        let (a, b) = (dir.path().join("a.txt"), dir.path().join("b.txt"));
+        std::fs::write(&a, "/camera 10 one\n/odom 11 two\n/camera 30 three\n").expect("write");
+        std::fs::write(&b, "/camera 50 four\n").expect("write");
+        let files = vec![a, b];
+        let topics = topics_in(&Lines, &files).expect("list the toy's topics");
+        let camera = topics
+            .iter()
+            .find(|t| t.name == "/camera")
+            .expect("a camera topic");
+        assert_eq!((camera.count, camera.first_ns, camera.last_ns), (3, 10, 50));
+        let mut read = Vec::new();
+        messages_in(&Lines, &files, &topics, &["/camera"], |m| {
+            read.push((
+                m.index,
+                m.log_time,
+                String::from_utf8_lossy(m.data).to_string(),
+            ));
+            Ok(())
+        })
+        .expect("read the toy's messages");
+        let expected = [(0, 10, "one"), (1, 30, "three"), (2, 50, "four")]
+            .map(|(i, t, d)| (i, t, d.to_string()));
+        assert_eq!(read, expected);
+    }
 }
