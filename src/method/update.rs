@@ -22,7 +22,7 @@ use crate::fine::FineKind;
 use crate::map::{fit_map_keeping, Kept, Map, MapError};
 use crate::params::{Checked, Validate};
 use crate::rough::{argmax, Standardiser};
-use crate::train::{blocks_along, load_training_hashed, TrainError, TrainingParams, TrainingSet};
+use crate::train::{blocks_along, load_training_hashed, TrainError, TrainingSet};
 use crate::zones::{fit_zones, room_zones, ZoneMethod, Zones};
 
 #[derive(Debug, thiserror::Error)]
@@ -289,6 +289,9 @@ pub fn update_map(
     if config.augment.is_some() {
         return Err(UpdateError::Augmented);
     }
+    // The map's configuration, checked once here (a file's values were never checked in this
+    // process); the training set's values are its part.
+    let config = config.check()?;
     let mut removed = Vec::new();
     for which in &params.remove {
         let i = find_source(map, which)?;
@@ -317,12 +320,7 @@ pub fn update_map(
             Some(&added_sha256),
             map.camera(),
             &config.descriptor,
-            &TrainingParams {
-                thin_metres: config.thin_metres,
-                augment: None,
-                seed: config.seed,
-            }
-            .check()?,
+            &config.part(),
             bar,
         )?;
         if new.config != config.descriptor {
@@ -417,7 +415,7 @@ pub fn update_map(
     };
     let map = fit_map_keeping(
         ts,
-        config.check()?,
+        config.clone(),
         Some(Kept {
             zones,
             standardiser,
