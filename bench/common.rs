@@ -20,13 +20,19 @@ pub fn render_and_ingest(dir: &Path, name: &str, params: SimParams) -> Result<Pa
     simulate(&params, &folder, &bar)?;
     bar.finish_and_clear();
     let log = dir.join(format!("{name}.mcap"));
+    ingest_folder(folder, &log)?;
+    Ok(log)
+}
+
+/// A rendered sequence folder ingested as the log `log`, with the default ingest.
+pub fn ingest_folder(folder: PathBuf, log: &Path) -> Result<()> {
     ingest(
         &[folder],
-        &log,
+        log,
         &IngestParams::default().check()?,
         &omniloc::progress::Silent,
     )?;
-    Ok(log)
+    Ok(())
 }
 
 /// Renders and ingests one sequence of the built-in lab into `dir`.

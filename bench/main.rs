@@ -21,7 +21,6 @@ use omniloc::descriptor::{
     cnn::tiny_network, describe_records, CnnParams, DescriptorConfig, DescriptorKind, GistParams,
     HogParams,
 };
-use omniloc::ingest::{ingest, IngestParams};
 use omniloc::log::DescriptorRecord;
 use omniloc::metrics::nearest_neighbour_quality;
 use omniloc::sim::{Condition, ProfileName, SimParams};
@@ -240,12 +239,7 @@ fn track_sets(dir: &Path, n: usize, a: &mut Args) -> Result<crate::track::TrackS
             )),
         )?;
         let log = dir.join(format!("{name}-drift2.mcap"));
-        ingest(
-            &[folder],
-            &log,
-            &IngestParams::default().check()?,
-            &omniloc::progress::Silent,
-        )?;
+        crate::common::ingest_folder(folder, &log)?;
         out.drift_doubled.push(log);
     }
     let other = rendered(
