@@ -95,7 +95,7 @@ fn architecture_names_only_files_that_exist() {
 fn the_path_check_finds_a_file_that_is_not_there() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let text = "| `src/core/image/` | `decode.rs`, `nowhere.rs` |\n\
-                | `src/method/search.rs` | `search/graph.rs`, `search/lost.rs` |\n\
+                | `src/method/localize.rs` | `search/graph.rs`, `search/lost.rs` |\n\
                 See `src/map.rs` and `cmd/main.rs`.\n";
     assert_eq!(
         missing_paths(text, root),
