@@ -217,13 +217,11 @@ pub fn params_text(c: &DescriptorConfig) -> String {
 
 /// The `omniloc` binary beside this one (as cargo builds them), for what runs it as its unit of
 /// work (`--fleet`).
-pub fn omniloc_binary() -> Result<std::path::PathBuf> {
-    let name = format!("omniloc{}", std::env::consts::EXE_SUFFIX);
-    let beside = std::env::current_exe()?.with_file_name(name);
-    anyhow::ensure!(
-        beside.is_file(),
-        "{}: no omniloc binary beside omniloc-bench (build both: cargo build --release)",
-        beside.display()
-    );
-    Ok(beside)
+pub fn omniloc_binary() -> Result<PathBuf> {
+    omniloc_cli::beside_this_binary("omniloc").ok_or_else(|| {
+        anyhow::anyhow!(
+            "no omniloc binary beside omniloc-bench ({}; build both: cargo build --release)",
+            std::env::current_exe().unwrap_or_default().display()
+        )
+    })
 }

@@ -17,12 +17,8 @@ pub struct Args {
 
 /// The benchmarks' binary: beside this one (as cargo builds them), else on PATH.
 fn bench_binary() -> PathBuf {
-    let name = format!("omniloc-bench{}", std::env::consts::EXE_SUFFIX);
-    std::env::current_exe()
-        .ok()
-        .map(|me| me.with_file_name(&name))
-        .filter(|beside| beside.is_file())
-        .unwrap_or_else(|| PathBuf::from(name))
+    omniloc_cli::beside_this_binary("omniloc-bench")
+        .unwrap_or_else(|| PathBuf::from("omniloc-bench"))
 }
 
 /// Runs `omniloc-bench args`, and exits as it exits (its errors are its own to print).

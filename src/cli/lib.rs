@@ -6,6 +6,7 @@ pub mod descriptor;
 pub mod flags;
 pub mod progress;
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use omniloc_core::batch::Failure;
@@ -28,6 +29,16 @@ pub fn main(
             ExitCode::from(failure.exit_code())
         }
     }
+}
+
+/// The program `name` beside the running one (as cargo builds and installs omniloc's two
+/// binaries), where it is there.
+pub fn beside_this_binary(name: &str) -> Option<PathBuf> {
+    let file = format!("{name}{}", std::env::consts::EXE_SUFFIX);
+    std::env::current_exe()
+        .ok()
+        .map(|me| me.with_file_name(file))
+        .filter(|beside| beside.is_file())
 }
 
 fn set_up_process() {
