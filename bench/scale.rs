@@ -327,7 +327,7 @@ impl Timing<'_> {
         // The first search makes every large set's graph.
         let search = big.search();
         let build_s = t.elapsed().as_secs_f64();
-        let graph_mb = search.sets().map(|s| s.graph_memory()).sum::<usize>() as f64 / 1e6;
+        let graph_mb = search.sets().map(|s| s.index_memory()).sum::<usize>() as f64 / 1e6;
         let (hier, global) = self.located(big);
         let appearance = Appearance::new(big, omniloc::track::DEFAULT_TEMPERATURE);
         let track = self.per_query(&|q| {

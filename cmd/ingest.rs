@@ -2,10 +2,8 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use omniloc::cold::Calibration;
-use omniloc::ingest::{ingest, IngestParams};
-use omniloc::params::Checked;
-use omniloc::posed::{ingest_posed, PosedParams};
-use omniloc::recording::ingest::{ingest_recording, RecordingParams};
+use omniloc::recording::ingest::{RecordingParams, RecordingReport};
+use omniloc::source::{self, Ingested, SourceParams};
 use omniloc::viz::Recorder;
 use omniloc::Log;
 
@@ -178,76 +176,32 @@ pub fn run(a: Args) -> Result<()> {
         }
         (_, c) => c,
     };
-    if let Some(poses) = &a.poses {
-        return run_posed(&a, poses, calibration);
-    }
-    let recording =
-        matches!(a.folders.as_slice(), [one] if omniloc::cold::SequenceFolder::open(one).is_err());
-    if recording {
-        return run_recording(&a, calibration);
-    }
-    refuse_recording_flags(
-        &a,
-        true,
-        "COLD folders carry poses in their image names and rooms in places.lst",
-    )?;
-    let params = folder_params(&a, calibration)?;
-    let bar = omniloc_cli::progress::bar("ingest");
-    let report = ingest(&a.folders, &a.output, &params, &bar)?;
-    bar.finish_and_clear();
-    summarise(&a, &report)
-}
-
-fn folder_params(a: &Args, calibration: Option<Calibration>) -> Result<Checked<IngestParams>> {
-    Ok(IngestParams {
-        calibration,
-        lab: a.lab.clone(),
-        part: a.part.clone(),
-        condition: a.condition.clone(),
-        skip_bad: a.skip_bad,
+    let params = SourceParams {
+        recording: RecordingParams {
+            camera_topic: a.camera_topic.clone(),
+            pose_topic: a.pose_topic.clone(),
+            pose_tf: a.pose_tf.clone(),
+            odom_topic: a.odom_topic.clone(),
+            calibration,
+            max_pose_gap_s: a.max_pose_gap,
+            rooms: a.rooms.clone(),
+            lab: a.lab.clone(),
+            part: a.part.clone(),
+            condition: a.condition.clone(),
+            skip_bad: a.skip_bad,
+        },
         match_tolerance_s: a.match_tolerance_ms / 1000.0,
         decode_check: a.decode_check,
+        poses: a.poses.clone(),
     }
-    .check()?)
-}
-
-/// Refuses the flags that only a recording (bag, MCAP) reads, saying where the folder's poses
-/// come from instead; `--rooms` too where the folder has its own rooms.
-fn refuse_recording_flags(a: &Args, rooms_too: bool, instead: &str) -> Result<()> {
-    for (given, flag) in [
-        (a.camera_topic.is_some(), "--camera-topic"),
-        (a.pose_topic.is_some(), "--pose-topic"),
-        (a.pose_tf.is_some(), "--pose-tf"),
-        (a.odom_topic.is_some(), "--odom-topic"),
-        (rooms_too && a.rooms.is_some(), "--rooms"),
-    ] {
-        if given {
-            bail!("{flag} is for recordings (bags, MCAP); {instead}");
-        }
-    }
-    Ok(())
-}
-
-/// A folder of JPEGs with a pose table.
-fn run_posed(a: &Args, poses: &std::path::Path, calibration: Option<Calibration>) -> Result<()> {
-    let [folder] = a.folders.as_slice() else {
-        bail!("--poses takes one folder of images");
-    };
-    refuse_recording_flags(
-        a,
-        false,
-        &format!("with --poses the poses come from {}", poses.display()),
-    )?;
-    let params = folder_params(a, calibration)?;
-    let posed = PosedParams {
-        poses: poses.to_path_buf(),
-        max_pose_gap_s: a.max_pose_gap,
-        rooms: a.rooms.clone(),
-    };
+    .check()?;
     let bar = omniloc_cli::progress::bar("ingest");
-    let report = ingest_posed(folder, &posed, &a.output, &params, &bar)?;
+    let ingested = source::ingest(&a.folders, &a.output, &params, &bar)?;
     bar.finish_and_clear();
-    summarise(a, &report)
+    match ingested {
+        Ingested::Folders(report) => summarise(&a, &report),
+        Ingested::Recording(report) => summarise_recording(&a, &report),
+    }
 }
 
 /// What an ingest of folders did, in a few lines.
@@ -279,26 +233,9 @@ fn summarise(a: &Args, report: &omniloc::ingest::IngestReport) -> Result<()> {
     Ok(())
 }
 
-fn run_recording(a: &Args, calibration: Option<Calibration>) -> Result<()> {
+/// What an ingest of a recording did, in a few lines.
+fn summarise_recording(a: &Args, report: &RecordingReport) -> Result<()> {
     let path = &a.folders[0];
-    let params = RecordingParams {
-        camera_topic: a.camera_topic.clone(),
-        pose_topic: a.pose_topic.clone(),
-        pose_tf: a.pose_tf.clone(),
-        odom_topic: a.odom_topic.clone(),
-        calibration,
-        max_pose_gap_s: a.max_pose_gap,
-        rooms: a.rooms.clone(),
-        lab: a.lab.clone(),
-        part: a.part.clone(),
-        condition: a.condition.clone(),
-        skip_bad: a.skip_bad,
-    }
-    .check()
-    .map_err(|e| anyhow::anyhow!(omniloc_cli::flags::with_flags(&e.to_string())))?;
-    let bar = omniloc_cli::progress::bar("ingest");
-    let report = ingest_recording(path, &a.output, &params, &bar)?;
-    bar.finish_and_clear();
     for r in &report.reasons {
         println!("{}", omniloc_cli::flags::with_flags(r));
     }

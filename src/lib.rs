@@ -9,7 +9,8 @@
 // order): core, then the twin and the method, then rerun output. This crate puts their modules
 // back under one name, so `omniloc::log`, `omniloc::map`, ... read as one library.
 pub use omniloc_core::{
-    batch, cold, fsio, image, ingest, log, odometry, params, posed, progress, recording, rng, store,
+    batch, cold, fsio, image, ingest, log, odometry, params, posed, progress, recording, rng,
+    source, store,
 };
 pub use omniloc_method::{
     compass, descriptor, fine, grid, localize, map, metrics, net, plot, query, report, rough,

@@ -18,6 +18,7 @@ pub mod posed;
 pub mod progress;
 pub mod recording;
 pub mod rng;
+pub mod source;
 pub mod store;
 
 pub use cold::{Calibration, ColdTime, Pose2};

@@ -454,7 +454,7 @@ pub fn ingest_recording(
     let rec = Recording::open(path)?;
     if rec.container == Container::Cold {
         return Err(RecordingError::Params(format!(
-            "{} is a COLD folder: ingest it as one (ingest's COLD path)",
+            "{} is a COLD folder: ingest it as one (`omniloc::source::ingest` reads every kind)",
             path.display()
         )));
     }

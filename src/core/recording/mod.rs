@@ -10,6 +10,7 @@
 //! `serde_yaml_ng` for rosbag2's `metadata.yaml`.
 
 pub mod bag_writer;
+mod cold_folder;
 pub mod ingest;
 mod mcap_file;
 pub mod messages;
@@ -97,31 +98,13 @@ trait Format: Sync {
     ) -> Result<(), RecordingError>;
 }
 
-/// A COLD folder's frames are files, not messages: ingest reads them ([`crate::ingest`]).
-struct ColdFolder;
-
-impl Format for ColdFolder {
-    fn list(&self, _: &Path, _: &mut BTreeMap<String, Topic>) -> Result<(), RecordingError> {
-        Ok(())
-    }
-    fn read(
-        &self,
-        _: &Path,
-        _: &[Topic],
-        _: &[&str],
-        _: &mut TopicVisit,
-    ) -> Result<(), RecordingError> {
-        Ok(())
-    }
-}
-
 /// Called with each message of a file: its topic, log time and bytes.
 type TopicVisit<'a> = dyn FnMut(&str, u64, &[u8]) -> Result<(), RecordingError> + 'a;
 
 impl Container {
     fn format(self) -> &'static dyn Format {
         match self {
-            Container::Cold => &ColdFolder,
+            Container::Cold => &cold_folder::ColdFolder,
             Container::Mcap | Container::Rosbag2Mcap => &mcap_file::McapFile,
             Container::Rosbag2Sqlite => &sqlite::Sqlite,
             Container::Ros1Bag => &ros1::Ros1,

@@ -80,9 +80,7 @@ impl Searchers {
             if self.kind == SearchKind::Graph {
                 use rayon::prelude::*;
                 let sets: Vec<_> = search.sets().collect();
-                sets.par_iter().for_each(|s| {
-                    s.graph(descriptors);
-                });
+                sets.par_iter().for_each(|s| s.prepare(descriptors));
             }
             search
         })

@@ -13,8 +13,10 @@
 //! measured), so the graph does not depend on the processor it was built on. The graph's own distances only steer the walk: the answers'
 //! distances are taken again with [`super::squared_distance`], the one every search uses.
 
+use super::{Index, Query, Searcher};
+use crate::store::SharedBytes;
 use ndarray::ArrayView2;
-use usearch::{Index, IndexOptions, MetricKind, ScalarKind};
+use usearch::{IndexOptions, MetricKind, ScalarKind};
 
 /// Neighbours of a node (HNSW's M). 32 was no more exact and 20-40 % slower (measured).
 const CONNECTIVITY: usize = 16;
@@ -62,7 +64,7 @@ pub fn expansion_search(n: usize) -> usize {
 
 /// One set's graph; its keys are map images.
 pub struct Graph {
-    index: Index,
+    index: usearch::Index,
 }
 
 impl std::fmt::Debug for Graph {
@@ -73,7 +75,7 @@ impl std::fmt::Debug for Graph {
 
 impl Graph {
     /// An empty graph for a set of `n` images of `length` values.
-    fn empty(length: usize, n: usize) -> Option<Index> {
+    fn empty(length: usize, n: usize) -> Option<usearch::Index> {
         let options = IndexOptions {
             dimensions: length,
             metric: MetricKind::L2sq,
@@ -83,7 +85,7 @@ impl Graph {
             expansion_search: expansion_search(n),
             multi: false,
         };
-        Index::new(&options).ok()
+        usearch::Index::new(&options).ok()
     }
 
     /// The graph of `rows`, added in their order on this thread. None when usearch refuses
@@ -129,7 +131,7 @@ impl Graph {
     /// threads if more. A query that finds none free is answered by the exact search instead,
     /// which can differ from the graph's answer, so a run searching from more threads than that
     /// could give other estimates than one that does not.
-    fn ready(index: Index, n: usize) -> Option<Graph> {
+    fn ready(index: usearch::Index, n: usize) -> Option<Graph> {
         let threads = std::thread::available_parallelism().map_or(1, usize::from) * 4;
         index
             .reserve_capacity_and_threads(n, threads.max(rayon::current_num_threads()))
@@ -175,5 +177,76 @@ impl Graph {
     /// Bytes the graph holds (its copy of the descriptors included).
     pub fn memory(&self) -> usize {
         self.index.memory_usage()
+    }
+}
+
+/// A large set's graph under [`super::SearchKind::Graph`], made at its first search: read from
+/// the bytes a map file keeps when it keeps the set's, else built (none inside: usearch
+/// refused, and the set is searched exactly).
+#[derive(Debug, Default)]
+pub(super) struct GraphIndex {
+    built: std::sync::OnceLock<Option<Graph>>,
+    stored: Option<SharedBytes>,
+}
+
+impl GraphIndex {
+    /// A graph to be read from `stored` (a map file's for the set) or built.
+    pub(super) fn new(stored: Option<SharedBytes>) -> Self {
+        GraphIndex {
+            built: std::sync::OnceLock::new(),
+            stored,
+        }
+    }
+
+    /// The set's graph, made now if it was not; None where usearch refused.
+    pub(super) fn graph(&self, set: &Searcher, descriptors: ArrayView2<f32>) -> Option<&Graph> {
+        self.built
+            .get_or_init(|| {
+                let rows: Vec<usize> = set.ids.iter().map(|&i| i as usize).collect();
+                self.stored
+                    .as_ref()
+                    .and_then(|b| Graph::from_bytes(b, descriptors.ncols(), &rows))
+                    .or_else(|| Graph::build(&descriptors, &rows))
+            })
+            .as_ref()
+    }
+}
+
+impl Index for GraphIndex {
+    /// Through the graph, else (none, or usearch could not search) exactly.
+    fn nearest(&self, query: Query<'_>) -> Vec<(usize, f32)> {
+        let found = self
+            .graph(query.set, query.descriptors.clone())
+            .and_then(|g| {
+                g.nearest_where(
+                    &query.descriptors,
+                    query.values,
+                    query.k,
+                    query.keep,
+                    query.everything,
+                )
+            });
+        found.unwrap_or_else(|| super::exact::Exact.nearest(query))
+    }
+
+    fn approximate(&self) -> bool {
+        true
+    }
+
+    fn prepare(&self, set: &Searcher, descriptors: ArrayView2<f32>) {
+        self.graph(set, descriptors);
+    }
+
+    fn memory(&self) -> usize {
+        self.built
+            .get()
+            .and_then(Option::as_ref)
+            .map_or(0, Graph::memory)
+    }
+
+    fn stored_graph(&self, set: &Searcher, descriptors: ArrayView2<f32>) -> Option<SharedBytes> {
+        self.graph(set, descriptors)
+            .and_then(Graph::to_bytes)
+            .map(SharedBytes::from)
     }
 }

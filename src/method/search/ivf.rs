@@ -227,3 +227,48 @@ impl Lists {
             .collect()
     }
 }
+
+impl Index for Lists {
+    /// List after list from the nearest: no bound is worth sorting for, the first list sets
+    /// the bar. Lists and images that the distances from the centroid already rule out are
+    /// passed over without their own bound.
+    fn nearest(&self, query: Query<'_>) -> Vec<(usize, f32)> {
+        let mut c = query.candidates();
+        let probes = self.probed(c.projected_query());
+        for probe in &probes {
+            let (near, far) = probe.radii;
+            let gap = (probe.from_centroid - far).max(near - probe.from_centroid);
+            let beyond = probes
+                .first()
+                .map_or(0.0, |nearest| self.plane_gap(nearest, probe));
+            let gap = gap.max(beyond);
+            if gap > 0.0 && c.beaten(gap * gap) {
+                continue;
+            }
+            for p in probe.range.clone() {
+                let gap = (probe.from_centroid - self.to_centroid[p])
+                    .abs()
+                    .max(beyond);
+                let off = c.off_axes_gap(p);
+                if c.beaten(gap * gap + off * off) {
+                    continue;
+                }
+                let bound = c.bound(p);
+                c.consider(bound, p);
+            }
+        }
+        c.nearest()
+    }
+
+    fn approximate(&self) -> bool {
+        true
+    }
+
+    fn stored_lists(&self, order: &[u32]) -> Option<StoredLists> {
+        Some(StoredLists {
+            centroids: self.centroids.clone(),
+            starts: self.starts.iter().map(|&v| v as u32).collect(),
+            order: order.to_vec(),
+        })
+    }
+}

@@ -28,6 +28,11 @@
 //! Plain threads, not rayon's: a first search inside a rayon loop must not steal another query's
 //! work while it builds (that query would wait on the same build).
 //!
+//! Each way of finding a set's candidates is an [`Index`] in its own file: every image
+//! (`exact.rs`, with the batches' matrix product), the inverted file (`ivf.rs`) and the graph
+//! (`graph.rs`); the set itself ([`Searcher`]) keeps what they share: the projected images,
+//! their bounds and the exact distances ([`Candidates`]).
+//!
 //! Why the inverted file and not a graph by default: a map grows by recording the same rooms
 //! again, and among near twins of one place a graph (HNSW) finds the exact nearest for only
 //! 10-43 % of the queries at any breadth measured, where the inverted file finds it for all
@@ -36,12 +41,13 @@
 
 use ndarray::ArrayView2;
 
+mod exact;
 mod graph;
 mod ivf;
 mod projection;
 mod stored;
 use crate::store::SharedBytes;
-use graph::Graph;
+use graph::GraphIndex;
 pub use graph::{expansion_search, EXPANSION_SEARCH};
 use ivf::Lists;
 use projection::Projection;
@@ -232,6 +238,156 @@ fn row_of<'a>(descriptors: &ArrayView2<'a, f32>, i: usize) -> std::borrow::Cow<'
     }
 }
 
+/// How one set's candidates for a query are found: every image ([`exact::Exact`]), the images
+/// of the lists nearest the query (the inverted file, [`ivf::Lists`]), or a graph's walk
+/// ([`graph::GraphIndex`]), each in its own file here. A new index is a file with its type and
+/// its `Index`, a [`SearchKind`] for `--search` to name it, and the line of [`MapSearch`] that
+/// gives it to the sets it serves (as [`MapSearch::with_graphs`] gives the graph); the bounds,
+/// the exact distances and the order of ties are the set's ([`Candidates`]), the same for every
+/// index.
+pub(crate) trait Index: std::any::Any + std::fmt::Debug + Send + Sync {
+    /// The `query.k` nearest images that `query.keep` accepts, as (map image, squared
+    /// distance), nearest first, ties to the lower image.
+    fn nearest(&self, query: Query<'_>) -> Vec<(usize, f32)>;
+    /// Not every image a candidate: the answer may miss the exact nearest.
+    fn approximate(&self) -> bool;
+    /// Made ready for the first search (a graph read back or built now), so that the first
+    /// query does not hold the others while it is.
+    fn prepare(&self, _set: &Searcher, _descriptors: ArrayView2<f32>) {}
+    /// Bytes it holds beyond the set's own.
+    fn memory(&self) -> usize {
+        0
+    }
+    /// What a map file keeps of it in its index section ([`StoredIndex`]), the set's images
+    /// being in `order`.
+    fn stored_lists(&self, _order: &[u32]) -> Option<StoredLists> {
+        None
+    }
+    /// What a map file keeps of it in its graphs section ([`StoredGraphs`]), made now if it
+    /// was not.
+    fn stored_graph(&self, _set: &Searcher, _descriptors: ArrayView2<f32>) -> Option<SharedBytes> {
+        None
+    }
+}
+
+/// One query to a set, as its index is asked it.
+pub(crate) struct Query<'a> {
+    pub(crate) set: &'a Searcher,
+    pub(crate) descriptors: ArrayView2<'a, f32>,
+    /// The query's descriptor: as long as the set's (the searcher checks).
+    pub(crate) values: &'a [f32],
+    /// At least 1 (the searcher answers none itself).
+    pub(crate) k: usize,
+    pub(crate) keep: &'a dyn Fn(usize) -> bool,
+    /// `keep` accepts every image (an index need not ask it).
+    pub(crate) everything: bool,
+}
+
+impl<'a> Query<'a> {
+    /// The query on the set's principal axes, for the bounds of its candidates.
+    pub(crate) fn candidates(&self) -> Candidates<'a> {
+        let set = self.set;
+        let mut projected = vec![0f32; set.projection.projected_length()];
+        let (off_axes, whole) = set.projection.apply(self.values, &mut projected);
+        Candidates {
+            set,
+            descriptors: self.descriptors.clone(),
+            values: self.values,
+            k: self.k,
+            keep: self.keep,
+            projected,
+            off_axes,
+            // The bounds are rounded as the distances are.
+            rounding: bound_rounding(whole),
+            best: Vec::with_capacity(self.k + 1),
+        }
+    }
+}
+
+/// A query's k nearest so far among the candidates an index offers, each by its position in
+/// the set's search order: an offered image whose lower bound cannot beat the k-th best is
+/// passed over without its true distance.
+pub(crate) struct Candidates<'a> {
+    set: &'a Searcher,
+    descriptors: ArrayView2<'a, f32>,
+    values: &'a [f32],
+    k: usize,
+    keep: &'a dyn Fn(usize) -> bool,
+    projected: Vec<f32>,
+    off_axes: f32,
+    rounding: f32,
+    /// (squared distance, map image), ascending.
+    best: Vec<(f32, u32)>,
+}
+
+impl Candidates<'_> {
+    /// Images of the set.
+    pub(crate) fn len(&self) -> usize {
+        self.set.ids.len()
+    }
+
+    /// The query on the principal axes.
+    pub(crate) fn projected_query(&self) -> &[f32] {
+        &self.projected
+    }
+
+    /// How far the image at `p` lies off the principal axes' subspace beyond the query (or
+    /// short of it): one term of its lower bound, for the cost of a subtraction.
+    #[inline]
+    pub(crate) fn off_axes_gap(&self, p: usize) -> f32 {
+        self.set.off_axes[p] - self.off_axes
+    }
+
+    /// The lower bound of the true distance of the image at `p`.
+    #[inline]
+    pub(crate) fn bound(&self, p: usize) -> f32 {
+        let width = self.projected.len();
+        let on = squared_distance(
+            &self.set.projected[p * width..(p + 1) * width],
+            &self.projected,
+        );
+        let off = self.off_axes_gap(p);
+        on + off * off
+    }
+
+    /// No image whose lower bound is `bound` can be among the k nearest.
+    #[inline]
+    pub(crate) fn beaten(&self, bound: f32) -> bool {
+        ruled_out(&self.best, self.k, bound, self.rounding)
+    }
+
+    /// The image at `p`, whose lower bound is `bound`: among the k nearest if it belongs.
+    #[inline]
+    pub(crate) fn consider(&mut self, bound: f32, p: usize) {
+        if self.beaten(bound) {
+            return;
+        }
+        let i = self.set.ids[p];
+        if !(self.keep)(i as usize) {
+            return;
+        }
+        let length = self.values.len();
+        let d = match &self.set.vectors {
+            Some(v) => squared_distance(&v[p * length..(p + 1) * length], self.values),
+            None => squared_distance(&row_of(&self.descriptors, i as usize), self.values),
+        };
+        offer(&mut self.best, self.k, d, i);
+    }
+
+    /// Enough found: k of them.
+    pub(crate) fn full(&self) -> bool {
+        self.best.len() >= self.k
+    }
+
+    /// The k nearest found, (map image, squared distance), nearest first.
+    pub(crate) fn nearest(self) -> Vec<(usize, f32)> {
+        self.best
+            .into_iter()
+            .map(|(d, i)| (i as usize, d))
+            .collect()
+    }
+}
+
 /// The nearest images of one set of map images (a zone, or the whole map).
 #[derive(Debug, Clone)]
 pub struct Searcher {
@@ -242,18 +398,13 @@ pub struct Searcher {
     /// distance from their subspace.
     projected: Vec<f32>,
     off_axes: Vec<f32>,
-    lists: Option<Lists>,
-    /// Through an index, the images' descriptors too, in search order: a probe's true distances
-    /// then read runs of memory instead of rows scattered over a large map (memory for speed:
-    /// without them a query took 3 to 6x as long at 500,100 images, 2 to 3x at 50,100, where a
-    /// loaded map's descriptors are read in place from its file).
+    /// Through an inverted file, the images' descriptors too, in search order: a probe's true
+    /// distances then read runs of memory instead of rows scattered over a large map (memory
+    /// for speed: without them a query took 3 to 6x as long at 500,100 images, 2 to 3x at
+    /// 50,100, where a loaded map's descriptors are read in place from its file).
     vectors: Option<Vec<f32>>,
-    /// Under [`SearchKind::Graph`], a large set's graph, made at its first search: read from
-    /// `stored_graph` when the map's file keeps it, else built (none inside: usearch refused,
-    /// and the set is searched exactly).
-    graph: Option<std::sync::Arc<std::sync::OnceLock<Option<Graph>>>>,
-    /// The set's graph as a map file keeps it, read at its first search instead of building it.
-    stored_graph: Option<SharedBytes>,
+    /// How its candidates are found (shared by the clones: a graph is built once).
+    index: std::sync::Arc<dyn Index>,
 }
 
 impl Searcher {
@@ -276,13 +427,13 @@ impl Searcher {
         lists: Option<(Lists, Vec<usize>)>,
     ) -> Searcher {
         let width = projection.projected_length();
-        let (lists, order) = match lists {
-            Some((lists, order)) => (Some(lists), order),
-            None => (None, (0..rows.len()).collect()),
+        let (index, order): (std::sync::Arc<dyn Index>, _) = match lists {
+            Some((lists, order)) => (std::sync::Arc::new(lists), order),
+            None => (std::sync::Arc::new(exact::Exact), (0..rows.len()).collect()),
         };
         // Gathered into vectors of known size: collecting row after row into a growing vector
         // took 2.3 s for the 512 MB of 500,100 images, its copies included.
-        let vectors = lists.is_some().then(|| {
+        let vectors = index.approximate().then(|| {
             let mut v = Vec::with_capacity(order.len() * descriptors.ncols());
             for &t in &order {
                 v.extend_from_slice(&row_of(descriptors, rows[t]));
@@ -295,41 +446,31 @@ impl Searcher {
             projected: gathered(&projected, width, &order),
             off_axes: order.iter().map(|&t| off_axes[t]).collect(),
             projection,
-            lists,
-            graph: None,
-            stored_graph: None,
+            index,
         }
+    }
+
+    /// The set searched through `index` from now on, one that takes the set's images in their
+    /// present order (the graph, or the exact search; not lists made for another order).
+    pub(crate) fn search_through(&mut self, index: std::sync::Arc<dyn Index>) {
+        self.index = index;
     }
 
     /// Searched through an index (not every image a candidate).
     pub fn is_approximate(&self) -> bool {
-        self.lists.is_some() || self.graph.is_some()
+        self.index.approximate()
     }
 
-    /// The set's graph under [`SearchKind::Graph`], made now if it was not (read back or built;
-    /// [`crate::map::Map::search`] makes every set's before the first search, so that one thread
-    /// does not hold the others while it builds). None: no graph (another kind, a small set, or
-    /// usearch refused).
-    pub fn graph(&self, descriptors: ArrayView2<f32>) -> Option<&Graph> {
-        let graph = self.graph.as_ref()?;
-        graph
-            .get_or_init(|| {
-                let rows: Vec<usize> = self.ids.iter().map(|&i| i as usize).collect();
-                self.stored_graph
-                    .as_ref()
-                    .and_then(|b| Graph::from_bytes(b, descriptors.ncols(), &rows))
-                    .or_else(|| Graph::build(&descriptors, &rows))
-            })
-            .as_ref()
+    /// Its index made ready for the first search ([`crate::map::Map::search`] makes every
+    /// set's ready before the first, so that one thread does not hold the others while a
+    /// graph is built).
+    pub fn prepare(&self, descriptors: ArrayView2<f32>) {
+        self.index.prepare(self, descriptors);
     }
 
-    /// Bytes the set's graph holds, if it has one built.
-    pub fn graph_memory(&self) -> usize {
-        self.graph
-            .as_ref()
-            .and_then(|g| g.get())
-            .and_then(Option::as_ref)
-            .map_or(0, Graph::memory)
+    /// Bytes its index holds beyond the set's own (a graph's, once built).
+    pub fn index_memory(&self) -> usize {
+        self.index.memory()
     }
 
     /// The `k` nearest images to `query`, as (map image, squared distance), nearest first (ties:
@@ -340,7 +481,7 @@ impl Searcher {
         query: &[f32],
         k: usize,
     ) -> Vec<(usize, f32)> {
-        self.nearest_kept(descriptors, query, k, |_| true, true)
+        self.nearest_kept(descriptors, query, k, &|_| true, true)
     }
 
     /// [`Searcher::nearest`] among the images `keep` accepts.
@@ -351,232 +492,31 @@ impl Searcher {
         k: usize,
         keep: impl Fn(usize) -> bool,
     ) -> Vec<(usize, f32)> {
-        self.nearest_kept(descriptors, query, k, keep, false)
+        self.nearest_kept(descriptors, query, k, &keep, false)
     }
 
-    /// Through the set's graph when it has one (`everything`: `keep` accepts every image, and
-    /// the graph's walk need not ask it), else, or when the graph cannot search, the exact
-    /// nearest of the candidates.
+    /// Through the set's index (`everything`: `keep` accepts every image, and a graph's walk
+    /// need not ask it).
     fn nearest_kept(
         &self,
         descriptors: ArrayView2<f32>,
-        query: &[f32],
+        values: &[f32],
         k: usize,
-        keep: impl Fn(usize) -> bool,
+        keep: &dyn Fn(usize) -> bool,
         everything: bool,
     ) -> Vec<(usize, f32)> {
-        if k > 0 && query.len() == self.projection.length {
-            if let Some(found) = self
-                .graph(descriptors)
-                .and_then(|g| g.nearest_where(&descriptors, query, k, &keep, everything))
-            {
-                return found;
-            }
-        }
-        self.nearest_of_candidates(descriptors, query, k, keep)
-    }
-
-    /// The exact nearest of the candidates (every image of the set, or the probed lists').
-    fn nearest_of_candidates(
-        &self,
-        descriptors: ArrayView2<f32>,
-        query: &[f32],
-        k: usize,
-        keep: impl Fn(usize) -> bool,
-    ) -> Vec<(usize, f32)> {
-        let (width, length) = (self.projection.projected_length(), self.projection.length);
-        if k == 0 || self.ids.is_empty() || query.len() != length {
+        if k == 0 || self.ids.is_empty() || values.len() != self.projection.length {
             return Vec::new();
         }
-        let mut projected_query = vec![0f32; width];
-        let (query_off, query_whole) = self.projection.apply(query, &mut projected_query);
-        let bound_of = |p: usize| {
-            let on = squared_distance(
-                &self.projected[p * width..(p + 1) * width],
-                &projected_query,
-            );
-            let off = self.off_axes[p] - query_off;
-            on + off * off
-        };
-        // The bounds are rounded as the distances are.
-        let rounding = bound_rounding(query_whole);
-        let mut best: Vec<(f32, u32)> = Vec::with_capacity(k + 1);
-        let beaten = |best: &[(f32, u32)], bound: f32| ruled_out(best, k, bound, rounding);
-        let consider = |best: &mut Vec<(f32, u32)>, (bound, p): (f32, u32)| {
-            if beaten(best, bound) {
-                return;
-            }
-            let i = self.ids[p as usize];
-            if !keep(i as usize) {
-                return;
-            }
-            let d = match &self.vectors {
-                Some(v) => {
-                    squared_distance(&v[p as usize * length..(p as usize + 1) * length], query)
-                }
-                None => squared_distance(&row_of(&descriptors, i as usize), query),
-            };
-            offer(best, k, d, i);
-        };
-        match &self.lists {
-            // Through an index, list after list from the nearest: no bound is worth sorting
-            // for, the first list sets the bar. Lists and images that the distances from
-            // the centroid already rule out are passed over without their own bound.
-            Some(lists) => {
-                let probes = lists.probed(&projected_query);
-                for probe in &probes {
-                    let (near, far) = probe.radii;
-                    let gap = (probe.from_centroid - far).max(near - probe.from_centroid);
-                    let beyond = probes
-                        .first()
-                        .map_or(0.0, |nearest| lists.plane_gap(nearest, probe));
-                    let gap = gap.max(beyond);
-                    if gap > 0.0 && beaten(&best, gap * gap) {
-                        continue;
-                    }
-                    for p in probe.range.clone() {
-                        let gap = (probe.from_centroid - lists.to_centroid[p])
-                            .abs()
-                            .max(beyond);
-                        let off = self.off_axes[p] - query_off;
-                        if beaten(&best, gap * gap + off * off) {
-                            continue;
-                        }
-                        consider(&mut best, (bound_of(p), p as u32));
-                    }
-                }
-            }
-            // Exactly: the lowest bounds first, in rounds that grow until k images are found;
-            // then every other image whose bound could still beat the k-th.
-            None => {
-                let mut candidates: Vec<(f32, u32)> = (0..self.ids.len())
-                    .map(|p| (bound_of(p), p as u32))
-                    .collect();
-                let by_bound =
-                    |a: &(f32, u32), b: &(f32, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
-                let (mut done, mut round) = (0, (2 * k).max(FIRST_ROUND));
-                while done < candidates.len() && best.len() < k {
-                    let end = (done + round).min(candidates.len());
-                    let rest = &mut candidates[done..];
-                    if end - done < rest.len() {
-                        rest.select_nth_unstable_by(end - done - 1, by_bound);
-                    }
-                    for &c in &candidates[done..end] {
-                        consider(&mut best, c);
-                    }
-                    done = end;
-                    round *= 4;
-                }
-                for &c in &candidates[done..] {
-                    consider(&mut best, c);
-                }
-            }
-        }
-        best.into_iter().map(|(d, i)| (i as usize, d)).collect()
-    }
-
-    /// Searched in batches through a matrix product: every image of the set a candidate (no
-    /// index, no graph) and at least [`BATCH_FROM`] of them.
-    pub fn batches(&self) -> bool {
-        !self.is_approximate() && self.ids.len() >= BATCH_FROM
-    }
-
-    /// [`Searcher::nearest`] of each of `queries`: the same answers, and for a set that
-    /// [`Searcher::batches`] the queries' lower bounds (see the module) taken through a matrix
-    /// product of the set's projected images with the projected queries (faer's), a block of
-    /// images at a time for a group of queries, instead of a distance per image and query. The
-    /// product's bounds (|p|^2 + |pq|^2 - 2 p.pq, plus the off-axes term) are lowered by what
-    /// their rounding could hide, and an image is compared in full only when its bound could
-    /// still beat the query's k-th best: the answers are the exact nearest, as
-    /// [`squared_distance`] measures them, whatever the product's rounding or the threads.
-    pub fn nearest_batch(
-        &self,
-        descriptors: ArrayView2<f32>,
-        queries: &[&[f32]],
-        k: usize,
-    ) -> Vec<Vec<(usize, f32)>> {
-        let (width, length) = (self.projection.projected_length(), self.projection.length);
-        let usable = queries.iter().all(|q| q.len() == length);
-        if !self.batches() || queries.len() < 2 || k == 0 || width == 0 || !usable {
-            return queries
-                .iter()
-                .map(|q| self.nearest(descriptors, q, k))
-                .collect();
-        }
-        let norms: Vec<f32> = self
-            .projected
-            .chunks_exact(width)
-            .map(|p| dot(p, p))
-            .collect();
-        // Groups of queries in parallel, each through every block in order, so a query's k-th
-        // best tightens over the whole set: the answers do not depend on the grouping.
-        use rayon::prelude::*;
-        let group = queries.len().div_ceil(rayon::current_num_threads().max(1));
-        queries
-            .par_chunks(group)
-            .flat_map_iter(|asked| self.group_nearest(&descriptors, asked, &norms, k))
-            .map(|best| best.into_iter().map(|(d, i)| (i as usize, d)).collect())
-            .collect()
-    }
-
-    /// Each of `asked`'s exact k nearest, the set's blocks in order; `norms`: the squared
-    /// lengths of the projected images.
-    fn group_nearest(
-        &self,
-        descriptors: &ArrayView2<f32>,
-        asked: &[&[f32]],
-        norms: &[f32],
-        k: usize,
-    ) -> Vec<Vec<(f32, u32)>> {
-        let width = self.projection.projected_length();
-        let mut projected = vec![0f32; asked.len() * width];
-        let applied: Vec<(f32, f32)> = asked
-            .iter()
-            .zip(projected.chunks_exact_mut(width))
-            .map(|(q, out)| self.projection.apply(q, out))
-            .collect();
-        let query_norms: Vec<f32> = projected.chunks_exact(width).map(|p| dot(p, p)).collect();
-        let projected = faer::MatRef::from_row_major_slice(&projected, asked.len(), width);
-        let slack = product_slack(width);
-        let mut best: Vec<Vec<(f32, u32)>> = vec![Vec::with_capacity(k + 1); asked.len()];
-        // images x queries, column-major: a query's products with the block lie together.
-        let mut products = faer::Mat::<f32>::zeros(BATCH_BLOCK, asked.len());
-        let n = self.ids.len();
-        for start in (0..n).step_by(BATCH_BLOCK) {
-            let end = (start + BATCH_BLOCK).min(n);
-            let images = faer::MatRef::from_row_major_slice(
-                &self.projected[start * width..end * width],
-                end - start,
-                width,
-            );
-            let mut block = products.as_mut().subrows_mut(0, end - start);
-            faer::linalg::matmul::matmul(
-                &mut block,
-                faer::Accum::Replace,
-                images,
-                projected.transpose(),
-                1.0f32,
-                faer::Par::Seq,
-            );
-            for (j, q) in asked.iter().enumerate() {
-                let (query_off, query_whole) = applied[j];
-                let rounding = bound_rounding(query_whole);
-                let best = &mut best[j];
-                let column = products.col(j);
-                for p in start..end {
-                    let scale = norms[p] + query_norms[j];
-                    let on = (scale - 2.0 * column[p - start] - slack * scale).max(0.0);
-                    let off = self.off_axes[p] - query_off;
-                    if ruled_out(best, k, on + off * off, rounding) {
-                        continue;
-                    }
-                    let i = self.ids[p];
-                    let d = squared_distance(&row_of(descriptors, i as usize), q);
-                    offer(best, k, d, i);
-                }
-            }
-        }
-        best
+        self.index.nearest(Query {
+            set: self,
+            // Reborrowed, for one lifetime over the query's parts (a view is invariant in its own).
+            descriptors: descriptors.view(),
+            values,
+            k,
+            keep,
+            everything,
+        })
     }
 }
 
@@ -623,8 +563,7 @@ impl MapSearch {
         let global = (&mut self.global, stored.and_then(|g| g.global.clone()));
         for (s, bytes) in zones.chain(std::iter::once(global)) {
             if s.ids.len() >= GRAPH_FROM {
-                s.graph = Some(Default::default());
-                s.stored_graph = bytes;
+                s.search_through(std::sync::Arc::new(GraphIndex::new(bytes)));
             }
         }
         self
@@ -638,11 +577,7 @@ impl MapSearch {
         let sets: Vec<&Searcher> = self.sets().collect();
         let mut zones: Vec<Option<SharedBytes>> = sets
             .par_iter()
-            .map(|s| {
-                s.graph(descriptors)
-                    .and_then(Graph::to_bytes)
-                    .map(SharedBytes::from)
-            })
+            .map(|s| s.index.stored_graph(s, descriptors))
             .collect();
         let global = zones.pop().flatten();
         StoredGraphs::of(zones, global)
@@ -716,13 +651,7 @@ impl MapSearch {
     /// What of these searchers a map file keeps (none when no set is searched through an
     /// index: then building them costs little).
     pub fn stored(&self) -> Option<StoredIndex> {
-        let lists_of = |s: &Searcher| {
-            s.lists.as_ref().map(|l| StoredLists {
-                centroids: l.centroids.clone(),
-                starts: l.starts.iter().map(|&v| v as u32).collect(),
-                order: s.ids.clone(),
-            })
-        };
+        let lists_of = |s: &Searcher| s.index.stored_lists(&s.ids);
         let zones: Vec<Option<StoredLists>> = self.zones.iter().map(lists_of).collect();
         let global = lists_of(&self.global);
         if global.is_none() && zones.iter().all(Option::is_none) {

@@ -1,7 +1,7 @@
 //! The searchers against every image compared, and the index's file form.
 
 use super::*;
-use ndarray::Array2;
+use ndarray::{Array2, ArrayView2};
 
 /// Points along a path (as a robot's images are), with noise.
 fn path(n: usize, length: usize, seed: u64) -> Array2<f32> {
@@ -26,6 +26,61 @@ fn scan(
         .collect();
     all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     all.into_iter().take(k).map(|(d, i)| (i, d)).collect()
+}
+
+/// The set's inverted file, if it is searched through one.
+fn lists_of(s: &Searcher) -> Option<&Lists> {
+    let index: &dyn std::any::Any = &*s.index;
+    index.downcast_ref::<Lists>()
+}
+
+/// The set's graph, if it is searched through one (made now).
+fn graph_of<'a>(s: &'a Searcher, d: ArrayView2<f32>) -> Option<&'a graph::Graph> {
+    let index: &dyn std::any::Any = &*s.index;
+    index.downcast_ref::<GraphIndex>()?.graph(s, d)
+}
+
+/// A new index, as one is added: its type and its `Index` (here every image of the set in
+/// search order, each offered with no bound), given to a set. Its answers are the exact
+/// nearest, as the scan's, wherever the set's candidates are offered in whatever order.
+#[test]
+fn a_new_index() {
+    #[derive(Debug)]
+    struct EveryImageInOrder;
+    impl Index for EveryImageInOrder {
+        fn nearest(&self, query: Query<'_>) -> Vec<(usize, f32)> {
+            let mut c = query.candidates();
+            for p in 0..c.len() {
+                c.consider(f32::NEG_INFINITY, p);
+            }
+            c.nearest()
+        }
+        fn approximate(&self) -> bool {
+            false
+        }
+    }
+    let d = path(900, 24, 5);
+    let rows: Vec<usize> = (0..900).step_by(2).collect();
+    let mut toy = Searcher::build(d.view(), &rows);
+    toy.search_through(std::sync::Arc::new(EveryImageInOrder));
+    assert!(!toy.is_approximate());
+    let queries = path(900, 24, 6);
+    for q in (0..900).step_by(41) {
+        let query = queries.row(q).to_vec();
+        for k in [1, 7] {
+            assert_eq!(
+                toy.nearest(d.view(), &query, k),
+                scan(&d, &rows, &query, k, |_| true),
+                "query {q}, k {k}"
+            );
+        }
+        let odd_tens = |i: usize| (i / 10) % 2 == 1;
+        assert_eq!(
+            toy.nearest_where(d.view(), &query, 3, odd_tens),
+            scan(&d, &rows, &query, 3, odd_tens),
+            "query {q}, kept"
+        );
+    }
 }
 
 #[test]
@@ -114,9 +169,9 @@ fn the_graph_kind_finds_the_scans_nearest_the_same_way_each_build() {
     let members = vec![all.clone(), small.clone()];
     let first = MapSearch::build(d.view(), &members, SearchKind::Graph);
     let again = MapSearch::build(d.view(), &members, SearchKind::Graph);
-    assert!(first.global.graph(d.view()).is_some() && first.global.is_approximate());
+    assert!(graph_of(&first.global, d.view()).is_some() && first.global.is_approximate());
     // A set below GRAPH_FROM is searched exactly.
-    assert!(first.zones[1].graph(d.view()).is_none() && !first.zones[1].is_approximate());
+    assert!(graph_of(&first.zones[1], d.view()).is_none() && !first.zones[1].is_approximate());
     let queries = path(6000, 64, 12);
     let mut hits = 0;
     for i in (0..6000).step_by(30) {
@@ -274,7 +329,7 @@ fn above_the_threshold_an_index_close_to_the_scan() {
         let query: Vec<f32> = d.row(q).iter().map(|v| v - 0.02).collect();
         let mut projected = vec![0f32; ivf.projection.projected_length()];
         ivf.projection.apply(&query, &mut projected);
-        let lists = ivf.lists.as_ref().unwrap();
+        let lists = lists_of(&ivf).unwrap();
         let held: Vec<usize> = lists
             .probed(&projected)
             .into_iter()
@@ -296,7 +351,10 @@ fn above_the_threshold_an_index_close_to_the_scan() {
     // Built twice, the same lists and order.
     let again = Searcher::build(d.view(), &all);
     assert_eq!(again.ids, ivf.ids);
-    assert_eq!(again.lists.unwrap().starts, ivf.lists.unwrap().starts);
+    assert_eq!(
+        lists_of(&again).unwrap().starts,
+        lists_of(&ivf).unwrap().starts
+    );
 }
 
 #[test]
@@ -350,7 +408,7 @@ fn a_stored_index_read_back_gives_the_searchers_it_was_taken_from() {
         assert_eq!(a.projected, b.projected);
         assert_eq!(a.off_axes, b.off_axes);
         assert_eq!(a.vectors, b.vectors);
-        let (la, lb) = (a.lists.as_ref(), b.lists.as_ref());
+        let (la, lb) = (lists_of(a), lists_of(b));
         assert_eq!(
             la.map(|l| (&l.starts, &l.centroids, l.probes)),
             lb.map(|l| (&l.starts, &l.centroids, l.probes))
