@@ -25,7 +25,8 @@ pub struct Args {
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "nearest,nb,svm,rf,lda,mlp"
+        default_values_t = RoughKind::all(),
+        value_parser = omniloc_cli::flags::rough_kinds()
     )]
     rough: Vec<RoughKind>,
     /// Fine methods to compare.

@@ -82,13 +82,11 @@ pub struct BuildArgs {
     /// descriptors), or `spectral:auto` (N in 2..=15 with the best mean silhouette).
     #[arg(long, default_value = "rooms")]
     zones: ZoneMethod,
-    /// Rough step, descriptor -> zone: nearest (representative), nb (Gaussian naive Bayes),
-    /// svm (one-vs-all, RBF or linear kernel), rf (random forest), lda (shrinkage LDA), mlp (one
-    /// hidden layer). Hyperparameters are chosen by cross-validation over blocks of the path.
-    /// Default lda: level with the best, SVM, in `omniloc bench --render 2000 --maps` (83.4 / 81.4 /
-    /// 78.0 % of cloudy / night / sunny test images in their room, SVM 83.6 / 81.8 / 80.2 %) and
-    /// 23x faster to build.
-    #[arg(long, default_value = "lda")]
+    /// Rough step, descriptor -> zone: one of the classifiers below. Hyperparameters are chosen
+    /// by cross-validation over blocks of the path. Default lda: level with the best, SVM, in
+    /// `omniloc bench --render 2000 --maps` (83.4 / 81.4 / 78.0 % of cloudy / night / sunny test
+    /// images in their room, SVM 83.6 / 81.8 / 80.2 %) and 23x faster to build.
+    #[arg(long, default_value = "lda", value_parser = omniloc_cli::flags::rough_kinds())]
     rough: RoughKind,
     /// Fine step inside the zone: retrieval (pose of the most similar zone image) or regression
     /// (a network per zone regressing x, y; slower to build, benefits from --augment). Default

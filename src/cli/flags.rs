@@ -36,6 +36,18 @@ pub fn error_chain(error: &anyhow::Error) -> String {
     line
 }
 
+/// The rough classifiers as flags take them: by name, each with its own line in `--help`
+/// (from the registry, so a new classifier is listed without an edit here).
+pub fn rough_kinds(
+) -> impl clap::builder::TypedValueParser<Value = omniloc_method::rough::RoughKind> {
+    use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+    use omniloc_method::rough::RoughKind;
+    PossibleValuesParser::new(
+        RoughKind::all().map(|k| PossibleValue::new(k.name()).help(k.classifier().about)),
+    )
+    .try_map(|name| name.parse::<RoughKind>())
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

@@ -86,8 +86,8 @@ impl Contains<IngestParams> for SourceParams {
 #[derive(Debug)]
 pub enum Ingested {
     /// COLD folders, or a folder of JPEGs with a pose table.
-    Folders(IngestReport),
-    Recording(RecordingReport),
+    Folders(Box<IngestReport>),
+    Recording(Box<RecordingReport>),
 }
 
 /// Ingests `sources` into one log at `output`; nothing is left there on error. One recording
@@ -113,12 +113,12 @@ pub fn ingest(
             rooms: params.recording.rooms.clone(),
         };
         let report = ingest_posed(folder, &posed, output, &params.part(), progress)?;
-        return Ok(Ingested::Folders(report));
+        return Ok(Ingested::Folders(Box::new(report)));
     }
     if let [one] = sources {
         if SequenceFolder::open(one).is_err() {
             let report = ingest_recording(one, output, &params.part(), progress)?;
-            return Ok(Ingested::Recording(report));
+            return Ok(Ingested::Recording(Box::new(report)));
         }
     }
     refuse_recording_params(
@@ -127,7 +127,7 @@ pub fn ingest(
         "COLD folders carry poses in their image names and rooms in places.lst",
     )?;
     let report = crate::ingest::ingest(sources, output, &params.part(), progress)?;
-    Ok(Ingested::Folders(report))
+    Ok(Ingested::Folders(Box::new(report)))
 }
 
 /// Refuses what only a recording reads, saying where a folder's poses come from `instead`;

@@ -215,17 +215,15 @@ impl GraphIndex {
 impl Index for GraphIndex {
     /// Through the graph, else (none, or usearch could not search) exactly.
     fn nearest(&self, query: Query<'_>) -> Vec<(usize, f32)> {
-        let found = self
-            .graph(query.set, query.descriptors.clone())
-            .and_then(|g| {
-                g.nearest_where(
-                    &query.descriptors,
-                    query.values,
-                    query.k,
-                    query.keep,
-                    query.everything,
-                )
-            });
+        let found = self.graph(query.set, query.descriptors).and_then(|g| {
+            g.nearest_where(
+                &query.descriptors,
+                query.values,
+                query.k,
+                query.keep,
+                query.everything,
+            )
+        });
         found.unwrap_or_else(|| super::exact::Exact.nearest(query))
     }
 

@@ -291,7 +291,7 @@ impl<'a> Query<'a> {
         let (off_axes, whole) = set.projection.apply(self.values, &mut projected);
         Candidates {
             set,
-            descriptors: self.descriptors.clone(),
+            descriptors: self.descriptors,
             values: self.values,
             k: self.k,
             keep: self.keep,
