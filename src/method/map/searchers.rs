@@ -74,14 +74,12 @@ impl Searchers {
                 None => MapSearch::build(descriptors, &model.members, self.kind),
             };
             let search = search.with_graphs(self.kind, self.graphs.as_ref());
-            // Every large set's graph now, a set per thread (each still built on one, so the
-            // graphs do not depend on the threads), rather than one after another at each
-            // set's first search.
-            if self.kind == SearchKind::Graph {
-                use rayon::prelude::*;
-                let sets: Vec<_> = search.sets().collect();
-                sets.par_iter().for_each(|s| s.prepare(descriptors));
-            }
+            // Every set's index ready now (a large set's graph, under the graph kind), a set per
+            // thread (each graph still built on one, so the graphs do not depend on the threads),
+            // rather than one after another at each set's first search.
+            use rayon::prelude::*;
+            let sets: Vec<_> = search.sets().collect();
+            sets.par_iter().for_each(|s| s.prepare(descriptors));
             search
         })
     }

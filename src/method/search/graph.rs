@@ -183,7 +183,7 @@ impl Graph {
 /// A large set's graph under [`super::SearchKind::Graph`], made at its first search: read from
 /// the bytes a map file keeps when it keeps the set's, else built (none inside: usearch
 /// refused, and the set is searched exactly).
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub(super) struct GraphIndex {
     built: std::sync::OnceLock<Option<Graph>>,
     stored: Option<SharedBytes>,
