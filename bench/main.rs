@@ -16,7 +16,7 @@ use clap::Parser;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use omniloc::descriptor::{
     cnn::tiny_network, describe_records, CnnParams, DescriptorConfig, DescriptorKind, GistParams,
     HogParams,
@@ -122,6 +122,11 @@ pub struct Args {
     /// route (quicker, noisier figures).
     #[arg(long, value_name = "N")]
     test_frames: Option<usize>,
+    /// --twin-difficulty: the seeds of the night and sunny runs, the other days (the training
+    /// run's is 1: `--day-seeds 1,1` keeps its day, furniture, people and route, and changes only
+    /// the light).
+    #[arg(long, value_delimiter = ',', default_values_t = [2u64, 3], value_name = "NIGHT,SUNNY")]
+    day_seeds: Vec<u64>,
     /// Ingest of a ROS 2 bag (rosbag2, MCAP storage) of N rendered 640x480 frames, written by
     /// rosbags, beside rosbags reading and deserialising every message of it (needs a python with
     /// rosbags: --python).
@@ -343,6 +348,13 @@ pub fn run(mut a: Args) -> Result<()> {
 
 /// --twin-difficulty: the paper's protocol on the twin.
 fn twin_difficulty(a: &Args, sets: &Path) -> Result<()> {
+    let &[night, sunny] = a.day_seeds.as_slice() else {
+        bail!(
+            "--day-seeds takes two seeds, the night run's and the sunny run's (as 2,3), not {}",
+            a.day_seeds.len()
+        );
+    };
+    let day_seeds = [night, sunny];
     let cnn = if a.params.model.is_some() || omniloc::descriptor::cnn::default_model().is_some() {
         Some(DescriptorConfig::new(
             omniloc::image::PanoramaSize::default(),
@@ -361,6 +373,7 @@ fn twin_difficulty(a: &Args, sets: &Path) -> Result<()> {
         compass_stride: a.compass_stride,
         cnn,
         test_frames: a.test_frames,
+        day_seeds,
     })
 }
 

@@ -23,7 +23,7 @@ use omniloc::fine::FineKind;
 use omniloc::image::PanoramaSize;
 use omniloc::localize::{locate, query_of_jpeg, Method};
 use omniloc::log::DescriptorRecord;
-use omniloc::metrics::{map_quality, method_quality};
+use omniloc::metrics::{map_quality, method_quality, MapQuality};
 use omniloc::rough::RoughKind;
 use omniloc::sim::{Condition, Lab, ProfileName, SimParams};
 use omniloc::zones::ZoneMethod;
@@ -57,8 +57,8 @@ const HIT_POINTS: f64 = 4.0;
 const METHOD_FACTOR: f64 = 1.5;
 const GLOBAL_NN_FACTOR: f64 = 2.0;
 
-/// The seeds of the three runs: the training day (cloudy) and two other days.
-const SEEDS: [u64; 3] = [1, 2, 3];
+/// The seed of the training run (cloudy); the other days' are `--day-seeds` (2 and 3).
+pub const TRAINING_SEED: u64 = 1;
 
 pub struct TwinArgs<'a> {
     pub cold: &'a Path,
@@ -77,6 +77,8 @@ pub struct TwinArgs<'a> {
     /// Render only this many frames of the other days' runs, spread over the route (a quicker,
     /// noisier figure); the training run is always whole, as the map and the cloudy test need.
     pub test_frames: Option<usize>,
+    /// The seeds of the night and sunny runs (the training run's is [`TRAINING_SEED`]).
+    pub day_seeds: [u64; 2],
 }
 
 fn places(cold: &Path, sequence: &str) -> Result<PathBuf> {
@@ -305,12 +307,14 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
     let route = places(a.cold, a.route)?;
     println!(
         "the twin on the method's protocol (its section 5): the world grown around {} ({}), 640x480, --profile {};\n\
-         train: simulate --trajectory {0} --condition cloudy --seed 1, map thinned to one image per {} m;\n\
-         cloudy test: the rest of that run; night and sunny: --seed 2 and --seed 3 (other days on the same route)",
+         train: simulate --trajectory {0} --condition cloudy --seed {TRAINING_SEED}, map thinned to one image per {} m;\n\
+         cloudy test: the rest of that run; night and sunny: --seed {} and --seed {} (other days on the same route)",
         a.route,
         route.display(),
         a.profile.name(),
-        a.thin
+        a.thin,
+        a.day_seeds[0],
+        a.day_seeds[1]
     );
     let logs = render_runs(a, &route, started)?;
 
@@ -362,7 +366,8 @@ pub fn run(a: &TwinArgs<'_>) -> Result<()> {
 /// The training run and the two other days' runs, rendered and ingested.
 fn render_runs(a: &TwinArgs<'_>, route: &Path, started: Instant) -> Result<[PathBuf; 3]> {
     let mut logs: Vec<PathBuf> = Vec::new();
-    for (condition, seed) in CONDITIONS.into_iter().zip(SEEDS) {
+    let seeds = [TRAINING_SEED, a.day_seeds[0], a.day_seeds[1]];
+    for (condition, seed) in CONDITIONS.into_iter().zip(seeds) {
         let name = format!("{}-{}", a.route, condition.name());
         let frames = a.test_frames.filter(|_| condition != Condition::Cloudy);
         logs.push(render(
@@ -378,8 +383,13 @@ fn render_runs(a: &TwinArgs<'_>, route: &Path, started: Instant) -> Result<[Path
 struct Rows {
     hits: Vec<Row>,
     errors: Vec<Row>,
-    /// Room hit by true room of the gist SVM, under each light.
+    /// Room hit by true room of the gist SVM, and the whole method's mean error (cm), under
+    /// each light.
     by_room: Vec<std::collections::BTreeMap<String, f64>>,
+    error_by_room: Vec<std::collections::BTreeMap<String, f64>>,
+    /// Where the gist SVM's misses land, by true room, under each light: the zones taken
+    /// instead, with their share of the room's test images.
+    misses_by_room: Vec<std::collections::BTreeMap<String, Vec<(String, f64)>>>,
 }
 
 /// Each classifier's room hits with each descriptor; the whole method's, the floor's and global
@@ -399,6 +409,8 @@ fn classifier_rows(
         hits: Vec::new(),
         errors: Vec::new(),
         by_room: Vec::new(),
+        error_by_room: Vec::new(),
+        misses_by_room: Vec::new(),
     };
     for (d, set) in described.iter().enumerate() {
         for &rough in &kinds {
@@ -423,20 +435,7 @@ fn classifier_rows(
                 },
             });
             if d == 0 && rough == RoughKind::SVM {
-                rows.errors.push(Row {
-                    name: "the whole method (gist, SVM, retrieval)".into(),
-                    twin: [0, 1, 2].map(|k| q[k].mean_error_cm),
-                    cold: Some(METHOD_ERROR_CM),
-                    bound: Bound::Factor(METHOD_FACTOR),
-                });
-                rows.by_room = q.iter().map(|q| q.zone_hit_ratio.clone()).collect();
-                let floor = [0, 1, 2].map(|k| floor_cm(&map, &set.tests[k]));
-                rows.errors.push(Row {
-                    name: "the floor: the nearest map image by true position".into(),
-                    twin: floor,
-                    cold: None,
-                    bound: Bound::None,
-                });
+                rows.push_method(&map, &set.tests, &q);
             }
             if rough == RoughKind::NEAREST && d < 2 {
                 rows.errors.push(Row {
@@ -464,6 +463,85 @@ fn classifier_rows(
         }
     }
     Ok(rows)
+}
+
+impl Rows {
+    /// The whole method's rows (gist, SVM): its mean error beside the paper's, its median, the
+    /// error split by room found or missed, the floor; and by room, where its misses go.
+    fn push_method(&mut self, map: &Map, tests: &[Vec<DescriptorRecord>; 3], q: &[MapQuality]) {
+        self.errors.push(Row {
+            name: "the whole method (gist, SVM, retrieval)".into(),
+            twin: [0, 1, 2].map(|k| q[k].mean_error_cm),
+            cold: Some(METHOD_ERROR_CM),
+            bound: Bound::Factor(METHOD_FACTOR),
+        });
+        self.errors.push(Row {
+            name: "  its median".into(),
+            twin: [0, 1, 2].map(|k| q[k].median_error_cm),
+            cold: None,
+            bound: Bound::None,
+        });
+        self.errors.push(Row {
+            name: "  of it, where the SVM finds the room".into(),
+            twin: [0, 1, 2].map(|k| q[k].zone_right_error_cm),
+            cold: None,
+            bound: Bound::None,
+        });
+        self.errors.push(Row {
+            name: "  of it, where the SVM misses the room".into(),
+            twin: [0, 1, 2].map(|k| q[k].zone_wrong_error_cm),
+            cold: None,
+            bound: Bound::None,
+        });
+        self.by_room = q.iter().map(|q| q.zone_hit_ratio.clone()).collect();
+        self.error_by_room = q.iter().map(|q| q.zone_error_cm.clone()).collect();
+        self.misses_by_room = tests.iter().map(|t| misses_by_room(map, t)).collect();
+        let floor = [0, 1, 2].map(|k| floor_cm(map, &tests[k]));
+        self.errors.push(Row {
+            name: "the floor: the nearest map image by true position".into(),
+            twin: floor,
+            cold: None,
+            bound: Bound::None,
+        });
+    }
+}
+
+/// The zones the hierarchical method takes instead of each test image's true one: by true zone,
+/// the wrong zones with their share of that zone's images, most taken first.
+fn misses_by_room(
+    map: &Map,
+    test: &[DescriptorRecord],
+) -> std::collections::BTreeMap<String, Vec<(String, f64)>> {
+    use std::collections::BTreeMap;
+    let zones = map.zones();
+    let taken: Vec<Option<(usize, usize)>> = test
+        .par_iter()
+        .map(|q| {
+            let truth = zones.true_zone(&q.room, &q.pose, map.poses())?;
+            let query = omniloc::localize::Query::of_descriptor(q.values.clone());
+            let l = locate(map, Method::Hierarchical, &query).ok()?;
+            Some((truth, l.zone))
+        })
+        .collect();
+    let mut counts: BTreeMap<String, (usize, BTreeMap<String, usize>)> = BTreeMap::new();
+    for (truth, zone) in taken.into_iter().flatten() {
+        let entry = counts.entry(zones.names[truth].clone()).or_default();
+        entry.0 += 1;
+        if zone != truth {
+            *entry.1.entry(zones.names[zone].clone()).or_default() += 1;
+        }
+    }
+    counts
+        .into_iter()
+        .map(|(room, (n, wrong))| {
+            let mut wrong: Vec<(String, f64)> = wrong
+                .into_iter()
+                .map(|(z, c)| (z, 100.0 * c as f64 / n.max(1) as f64))
+                .collect();
+            wrong.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+            (room, wrong)
+        })
+        .collect()
 }
 
 /// The visual compass's mean error, on every `compass_stride`-th test image.
@@ -509,18 +587,40 @@ impl Rows {
         for r in &self.errors {
             r.print("mean error, cm");
         }
-        println!("\nroom hit by true room, gist SVM (cloudy / night / sunny):");
+        println!(
+            "\nby true room, gist SVM: room hit %, the whole method's mean error cm (cloudy / night / sunny):"
+        );
         if let Some(first) = self.by_room.first() {
             for room in first.keys() {
-                let v: Vec<String> = self
-                    .by_room
-                    .iter()
-                    .map(|m| {
-                        m.get(room)
-                            .map_or("-".into(), |h| format!("{:.1}", 100.0 * h))
-                    })
-                    .collect();
-                println!("  {room:8} {}", v.join(" / "));
+                let figures = |of: &[std::collections::BTreeMap<String, f64>], scale: f64| {
+                    of.iter()
+                        .map(|m| {
+                            m.get(room)
+                                .map_or("-".into(), |v| format!("{:.1}", scale * v))
+                        })
+                        .collect::<Vec<String>>()
+                        .join(" / ")
+                };
+                let taken = |k: usize| {
+                    self.misses_by_room.get(k).and_then(|m| m.get(room)).map_or(
+                        String::new(),
+                        |w| {
+                            w.iter()
+                                .take(3)
+                                .map(|(z, share)| format!("{z} {share:.0}%"))
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        },
+                    )
+                };
+                println!(
+                    "  {room:8} {:24} {:24} taken for: {} | {} | {}",
+                    figures(&self.by_room, 100.0),
+                    figures(&self.error_by_room, 1.0),
+                    taken(0),
+                    taken(1),
+                    taken(2)
+                );
             }
         }
         let misses: Vec<String> = self

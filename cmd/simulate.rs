@@ -22,9 +22,10 @@ pub struct Args {
     /// method's protocol with `bench --twin-difficulty`: per --seed another day, a little of the
     /// furniture, doors and posters changed, people about, the sun where the time of day puts it,
     /// and along a real --trajectory the robot's own way, as two real runs of one route differ;
-    /// auto-exposure, blooming, soft optics), "cold-v1" (the first calibration, kept for
-    /// comparison) or "clean" (the first renderer, easier: the same furniture in every recording,
-    /// a fixed sun, a fixed-gain sharp camera, a trajectory's poses exactly).
+    /// auto-exposure, a longer shutter at night, blooming, soft optics), "cold-v1" (the first
+    /// calibration, kept for comparison) or "clean" (the first renderer, easier: the same
+    /// furniture in every recording, a fixed sun, a fixed-gain sharp camera, a trajectory's poses
+    /// exactly).
     #[arg(long, value_enum, default_value = "cold")]
     profile: ProfileName,
     /// Draws what changes between recordings: people, chairs and boxes, sensor noise; with

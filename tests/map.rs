@@ -95,6 +95,17 @@ fn a_map_places_test_tours_under_every_light_and_says_how_it_was_made() {
         );
         // The median: a room missed costs metres (the mean is several metres on these tours).
         assert!(q.median_error_cm < 200.0, "{log}: {q:?}");
+        // The mean splits into the images whose room was found and those whose was missed.
+        let recombined = q.rough_hit_ratio * q.zone_right_error_cm
+            + (1.0 - q.rough_hit_ratio) * q.zone_wrong_error_cm;
+        assert!(
+            (recombined - q.mean_error_cm).abs() < 1e-6 * q.mean_error_cm.max(1.0),
+            "{log}: {recombined} against {q:?}"
+        );
+        assert!(
+            q.zone_wrong_error_cm > 2.0 * q.zone_right_error_cm,
+            "{log}: a room missed should cost more than one found: {q:?}"
+        );
     }
     // Calibration: on held-out training images, the temperature-scaled probabilities are not
     // overconfident where it matters (the confidence of the chosen zone is a usable number).

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use crate::common::*;
 use omniloc::localize::Estimate;
+use omniloc::sim::{ProfileName, SimParams};
 use omniloc::track::TrackMode;
 use omniloc::{Log, Map};
 
@@ -322,10 +323,15 @@ fn from_no_prior_mid_tour_the_tracker_locks_on_within_a_few_frames() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let m = map(d);
+    // The map is the sample logs' (sample-logs/regenerate.sh): the tour is of their world,
+    // rendered with their profile, a longer run of their night tour.
     let tour = rendered_log(
         d,
         "tour",
-        &small_sim(300, omniloc::sim::Condition::Night, 3, 2),
+        &SimParams {
+            profile: ProfileName::ColdV1,
+            ..small_sim(300, omniloc::sim::Condition::Night, 3, 2)
+        },
     );
     let mut locks = Vec::new();
     for from in [75, 150, 225] {

@@ -73,6 +73,11 @@ pub struct MapQuality {
     pub hit_ratio: f64,
     pub mean_error_cm: f64,
     pub median_error_cm: f64,
+    /// Mean error of the images whose predicted zone is right, and of those whose is wrong (0
+    /// where there are none): whether the error comes from the rooms missed or from retrieval
+    /// inside the right one.
+    pub zone_right_error_cm: f64,
+    pub zone_wrong_error_cm: f64,
     /// Test images whose room is not a zone of the map (room zones only); scored as misses.
     pub unknown_room: usize,
     /// Mean time of the rough and the fine step per image (one thread, descriptors given).
@@ -125,6 +130,13 @@ pub fn method_quality(
             })
         })
         .collect();
+    let mean_error_where = |results: &[Scored], rough_hit: bool| {
+        let (sum, count) = results
+            .iter()
+            .filter(|r| r.rough_hit == rough_hit)
+            .fold((0.0, 0usize), |(s, c), r| (s + r.error_cm, c + 1));
+        sum / count.max(1) as f64
+    };
     let n = results.len();
     let per = |v: f64| v / n.max(1) as f64;
     let mut errors: Vec<f64> = results.iter().map(|r| r.error_cm).collect();
@@ -144,6 +156,8 @@ pub fn method_quality(
         hit_ratio: per(results.iter().filter(|r| r.hit).count() as f64),
         mean_error_cm: per(errors.iter().sum::<f64>()),
         median_error_cm: errors.get(n / 2).copied().unwrap_or(0.0),
+        zone_right_error_cm: mean_error_where(&results, true),
+        zone_wrong_error_cm: mean_error_where(&results, false),
         unknown_room: results.iter().filter(|r| r.true_zone.is_none()).count(),
         rough_ms: per(results.iter().map(|r| r.rough_us).sum::<f64>()) / 1000.0,
         fine_ms: per(results.iter().map(|r| r.fine_us).sum::<f64>()) / 1000.0,

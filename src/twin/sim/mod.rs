@@ -233,6 +233,9 @@ pub struct Scene {
     pub facts: SequenceFacts,
 }
 
+/// The camera's exposure by day (s): what a turn smears over.
+pub const DAY_EXPOSURE_S: f64 = 0.07;
+
 /// Sim time of the first frame: July 2006, when COLD was recorded.
 const START_SECONDS: u64 = 1_152_900_000;
 
@@ -510,8 +513,13 @@ impl<'a> Renderer<'a> {
             self.rows,
             self.columns,
         );
-        // Exposure ~0.07 s: a turn of `turn` rad per frame period smears over this many columns.
-        let blur = turn.abs() / path::FRAME_PERIOD * 0.07 * self.columns as f64
+        // A turn of `turn` rad per frame period smears over this many columns while the shutter
+        // is open: ~0.07 s by day, longer in the dark where the profile says so.
+        let exposure_s = match self.condition {
+            Condition::Night => self.scene.profile.night_exposure_s,
+            _ => DAY_EXPOSURE_S,
+        };
+        let blur = turn.abs() / path::FRAME_PERIOD * exposure_s * self.columns as f64
             / (2.0 * std::f64::consts::PI);
         rotation_blur(&mut pano, blur);
         let (rgb, dynamic) = to_omni(&pano, &self.lut);

@@ -13,11 +13,12 @@
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum ProfileName {
     /// Calibrated on the method's own protocol against real COLD Freiburg (`bench
-    /// --twin-difficulty`): rooms furnished alike but each place its own outline, an open-plan
-    /// corridor, a tenth of the furniture and a few doors and posters changed between days, the
-    /// robot's own way along a real route, people who step aside, lamps off by day, burnt-out
-    /// windows, the sun where the time of day puts it, the camera's auto-exposure, blooming, soft
-    /// optics, and the robot's rocking.
+    /// --twin-difficulty`): rooms furnished alike but each place its own outline, a printer area
+    /// with its printers, an open-plan corridor, a few pieces of furniture and a few doors and
+    /// posters changed between days, the robot's own way along a real route, people who step
+    /// aside, lamps off by day, burnt-out windows, the sun where the time of day puts it, the
+    /// camera's auto-exposure and longer shutter at night, blooming, soft optics, and the
+    /// robot's rocking.
     #[default]
     Cold,
     /// The first calibration (issue 13): held to one figure per light, the nearest
@@ -120,6 +121,13 @@ pub struct Profile {
     /// Shelves and cabinets differ in height from segment to segment by up to this share of
     /// their height (either way, half of it).
     pub furniture_heights: f32,
+    /// The printer area keeps what it is for, printers and shelves, instead of the rooms'
+    /// common furniture (`shared_furniture`): on real COLD at night it is taken for the corridor
+    /// it opens onto, not for an office down the building.
+    pub printer_area_own: bool,
+    /// The shutter time at night (s; by day [`super::DAY_EXPOSURE_S`]): the camera exposes
+    /// longer in the dark, so a turn smears the image further.
+    pub night_exposure_s: f64,
 }
 
 /// The distance along the path over which a run's sideways offset from the route decorrelates
@@ -132,6 +140,7 @@ impl Profile {
         super::world::Furnishing {
             shared: self.shared_furniture,
             height_variation: self.furniture_heights,
+            printer_area_own: self.printer_area_own,
         }
     }
 
@@ -162,15 +171,18 @@ impl Profile {
         chairs_moved: 0.35,
         window_gain: 1.0,
         furniture_heights: 0.0,
+        printer_area_own: false,
+        night_exposure_s: super::DAY_EXPOSURE_S,
     };
 
     /// Calibrated on the method's own protocol (`bench --twin-difficulty`, docs/twin.md):
-    /// what stays between days stays (a tenth of the furniture moved, doors and posters mostly
-    /// as they were), people step aside, the robot drives the route its own way, windows are
-    /// burnt out by day, and rooms furnished alike differ place by place in their outline.
+    /// what stays between days stays (3 % of the furniture moved, doors and posters mostly as
+    /// they were), people step aside, the robot drives the route its own way, windows are burnt
+    /// out by day, rooms furnished alike differ place by place in their outline, the printer
+    /// area has its printers, and the camera exposes longer at night.
     pub const COLD: Profile = Profile {
-        // What stays between days stays.
-        rearranged: 0.1,
+        // What stays between days stays: a few days apart, a piece of furniture in thirty moved.
+        rearranged: 0.03,
         doors_changed: 0.15,
         posters_changed: 0.05,
         lights_off: 0.15,
@@ -178,12 +190,16 @@ impl Profile {
         room_tint: 0.2,
         style_contrast: 0.1,
         furniture_heights: 0.8,
+        // The open area by the corridor is what it is for, not one more office.
+        printer_area_own: true,
         // Another day's run of the route; people step aside; chairs stay near their desks.
         route_sigma: 0.083,
         people_keep_away: 1.2,
         chairs_moved: 0.25,
         // Daylight windows burnt out, as the camera exposed for the room sees them.
         window_gain: 2.0,
+        // A fifth of a second in the dark (0.07 by day): a turn smears the night's images.
+        night_exposure_s: 0.18,
         ..Profile::COLD_V1
     };
 

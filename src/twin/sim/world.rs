@@ -408,6 +408,7 @@ impl World {
             }
             let shared = shared_furniture > 0.0
                 && !matches!(room.style, Style::Toilet | Style::Stairs)
+                && !(furnishing.printer_area_own && room.style == Style::Printer)
                 && lattice(segment, c.room as i64, salt ^ 0x5A4E) < shared_furniture;
             let choice = match room.style {
                 // What every room of an office building has along its walls.
@@ -683,6 +684,8 @@ pub const FIXED_SUN: (f64, f64) = (-100.0, 35.0);
 pub struct Furnishing {
     pub shared: f32,
     pub height_variation: f32,
+    /// The printer area keeps its printers and shelves, not the rooms' common pieces.
+    pub printer_area_own: bool,
 }
 
 /// Furniture drawn anew for one recording: each segment with chance `share`, by `seed`.
