@@ -126,7 +126,8 @@ pub struct Profile {
     /// it opens onto, not for an office down the building.
     pub printer_area_own: bool,
     /// The shutter time at night (s; by day [`super::DAY_EXPOSURE_S`]): the camera exposes
-    /// longer in the dark, so a turn smears the image further.
+    /// longer in the dark, so a turn smears the image further. No COLD shutter time is at
+    /// hand; the `cold` profile's is calibrated (docs/twin.md).
     pub night_exposure_s: f64,
 }
 
