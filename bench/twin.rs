@@ -383,13 +383,9 @@ fn render_runs(a: &TwinArgs<'_>, route: &Path, started: Instant) -> Result<[Path
 struct Rows {
     hits: Vec<Row>,
     errors: Vec<Row>,
-    /// Room hit by true room of the gist SVM, and the whole method's mean error (cm), under
-    /// each light.
-    by_room: Vec<std::collections::BTreeMap<String, f64>>,
-    error_by_room: Vec<std::collections::BTreeMap<String, f64>>,
-    /// Where the gist SVM's misses land, by true room, under each light: the zones taken
-    /// instead, with their share of the room's test images.
-    misses_by_room: Vec<std::collections::BTreeMap<String, Vec<(String, f64)>>>,
+    /// The whole method's (gist, SVM) quality under each light: by true room, its room hit,
+    /// its mean error and where its misses land.
+    by_room: Vec<MapQuality>,
 }
 
 /// Each classifier's room hits with each descriptor; the whole method's, the floor's and global
@@ -409,8 +405,6 @@ fn classifier_rows(
         hits: Vec::new(),
         errors: Vec::new(),
         by_room: Vec::new(),
-        error_by_room: Vec::new(),
-        misses_by_room: Vec::new(),
     };
     for (d, set) in described.iter().enumerate() {
         for &rough in &kinds {
@@ -435,7 +429,7 @@ fn classifier_rows(
                 },
             });
             if d == 0 && rough == RoughKind::SVM {
-                rows.push_method(&map, &set.tests, &q);
+                rows.push_method(&map, &set.tests, q);
             }
             if rough == RoughKind::NEAREST && d < 2 {
                 rows.errors.push(Row {
@@ -468,7 +462,7 @@ fn classifier_rows(
 impl Rows {
     /// The whole method's rows (gist, SVM): its mean error beside the paper's, its median, the
     /// error split by room found or missed, the floor; and by room, where its misses go.
-    fn push_method(&mut self, map: &Map, tests: &[Vec<DescriptorRecord>; 3], q: &[MapQuality]) {
+    fn push_method(&mut self, map: &Map, tests: &[Vec<DescriptorRecord>; 3], q: Vec<MapQuality>) {
         self.errors.push(Row {
             name: "the whole method (gist, SVM, retrieval)".into(),
             twin: [0, 1, 2].map(|k| q[k].mean_error_cm),
@@ -493,9 +487,6 @@ impl Rows {
             cold: None,
             bound: Bound::None,
         });
-        self.by_room = q.iter().map(|q| q.zone_hit_ratio.clone()).collect();
-        self.error_by_room = q.iter().map(|q| q.zone_error_cm.clone()).collect();
-        self.misses_by_room = tests.iter().map(|t| misses_by_room(map, t)).collect();
         let floor = [0, 1, 2].map(|k| floor_cm(map, &tests[k]));
         self.errors.push(Row {
             name: "the floor: the nearest map image by true position".into(),
@@ -503,45 +494,8 @@ impl Rows {
             cold: None,
             bound: Bound::None,
         });
+        self.by_room = q;
     }
-}
-
-/// The zones the hierarchical method takes instead of each test image's true one: by true zone,
-/// the wrong zones with their share of that zone's images, most taken first.
-fn misses_by_room(
-    map: &Map,
-    test: &[DescriptorRecord],
-) -> std::collections::BTreeMap<String, Vec<(String, f64)>> {
-    use std::collections::BTreeMap;
-    let zones = map.zones();
-    let taken: Vec<Option<(usize, usize)>> = test
-        .par_iter()
-        .map(|q| {
-            let truth = zones.true_zone(&q.room, &q.pose, map.poses())?;
-            let query = omniloc::localize::Query::of_descriptor(q.values.clone());
-            let l = locate(map, Method::Hierarchical, &query).ok()?;
-            Some((truth, l.zone))
-        })
-        .collect();
-    let mut counts: BTreeMap<String, (usize, BTreeMap<String, usize>)> = BTreeMap::new();
-    for (truth, zone) in taken.into_iter().flatten() {
-        let entry = counts.entry(zones.names[truth].clone()).or_default();
-        entry.0 += 1;
-        if zone != truth {
-            *entry.1.entry(zones.names[zone].clone()).or_default() += 1;
-        }
-    }
-    counts
-        .into_iter()
-        .map(|(room, (n, wrong))| {
-            let mut wrong: Vec<(String, f64)> = wrong
-                .into_iter()
-                .map(|(z, c)| (z, 100.0 * c as f64 / n.max(1) as f64))
-                .collect();
-            wrong.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
-            (room, wrong)
-        })
-        .collect()
 }
 
 /// The visual compass's mean error, on every `compass_stride`-th test image.
@@ -591,35 +545,45 @@ impl Rows {
             "\nby true room, gist SVM: room hit %, the whole method's mean error cm (cloudy / night / sunny):"
         );
         if let Some(first) = self.by_room.first() {
-            for room in first.keys() {
-                let figures = |of: &[std::collections::BTreeMap<String, f64>], scale: f64| {
-                    of.iter()
-                        .map(|m| {
-                            m.get(room)
+            for room in first.zone_hit_ratio.keys() {
+                let figures = |of: fn(&MapQuality) -> &std::collections::BTreeMap<String, f64>,
+                               scale: f64| {
+                    self.by_room
+                        .iter()
+                        .map(|q| {
+                            of(q)
+                                .get(room)
                                 .map_or("-".into(), |v| format!("{:.1}", scale * v))
                         })
                         .collect::<Vec<String>>()
                         .join(" / ")
                 };
-                let taken = |k: usize| {
-                    self.misses_by_room.get(k).and_then(|m| m.get(room)).map_or(
-                        String::new(),
-                        |w| {
-                            w.iter()
-                                .take(3)
-                                .map(|(z, share)| format!("{z} {share:.0}%"))
-                                .collect::<Vec<_>>()
-                                .join(", ")
-                        },
-                    )
+                // The three zones taken most often instead, under each light.
+                let taken = |q: &MapQuality| {
+                    let mut wrong: Vec<(&String, f64)> = q
+                        .zone_taken_for
+                        .get(room)
+                        .into_iter()
+                        .flatten()
+                        .map(|(z, &share)| (z, share))
+                        .collect();
+                    wrong.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(b.0)));
+                    wrong
+                        .iter()
+                        .take(3)
+                        .map(|(z, share)| format!("{z} {:.0}%", 100.0 * share))
+                        .collect::<Vec<_>>()
+                        .join(", ")
                 };
                 println!(
-                    "  {room:8} {:24} {:24} taken for: {} | {} | {}",
-                    figures(&self.by_room, 100.0),
-                    figures(&self.error_by_room, 1.0),
-                    taken(0),
-                    taken(1),
-                    taken(2)
+                    "  {room:8} {:24} {:24} taken for: {}",
+                    figures(|q| &q.zone_hit_ratio, 100.0),
+                    figures(|q| &q.zone_error_cm, 1.0),
+                    self.by_room
+                        .iter()
+                        .map(taken)
+                        .collect::<Vec<_>>()
+                        .join(" | ")
                 );
             }
         }

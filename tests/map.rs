@@ -106,6 +106,19 @@ fn a_map_places_test_tours_under_every_light_and_says_how_it_was_made() {
             q.zone_wrong_error_cm > 2.0 * q.zone_right_error_cm,
             "{log}: a room missed should cost more than one found: {q:?}"
         );
+        // Each room's images are either found or taken for another room, never for itself.
+        for (room, taken) in &q.zone_taken_for {
+            let found = q.zone_hit_ratio[room];
+            let missed: f64 = taken.values().sum();
+            assert!(
+                (found + missed - 1.0).abs() < 1e-9 && !taken.contains_key(room),
+                "{log}: {room} found {found}, taken for {taken:?}"
+            );
+        }
+        assert!(
+            q.zone_taken_for.values().any(|t| !t.is_empty()),
+            "{log}: some room is missed on these tours: {q:?}"
+        );
     }
     // Calibration: on held-out training images, the temperature-scaled probabilities are not
     // overconfident where it matters (the confidence of the chosen zone is a usable number).

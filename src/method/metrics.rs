@@ -87,6 +87,9 @@ pub struct MapQuality {
     pub zone_error_cm: std::collections::BTreeMap<String, f64>,
     /// Rough hit ratio by true zone: where the test images are easy and where they are confused.
     pub zone_hit_ratio: std::collections::BTreeMap<String, f64>,
+    /// By true zone, the zones the rough step took instead, each with its share of that zone's
+    /// test images: whether the misses land next door or across the building.
+    pub zone_taken_for: std::collections::BTreeMap<String, std::collections::BTreeMap<String, f64>>,
 }
 
 /// The hierarchical method ([`crate::localize::locate`]) on every test descriptor.
@@ -108,6 +111,7 @@ pub fn method_quality(
         rough_hit: bool,
         hit: bool,
         error_cm: f64,
+        zone: usize,
         true_zone: Option<usize>,
         rough_us: f64,
         fine_us: f64,
@@ -124,6 +128,7 @@ pub fn method_quality(
                 rough_hit: truth == Some(l.zone),
                 hit: rooms[l.map_image] == q.room,
                 error_cm: (l.x - q.pose.x).hypot(l.y - q.pose.y) * 100.0,
+                zone: l.zone,
                 true_zone: truth,
                 rough_us: l.rough_us,
                 fine_us: l.fine_us,
@@ -141,15 +146,27 @@ pub fn method_quality(
     let per = |v: f64| v / n.max(1) as f64;
     let mut errors: Vec<f64> = results.iter().map(|r| r.error_cm).collect();
     errors.sort_by(f64::total_cmp);
-    let mut zones: std::collections::BTreeMap<String, (f64, usize, usize)> = Default::default();
+    #[derive(Default)]
+    struct ZoneTally {
+        error_cm: f64,
+        images: usize,
+        hits: usize,
+        taken_for: std::collections::BTreeMap<String, usize>,
+    }
+    let names = &map.zones().names;
+    let mut zones: std::collections::BTreeMap<String, ZoneTally> = Default::default();
     for r in &results {
         if let Some(t) = r.true_zone {
-            let z = zones.entry(map.zones().names[t].clone()).or_default();
-            z.0 += r.error_cm;
-            z.1 += 1;
-            z.2 += usize::from(r.rough_hit);
+            let z = zones.entry(names[t].clone()).or_default();
+            z.error_cm += r.error_cm;
+            z.images += 1;
+            z.hits += usize::from(r.rough_hit);
+            if !r.rough_hit {
+                *z.taken_for.entry(names[r.zone].clone()).or_default() += 1;
+            }
         }
     }
+    let share = |count: usize, z: &ZoneTally| count as f64 / z.images.max(1) as f64;
     MapQuality {
         images: n,
         rough_hit_ratio: per(results.iter().filter(|r| r.rough_hit).count() as f64),
@@ -163,11 +180,21 @@ pub fn method_quality(
         fine_ms: per(results.iter().map(|r| r.fine_us).sum::<f64>()) / 1000.0,
         zone_error_cm: zones
             .iter()
-            .map(|(z, &(s, c, _))| (z.clone(), s / c.max(1) as f64))
+            .map(|(name, z)| (name.clone(), z.error_cm / z.images.max(1) as f64))
             .collect(),
         zone_hit_ratio: zones
-            .into_iter()
-            .map(|(z, (_, c, h))| (z, h as f64 / c.max(1) as f64))
+            .iter()
+            .map(|(name, z)| (name.clone(), share(z.hits, z)))
+            .collect(),
+        zone_taken_for: zones
+            .iter()
+            .map(|(name, z)| {
+                let taken = z
+                    .taken_for
+                    .iter()
+                    .map(|(other, &c)| (other.clone(), share(c, z)));
+                (name.clone(), taken.collect())
+            })
             .collect(),
     }
 }
