@@ -654,6 +654,12 @@ impl Rows {
             cold: None,
             bound: Bound::None,
         });
+        self.errors.push(Row {
+            name: "  where it misses, the nearest map image of the room it took".into(),
+            twin: [0, 1, 2].map(|k| q[k].zone_wrong_floor_cm),
+            cold: None,
+            bound: Bound::None,
+        });
         let floor = tests.map(|t| floor_cm(map, t));
         self.errors.push(Row {
             name: "the floor: the nearest map image by true position".into(),

@@ -106,6 +106,12 @@ fn a_map_places_test_tours_under_every_light_and_says_how_it_was_made() {
             q.zone_wrong_error_cm > 2.0 * q.zone_right_error_cm,
             "{log}: a room missed should cost more than one found: {q:?}"
         );
+        // A miss lands on a map image of the room taken, so it costs at least that room's
+        // nearest map image; another room's images lie away from this one's.
+        assert!(
+            q.zone_wrong_floor_cm > 0.0 && q.zone_wrong_floor_cm <= q.zone_wrong_error_cm + 1e-9,
+            "{log}: {q:?}"
+        );
         // Each room's images are either found or taken for another room, never for itself.
         for (room, taken) in &q.zone_taken_for {
             let found = q.zone_hit_ratio[room];

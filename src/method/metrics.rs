@@ -78,6 +78,9 @@ pub struct MapQuality {
     /// inside the right one.
     pub zone_right_error_cm: f64,
     pub zone_wrong_error_cm: f64,
+    /// Where the zone is wrong, the mean distance to the nearest map image of the zone taken:
+    /// the least a miss could cost, so whether misses land by a door or across the building.
+    pub zone_wrong_floor_cm: f64,
     /// Test images whose room is not a zone of the map (room zones only); scored as misses.
     pub unknown_room: usize,
     /// Mean time of the rough and the fine step per image (one thread, descriptors given).
@@ -111,6 +114,8 @@ pub fn method_quality(
         rough_hit: bool,
         hit: bool,
         error_cm: f64,
+        /// The nearest map image of the zone taken, by true position.
+        zone_floor_cm: f64,
         zone: usize,
         true_zone: Option<usize>,
         rough_us: f64,
@@ -124,7 +129,13 @@ pub fn method_quality(
             let query = Query::of_descriptor(q.values.clone());
             let l = locate(map, method, &query).ok()?;
             let truth = map.zones().true_zone(&q.room, &q.pose, map.poses());
+            let zone_floor_cm = map
+                .zone_members(l.zone)
+                .iter()
+                .map(|&i| map.poses()[i].distance(&q.pose) * 100.0)
+                .fold(f64::INFINITY, f64::min);
             Some(Scored {
+                zone_floor_cm,
                 rough_hit: truth == Some(l.zone),
                 hit: rooms[l.map_image] == q.room,
                 error_cm: (l.x - q.pose.x).hypot(l.y - q.pose.y) * 100.0,
@@ -175,6 +186,13 @@ pub fn method_quality(
         median_error_cm: errors.get(n / 2).copied().unwrap_or(0.0),
         zone_right_error_cm: mean_error_where(&results, true),
         zone_wrong_error_cm: mean_error_where(&results, false),
+        zone_wrong_floor_cm: {
+            let (sum, count) = results
+                .iter()
+                .filter(|r| !r.rough_hit && r.zone_floor_cm.is_finite())
+                .fold((0.0, 0usize), |(s, c), r| (s + r.zone_floor_cm, c + 1));
+            sum / count.max(1) as f64
+        },
         unknown_room: results.iter().filter(|r| r.true_zone.is_none()).count(),
         rough_ms: per(results.iter().map(|r| r.rough_us).sum::<f64>()) / 1000.0,
         fine_ms: per(results.iter().map(|r| r.fine_us).sum::<f64>()) / 1000.0,
