@@ -13,8 +13,9 @@
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum ProfileName {
     /// Calibrated on the method's own protocol against real COLD Freiburg (`bench
-    /// --twin-difficulty`): rooms furnished alike but each place its own outline, a printer area
-    /// with its printers, an open-plan corridor, a few pieces of furniture and a few doors and
+    /// --twin-difficulty`): rooms furnished alike but each place its own outline, walls and
+    /// furniture with detail of their own, a chair at every other desk, a printer area with its
+    /// printers, an open-plan corridor, a few pieces of furniture and a few doors and
     /// posters changed between days, the robot's own way along a real route, people who step
     /// aside, lamps off by day, burnt-out windows, the sun where the time of day puts it, the
     /// camera's auto-exposure and longer shutter at night, blooming, soft optics, and the
@@ -129,6 +130,14 @@ pub struct Profile {
     /// longer in the dark, so a turn smears the image further. No COLD shutter time is at
     /// hand; the `cold` profile's is calibrated (docs/twin.md).
     pub night_exposure_s: f64,
+    /// Share of desks with a chair at them. The first renderer put one at every 1.6 m of desk, so
+    /// an office lined with desks was a ring of chairs around the robot, each moved between days;
+    /// a real office has a chair for each person who works there.
+    pub chairs: f32,
+    /// Detail that stays between days on walls and furniture: their albedo varied by up to this
+    /// share either way, in features of about 17 cm. Real walls and furniture are not flat paint,
+    /// so a moved chair is a smaller share of what an image holds.
+    pub detail: f32,
 }
 
 /// The distance along the path over which a run's sideways offset from the route decorrelates
@@ -142,6 +151,7 @@ impl Profile {
             shared: self.shared_furniture,
             height_variation: self.furniture_heights,
             printer_area_own: self.printer_area_own,
+            chairs: self.chairs,
         }
     }
 
@@ -174,13 +184,16 @@ impl Profile {
         furniture_heights: 0.0,
         printer_area_own: false,
         night_exposure_s: super::DAY_EXPOSURE_S,
+        chairs: 1.0,
+        detail: 0.0,
     };
 
     /// Calibrated on the method's own protocol (`bench --twin-difficulty`, docs/twin.md):
     /// what stays between days stays (3 % of the furniture moved, doors and posters mostly as
     /// they were), people step aside, the robot drives the route its own way, windows are burnt
-    /// out by day, rooms furnished alike differ place by place in their outline, the printer
-    /// area has its printers, and the camera exposes longer at night.
+    /// out by day, rooms furnished alike differ place by place in their outline, walls and
+    /// furniture have detail of their own, a chair stands at every other desk, the printer area
+    /// has its printers, and the camera exposes longer at night.
     pub const COLD: Profile = Profile {
         // What stays between days stays: a few days apart, a piece of furniture in thirty moved.
         rearranged: 0.03,
@@ -201,6 +214,9 @@ impl Profile {
         window_gain: 2.0,
         // A fifth of a second in the dark (0.07 by day): a turn smears the night's images.
         night_exposure_s: 0.18,
+        // A chair at every other desk; walls and furniture with detail of their own.
+        chairs: 0.5,
+        detail: 0.15,
         ..Profile::COLD_V1
     };
 

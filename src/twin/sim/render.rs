@@ -381,7 +381,10 @@ fn wall_albedo(day: &Day, light: &Light, style: Style, room: u8, u: f64, z: f32)
         Style::Toilet => [0.90, 0.92, 0.94],
         Style::Generic => [0.75, 0.75, 0.75],
     };
-    let grain = 0.93 + 0.07 * value_noise(uf * 3.0, zf * 3.0, 11);
+    let mut grain = 0.93 + 0.07 * value_noise(uf * 3.0, zf * 3.0, 11);
+    if day.profile.detail > 0.0 {
+        grain *= static_detail(day.profile.detail, uf, zf, 29);
+    }
     if z < 0.1 {
         return [0.25, 0.24, 0.22];
     }
@@ -464,6 +467,12 @@ fn wall_albedo(day: &Day, light: &Light, style: Style, room: u8, u: f64, z: f32)
     } else {
         mul(blend(BUILDING_WALL, base, k), grain)
     }
+}
+
+/// The factor [`Profile::detail`] puts on an albedo at (`u` along the surface, `z` up it), m:
+/// `1 + share (2 n - 1)`, `n` value noise at 6 per metre, so features are about 17 cm.
+fn static_detail(share: f32, u: f32, z: f32, salt: u64) -> f32 {
+    1.0 + share * (2.0 * value_noise(u * 6.0, z * 6.0, salt) - 1.0)
 }
 
 /// The paint and floor most rooms of one building share, which `style_contrast` blends toward.
@@ -894,10 +903,14 @@ impl Shading<'_> {
             }
             HitKind::Furniture { cell } => {
                 let u = if front { h.u } else { px + py };
-                mul(
-                    furniture_albedo(cell.furniture, u, pz as f32, top),
-                    e * shade,
-                )
+                let mut albedo = furniture_albedo(cell.furniture, u, pz as f32, top);
+                if day.profile.detail > 0.0 {
+                    albedo = mul(
+                        albedo,
+                        static_detail(day.profile.detail, u as f32, pz as f32, 37),
+                    );
+                }
+                mul(albedo, e * shade)
             }
             HitKind::Dynamic(k) => {
                 return Some((mul(dynamic_albedo(&dynamic[k], pz as f32, top), e), true));

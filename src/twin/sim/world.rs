@@ -314,7 +314,7 @@ impl World {
                 .collect();
             self.rooms[room].open_cells = open;
         }
-        self.place_chairs();
+        self.place_chairs(furnishing.chairs);
     }
 
     /// Exterior walls of rooms that have windows get a window every 2.1 m (1.3 m wide).
@@ -559,8 +559,9 @@ impl World {
             .collect()
     }
 
-    /// One chair in front of every desk segment, nominally 0.5 m out from the desk.
-    fn place_chairs(&mut self) {
+    /// A chair in front of a desk segment, nominally 0.5 m out from the desk, at a share `share`
+    /// of them (the same desks every day).
+    fn place_chairs(&mut self, share: f32) {
         let mut seen = std::collections::BTreeSet::new();
         for i in 0..self.cells.len() {
             let c = self.cells[i];
@@ -569,7 +570,7 @@ impl World {
             }
             let (x, y) = self.center(i);
             let key = ((x / 1.6).floor() as i64, (y / 1.6).floor() as i64);
-            if !seen.insert(key) {
+            if !seen.insert(key) || lattice(key.0, key.1, 0xC4A1) >= share {
                 continue;
             }
             // Step out of the desk towards open floor.
@@ -686,6 +687,8 @@ pub struct Furnishing {
     pub height_variation: f32,
     /// The printer area keeps its printers and shelves, not the rooms' common pieces.
     pub printer_area_own: bool,
+    /// Share of desks with a chair at them ([`Profile::chairs`](super::profile::Profile::chairs)).
+    pub chairs: f32,
 }
 
 /// Furniture drawn anew for one recording: each segment with chance `share`, by `seed`.
