@@ -210,12 +210,16 @@ fn a_kidnapped_robot_is_found_again() {
     let d = dir.path();
     let m = map(d);
     // Two cloudy tours on other paths than training, a frame every ~0.4 m (the sample logs'
-    // camera), spliced: the robot is carried off halfway.
+    // camera), spliced: the robot is carried off halfway. The map is the sample logs', so the
+    // tours are of their world, rendered with their profile.
     let tour = |name: &str, seed: u64, path_seed: u64| {
         rendered_log(
             d,
             name,
-            &small_sim(300, omniloc::sim::Condition::Cloudy, seed, path_seed),
+            &SimParams {
+                profile: ProfileName::ColdV1,
+                ..small_sim(300, omniloc::sim::Condition::Cloudy, seed, path_seed)
+            },
         )
     };
     let (a, b) = (tour("a", 2, 1), tour("b", 5, 4));
