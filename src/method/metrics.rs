@@ -114,8 +114,8 @@ pub fn method_quality(
         rough_hit: bool,
         hit: bool,
         error_cm: f64,
-        /// The nearest map image of the zone taken, by true position.
-        zone_floor_cm: f64,
+        /// Where the zone is wrong, the nearest map image of the zone taken, by true position.
+        miss_floor_cm: f64,
         zone: usize,
         true_zone: Option<usize>,
         rough_us: f64,
@@ -129,14 +129,19 @@ pub fn method_quality(
             let query = Query::of_descriptor(q.values.clone());
             let l = locate(map, method, &query).ok()?;
             let truth = map.zones().true_zone(&q.room, &q.pose, map.poses());
-            let zone_floor_cm = map
-                .zone_members(l.zone)
-                .iter()
-                .map(|&i| map.poses()[i].distance(&q.pose) * 100.0)
-                .fold(f64::INFINITY, f64::min);
+            let rough_hit = truth == Some(l.zone);
+            // Only the misses are averaged; the zone taken holds the map image located.
+            let miss_floor_cm = if rough_hit {
+                0.0
+            } else {
+                map.zone_members(l.zone)
+                    .iter()
+                    .map(|&i| map.poses()[i].distance(&q.pose) * 100.0)
+                    .fold(f64::INFINITY, f64::min)
+            };
             Some(Scored {
-                zone_floor_cm,
-                rough_hit: truth == Some(l.zone),
+                miss_floor_cm,
+                rough_hit,
                 hit: rooms[l.map_image] == q.room,
                 error_cm: (l.x - q.pose.x).hypot(l.y - q.pose.y) * 100.0,
                 zone: l.zone,
@@ -146,11 +151,11 @@ pub fn method_quality(
             })
         })
         .collect();
-    let mean_error_where = |results: &[Scored], rough_hit: bool| {
+    let mean_where = |rough_hit: bool, value: fn(&Scored) -> f64| {
         let (sum, count) = results
             .iter()
             .filter(|r| r.rough_hit == rough_hit)
-            .fold((0.0, 0usize), |(s, c), r| (s + r.error_cm, c + 1));
+            .fold((0.0, 0usize), |(s, c), r| (s + value(r), c + 1));
         sum / count.max(1) as f64
     };
     let n = results.len();
@@ -184,15 +189,9 @@ pub fn method_quality(
         hit_ratio: per(results.iter().filter(|r| r.hit).count() as f64),
         mean_error_cm: per(errors.iter().sum::<f64>()),
         median_error_cm: errors.get(n / 2).copied().unwrap_or(0.0),
-        zone_right_error_cm: mean_error_where(&results, true),
-        zone_wrong_error_cm: mean_error_where(&results, false),
-        zone_wrong_floor_cm: {
-            let (sum, count) = results
-                .iter()
-                .filter(|r| !r.rough_hit && r.zone_floor_cm.is_finite())
-                .fold((0.0, 0usize), |(s, c), r| (s + r.zone_floor_cm, c + 1));
-            sum / count.max(1) as f64
-        },
+        zone_right_error_cm: mean_where(true, |r| r.error_cm),
+        zone_wrong_error_cm: mean_where(false, |r| r.error_cm),
+        zone_wrong_floor_cm: mean_where(false, |r| r.miss_floor_cm),
         unknown_room: results.iter().filter(|r| r.true_zone.is_none()).count(),
         rough_ms: per(results.iter().map(|r| r.rough_us).sum::<f64>()) / 1000.0,
         fine_ms: per(results.iter().map(|r| r.fine_us).sum::<f64>()) / 1000.0,

@@ -381,10 +381,8 @@ fn wall_albedo(day: &Day, light: &Light, style: Style, room: u8, u: f64, z: f32)
         Style::Toilet => [0.90, 0.92, 0.94],
         Style::Generic => [0.75, 0.75, 0.75],
     };
-    let mut grain = 0.93 + 0.07 * value_noise(uf * 3.0, zf * 3.0, 11);
-    if day.profile.detail > 0.0 {
-        grain *= static_detail(day.profile.detail, uf, zf, 29);
-    }
+    let grain = (0.93 + 0.07 * value_noise(uf * 3.0, zf * 3.0, 11))
+        * static_detail(day.profile.detail, uf, zf, 29);
     if z < 0.1 {
         return [0.25, 0.24, 0.22];
     }
@@ -470,8 +468,12 @@ fn wall_albedo(day: &Day, light: &Light, style: Style, room: u8, u: f64, z: f32)
 }
 
 /// The factor [`Profile::detail`] puts on an albedo at (`u` along the surface, `z` up it), m:
-/// `1 + share (2 n - 1)`, `n` value noise at 6 per metre, so features are about 17 cm.
+/// `1 + share (2 n - 1)`, `n` value noise at 6 per metre, so features are about 17 cm; exactly 1
+/// (and no noise drawn) where the profile has none.
 fn static_detail(share: f32, u: f32, z: f32, salt: u64) -> f32 {
+    if share <= 0.0 {
+        return 1.0;
+    }
     1.0 + share * (2.0 * value_noise(u * 6.0, z * 6.0, salt) - 1.0)
 }
 
@@ -903,13 +905,10 @@ impl Shading<'_> {
             }
             HitKind::Furniture { cell } => {
                 let u = if front { h.u } else { px + py };
-                let mut albedo = furniture_albedo(cell.furniture, u, pz as f32, top);
-                if day.profile.detail > 0.0 {
-                    albedo = mul(
-                        albedo,
-                        static_detail(day.profile.detail, u as f32, pz as f32, 37),
-                    );
-                }
+                let albedo = mul(
+                    furniture_albedo(cell.furniture, u, pz as f32, top),
+                    static_detail(day.profile.detail, u as f32, pz as f32, 37),
+                );
                 mul(albedo, e * shade)
             }
             HitKind::Dynamic(k) => {
