@@ -242,6 +242,67 @@ fn a_world_grown_around_real_seq2_keeps_every_pose_and_label() {
         .all(|(f, r)| f.image_name == r.name && f.room == r.room));
 }
 
+/// Per room, the outward directions (of +x, -x, +y, -y) that every one of its window cells faces:
+/// the outside beyond it, the room just inside it.
+fn window_sides(
+    world: &omniloc::sim::world::World,
+) -> std::collections::BTreeMap<String, Vec<(isize, isize)>> {
+    let sides = [(1, 0), (-1, 0), (0, 1), (0, -1)];
+    let kind = |a: isize, b: isize| {
+        if a < 0 || b < 0 || a as usize >= world.nx || b as usize >= world.ny {
+            Kind::Outside
+        } else {
+            world.cells[b as usize * world.nx + a as usize].kind
+        }
+    };
+    let mut common: std::collections::BTreeMap<String, Vec<(isize, isize)>> = Default::default();
+    for (i, cell) in world.cells.iter().enumerate() {
+        if cell.kind != Kind::Window {
+            continue;
+        }
+        let (x, y) = ((i % world.nx) as isize, (i / world.nx) as isize);
+        let faces = |&(dx, dy): &(isize, isize)| {
+            (1..=2).any(|k| kind(x + dx * k, y + dy * k) == Kind::Outside)
+                && matches!(kind(x - dx, y - dy), Kind::Free | Kind::Furniture)
+        };
+        let room = world.rooms[cell.room as usize].label.clone();
+        common
+            .entry(room)
+            .or_insert_with(|| sides.to_vec())
+            .retain(faces);
+    }
+    common
+}
+
+#[test]
+fn the_cold_profile_puts_each_rooms_windows_in_its_facade() {
+    let Some(cold) = shared_cold() else { return };
+    let lst = cold.join("freiburg/seq2_cloudy1/localization/places.lst");
+    let world = |profile| {
+        let p = SimParams {
+            lab: Lab::Trajectories(vec![lst.clone()]),
+            width: 128,
+            height: 96,
+            profile,
+            ..small_sim(1, Condition::Cloudy, 0, 0)
+        };
+        build_scene(&p.check().unwrap()).unwrap().world
+    };
+    let cold_sides = window_sides(&world(ProfileName::Cold));
+    // Each room looks away from where it opens onto the others, every window in one facade: the
+    // office north of the corridor north, the one south of it south, the office entered through
+    // 2PO2-A's east side west.
+    assert_eq!(cold_sides["2PO2-A"], [(0, 1)], "{cold_sides:?}");
+    assert_eq!(cold_sides["2PO1-A"], [(0, -1)], "{cold_sides:?}");
+    assert_eq!(cold_sides["1PO-A"], [(-1, 0)], "{cold_sides:?}");
+    assert!(cold_sides.values().all(|s| s.len() == 1), "{cold_sides:?}");
+    assert!(!cold_sides.contains_key("CR-A") && !cold_sides.contains_key("TL-A"));
+    // The grown world leaves the offices' side walls on the outside too: the older profiles,
+    // kept as they were, have windows there, in no one facade.
+    let clean_sides = window_sides(&world(ProfileName::Clean));
+    assert!(clean_sides["2PO1-A"].is_empty(), "{clean_sides:?}");
+}
+
 #[test]
 fn odometry_drifts_away_from_ground_truth() {
     let dir = tempfile::tempdir().unwrap();

@@ -15,11 +15,11 @@ pub enum ProfileName {
     /// Calibrated on the method's own protocol against real COLD Freiburg (`bench
     /// --twin-difficulty`): rooms furnished alike but each place its own outline, walls and
     /// furniture with detail of their own, a chair at every other desk, a printer area with its
-    /// printers, an open-plan corridor, a few pieces of furniture and a few doors and
-    /// posters changed between days, the robot's own way along a real route, people who step
-    /// aside, lamps off by day, burnt-out windows, the sun where the time of day puts it, the
-    /// camera's auto-exposure and longer shutter at night, blooming, soft optics, and the
-    /// robot's rocking.
+    /// printers, an open-plan corridor, windows in each room's facade, a few pieces of furniture
+    /// and a few doors and posters changed between days, the robot's own way along a real route,
+    /// people who step aside, lamps off by day, burnt-out windows by day and grey glass at night,
+    /// the sun where the time of day puts it, the camera's auto-exposure and longer shutter at
+    /// night, blooming, soft optics, and the robot's rocking.
     #[default]
     Cold,
     /// The first calibration (issue 13): held to one figure per light, the nearest
@@ -138,6 +138,13 @@ pub struct Profile {
     /// share either way, in features of about 17 cm. Real walls and furniture are not flat paint,
     /// so a moved chair is a smaller share of what an image holds.
     pub detail: f32,
+    /// Windows only in each room's facade, the exterior wall away from where the room opens onto
+    /// the others, as offices along a corridor have them (otherwise every exterior wall has them).
+    pub facade_windows: bool,
+    /// What the windows give back at night, added to their black: the glass reflects the lit
+    /// room, and street lights shine outside. Real night windows are grey, not black, in an image
+    /// exposed for the room.
+    pub night_window: f32,
 }
 
 /// The distance along the path over which a run's sideways offset from the route decorrelates
@@ -152,6 +159,7 @@ impl Profile {
             height_variation: self.furniture_heights,
             printer_area_own: self.printer_area_own,
             chairs: self.chairs,
+            facade_windows: self.facade_windows,
         }
     }
 
@@ -186,6 +194,8 @@ impl Profile {
         night_exposure_s: super::DAY_EXPOSURE_S,
         chairs: 1.0,
         detail: 0.0,
+        facade_windows: false,
+        night_window: 0.0,
     };
 
     /// Calibrated on the method's own protocol (`bench --twin-difficulty`, docs/twin.md):
@@ -193,7 +203,8 @@ impl Profile {
     /// they were), people step aside, the robot drives the route its own way, windows are burnt
     /// out by day, rooms furnished alike differ place by place in their outline, walls and
     /// furniture have detail of their own, a chair stands at every other desk, the printer area
-    /// has its printers, and the camera exposes longer at night.
+    /// has its printers, windows are in each room's facade and grey at night, and the camera
+    /// exposes longer at night.
     pub const COLD: Profile = Profile {
         // What stays between days stays: a few days apart, a piece of furniture in thirty moved.
         rearranged: 0.03,
@@ -212,11 +223,15 @@ impl Profile {
         chairs_moved: 0.25,
         // Daylight windows burnt out, as the camera exposed for the room sees them.
         window_gain: 2.0,
-        // A fifth of a second in the dark (0.07 by day): a turn smears the night's images.
-        night_exposure_s: 0.18,
+        // An eighth of a second in the dark (0.07 by day): a turn smears the night's images.
+        night_exposure_s: 0.12,
         // A chair at every other desk; walls and furniture with detail of their own.
         chairs: 0.5,
         detail: 0.15,
+        // Offices along a corridor have their windows in the facade, not in every wall the
+        // grown world leaves on the outside; at night the glass gives back the lit room.
+        facade_windows: true,
+        night_window: 0.22,
         ..Profile::COLD_V1
     };
 

@@ -697,6 +697,9 @@ pub fn render_panorama(
     let mut light = Light::of(condition);
     if condition == Condition::Night {
         light.ambient = day.profile.night_ambient;
+        // Window glass in the dark gives back the lit room, and the street lights show outside.
+        let glass = day.profile.night_window;
+        light.window = light.window.map(|w| w + glass);
     } else if condition == Condition::Cloudy {
         // The sun's windows are burnt out already.
         light.window = mul(light.window, day.profile.window_gain);

@@ -272,7 +272,7 @@ impl World {
     /// Windows, furniture, lamps, daylight and clearance, derived from rooms and walls alike for
     /// every world. `keep_free` marks cells (doors, the robot's path) that must stay walkable.
     fn finish(&mut self, keep_free: &[bool], layout: Option<Layout>, furnishing: Furnishing) {
-        self.place_windows();
+        self.place_windows(furnishing.facade_windows);
         self.furnish(keep_free, layout, furnishing);
         self.place_lamps();
         self.lamp_light = (0..self.cells.len())
@@ -317,23 +317,28 @@ impl World {
         self.place_chairs(furnishing.chairs);
     }
 
-    /// Exterior walls of rooms that have windows get a window every 2.1 m (1.3 m wide).
-    fn place_windows(&mut self) {
-        let n = self.cells.len();
-        for i in 0..n {
+    /// Exterior walls of rooms that have windows get a window every 2.1 m (1.3 m wide); with
+    /// `facade_only`, only the walls of each room's facade (see [`World::facades`]).
+    fn place_windows(&mut self, facade_only: bool) {
+        let facades = if facade_only {
+            self.facades()
+        } else {
+            vec![None; self.rooms.len()]
+        };
+        let mut windows: Vec<Vec<usize>> = vec![Vec::new(); self.rooms.len()];
+        let mut exterior: Vec<Vec<usize>> = vec![Vec::new(); self.rooms.len()];
+        for i in 0..self.cells.len() {
             if self.cells[i].kind != Kind::Wall {
                 continue;
             }
-            let style = self
-                .rooms
-                .get(self.cells[i].room as usize)
-                .map_or(Style::Generic, |r| r.style);
+            let room = self.cells[i].room as usize;
+            let style = self.rooms.get(room).map_or(Style::Generic, |r| r.style);
             if !style.has_windows() {
                 continue;
             }
             // Exterior: Outside within 2 cells, on one axis; u runs along the wall.
             let (x, y) = ((i % self.nx) as isize, (i / self.nx) as isize);
-            let outside = |dx: isize, dy: isize| {
+            let outside = |(dx, dy): (isize, isize)| {
                 (1..=2).any(|k| {
                     let (a, b) = (x + dx * k, y + dy * k);
                     a < 0
@@ -344,17 +349,82 @@ impl World {
                 })
             };
             let (cx, cy) = self.center(i);
-            let u = if outside(0, 1) || outside(0, -1) {
+            let across_y = outside((0, 1)) || outside((0, -1));
+            let u = if across_y {
                 cx
-            } else if outside(1, 0) || outside(-1, 0) {
+            } else if outside((1, 0)) || outside((-1, 0)) {
                 cy
             } else {
                 continue;
             };
-            if (u / 2.1).rem_euclid(1.0) < 1.3 / 2.1 {
+            if (u / 2.1).rem_euclid(1.0) >= 1.3 / 2.1 {
+                continue;
+            }
+            exterior[room].push(i);
+            // The facade's own wall: the outside beyond it, the room just inside it (not a side
+            // wall running up to the facade's corner).
+            let inside = |(dx, dy): (isize, isize)| {
+                let (a, b) = (x - dx, y - dy);
+                a >= 0
+                    && b >= 0
+                    && (a as usize) < self.nx
+                    && (b as usize) < self.ny
+                    && self.cells[b as usize * self.nx + a as usize].kind == Kind::Free
+            };
+            if facades[room].is_none_or(|f| outside(f) && inside(f)) {
+                windows[room].push(i);
+            }
+        }
+        for (room, mut cells) in windows.into_iter().enumerate() {
+            // A room whose facade has no exterior wall keeps the windows of its other walls.
+            if cells.is_empty() {
+                cells = std::mem::take(&mut exterior[room]);
+            }
+            for i in cells {
                 self.cells[i].kind = Kind::Window;
             }
         }
+    }
+
+    /// Each room's facade: the outward axis direction opposite to where the room opens onto
+    /// other rooms (its doorways, or the open side of an open-plan area), seen from the room's
+    /// middle. None for a room that opens onto no other.
+    fn facades(&self) -> Vec<Option<(isize, isize)>> {
+        let n = self.rooms.len();
+        let mut middle = vec![(0.0, 0.0, 0.0); n];
+        let mut opening = vec![(0.0, 0.0, 0.0); n];
+        for i in 0..self.cells.len() {
+            let cell = self.cells[i];
+            if cell.kind != Kind::Free || cell.room as usize >= n {
+                continue;
+            }
+            let room = cell.room as usize;
+            let (x, y) = self.center(i);
+            let add = |acc: &mut (f64, f64, f64)| *acc = (acc.0 + x, acc.1 + y, acc.2 + 1.0);
+            add(&mut middle[room]);
+            if self
+                .neighbours(i)
+                .any(|nb| self.cells[nb].kind == Kind::Free && self.cells[nb].room != cell.room)
+            {
+                add(&mut opening[room]);
+            }
+        }
+        middle
+            .iter()
+            .zip(&opening)
+            .map(|(m, o)| {
+                if o.2 == 0.0 {
+                    return None;
+                }
+                let (dx, dy) = (o.0 / o.2 - m.0 / m.2, o.1 / o.2 - m.1 / m.2);
+                let away = |d: f64| if d > 0.0 { -1 } else { 1 };
+                Some(if dx.abs() > dy.abs() {
+                    (away(dx), 0)
+                } else {
+                    (0, away(dy))
+                })
+            })
+            .collect()
     }
 
     /// Furniture along the walls by room style, in 1.6 m segments chosen by a hash of room and place.
@@ -689,6 +759,8 @@ pub struct Furnishing {
     pub printer_area_own: bool,
     /// Share of desks with a chair at them ([`Profile::chairs`](super::profile::Profile::chairs)).
     pub chairs: f32,
+    /// Windows in the facade only ([`Profile::facade_windows`](super::profile::Profile::facade_windows)).
+    pub facade_windows: bool,
 }
 
 /// Furniture drawn anew for one recording: each segment with chance `share`, by `seed`.
