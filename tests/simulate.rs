@@ -248,13 +248,6 @@ fn window_sides(
     world: &omniloc::sim::world::World,
 ) -> std::collections::BTreeMap<String, Vec<(isize, isize)>> {
     let sides = [(1, 0), (-1, 0), (0, 1), (0, -1)];
-    let kind = |a: isize, b: isize| {
-        if a < 0 || b < 0 || a as usize >= world.nx || b as usize >= world.ny {
-            Kind::Outside
-        } else {
-            world.cells[b as usize * world.nx + a as usize].kind
-        }
-    };
     let mut common: std::collections::BTreeMap<String, Vec<(isize, isize)>> = Default::default();
     for (i, cell) in world.cells.iter().enumerate() {
         if cell.kind != Kind::Window {
@@ -262,8 +255,11 @@ fn window_sides(
         }
         let (x, y) = ((i % world.nx) as isize, (i / world.nx) as isize);
         let faces = |&(dx, dy): &(isize, isize)| {
-            (1..=2).any(|k| kind(x + dx * k, y + dy * k) == Kind::Outside)
-                && matches!(kind(x - dx, y - dy), Kind::Free | Kind::Furniture)
+            (1..=2).any(|k| world.grid_kind(x + dx * k, y + dy * k) == Kind::Outside)
+                && matches!(
+                    world.grid_kind(x - dx, y - dy),
+                    Kind::Free | Kind::Furniture
+                )
         };
         let room = world.rooms[cell.room as usize].label.clone();
         common

@@ -214,15 +214,23 @@ impl World {
         )
     }
 
+    /// The index of grid cell (`a`, `b`) (columns, rows), None beyond the grid.
+    fn grid_index(&self, a: isize, b: isize) -> Option<usize> {
+        (a >= 0 && b >= 0 && (a as usize) < self.nx && (b as usize) < self.ny)
+            .then(|| b as usize * self.nx + a as usize)
+    }
+
+    /// The kind of grid cell (`a`, `b`): beyond the grid is outside, as [`World::cell_at`] has it.
+    pub fn grid_kind(&self, a: isize, b: isize) -> Kind {
+        self.grid_index(a, b)
+            .map_or(Kind::Outside, |i| self.cells[i].kind)
+    }
+
     fn neighbours(&self, i: usize) -> impl Iterator<Item = usize> + '_ {
         let (x, y) = ((i % self.nx) as isize, (i / self.nx) as isize);
         [(-1, 0), (1, 0), (0, -1), (0, 1)]
             .into_iter()
-            .filter_map(move |(dx, dy)| {
-                let (a, b) = (x + dx, y + dy);
-                (a >= 0 && b >= 0 && (a as usize) < self.nx && (b as usize) < self.ny)
-                    .then(|| b as usize * self.nx + a as usize)
-            })
+            .filter_map(move |(dx, dy)| self.grid_index(x + dx, y + dy))
     }
 
     /// Breadth-first distances (in metres, 4-connected steps) from `sources` through cells `pass` allows.
@@ -339,18 +347,10 @@ impl World {
             // Exterior: Outside within 2 cells, on one axis; u runs along the wall.
             let (x, y) = ((i % self.nx) as isize, (i / self.nx) as isize);
             let outside = |(dx, dy): (isize, isize)| {
-                (1..=2).any(|k| {
-                    let (a, b) = (x + dx * k, y + dy * k);
-                    a < 0
-                        || b < 0
-                        || a as usize >= self.nx
-                        || b as usize >= self.ny
-                        || self.cells[b as usize * self.nx + a as usize].kind == Kind::Outside
-                })
+                (1..=2).any(|k| self.grid_kind(x + dx * k, y + dy * k) == Kind::Outside)
             };
             let (cx, cy) = self.center(i);
-            let across_y = outside((0, 1)) || outside((0, -1));
-            let u = if across_y {
+            let u = if outside((0, 1)) || outside((0, -1)) {
                 cx
             } else if outside((1, 0)) || outside((-1, 0)) {
                 cy
@@ -363,14 +363,7 @@ impl World {
             exterior[room].push(i);
             // The facade's own wall: the outside beyond it, the room just inside it (not a side
             // wall running up to the facade's corner).
-            let inside = |(dx, dy): (isize, isize)| {
-                let (a, b) = (x - dx, y - dy);
-                a >= 0
-                    && b >= 0
-                    && (a as usize) < self.nx
-                    && (b as usize) < self.ny
-                    && self.cells[b as usize * self.nx + a as usize].kind == Kind::Free
-            };
+            let inside = |(dx, dy): (isize, isize)| self.grid_kind(x - dx, y - dy) == Kind::Free;
             if facades[room].is_none_or(|f| outside(f) && inside(f)) {
                 windows[room].push(i);
             }
