@@ -7,7 +7,7 @@ use std::process::Command;
 use crate::common::*;
 use omniloc::cold::{read_places, Calibration, Pose2};
 use omniloc::sim::world::Kind;
-use omniloc::sim::{build_scene, Condition, Lab, ProfileName, Renderer, Scene, SimParams};
+use omniloc::sim::{build_scene, Condition, Lab, Profile, ProfileName, Renderer, Scene, SimParams};
 
 fn luminance(rgb: &[[f32; 3]]) -> Vec<f32> {
     rgb.iter()
@@ -125,6 +125,46 @@ fn night_is_darker_except_at_lamps() {
     assert!(
         brighter.iter().all(|&i| n[i] > 0.3),
         "a dim pixel is brighter at night"
+    );
+}
+
+#[test]
+fn hard_floors_give_back_the_lamps_at_night() {
+    let mut scene = builtin_scene();
+    let corridor = Pose2 {
+        x: 10.0,
+        y: 0.0,
+        heading: 0.3,
+    };
+    let office = Pose2 {
+        x: 5.0,
+        y: 3.0,
+        heading: 0.3,
+    };
+    let (matte_corridor, _) = clean(&scene, Condition::Night, 1, &corridor);
+    let (matte_office, _) = clean(&scene, Condition::Night, 1, &office);
+    scene.profile.floor_gloss = Profile::COLD.floor_gloss;
+    assert!(scene.profile.floor_gloss > 0.0);
+    let (glossy_corridor, _) = clean(&scene, Condition::Night, 1, &corridor);
+    let (glossy_office, _) = clean(&scene, Condition::Night, 1, &office);
+    let (m, g) = (luminance(&matte_corridor), luminance(&glossy_corridor));
+    // The corridor's linoleum shows its lamps, and a glint only adds light.
+    let brighter = (0..m.len()).filter(|&i| g[i] > m[i] + 0.02).count();
+    assert!(
+        brighter > m.len() / 400,
+        "{brighter} of {} pixels glint",
+        m.len()
+    );
+    assert!(
+        (0..m.len()).all(|i| g[i] >= m[i] - 1e-4),
+        "a glint darkened a pixel"
+    );
+    // An office's floor is matte: only the corridor's floor seen through its door glints.
+    let (mo, go) = (luminance(&matte_office), luminance(&glossy_office));
+    let office_brighter = (0..mo.len()).filter(|&i| go[i] > mo[i] + 0.02).count();
+    assert!(
+        office_brighter * 4 < brighter,
+        "the office glints on {office_brighter} pixels, the corridor on {brighter}"
     );
 }
 

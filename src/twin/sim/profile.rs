@@ -18,8 +18,9 @@ pub enum ProfileName {
     /// printers, an open-plan corridor, windows in each room's facade, a few pieces of furniture
     /// and a few doors and posters changed between days, the robot's own way along a real route,
     /// people who step aside, lamps off by day, burnt-out windows by day and grey glass at night,
-    /// the sun where the time of day puts it, the camera's auto-exposure and longer shutter at
-    /// night, blooming, soft optics, and the robot's rocking.
+    /// polished floors in the corridor and the shared rooms that give back the lamps, the sun
+    /// where the time of day puts it, the camera's auto-exposure and longer shutter at night,
+    /// blooming, soft optics, and the robot's rocking.
     #[default]
     Cold,
     /// The first calibration (issue 13): held to one figure per light, the nearest
@@ -145,6 +146,9 @@ pub struct Profile {
     /// room, and street lights shine outside. Real night windows are grey, not black, in an image
     /// exposed for the room.
     pub night_window: f32,
+    /// How much of a ceiling lamp's light the hard floors (corridor, printer area, stairs,
+    /// kitchen, toilet) give back toward the camera: polished linoleum and tiles show the lamps.
+    pub floor_gloss: f32,
 }
 
 /// The distance along the path over which a run's sideways offset from the route decorrelates
@@ -196,6 +200,7 @@ impl Profile {
         detail: 0.0,
         facade_windows: false,
         night_window: 0.0,
+        floor_gloss: 0.0,
     };
 
     /// Calibrated on the method's own protocol (`bench --twin-difficulty`, docs/twin.md):
@@ -203,8 +208,8 @@ impl Profile {
     /// they were), people step aside, the robot drives the route its own way, windows are burnt
     /// out by day, rooms furnished alike differ place by place in their outline, walls and
     /// furniture have detail of their own, a chair stands at every other desk, the printer area
-    /// has its printers, windows are in each room's facade and grey at night, and the camera
-    /// exposes longer at night.
+    /// has its printers, windows are in each room's facade and grey at night, polished floors
+    /// give back the lamps, and the camera exposes longer at night.
     pub const COLD: Profile = Profile {
         // What stays between days stays: a few days apart, a piece of furniture in thirty moved.
         rearranged: 0.03,
@@ -232,6 +237,8 @@ impl Profile {
         // grown world leaves on the outside; at night the glass gives back the lit room.
         facade_windows: true,
         night_window: 0.22,
+        // Polished floors give back the lamps, by day and at night alike.
+        floor_gloss: 0.25,
         ..Profile::COLD_V1
     };
 

@@ -757,7 +757,15 @@ pub fn render_panorama(
                     dyn_mask[j * columns + c] = dynamic;
                     color
                 }
-                None => shading.floor_or_ceiling(pose, dx, dy, d_fc, t, fc_room),
+                None => {
+                    let floor = shading.floor_or_ceiling(pose, dx, dy, d_fc, t, fc_room);
+                    if t < 0.0 && day.profile.floor_gloss > 0.0 {
+                        let glint = shading.lamp_glint(pose, dx, dy, d_fc, t, &all);
+                        floor.map(|v| v + glint)
+                    } else {
+                        floor
+                    }
+                }
             };
         }
     }
@@ -788,6 +796,12 @@ fn row_elevations(calib: &Calibration, rows: usize) -> Vec<f64> {
         })
         .collect()
 }
+
+/// What a window gives back off a hard floor, as a share of its light in the image: the image
+/// burns out windows and lamps alike, but an overcast view through a window is dimmer than a lamp
+/// (r28 in docs/twin.md: a fifth of the window's image, a third of a lamp's glint; at 1.8x the
+/// lamps' glint the night's misses land far again, r28l).
+const WINDOW_GLINT: f32 = 0.2;
 
 /// What colours a ray: the world, its light now, the day's profile and what moves.
 struct Shading<'a> {
@@ -919,6 +933,66 @@ impl Shading<'_> {
             }
         };
         Some((color, false))
+    }
+
+    /// The ceiling lamps (or a window) a hard floor gives back where the ray meets it `d_fc`
+    /// along: the ray reflected rises as steeply as it fell, so it meets the ceiling `CEILING /
+    /// -t` further on, unless a wall or furniture stands between (a window's glass gives back
+    /// [`WINDOW_GLINT`] of its light). Glossy, not a mirror: the lamp's edge is soft.
+    fn lamp_glint(&self, pose: &Pose2, dx: f64, dy: f64, d_fc: f64, t: f64, all: &[Hit]) -> f32 {
+        let (world, day) = (self.world, self.day);
+        let (fx, fy) = (pose.x + dx * d_fc, pose.y + dy * d_fc);
+        let floor_cell = world.cell_at(fx, fy);
+        let gloss = match world.rooms.get(floor_cell.room as usize).map(|r| r.style) {
+            Some(
+                Style::Corridor | Style::Printer | Style::Stairs | Style::Kitchen | Style::Toilet,
+            ) => day.profile.floor_gloss,
+            _ => 0.0,
+        };
+        if gloss <= 0.0 || floor_cell.kind != Kind::Free {
+            return 0.0;
+        }
+        let rise = f64::from(CEILING) / -t;
+        let d_ref = d_fc + rise;
+        for h in all {
+            if h.near <= d_fc {
+                continue;
+            }
+            if h.near >= d_ref {
+                break;
+            }
+            let z = (h.near - d_fc) * -t;
+            if let HitKind::Wall { window: true } = h.kind {
+                if (0.94..2.26).contains(&z) {
+                    let w = self.light.window;
+                    return WINDOW_GLINT * gloss * (w[0] + w[1] + w[2]) / 3.0;
+                }
+            }
+            let top = match h.kind {
+                HitKind::Wall { .. } => f64::INFINITY,
+                HitKind::Furniture { cell } => f64::from(cell.height),
+                HitKind::Dynamic(k) => f64::from(self.dynamic[k].height),
+            };
+            if z <= top {
+                return 0.0;
+            }
+        }
+        let (qx, qy) = (pose.x + dx * d_ref, pose.y + dy * d_ref);
+        let Some(room) = world.rooms.get(floor_cell.room as usize) else {
+            return 0.0;
+        };
+        if !day.lamps_on(floor_cell.room) {
+            return 0.0;
+        }
+        // The further the ceiling from the floor point, the softer the glint.
+        let soft = 0.05 + 0.1 * rise;
+        let mut best = 0.0f64;
+        for l in &room.lamps {
+            let ex = ((qx - l[0]).abs() - 0.6).max(0.0) / soft;
+            let ey = ((qy - l[1]).abs() - 0.17).max(0.0) / soft;
+            best = best.max((1.0 - (ex * ex + ey * ey).sqrt()).max(0.0));
+        }
+        gloss * self.light.lamp_glow * (best * best * (3.0 - 2.0 * best)) as f32
     }
 
     /// The floor (looking down) or the ceiling with its lamps and tile grid, `d_fc` along the
