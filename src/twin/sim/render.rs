@@ -759,7 +759,7 @@ pub fn render_panorama(
                 }
                 None => {
                     let floor = shading.floor_or_ceiling(pose, dx, dy, d_fc, t, fc_room);
-                    if t < 0.0 && day.profile.floor_gloss > 0.0 {
+                    if t < 0.0 {
                         let glint = shading.lamp_glint(pose, dx, dy, d_fc, t, &all);
                         floor.map(|v| v + glint)
                     } else {
@@ -796,6 +796,14 @@ fn row_elevations(calib: &Calibration, rows: usize) -> Vec<f64> {
         })
         .collect()
 }
+
+/// A ceiling lamp's half-length and half-width, m: the lamps drawn on the ceiling and their
+/// glints on the floor are the same panels.
+const LAMP_HALF: [f64; 2] = [0.6, 0.17];
+
+/// Heights of a window's glass, m, inside its frame: what the wall shows as the view and what a
+/// floor gives back of it.
+const WINDOW_GLASS: std::ops::Range<f64> = 0.94..2.26;
 
 /// What a window gives back off a hard floor, as a share of its light in the image: the image
 /// burns out windows and lamps alike, but an overcast view through a window is dimmer than a lamp
@@ -903,7 +911,7 @@ impl Shading<'_> {
         let color = match h.kind {
             HitKind::Wall { window, .. } => {
                 let u = h.u;
-                let frame = wrap01((u / 0.65) as f32) < 0.07 || !(0.94..2.26).contains(&pz);
+                let frame = wrap01((u / 0.65) as f32) < 0.07 || !WINDOW_GLASS.contains(&pz);
                 if window && (0.9..2.3).contains(&pz) && !frame {
                     // The view outside: sky above, a darker band of trees and buildings below.
                     let outside =
@@ -941,15 +949,15 @@ impl Shading<'_> {
     /// [`WINDOW_GLINT`] of its light). Glossy, not a mirror: the lamp's edge is soft.
     fn lamp_glint(&self, pose: &Pose2, dx: f64, dy: f64, d_fc: f64, t: f64, all: &[Hit]) -> f32 {
         let (world, day) = (self.world, self.day);
-        let (fx, fy) = (pose.x + dx * d_fc, pose.y + dy * d_fc);
-        let floor_cell = world.cell_at(fx, fy);
-        let gloss = match world.rooms.get(floor_cell.room as usize).map(|r| r.style) {
-            Some(
-                Style::Corridor | Style::Printer | Style::Stairs | Style::Kitchen | Style::Toilet,
-            ) => day.profile.floor_gloss,
-            _ => 0.0,
+        let gloss = day.profile.floor_gloss;
+        if gloss <= 0.0 {
+            return 0.0;
+        }
+        let floor_cell = world.cell_at(pose.x + dx * d_fc, pose.y + dy * d_fc);
+        let Some(room) = world.rooms.get(floor_cell.room as usize) else {
+            return 0.0;
         };
-        if gloss <= 0.0 || floor_cell.kind != Kind::Free {
+        if !room.style.hard_floor() || floor_cell.kind != Kind::Free {
             return 0.0;
         }
         let rise = f64::from(CEILING) / -t;
@@ -963,7 +971,7 @@ impl Shading<'_> {
             }
             let z = (h.near - d_fc) * -t;
             if let HitKind::Wall { window: true } = h.kind {
-                if (0.94..2.26).contains(&z) {
+                if WINDOW_GLASS.contains(&z) {
                     let w = self.light.window;
                     return WINDOW_GLINT * gloss * (w[0] + w[1] + w[2]) / 3.0;
                 }
@@ -978,9 +986,6 @@ impl Shading<'_> {
             }
         }
         let (qx, qy) = (pose.x + dx * d_ref, pose.y + dy * d_ref);
-        let Some(room) = world.rooms.get(floor_cell.room as usize) else {
-            return 0.0;
-        };
         if !day.lamps_on(floor_cell.room) {
             return 0.0;
         }
@@ -988,8 +993,8 @@ impl Shading<'_> {
         let soft = 0.05 + 0.1 * rise;
         let mut best = 0.0f64;
         for l in &room.lamps {
-            let ex = ((qx - l[0]).abs() - 0.6).max(0.0) / soft;
-            let ey = ((qy - l[1]).abs() - 0.17).max(0.0) / soft;
+            let ex = ((qx - l[0]).abs() - LAMP_HALF[0]).max(0.0) / soft;
+            let ey = ((qy - l[1]).abs() - LAMP_HALF[1]).max(0.0) / soft;
             best = best.max((1.0 - (ex * ex + ey * ey).sqrt()).max(0.0));
         }
         gloss * self.light.lamp_glow * (best * best * (3.0 - 2.0 * best)) as f32
@@ -1033,7 +1038,7 @@ impl Shading<'_> {
         let lamp = room.is_some_and(|r| {
             r.lamps
                 .iter()
-                .any(|l| (px - l[0]).abs() < 0.6 && (py - l[1]).abs() < 0.17)
+                .any(|l| (px - l[0]).abs() < LAMP_HALF[0] && (py - l[1]).abs() < LAMP_HALF[1])
         });
         if lamp && day.lamps_on(room_id) {
             return [light.lamp_glow; 3];

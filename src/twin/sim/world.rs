@@ -117,6 +117,13 @@ impl Style {
     fn has_windows(self) -> bool {
         !matches!(self, Style::Corridor | Style::Toilet)
     }
+    /// Floors of polished linoleum or tiles, which give back the lamps (`Profile::floor_gloss`).
+    pub(super) fn hard_floor(self) -> bool {
+        matches!(
+            self,
+            Style::Corridor | Style::Printer | Style::Stairs | Style::Kitchen | Style::Toilet
+        )
+    }
     /// Half-width of the room grown around a path in trajectory worlds.
     fn reach(self) -> f64 {
         match self {
